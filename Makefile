@@ -1,0 +1,53 @@
+# The README's commands. Each target sets up what it needs first, from nothing: Debian packages for software
+# rendering, a .venv, torch==2.13.0 (the CPU wheel) before anything that depends on it, then every workspace
+# member editable with the pins of constraints.txt. A second run is quick: the install is redone only when
+# pyproject.toml, a member's pyproject.toml or constraints.txt changes.
+SHELL := /bin/bash
+.SHELLFLAGS := -eu -o pipefail -c
+VENV ?= .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+# libosmesa6: MuJoCo software rendering (MUJOCO_GL=osmesa). PyBullet's ER_TINY_RENDERER needs nothing.
+APT_PACKAGES := libosmesa6 libgl1
+SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
+MEMBERS := packages/chain[sim] packages/data packages/model packages/heads packages/envs packages/pipeline
+PROJECT_FILES := pyproject.toml constraints.txt $(wildcard packages/*/pyproject.toml)
+export MUJOCO_GL ?= osmesa
+export PYOPENGL_PLATFORM ?= osmesa
+
+.PHONY: setup test repro bench gallery lint
+
+setup: $(STAMP)
+
+$(STAMP): $(PROJECT_FILES)
+	@missing=$$(for p in $(APT_PACKAGES); do \
+	    dpkg-query -W -f='$${Status}\n' $$p 2>/dev/null | grep -q 'ok installed' || echo $$p; done); \
+	if [ -n "$$missing" ]; then \
+	    echo "installing Debian packages: $$missing"; \
+	    $(SUDO) apt-get update -qq; \
+	    $(SUDO) env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$missing >/dev/null; \
+	fi
+	@test -x $(PY) || python3 -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q torch==2.13.0
+	$(PY) -m pip install -q -c constraints.txt $(foreach m,$(MEMBERS),-e '$(m)')
+	$(PY) -m pip install -q -c constraints.txt --group dev
+	@touch $(STAMP)
+
+test: setup
+	$(PY) -m pytest
+
+repro: setup
+	@echo "make repro: the DVC pipeline (prepare -> pretrain -> fit_head -> evaluate -> aggregate -> report)"
+	@echo "is not built yet, so no table is regenerated. What exists is vkt_chain; rendering its gallery."
+	$(VENV)/bin/vkt-chain-gallery --out reports/figures/chains
+
+gallery: setup
+	$(VENV)/bin/vkt-chain-gallery --out reports/figures/chains
+
+bench: setup
+	@for b in benchmarks/*.py; do echo "# $$b"; $(PY) $$b; done
+
+lint: setup
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .

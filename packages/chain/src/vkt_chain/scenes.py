@@ -1,0 +1,138 @@
+"""A robot spec loaded into its simulator: MJCF into MuJoCo, URDF into PyBullet.
+
+A scene sets joint positions by the model's own joint names, reports the simulator's own frame positions
+(MuJoCo `data.xpos` / `site_xpos`, PyBullet `getLinkState` link frames) and renders the spec's gallery view with
+the matching `Camera`. The gallery and the tests that hold forward kinematics and projection against the
+simulators use it; the environments (vkt_envs) build their own, richer scenes.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import numpy as np
+
+from vkt_chain.camera import Camera
+from vkt_chain.robot import MJCF_SUFFIXES, RobotModel
+from vkt_chain.spec import GalleryView, RobotSpec
+
+
+class RobotScene(Protocol):
+    robot: RobotModel
+    simulator_frames: list[str]  # the robot's frames that the simulator itself tracks
+
+    def set_joint_positions(self, q: np.ndarray) -> None: ...
+    def frame_position(self, frame: str) -> np.ndarray: ...
+    def render(self, view: GalleryView) -> tuple[np.ndarray, Camera]: ...
+    def close(self) -> None: ...
+
+
+def open_scene(spec: RobotSpec) -> RobotScene:
+    if spec.model_path.suffix.lower() in MJCF_SUFFIXES:
+        return MujocoScene(spec)
+    return PybulletScene(spec)
+
+
+class MujocoScene:
+    def __init__(self, spec: RobotSpec):
+        import mujoco
+
+        self._mj = mujoco
+        self.robot = spec.load_model()
+        self.model = mujoco.MjModel.from_xml_path(str(spec.model_path))
+        self.model.vis.quality.shadowsize = 0  # shadows off: software rendering is 10x faster
+        self.data = mujoco.MjData(self.model)
+        self._qpos = [int(self.model.joint(j).qposadr[0]) for j in self.robot.joint_names]
+        self._renderers: dict[tuple[int, int], object] = {}
+
+        def kind(frame: str):
+            for obj in (mujoco.mjtObj.mjOBJ_BODY, mujoco.mjtObj.mjOBJ_SITE):
+                if mujoco.mj_name2id(self.model, obj, frame) >= 0:
+                    return obj
+            return None
+
+        self._kind = {f: kind(f) for f in self.robot.frame_names if f not in self.robot.extra_frames}
+        self.simulator_frames = [f for f, k in self._kind.items() if k is not None and f != "world"]
+        mujoco.mj_forward(self.model, self.data)
+
+    def set_joint_positions(self, q: np.ndarray) -> None:
+        self.data.qpos[self._qpos] = q
+        self._mj.mj_forward(self.model, self.data)
+
+    def frame_position(self, frame: str) -> np.ndarray:
+        if self._kind.get(frame) == self._mj.mjtObj.mjOBJ_BODY:
+            return self.data.body(frame).xpos.copy()
+        if self._kind.get(frame) == self._mj.mjtObj.mjOBJ_SITE:
+            return self.data.site(frame).xpos.copy()
+        raise ValueError(f"MuJoCo scene of {self.robot.name!r} has no body or site {frame!r}")
+
+    def render(self, view: GalleryView) -> tuple[np.ndarray, Camera]:
+        if view.camera is None:
+            raise ValueError(f"robot {self.robot.name!r}: an MJCF gallery view needs a camera of the model")
+        size = (view.width, view.height)
+        if size not in self._renderers:
+            self._renderers[size] = self._mj.Renderer(self.model, view.height, view.width)
+        renderer = self._renderers[size]
+        renderer.update_scene(self.data, camera=view.camera)
+        image = renderer.render().copy()
+        return image, Camera.from_mujoco(self.model, self.data, view.camera, view.width, view.height)
+
+    def close(self) -> None:
+        for renderer in self._renderers.values():
+            renderer.close()
+        self._renderers.clear()
+
+
+class PybulletScene:
+    def __init__(self, spec: RobotSpec):
+        import pybullet
+        import pybullet_data
+
+        self._pb = pybullet
+        self.robot = spec.load_model()
+        self.client = pybullet.connect(pybullet.DIRECT)
+        pybullet.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=self.client)
+        pybullet.loadURDF("plane.urdf", physicsClientId=self.client)
+        self.body = pybullet.loadURDF(str(spec.model_path), useFixedBase=True, physicsClientId=self.client)
+        self._joint_index, self._link_index = {}, {}
+        for i in range(pybullet.getNumJoints(self.body, physicsClientId=self.client)):
+            info = pybullet.getJointInfo(self.body, i, physicsClientId=self.client)
+            self._joint_index[info[1].decode()] = i
+            self._link_index[info[12].decode()] = i
+        missing = [j for j in self.robot.joint_names if j not in self._joint_index]
+        if missing:
+            raise ValueError(f"PyBullet loaded {spec.model_path} without joints {missing}")
+        self.simulator_frames = [f for f in self.robot.frame_names if f in self._link_index]
+
+    def set_joint_positions(self, q: np.ndarray) -> None:
+        for name, value in zip(self.robot.joint_names, q, strict=True):
+            self._pb.resetJointState(self.body, self._joint_index[name], float(value), physicsClientId=self.client)
+
+    def frame_position(self, frame: str) -> np.ndarray:
+        if frame not in self._link_index:
+            raise ValueError(f"PyBullet scene of {self.robot.name!r} has no link {frame!r}")
+        state = self._pb.getLinkState(
+            self.body, self._link_index[frame], computeForwardKinematics=True, physicsClientId=self.client
+        )
+        return np.asarray(state[4])  # the URDF link frame (state[0] is the centre of mass)
+
+    def render(self, view: GalleryView) -> tuple[np.ndarray, Camera]:
+        pb = self._pb
+        view_matrix = pb.computeViewMatrix(view.eye, view.target, (0, 0, 1), physicsClientId=self.client)
+        projection = pb.computeProjectionMatrixFOV(
+            view.fovy, view.width / view.height, 0.01, 20.0, physicsClientId=self.client
+        )
+        _, _, rgba, _, _ = pb.getCameraImage(
+            view.width,
+            view.height,
+            view_matrix,
+            projection,
+            renderer=pb.ER_TINY_RENDERER,
+            physicsClientId=self.client,
+        )
+        image = np.asarray(rgba, dtype=np.uint8).reshape(view.height, view.width, 4)[..., :3].copy()
+        return image, Camera.from_pybullet(view_matrix, projection, view.width, view.height, tiny_renderer=True)
+
+    def close(self) -> None:
+        if self._pb.isConnected(self.client):
+            self._pb.disconnect(self.client)

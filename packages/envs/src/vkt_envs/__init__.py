@@ -1,0 +1,1 @@
+"""Simulated environments, scripted experts and evaluators. Not built yet."""

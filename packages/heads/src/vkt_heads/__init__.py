@@ -1,0 +1,1 @@
+"""Action heads on kinematics tokens and head fitting. Not built yet."""
