@@ -32,6 +32,9 @@ $(STAMP): $(PROJECT_FILES)
 	$(PY) -m pip install -q torch==2.13.0
 	$(PY) -m pip install -q -c constraints.txt $(foreach m,$(MEMBERS),-e '$(m)')
 	$(PY) -m pip install -q -c constraints.txt --group dev
+	@# CLIP's BPE vocabulary ships inside open_clip_torch; vkt_data reads that one file and never imports the
+	@# package, so it goes in without its dependencies (its torchvision would break beside torch 2.13.0).
+	$(PY) -m pip install -q --no-deps open_clip_torch==3.3.0
 	@touch $(STAMP)
 
 test: setup

@@ -1,1 +1,31 @@
-"""Episode store, training samples, environment mixing and chain-consistent 2D augmentation. Not built yet."""
+"""vkt_data: episodes on disk, training samples, environment mixing and chain-consistent augmentation.
+
+    store = EpisodeStore("data/metaworld")                       # a folder of episode_XXXXXX.h5 files
+    samples = ChainSamples(store, SampleConfig(horizon=10), InstructionTokens())
+    batch = collate([samples[i] for i in range(8)])              # a vkt_data.batch.Batch
+"""
+
+from vkt_data.augment import AugmentConfig, ChainAugmentation
+from vkt_data.batch import Batch
+from vkt_data.episode import Episode, Segment
+from vkt_data.samples import ChainSamples, SampleConfig, collate, keyframes
+from vkt_data.store import CorruptDataset, EpisodeStore, finished_episodes, write_episode
+from vkt_data.tokenizer import InstructionTokens, TextFeatureCache
+
+__all__ = [
+    "AugmentConfig",
+    "Batch",
+    "ChainAugmentation",
+    "ChainSamples",
+    "CorruptDataset",
+    "Episode",
+    "EpisodeStore",
+    "InstructionTokens",
+    "SampleConfig",
+    "Segment",
+    "TextFeatureCache",
+    "collate",
+    "finished_episodes",
+    "keyframes",
+    "write_episode",
+]

@@ -1,0 +1,190 @@
+"""Training samples: for a time step t, its views, instruction tokens, T future chains per view and T actions.
+
+The chains and actions are those of steps t, t+s, ..., t+(T-1)s (stride s); past the episode's end the last
+state repeats. Samples start at any step, or only at keyframes (the gripper changes, or the arm comes to rest),
+as the authors' release does for RLBench. Images are resized to the model's input size; chains are carried in
+normalised coordinates, which a resize leaves unchanged.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch.utils.data import Dataset
+
+from vkt_data.batch import Batch
+from vkt_data.store import EpisodeStore
+from vkt_data.tokenizer import InstructionTokens
+
+STARTS = ("any", "keyframes")
+
+
+@dataclass(frozen=True)
+class SampleConfig:
+    horizon: int = 10  # T: kinematics tokens, one per future step
+    stride: int = 1  # s: steps between consecutive forecast chains
+    image_size: int = 64  # square model input, pixels
+    start: str = "any"  # "any" step, or only "keyframes"
+    gripper_dim: int = -1  # the action dimension that opens and closes the gripper (keyframes)
+    rest_tolerance: float = 1e-3  # joint motion per step below which the arm is at rest (keyframes)
+    shuffle_views: bool = False  # a random order of a sample's views, as the paper does for RLBench
+    min_views: int | None = None  # with shuffling: keep a random subset of at least this many views
+
+    def __post_init__(self) -> None:
+        for name in ("horizon", "stride", "image_size"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"SampleConfig.{name} must be at least 1, got {getattr(self, name)}")
+        if self.start not in STARTS:
+            raise ValueError(f"SampleConfig.start must be one of {STARTS}, got {self.start!r}")
+        if self.min_views is not None and self.min_views < 1:
+            raise ValueError(f"SampleConfig.min_views must be at least 1, got {self.min_views}")
+
+
+def keyframes(joint_positions: np.ndarray, gripper: np.ndarray, rest_tolerance: float = 1e-3) -> np.ndarray:
+    """Steps where the gripper command changes or the arm comes to rest (first step of each rest), and step 0."""
+    steps = len(joint_positions)
+    changes = np.flatnonzero(np.abs(np.diff(gripper)) > 1e-6) + 1
+    motion = np.linalg.norm(np.diff(joint_positions, axis=0), axis=-1) if steps > 1 else np.zeros(0)
+    resting = np.concatenate([[False], motion < rest_tolerance])
+    rests = np.flatnonzero(resting & ~np.concatenate([[False], resting[:-1]]))
+    return np.unique(np.concatenate([[0], changes, rests])).astype(np.int64)
+
+
+def forecast_steps(t: int, length: int, horizon: int, stride: int) -> np.ndarray:
+    """t, t+s, ..., t+(T-1)s, clamped to the last step."""
+    return np.minimum(t + stride * np.arange(horizon), length - 1)
+
+
+class ChainSamples(Dataset):
+    """Samples of one dataset folder; `env_id` and `task_ids` place it in a mixture of environments."""
+
+    def __init__(
+        self,
+        store: EpisodeStore,
+        config: SampleConfig,
+        tokens: InstructionTokens,
+        env_id: int = 0,
+        task_ids: dict[str, int] | None = None,
+        augment=None,
+        seed: int = 0,
+    ):
+        self.store, self.config, self.tokens = store, config, tokens
+        self.env_id, self.augment, self.seed = env_id, augment, seed
+        self._chains = [store.array(i, "chains") for i in range(len(store))]  # small; images stay on disk
+        self._visible = [store.array(i, "chain_visible") for i in range(len(store))]
+        self._actions = [store.array(i, "actions").astype(np.float32) for i in range(len(store))]
+        self._attrs = [store.attributes(i) for i in range(len(store))]
+        self.task_ids = task_ids or {t: k for k, t in enumerate(sorted({a["task"] for a in self._attrs}))}
+        self.index = self._index()
+        if len(self.index) == 0:
+            raise ValueError(f"dataset {store.root} holds no sample (no episodes, or no keyframes)")
+
+    def _index(self) -> np.ndarray:
+        pairs = []
+        for e in range(len(self.store)):
+            if self.config.start == "keyframes":
+                q = self.store.array(e, "joint_positions")
+                steps = keyframes(q, self._actions[e][:, self.config.gripper_dim], self.config.rest_tolerance)
+            else:
+                steps = np.arange(len(self._actions[e]))
+            pairs.extend((e, int(t)) for t in steps)
+        return np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+    def views(self, episode: int, generator: np.random.Generator) -> list[int]:
+        cameras = len(self._attrs[episode]["camera_names"])
+        order = list(range(cameras))
+        if self.config.shuffle_views:
+            order = list(generator.permutation(cameras))
+            if self.config.min_views is not None:
+                keep = generator.integers(min(self.config.min_views, cameras), cameras + 1)
+                order = order[:keep]
+        return order
+
+    def __getitem__(self, i: int) -> dict:
+        episode, t = (int(x) for x in self.index[i])
+        generator = np.random.default_rng((self.seed, i))
+        attrs, config = self._attrs[episode], self.config
+        views = self.views(episode, generator)
+        steps = forecast_steps(t, len(self._actions[episode]), config.horizon, config.stride)
+        cameras = [attrs["camera_names"][v] for v in views]
+        frames = np.stack([self.store.images(episode, c, t) for c in cameras])  # (V, H, W, 3)
+        height, width = frames.shape[1:3]
+        images = torch.from_numpy(frames).permute(0, 3, 1, 2).float() / 255  # (V, 3, H, W)
+        images = F.interpolate(images, size=(config.image_size,) * 2, mode="bilinear", antialias=True)
+        pixels = torch.from_numpy(self._chains[episode][steps][:, views]).transpose(0, 1)  # (V, T, N, 2)
+        size = torch.tensor([width, height], dtype=torch.float32)
+        chains = (pixels.float() + 0.5) * 2 / size - 1
+        visible = torch.from_numpy(self._visible[episode][steps][:, views]).transpose(0, 1)  # (V, T, N)
+        intrinsics = torch.from_numpy(self.store.file(episode)["intrinsics"][t][views]).float()
+        scale = torch.tensor([config.image_size / width, config.image_size / height, 1.0])
+        intrinsics = intrinsics * scale[:, None]  # rows u and v scale with the image (pixel centres kept)
+        intrinsics[:, :2, 2] += 0.5 * (scale[:2] - 1)
+        instruction = attrs["instruction"]
+        for segment in attrs["segments"]:
+            if segment.start <= t < segment.end:
+                instruction = segment.instruction
+        sample = {
+            "images": images,
+            "chains": chains,
+            "chain_visible": visible & (chains.abs() <= 1).all(-1),
+            "actions": torch.from_numpy(self._actions[episode][steps]),
+            "instruction": instruction,
+            "env_id": self.env_id,
+            "task_id": self.task_ids.get(attrs["task"], -1),
+            "intrinsics": intrinsics,
+            "world_to_camera": torch.from_numpy(self.store.file(episode)["world_to_camera"][t][views]).float(),
+        }
+        if self.augment is not None:
+            sample = self.augment(sample, generator)
+        sample["text_tokens"] = self.tokens(sample["instruction"])
+        return sample
+
+
+def collate(samples: Sequence[dict]) -> Batch:
+    """Stack samples into a Batch, padding views, text tokens and action dimensions (with masks)."""
+    B = len(samples)
+    V = max(s["images"].shape[0] for s in samples)
+    L = max(len(s["text_tokens"]) for s in samples)
+    A = max(s["actions"].shape[-1] for s in samples)
+    T, N = samples[0]["chains"].shape[1:3]
+    size = samples[0]["images"].shape[-2:]
+    images = torch.zeros(B, V, 3, *size)
+    view_mask = torch.zeros(B, V, dtype=torch.bool)
+    chains = torch.zeros(B, V, T, N, 2)
+    chain_visible = torch.zeros(B, V, T, N, dtype=torch.bool)
+    text_tokens = torch.zeros(B, L, dtype=torch.int64)
+    text_mask = torch.zeros(B, L, dtype=torch.bool)
+    actions = torch.zeros(B, T, A)
+    action_mask = torch.zeros(B, A, dtype=torch.bool)
+    intrinsics = torch.eye(3).repeat(B, V, 1, 1)
+    world_to_camera = torch.eye(4).repeat(B, V, 1, 1)
+    for b, s in enumerate(samples):
+        v, n_tokens, a = s["images"].shape[0], len(s["text_tokens"]), s["actions"].shape[-1]
+        if s["chains"].shape[1:3] != (T, N) or s["images"].shape[-2:] != size:
+            raise ValueError("samples of one batch must share horizon, points per chain and image size")
+        images[b, :v], view_mask[b, :v] = s["images"], True
+        chains[b, :v], chain_visible[b, :v] = s["chains"], s["chain_visible"]
+        text_tokens[b, :n_tokens], text_mask[b, :n_tokens] = s["text_tokens"], True
+        actions[b, :, :a], action_mask[b, :a] = s["actions"], True
+        intrinsics[b, :v], world_to_camera[b, :v] = s["intrinsics"], s["world_to_camera"]
+    return Batch(
+        images=images,
+        view_mask=view_mask,
+        text_tokens=text_tokens,
+        text_mask=text_mask,
+        chains=chains,
+        chain_visible=chain_visible,
+        actions=actions,
+        action_mask=action_mask,
+        env_id=torch.tensor([s["env_id"] for s in samples]),
+        task_id=torch.tensor([s["task_id"] for s in samples]),
+        intrinsics=intrinsics,
+        world_to_camera=world_to_camera,
+    )

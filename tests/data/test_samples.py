@@ -1,0 +1,97 @@
+"""Samples: future chains with stride and end clamping, keyframes, view shuffling, padding across environments."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from vkt_data.samples import ChainSamples, SampleConfig, collate, forecast_steps, keyframes
+from vkt_data.store import EpisodeStore, write_episode
+from vkt_data.tokenizer import InstructionTokens
+
+
+@pytest.fixture(scope="module")
+def tokens():
+    return InstructionTokens()
+
+
+@pytest.fixture
+def store(tmp_path, episodes):
+    for i, episode in enumerate(episodes):
+        write_episode(tmp_path, i, episode)
+    return EpisodeStore(tmp_path)
+
+
+def test_forecast_steps_stride_and_repeat_the_last_state():
+    assert forecast_steps(3, 12, horizon=5, stride=2).tolist() == [3, 5, 7, 9, 11]
+    assert forecast_steps(9, 12, horizon=5, stride=2).tolist() == [9, 11, 11, 11, 11]
+
+
+def test_sample_carries_the_stored_chains_of_its_future_steps(store, episodes, tokens):
+    samples = ChainSamples(store, SampleConfig(horizon=4, stride=3, image_size=32), tokens)
+    assert len(samples) == sum(e.length for e in episodes)
+    sample = samples[13]  # episode 1, step 1
+    assert sample["images"].shape == (3, 3, 32, 32) and sample["chains"].shape == (3, 4, 20, 2)
+    expected = episodes[1].chains[[1, 4, 7, 10]].transpose(1, 0, 2, 3)  # (V, T, N, 2) pixels of a 48 px image
+    np.testing.assert_allclose(((sample["chains"] + 1) * 48 / 2 - 0.5).numpy(), expected, atol=1e-4)
+    np.testing.assert_allclose(sample["actions"].numpy(), episodes[1].actions[[1, 4, 7, 10]])
+    assert sample["instruction"] == "reach to the right"  # the segment's instruction at step 1
+    assert samples[20]["instruction"] == "move the arm to the left"  # outside the segment
+    assert sample["text_tokens"][0] == 49406 and sample["task_id"] == samples.task_ids["grasp"]
+
+
+def test_resized_intrinsics_still_project_onto_the_chain(store, tokens):
+    """The scaled intrinsics and the stored extrinsics reproduce the normalised chain at the new size."""
+    sample = ChainSamples(store, SampleConfig(horizon=1, image_size=32), tokens)[4]
+    episode = store.episode(0)
+    from vkt_chain import load_robot_spec
+
+    spec = load_robot_spec("panda")
+    points = spec.chain().points_3d(torch.from_numpy(episode.joint_positions[4]), n_points=20).float()
+    K, E = sample["intrinsics"][0], sample["world_to_camera"][0]
+    cam = points @ E[:3, :3].T + E[:3, 3]
+    uv = cam @ K.T
+    pixels = uv[:, :2] / uv[:, 2:]
+    np.testing.assert_allclose(((pixels + 0.5) * 2 / 32 - 1).numpy(), sample["chains"][0, 0].numpy(), atol=1e-4)
+
+
+def test_keyframes_are_gripper_changes_and_arrivals_at_rest():
+    q = np.concatenate([np.linspace(0, 1, 5), np.ones(3), np.linspace(1, 2, 4)])[:, None]
+    gripper = np.array([1, 1, 1, 1, 1, 1, 0, 0, 0, 0, 0, 0])
+    assert keyframes(q, gripper).tolist() == [0, 5, 6]  # start, comes to rest at 5, gripper closes at 6
+
+
+def test_keyframe_start_only_samples_keyframes(store, tokens):
+    samples = ChainSamples(store, SampleConfig(start="keyframes"), tokens)
+    assert samples.index[:, 1].tolist().count(0) == 3  # step 0 of every episode
+    assert set(samples.index[samples.index[:, 0] == 0, 1].tolist()) == {0, 6}  # gripper closes at step 6
+
+
+def test_view_shuffling_permutes_views_consistently(store, tokens):
+    plain = ChainSamples(store, SampleConfig(horizon=2), tokens)[7]
+    shuffled_samples = ChainSamples(store, SampleConfig(horizon=2, shuffle_views=True), tokens, seed=3)
+    shuffled = shuffled_samples[7]
+    order = [next(v for v in range(3) if torch.equal(plain["chains"][v], shuffled["chains"][w])) for w in range(3)]
+    assert sorted(order) == [0, 1, 2]
+    for w, v in enumerate(order):
+        assert torch.equal(plain["images"][v], shuffled["images"][w])
+    assert torch.equal(shuffled_samples[7]["chains"], shuffled["chains"])  # deterministic per sample
+    subsets = ChainSamples(store, SampleConfig(shuffle_views=True, min_views=1), tokens)
+    assert {subsets[i]["images"].shape[0] for i in range(30)} >= {1, 2, 3}
+
+
+def test_collate_pads_views_tokens_and_actions_across_environments(tmp_path, tokens, make_episode):
+    one_view = make_episode(seed=5, cameras=1, env="single")
+    write_episode(tmp_path / "a", 0, make_episode(seed=4))
+    write_episode(tmp_path / "b", 0, one_view)
+    config = SampleConfig(horizon=3, image_size=32)
+    a = ChainSamples(EpisodeStore(tmp_path / "a"), config, tokens, env_id=0)
+    b = ChainSamples(EpisodeStore(tmp_path / "b"), config, tokens, env_id=1)
+    short = dict(b[0], actions=b[0]["actions"][:, :5])  # an environment with a smaller action space
+    batch = collate([a[0], short])
+    assert batch.images.shape == (2, 3, 3, 32, 32)
+    assert batch.view_mask.tolist() == [[True, True, True], [True, False, False]]
+    assert batch.action_mask.sum(1).tolist() == [8, 5]
+    assert not batch.chain_visible[1, 1:].any() and batch.env_id.tolist() == [0, 1]
+    assert batch.text_mask.sum(1).tolist() == [len(a[0]["text_tokens"]), len(short["text_tokens"])]
