@@ -1,1 +1,6 @@
-"""Simulated environments, scripted experts and evaluators. Not built yet."""
+"""vkt_envs: simulated environments, scripted experts, recorders and evaluators, behind one set of protocols.
+
+protocols   Env, Policy, Observation, ActionSpace, StepResult: what every environment and policy follows
+recording   record(env, make_expert, episodes, seed): demonstrations as vkt_data Episodes with chain labels
+evaluation  evaluate(make_env, make_policy, EvalConfig): seeded episodes in worker processes, JSON records
+"""

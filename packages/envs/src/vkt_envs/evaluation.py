@@ -1,0 +1,162 @@
+"""Policies in the loop: seeded episodes in parallel worker processes, one JSON record per run, optional videos.
+
+Episode i of a run is seeded `start_seed + i` (as LeRobot's evaluation does). Workers are spawned processes
+(MuJoCo's and PyBullet's software renderers are not fork-safe); each builds its own environment and policy
+from picklable factories, once, and reuses them for the episodes it is handed. The policy factory receives the
+environment, so a scripted expert (which reads the simulator's state) is evaluated like any learned policy.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import tempfile
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass
+from multiprocessing import get_context
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from vkt_chain import draw_point_sets
+from vkt_envs.protocols import Env, Policy
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    episodes: int = 10
+    start_seed: int = 1000  # far from the seeds demonstrations are recorded with (0, 1, ...)
+    max_steps: int | None = None  # default: the environment's own limit
+    workers: int | None = None  # default: every core
+    video_episodes: tuple[int, ...] = ()  # episode indices to film, with the policy's predicted chain drawn
+    video_dir: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.episodes < 1:
+            raise ValueError(f"EvalConfig.episodes must be at least 1, got {self.episodes}")
+        if self.video_episodes and self.video_dir is None:
+            raise ValueError("EvalConfig.video_dir is needed when video_episodes are given")
+
+
+@dataclass(frozen=True)
+class EpisodeResult:
+    seed: int
+    success: bool
+    steps: int
+    max_reward: float
+    task: str = ""
+    video: str | None = None
+
+
+def rollout(
+    env: Env, policy: Policy, seed: int, task: str | None, max_steps: int, video: Path | None = None
+) -> EpisodeResult:
+    """One episode of `policy` in `env`; with `video`, frames of the first camera with predicted chains drawn."""
+    observation = env.reset(seed, task)
+    policy.reset(observation.instruction)
+    frames, steps, max_reward, success, done = [], 0, -np.inf, False, False
+    camera = env.camera_names[0]
+    while not done and steps < max_steps:
+        chunk = np.atleast_2d(policy.act(observation))
+        chains = policy.predicted_chains().get(camera, []) if hasattr(policy, "predicted_chains") else []
+        for action in chunk:
+            if video is not None:
+                frames.append(
+                    draw_point_sets(observation.images[camera], chains) if chains else observation.images[camera]
+                )
+                chains = []  # the forecast belongs to the frame it was made on
+            result = env.step(action)
+            steps += 1
+            observation, done, success = result.observation, result.done, result.success
+            max_reward = max(max_reward, result.reward)
+            if done or steps >= max_steps:
+                break
+    if video is not None and frames:
+        write_video(frames, video)
+    return EpisodeResult(seed, bool(success), steps, float(max_reward), task or "", str(video) if video else None)
+
+
+def write_video(frames: Sequence[np.ndarray], path: Path, fps: int = 25) -> None:
+    """An MP4 (or a GIF, by suffix), written to a temporary file and renamed."""
+    import imageio.v2 as imageio
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
+    os.close(fd)
+    try:
+        if path.suffix == ".gif":
+            imageio.mimsave(tmp, list(frames), duration=1 / fps, loop=0)
+        else:
+            imageio.mimsave(tmp, list(frames), fps=fps, macro_block_size=1)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+class _Worker:
+    """Per-process state: the environment and policy, built on the first episode and kept."""
+
+    env: Env | None = None
+    policy: Policy | None = None
+
+
+def _run_episode(make_env, make_policy, seed, task, max_steps, video) -> EpisodeResult:
+    if _Worker.env is None:
+        _Worker.env = make_env()
+        _Worker.policy = make_policy(_Worker.env)
+    steps = max_steps or _Worker.env.max_steps
+    return rollout(_Worker.env, _Worker.policy, seed, task, steps, Path(video) if video else None)
+
+
+def evaluate(
+    make_env: Callable[[], Env],
+    make_policy: Callable[[Env], Policy],
+    config: EvalConfig,
+    task: str | None = None,
+    description: str = "evaluate",
+) -> list[EpisodeResult]:
+    """Run `config.episodes` seeded episodes over worker processes; results in episode order."""
+    workers = min(config.workers or os.cpu_count() or 1, config.episodes)
+    jobs = []
+    for i in range(config.episodes):
+        video = None
+        if i in config.video_episodes:
+            video = str(Path(config.video_dir) / f"{task or 'episode'}_{config.start_seed + i}.mp4")
+        jobs.append((make_env, make_policy, config.start_seed + i, task, config.max_steps, video))
+    results: dict[int, EpisodeResult] = {}
+    with tqdm(total=len(jobs), desc=description, unit="episode") as progress:
+        if workers == 1:
+            for i, job in enumerate(jobs):
+                results[i] = _run_episode(*job)
+                progress.update()
+            _Worker.env = _Worker.policy = None
+        else:
+            with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
+                futures = {pool.submit(_run_episode, *job): i for i, job in enumerate(jobs)}
+                for future in as_completed(futures):
+                    results[futures[future]] = future.result()
+                    progress.update()
+    return [results[i] for i in range(len(jobs))]
+
+
+def write_record(path: str | Path, results: Sequence[EpisodeResult], **fields) -> dict:
+    """The run's JSON record: every episode's seed, success, steps and max reward, plus `fields` (env, policy,
+    config hash, ...); written atomically."""
+    record = {
+        **fields,
+        "episodes": [asdict(r) for r in results],
+        "success_rate": float(np.mean([r.success for r in results])) if results else 0.0,
+    }
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".json")
+    with os.fdopen(fd, "w") as f:
+        json.dump(record, f, indent=2)
+    os.replace(tmp, path)
+    return record

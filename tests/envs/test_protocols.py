@@ -1,0 +1,70 @@
+"""Recording and evaluation through the protocols, on the simulator-free toy environment."""
+
+from __future__ import annotations
+
+import json
+
+import imageio.v2 as imageio
+import numpy as np
+import pytest
+import torch
+from toy_env import SIZE, GoalExpert, MakeToy, StandStill, ToyReach, overhead, write_robot
+
+from vkt_chain import load_robot_spec, render_chain
+from vkt_envs.evaluation import EvalConfig, evaluate, write_record
+from vkt_envs.recording import record
+
+
+@pytest.fixture(scope="module")
+def spec(tmp_path_factory) -> str:
+    return str(write_robot(tmp_path_factory.mktemp("robot")))
+
+
+def test_recorded_episode_holds_the_chain_of_every_step(spec):
+    env = ToyReach(spec)
+    (episode,) = record(env, GoalExpert, episodes=1, seed=4, n_points=40)
+    assert episode.metadata == {"seed": 4, "success": True}
+    assert episode.camera_names == ("top",) and episode.images["top"].shape[1:] == (SIZE, SIZE, 3)
+    assert episode.actions.shape == (episode.length, 2) and episode.joint_positions.shape == (episode.length, 2)
+    chain = load_robot_spec(spec).chain()
+    for step in (0, episode.length - 1):
+        expected = render_chain(chain, torch.from_numpy(episode.joint_positions[step]), overhead(), n_points=40)
+        np.testing.assert_allclose(episode.chains[step, 0], expected.pixels.numpy(), atol=1e-5)
+        lit = episode.images["top"][step, :, :, 0] > 0  # the image is the chain itself
+        uv = np.round(episode.chains[step, 0][episode.chain_visible[step, 0]]).astype(int)
+        assert lit[uv[:, 1], uv[:, 0]].all()
+    # the expert reaches the goal: the last recorded joints are within one step of it
+    assert np.abs(episode.actions[-1] - episode.joint_positions[-1]).max() <= 0.2 + 1e-6
+
+
+def test_failed_rollouts_are_skipped_or_reported(spec):
+    env = ToyReach(spec)
+    with pytest.raises(RuntimeError, match=r"the expert succeeded in only 0 of 2 seeds"):
+        list(record(env, lambda env: StandStill(), episodes=1, max_attempts=2))
+    kept = list(record(env, lambda env: StandStill(), episodes=2, keep_failures=True))
+    assert [e.metadata["success"] for e in kept] == [False, False]
+
+
+def test_evaluator_in_worker_processes_reproduces_the_expert(spec, tmp_path):
+    config = EvalConfig(episodes=4, start_seed=10, workers=2, video_episodes=(1,), video_dir=str(tmp_path / "video"))
+    results = evaluate(MakeToy(spec), GoalExpert, config, task="reach")
+    assert [r.seed for r in results] == [10, 11, 12, 13] and all(r.success for r in results)
+    assert all(0 < r.steps < ToyReach.max_steps for r in results)
+    serial = evaluate(MakeToy(spec), GoalExpert, EvalConfig(episodes=4, start_seed=10, workers=1), task="reach")
+    assert [(r.seed, r.steps) for r in serial] == [(r.seed, r.steps) for r in results]  # same seed, same episode
+    frames = imageio.mimread(results[1].video)
+    assert len(frames) == results[1].steps
+    still = evaluate(MakeToy(spec), lambda env: StandStill(), EvalConfig(episodes=2, workers=1))
+    assert not any(r.success for r in still) and all(r.steps == ToyReach.max_steps for r in still)
+    record_ = write_record(tmp_path / "run.json", results, env="toy", policy="expert")
+    assert json.loads((tmp_path / "run.json").read_text()) == record_
+    assert record_["success_rate"] == 1.0 and record_["episodes"][0]["seed"] == 10
+
+
+def test_bad_task_and_action_are_named(spec):
+    env = ToyReach(spec)
+    with pytest.raises(ValueError, match=r"toy: unknown task 'jump'; expected one of \['reach', 'fold'\]"):
+        env.reset(0, "jump")
+    env.reset(0)
+    with pytest.raises(ValueError, match=r"toy: action must have shape \(2,\) for \['shoulder', 'elbow'\], got \(3,\)"):
+        env.step(np.zeros(3))
