@@ -23,6 +23,9 @@ def test_same_seed_and_epoch_same_stream_and_ranks_split_it():
     assert full == list(EnvironmentMixture([5, 7], [1, 1], 40, seed=3))
     halves = [list(EnvironmentMixture([5, 7], [1, 1], 40, seed=3, rank=r, world_size=2)) for r in (0, 1)]
     assert halves[0] == full[0::2] and halves[1] == full[1::2]
+    resumed = EnvironmentMixture([5, 7], [1, 1], 40, seed=3, rank=1, world_size=2)
+    resumed.start = 10  # 10 draws of the common stream were consumed before the restart
+    assert list(resumed) == full[11::2] and len(resumed) == 15
     epoch_one = EnvironmentMixture([5, 7], [1, 1], 40, seed=3)
     epoch_one.set_epoch(1)
     assert list(epoch_one) != full

@@ -1,8 +1,8 @@
 """vkt_data: episodes on disk, training samples, environment mixing and chain-consistent augmentation.
 
-    store = EpisodeStore("data/metaworld")                       # a folder of episode_XXXXXX.h5 files
-    samples = ChainSamples(store, SampleConfig(horizon=10), InstructionTokens())
-    batch = collate([samples[i] for i in range(8)])              # a vkt_data.batch.Batch
+store = EpisodeStore("data/metaworld")                       # a folder of episode_XXXXXX.h5 files
+samples = ChainSamples(store, SampleConfig(horizon=10), InstructionTokens())
+batch = collate([samples[i] for i in range(8)])              # a vkt_data.batch.Batch
 """
 
 from vkt_data.augment import AugmentConfig, ChainAugmentation

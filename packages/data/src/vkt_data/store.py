@@ -35,7 +35,8 @@ class CorruptDataset(ValueError):
 
 
 class EpisodeStore:
-    """The episodes of one dataset folder, in index order; read lazily, one open HDF5 handle per episode."""
+    """The episodes of one dataset folder, in index order; validated on open, then read lazily (an episode's file
+    is opened on its first use and kept open)."""
 
     def __init__(self, root: str | Path):
         self.root = Path(root)
@@ -97,7 +98,11 @@ class EpisodeStore:
 
     # --- validation ---------------------------------------------------------------------------------------
     def _validate(self, index: int) -> None:
-        path, f = self.paths[index], self.file(index)
+        self._check_schema(self.paths[index], self.file(index))
+        self._files.pop(index).close()  # reopened on first use: a large dataset must not hold every file open
+
+    @staticmethod
+    def _check_schema(path: Path, f: h5py.File) -> None:
         for name in ATTRIBUTES:
             if name not in f.attrs:
                 raise CorruptDataset(f"episode file {path}: missing attribute {name!r}")

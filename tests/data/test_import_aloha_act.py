@@ -1,0 +1,150 @@
+"""ALOHA ACT importer: HDF5 episodes whose top-camera images MuJoCo renders from gym_aloha's MJCF at the episode's
+joints (set the way gym_aloha's sim sets them), so the imported chain is checked against a segmentation render."""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "osmesa")
+os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
+
+import h5py
+import numpy as np
+import pytest
+import torch
+
+from vkt_chain import Camera, load_robot_spec, render_chain
+from vkt_data.importers import SourceFormatError, import_aloha_act
+from vkt_data.store import EpisodeStore
+
+mujoco = pytest.importorskip("mujoco")
+constants = pytest.importorskip("gym_aloha.constants")
+pytestmark = pytest.mark.sim
+
+HEIGHT, WIDTH = 480, 640  # ACT's image size
+STEPS = 3
+
+
+def act_qpos(rng) -> np.ndarray:
+    """One 14-d ACT joint vector near the arms' home posture: per arm 6 joints + the normalised gripper."""
+    arm = np.array([0.0, -0.6, 0.6, 0.0, 0.4, 0.0]) + rng.uniform(-0.3, 0.3, 6)
+    other = np.array([0.0, -0.6, 0.6, 0.0, 0.4, 0.0]) + rng.uniform(-0.3, 0.3, 6)
+    return np.concatenate([arm, [rng.uniform(0, 1)], other, [rng.uniform(0, 1)]])
+
+
+def physics_qpos(qpos14: np.ndarray) -> np.ndarray:
+    """The 16 robot joints in MJCF order, as gym_aloha's BimanualViperXTask drives them: fingers [pos, -pos]."""
+    left = constants.unnormalize_puppet_gripper_position(qpos14[6])
+    right = constants.unnormalize_puppet_gripper_position(qpos14[13])
+    return np.concatenate([qpos14[:6], [left, -left], qpos14[7:13], [right, -right]])
+
+
+@pytest.fixture(scope="module")
+def act_folder(tmp_path_factory):
+    """Two episodes in sim_transfer_cube_scripted/; returns (folder, qpos, actions, robot masks)."""
+    folder = tmp_path_factory.mktemp("act") / "sim_transfer_cube_scripted"
+    folder.mkdir()
+    model = mujoco.MjModel.from_xml_path(str(load_robot_spec("aloha").model_path))
+    model.vis.quality.shadowsize = 0
+    data = mujoco.MjData(model)
+    robot_bodies = {b for b in range(model.nbody) if model.body(model.body_rootid[b]).name.startswith("vx300s_")}
+    rng = np.random.default_rng(1)
+    qpos_all, actions_all, masks_all = [], [], []
+    with mujoco.Renderer(model, HEIGHT, WIDTH) as renderer:
+        for n in range(2):
+            qpos = np.stack([act_qpos(rng) for _ in range(STEPS)])
+            actions = qpos + rng.normal(scale=0.01, size=qpos.shape)
+            images, masks = [], []
+            for q in qpos:
+                data.qpos[:16] = physics_qpos(q)
+                mujoco.mj_forward(model, data)
+                renderer.disable_segmentation_rendering()
+                renderer.update_scene(data, camera="top")
+                images.append(renderer.render())
+                renderer.enable_segmentation_rendering()
+                renderer.update_scene(data, camera="top")
+                seg = renderer.render()
+                geom_body = np.where(seg[..., 1] == mujoco.mjtObj.mjOBJ_GEOM, model.geom_bodyid[seg[..., 0]], -1)
+                masks.append(np.isin(geom_body, list(robot_bodies)))
+            with h5py.File(folder / f"episode_{n}.hdf5", "w") as f:
+                f.attrs["sim"] = True
+                f.create_dataset("observations/qpos", data=qpos)
+                f.create_dataset("observations/qvel", data=np.zeros_like(qpos))
+                f.create_dataset("observations/images/top", data=np.stack(images), chunks=(1, HEIGHT, WIDTH, 3))
+                f.create_dataset("action", data=actions)
+            qpos_all.append(qpos)
+            actions_all.append(actions)
+            masks_all.append(np.stack(masks))
+    return folder, qpos_all, actions_all, masks_all
+
+
+@pytest.fixture(scope="module")
+def imported(act_folder, tmp_path_factory):
+    out = tmp_path_factory.mktemp("aloha_store")
+    return out, import_aloha_act(act_folder[0], out, n_points=80)
+
+
+def test_joints_actions_and_images_carry_over(act_folder, imported):
+    folder, qpos, actions, _ = act_folder
+    out, written = imported
+    assert written == 2
+    store = EpisodeStore(out)
+    episode = store.episode(1)
+    assert (episode.env, episode.robot, episode.task) == ("aloha", "aloha", "sim_transfer_cube_scripted")
+    assert episode.instruction == "sim transfer cube scripted" and episode.metadata["source"] == "episode_1.hdf5"
+    expected = np.stack([physics_qpos(q) for q in qpos[1]])  # gym_aloha's own gripper constants
+    names = load_robot_spec("aloha").load_model().joint_names
+    assert names[6:8] == ("vx300s_left/left_finger", "vx300s_left/right_finger")
+    np.testing.assert_allclose(episode.joint_positions, expected, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(episode.actions, actions[1].astype(np.float32))
+    with h5py.File(folder / "episode_1.hdf5") as f:
+        np.testing.assert_array_equal(episode.images["top"], f["observations/images/top"][()])
+
+
+def test_chain_matches_render_chain_and_lands_on_the_rendered_arms(act_folder, imported):
+    _, _, _, masks = act_folder
+    store = EpisodeStore(imported[0])
+    spec = load_robot_spec("aloha")
+    model = mujoco.MjModel.from_xml_path(str(spec.model_path))
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    camera = Camera.from_mujoco(model, data, "top", WIDTH, HEIGHT)  # a fixed camera
+    on_robot = []
+    for index in range(2):
+        episode = store.episode(index)
+        expected = render_chain(spec.chain(), torch.as_tensor(episode.joint_positions), [camera], n_points=80)
+        np.testing.assert_allclose(episode.chains, expected.pixels.numpy(), atol=1e-3)
+        np.testing.assert_array_equal(episode.chain_visible, expected.visible.numpy())
+        np.testing.assert_allclose(episode.world_to_camera[0, 0], camera.world_to_camera, atol=1e-9)
+        for s in range(STEPS):
+            uv = np.rint(episode.chains[s, 0][episode.chain_visible[s, 0]]).astype(int)
+            on_robot.append(masks[index][s][uv[:, 1], uv[:, 0]])
+    on_robot = np.concatenate(on_robot)
+    assert on_robot.size >= 200, "the forearms and grippers should be in the top camera's view (the bases are not)"
+    assert on_robot.mean() >= 0.9, f"only {on_robot.mean():.0%} of chain points on the rendered arms"
+
+
+def test_a_second_import_resumes_and_writes_nothing(act_folder, imported):
+    out, _ = imported
+    before = {p.name: p.stat().st_mtime_ns for p in out.iterdir()}
+    assert import_aloha_act(act_folder[0], out, n_points=80) == 0
+    assert {p.name: p.stat().st_mtime_ns for p in out.iterdir()} == before
+
+
+def test_a_missing_key_or_camera_names_the_file(tmp_path):
+    folder = tmp_path / "act"
+    folder.mkdir()
+    with h5py.File(folder / "episode_0.hdf5", "w") as f:
+        f.create_dataset("observations/qpos", data=np.zeros((2, 14)))
+        f.create_dataset("observations/images/top", data=np.zeros((2, 48, 64, 3), np.uint8))
+    with pytest.raises(SourceFormatError, match=r"episode_0\.hdf5: missing key 'action'"):
+        import_aloha_act(folder, tmp_path / "out")
+    with h5py.File(folder / "episode_0.hdf5", "a") as f:
+        f.create_dataset("action", data=np.zeros((2, 12)))
+    with pytest.raises(SourceFormatError, match=r"action has shape \(2, 12\); expected \(2, 14\)"):
+        import_aloha_act(folder, tmp_path / "out")
+    with h5py.File(folder / "episode_0.hdf5", "a") as f:
+        del f["action"]
+        f.create_dataset("action", data=np.zeros((2, 14)))
+    with pytest.raises(SourceFormatError, match=r"missing key 'observations/images/angle'"):
+        import_aloha_act(folder, tmp_path / "out", cameras=("angle",))

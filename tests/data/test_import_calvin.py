@@ -1,0 +1,196 @@
+"""Calvin importer: npz frames and auto_lang_ann.npy in Calvin's own layout, the images rendered by PyBullet with
+Calvin's static camera and robot base, so the imported chain can be checked against a real segmentation mask."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from vkt_chain import Camera, load_robot_spec, project_points
+from vkt_data.episode import Segment
+from vkt_data.importers import CalvinConfig, CalvinStaticCamera, SourceFormatError, import_calvin, import_dataset
+from vkt_data.importers.calvin import with_hydra_config
+from vkt_data.store import EpisodeStore
+
+pybullet = pytest.importorskip("pybullet")
+pytestmark = pytest.mark.sim
+
+# calvin_env conf/cameras/cameras/static.yaml and conf/scene/calvin_scene_D.yaml, written out independently here
+LOOK_FROM = [2.871459009488717, -2.166602199425597, 2.555159848480571]
+LOOK_AT = [-0.026242351159453392, -0.0302329882979393, 0.3920000493526459]
+UP = [0.4041403970338857, 0.22629790978217404, 0.8862616969685161]
+BASE = np.array([-0.34, -0.46, 0.24])
+SIZE = 200
+FIRST = 100  # Calvin frame ids do not start at 0
+WINDOWS = [(FIRST, FIRST + 3), (FIRST + 4, FIRST + 7)]  # end included
+CALVIN_HOME = np.array([-1.21779206, 1.03987646, 2.11978261, -2.34205014, -0.87015947, 1.64119353, 0.55344866])
+
+
+def calvin_camera() -> Camera:
+    view = pybullet.computeViewMatrix(LOOK_FROM, LOOK_AT, UP)
+    projection = pybullet.computeProjectionMatrixFOV(10, 1.0, 0.01, 10)
+    return Camera.from_pybullet(view, projection, SIZE, SIZE, tiny_renderer=True), view, projection
+
+
+@pytest.fixture(scope="module")
+def calvin_split(tmp_path_factory):
+    """A training split of 8 frames and 2 annotated windows; returns (folder, robot_obs, actions, masks)."""
+    split = tmp_path_factory.mktemp("task_D_D") / "training"
+    (split / "lang_annotations").mkdir(parents=True)
+    rng = np.random.default_rng(0)
+    client = pybullet.connect(pybullet.DIRECT)
+    spec = load_robot_spec("panda")
+    robot = pybullet.loadURDF(
+        str(spec.model_path), basePosition=BASE.tolist(), useFixedBase=True, physicsClientId=client
+    )
+    joints = {
+        pybullet.getJointInfo(robot, j, physicsClientId=client)[1].decode(): j
+        for j in range(pybullet.getNumJoints(robot, physicsClientId=client))
+    }
+    _, view, projection = calvin_camera()
+    robot_obs, actions, masks = [], [], []
+    for k in range(8):
+        q = CALVIN_HOME + rng.uniform(-0.25, 0.25, 7)
+        width = rng.uniform(0.0, 0.08)
+        for i, angle in enumerate(q):
+            pybullet.resetJointState(robot, joints[f"panda_joint{i + 1}"], angle, physicsClientId=client)
+        for finger in ("panda_finger_joint1", "panda_finger_joint2"):
+            pybullet.resetJointState(robot, joints[finger], width / 2, physicsClientId=client)
+        _, _, rgb, _, seg = pybullet.getCameraImage(
+            SIZE, SIZE, view, projection, renderer=pybullet.ER_TINY_RENDERER, physicsClientId=client
+        )
+        obs = np.concatenate([rng.normal(size=6), [width], q, [1.0 if width > 0.04 else -1.0]])
+        act = np.concatenate([rng.normal(size=6), [rng.choice([-1.0, 1.0])]])
+        np.savez(
+            split / f"episode_{FIRST + k:07d}.npz",
+            rgb_static=np.asarray(rgb, np.uint8).reshape(SIZE, SIZE, 4)[..., :3],
+            robot_obs=obs,
+            actions=act,
+            rel_actions=np.clip(act, -1, 1),
+            scene_obs=np.zeros(24),
+        )
+        robot_obs.append(obs)
+        actions.append(act)
+        masks.append((np.asarray(seg).reshape(SIZE, SIZE) & ((1 << 24) - 1)) == robot)
+    pybullet.disconnect(client)
+    language = {
+        "ann": ["open the drawer", "push the blue block to the left"],
+        "task": ["open_drawer", "push_left"],
+        "emb": np.zeros((2, 1, 384)),
+    }
+    np.save(
+        split / "lang_annotations" / "auto_lang_ann.npy",
+        {"info": {"indx": WINDOWS, "episodes": []}, "language": language},
+        allow_pickle=True,
+    )
+    return split, np.stack(robot_obs), np.stack(actions), np.stack(masks)
+
+
+@pytest.fixture(scope="module")
+def imported(calvin_split, tmp_path_factory):
+    out = tmp_path_factory.mktemp("calvin_store")
+    config = CalvinConfig(camera=CalvinStaticCamera(tiny_renderer=True))  # our renders come from TinyRenderer
+    as_params = {"camera": {"tiny_renderer": True}, "base_position": [-0.34, -0.46, 0.24]}  # a params-file dict
+    written = import_dataset("calvin", calvin_split[0], out, n_points=60, config=as_params)
+    return out, written, config
+
+
+def test_windows_become_episodes_with_their_annotation_and_exact_fields(calvin_split, imported):
+    split, robot_obs, actions, _ = calvin_split
+    out, written, _ = imported
+    assert written == 2
+    store = EpisodeStore(out)
+    first, second = store.episode(0), store.episode(1)
+    assert (first.instruction, first.task, first.robot, first.env) == (
+        "open the drawer",
+        "open_drawer",
+        "panda",
+        "calvin",
+    )
+    assert first.segments == (Segment(0, 4, "open the drawer", "open_drawer"),)
+    assert second.instruction == "push the blue block to the left" and second.length == 4
+    assert second.metadata["source"] == "training/episode_0000104-0000107"
+    # joints: the 7 arm angles of robot_obs, each finger half the opening width
+    np.testing.assert_array_equal(second.joint_positions[:, :7], robot_obs[4:8, 7:14])
+    np.testing.assert_array_equal(second.joint_positions[:, 7:], np.repeat(robot_obs[4:8, 6:7] / 2, 2, axis=1))
+    np.testing.assert_array_equal(second.actions, actions[4:8].astype(np.float32))
+    with np.load(split / f"episode_{FIRST + 5:07d}.npz") as frame:
+        np.testing.assert_array_equal(second.images["static"][1], frame["rgb_static"])
+
+
+def test_chain_matches_an_independent_projection_and_the_rendered_robot(calvin_split, imported):
+    masks = calvin_split[3]
+    store = EpisodeStore(imported[0])
+    spec = load_robot_spec("panda")
+    camera, _, _ = calvin_camera()
+    on_robot = []
+    for index, (start, end) in enumerate(WINDOWS):
+        episode = store.episode(index)
+        q = torch.as_tensor(episode.joint_positions)
+        world_points = spec.chain().points_3d(q, n_points=60) + torch.as_tensor(BASE)  # base frame -> world
+        expected = project_points(world_points, [camera])
+        np.testing.assert_allclose(episode.chains, expected.pixels.numpy(), atol=1e-3)
+        np.testing.assert_array_equal(episode.chain_visible, expected.visible.numpy())
+        for s in range(end - start + 1):
+            uv = np.rint(episode.chains[s, 0][episode.chain_visible[s, 0]]).astype(int)
+            mask = masks[start - FIRST + s]
+            near = np.zeros_like(mask)  # within one pixel of the robot's silhouette
+            for du in (-1, 0, 1):
+                for dv in (-1, 0, 1):
+                    near |= np.roll(mask, (dv, du), axis=(0, 1))
+            on_robot.append(near[uv[:, 1], uv[:, 0]])
+    on_robot = np.concatenate(on_robot)
+    assert on_robot.size > 100, "the robot should be in view"
+    assert on_robot.mean() >= 0.9, f"only {on_robot.mean():.0%} of chain points on the rendered robot"
+    # extrinsics are stored in the robot's base frame
+    world_from_base = np.eye(4)
+    world_from_base[:3, 3] = BASE
+    np.testing.assert_allclose(
+        store.episode(0).world_to_camera[2, 0], camera.world_to_camera @ world_from_base, atol=1e-6
+    )
+
+
+def test_a_second_import_resumes_and_writes_nothing(calvin_split, imported):
+    out, _, config = imported
+    before = {p.name: p.stat().st_mtime_ns for p in out.iterdir()}
+    assert import_calvin(calvin_split[0], out, n_points=60, config=config) == 0
+    assert {p.name: p.stat().st_mtime_ns for p in out.iterdir()} == before
+
+
+def test_a_missing_key_names_the_file_and_the_key(tmp_path):
+    split = tmp_path / "validation"
+    (split / "lang_annotations").mkdir(parents=True)
+    np.save(
+        split / "lang_annotations" / "auto_lang_ann.npy",
+        {"info": {"indx": [(0, 0)]}, "language": {"ann": ["lift the block"], "task": ["lift"]}},
+        allow_pickle=True,
+    )
+    np.savez(split / "episode_0000000.npz", rgb_static=np.zeros((SIZE, SIZE, 3), np.uint8), actions=np.zeros(7))
+    with pytest.raises(SourceFormatError, match=r"episode_0000000\.npz: missing key 'robot_obs'"):
+        import_calvin(split, tmp_path / "out")
+    np.savez(
+        split / "episode_0000000.npz",
+        rgb_static=np.zeros((SIZE, SIZE, 3), np.uint8),
+        actions=np.zeros(7),
+        robot_obs=np.zeros(14),
+    )
+    with pytest.raises(SourceFormatError, match=r"robot_obs has shape \(14,\); expected \(15\)"):
+        import_calvin(split, tmp_path / "out")
+
+
+def test_the_recorded_hydra_config_overrides_camera_and_base(tmp_path):
+    (tmp_path / ".hydra").mkdir()
+    (tmp_path / ".hydra" / "merged_config.yaml").write_text(
+        "cameras:\n  static:\n    fov: 12\n    width: 128\n    height: 128\n    look_from: [2.0, -2.0, 2.0]\n"
+        "robot:\n  base_position: ${scene.robot_base_position}\n  base_orientation: [0, 0, 0.5]\n"
+        "scene:\n  robot_base_position: [-0.3, -0.5, 0.2]\n"
+    )
+    config = with_hydra_config(tmp_path, CalvinConfig())
+    assert (config.camera.fov, config.camera.width, config.camera.look_from) == (12, 128, (2.0, -2.0, 2.0))
+    assert config.camera.look_at == CalvinStaticCamera().look_at
+    assert config.base_position == (-0.3, -0.5, 0.2) and config.base_orientation == (0.0, 0.0, 0.5)
+    c, s = np.cos(0.5), np.sin(0.5)
+    np.testing.assert_allclose(config.world_from_base()[:3, :3], [[c, -s, 0], [s, c, 0], [0, 0, 1]], atol=1e-7)
+    unchanged = CalvinConfig(use_hydra_config=False)
+    assert with_hydra_config(tmp_path, unchanged) == unchanged

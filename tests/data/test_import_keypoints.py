@@ -1,0 +1,122 @@
+"""Keypoint importer: annotation.json folders in our documented format; the chain runs through the annotated
+keypoints along the edges, and skips links touching an unannotated one. Also the importer registry."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+from PIL import Image
+
+from vkt_chain import KeypointChain
+from vkt_data.importers import IMPORTERS, SourceFormatError, import_dataset, import_keypoints
+from vkt_data.store import EpisodeStore
+
+WIDTH, HEIGHT = 64, 48  # not square, so u and v cannot be swapped unnoticed
+EDGES = [[0, 1], [1, 2], [1, 3]]
+NAMES = ["base", "elbow", "finger_left", "finger_right"]
+
+
+def write_video(folder, keypoints: np.ndarray, actions: np.ndarray | None, dataset: str = "bridge") -> None:
+    (folder / "frames").mkdir(parents=True)
+    frames = []
+    for s, marks in enumerate(keypoints):
+        Image.fromarray(np.full((HEIGHT, WIDTH, 3), 10 * s, np.uint8)).save(folder / f"frames/{s:06d}.png")
+        frame = {"image": f"frames/{s:06d}.png", "keypoints": marks.tolist()}
+        if actions is not None:
+            frame["action"] = actions[s].tolist()
+        frames.append(frame)
+    annotation = {
+        "dataset": dataset,
+        "instruction": "put the spoon in the pot",
+        "keypoint_names": NAMES,
+        "edges": EDGES,
+        "frames": frames,
+    }
+    (folder / "annotation.json").write_text(json.dumps(annotation))
+
+
+@pytest.fixture(scope="module")
+def videos(tmp_path_factory):
+    root = tmp_path_factory.mktemp("openx")
+    base = np.array([[10.0, 40.0, 1], [30.0, 20.0, 1], [50.0, 12.0, 1], [52.0, 26.0, 1]])
+    keypoints = np.stack([base + np.array([s, -s, 0]) for s in range(3)])
+    keypoints[1, 3, 2] = 0  # finger_right not annotated in frame 1
+    actions = np.arange(6, dtype=np.float32).reshape(3, 2)
+    write_video(root / "bridge_0001", keypoints, actions)
+    write_video(root / "bridge_0002", keypoints[:2], None)
+    return root, keypoints, actions
+
+
+def distance_to_segments(points: np.ndarray, segments: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
+    distances = []
+    for a, b in segments:
+        t = np.clip(((points - a) @ (b - a)) / ((b - a) @ (b - a)), 0, 1)
+        distances.append(np.linalg.norm(points - (a + t[:, None] * (b - a)), axis=-1))
+    return np.min(distances, axis=0)
+
+
+def test_chain_passes_through_the_annotated_keypoints(videos, tmp_path):
+    root, keypoints, actions = videos
+    assert import_keypoints(root, tmp_path, n_points=41) == 2
+    store = EpisodeStore(tmp_path)
+    episode, short = store.episode(0), store.episode(1)
+    assert (episode.env, episode.robot, episode.camera_names) == ("openx/bridge", "", ("image",))
+    assert episode.instruction == episode.task == "put the spoon in the pot"
+    assert episode.metadata["source"] == "bridge_0001" and json.loads(episode.metadata["keypoint_names"]) == NAMES
+    assert episode.joint_positions.shape == (3, 0) and short.actions.shape == (2, 0)
+    np.testing.assert_array_equal(episode.actions, actions)
+    np.testing.assert_array_equal(episode.world_to_camera, np.broadcast_to(np.eye(4), (3, 1, 4, 4)))
+    assert episode.images["image"].shape == (3, HEIGHT, WIDTH, 3) and episode.images["image"][2, 0, 0, 0] == 20
+
+    marks = torch.as_tensor(keypoints)
+    expected = KeypointChain(tuple(map(tuple, EDGES)), 4).render(
+        marks[..., :2], WIDTH, HEIGHT, keypoint_visible=marks[..., 2] > 0.5, n_points=41
+    )
+    np.testing.assert_allclose(episode.chains[:, 0], expected.pixels.numpy(), atol=1e-5)
+    np.testing.assert_array_equal(episode.chain_visible[:, 0], expected.visible.numpy())
+    for s in range(3):
+        kp = keypoints[s, :, :2]
+        edges = [(kp[a], kp[b]) for a, b in EDGES if keypoints[s, a, 2] and keypoints[s, b, 2]]
+        points = episode.chains[s, 0][episode.chain_visible[s, 0]]
+        assert len(points) == 41
+        assert distance_to_segments(points, edges).max() < 1e-4  # on the annotated links only
+        np.testing.assert_allclose(points[0], kp[0], atol=1e-4)  # the chain starts at the first keypoint
+        np.testing.assert_allclose(points[-1], kp[3] if s != 1 else kp[2], atol=1e-4)  # ... ends at the last link's
+    assert np.linalg.norm(episode.chains[1, 0] - keypoints[1, 3, :2], axis=-1).min() > 3  # unannotated: no points
+
+
+def test_registry_resumes_and_names_unknown_formats(videos, tmp_path):
+    root = videos[0]
+    assert set(IMPORTERS) == {"calvin", "rlbench", "aloha_act", "lerobot", "keypoints"}
+    assert import_dataset("keypoints", root, tmp_path, n_points=20) == 2
+    before = {p.name: p.stat().st_mtime_ns for p in tmp_path.iterdir()}
+    assert import_dataset("keypoints", root, tmp_path, n_points=20) == 0
+    assert {p.name: p.stat().st_mtime_ns for p in tmp_path.iterdir()} == before
+    with pytest.raises(ValueError, match="did you mean 'keypoints'"):
+        import_dataset("keypoint", root, tmp_path)
+
+
+def test_resuming_into_another_datasets_folder_is_refused(videos, tmp_path):
+    import_dataset("keypoints", videos[0], tmp_path, n_points=20)
+    other = tmp_path.parent / f"{tmp_path.name}_other"
+    write_video(other / "aloha_0007", videos[1], None, dataset="aloha")
+    write_video(other / "aloha_0008", videos[1], None, dataset="aloha")
+    write_video(other / "aloha_0009", videos[1], None, dataset="aloha")
+    with pytest.raises(ValueError, match="holds another dataset"):
+        import_keypoints(other, tmp_path)
+
+
+def test_missing_keys_and_bad_shapes_are_named(videos, tmp_path):
+    folder = tmp_path / "clip"
+    write_video(folder, videos[1][:1], None)
+    annotation = json.loads((folder / "annotation.json").read_text())
+    (folder / "annotation.json").write_text(json.dumps({k: v for k, v in annotation.items() if k != "edges"}))
+    with pytest.raises(SourceFormatError, match=r"clip/annotation\.json: missing key 'edges'"):
+        import_keypoints(tmp_path, tmp_path / "out")
+    annotation["frames"][0]["keypoints"] = annotation["frames"][0]["keypoints"][:3]
+    (folder / "annotation.json").write_text(json.dumps(annotation))
+    with pytest.raises(SourceFormatError, match=r"frames\[0\]\.keypoints has shape \(3, 3\); expected \(4, 3\)"):
+        import_keypoints(tmp_path, tmp_path / "out")
