@@ -1,0 +1,39 @@
+"""Training logs: a local `metrics.json` (a list of rows, which `dvc plots` reads) and, optionally, Weights &
+Biases in offline or online mode. W&B is disabled by default and never needed: nothing here needs the network."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+
+
+class MetricsLog:
+    def __init__(self, run: Path, wandb_mode: str = "disabled", config: dict | None = None, resume_step: int = 0):
+        self.path = run / "metrics.json"
+        rows = json.loads(self.path.read_text()) if self.path.is_file() else []
+        self.rows = [r for r in rows if r["step"] <= resume_step]  # rows after the checkpoint are redone
+        self._wandb = None
+        if wandb_mode != "disabled":
+            try:
+                import wandb
+            except ImportError as err:
+                raise ValueError(
+                    f"wandb={wandb_mode!r} needs the wandb package: pip install 'vkt-train[wandb]'"
+                ) from err
+            self._wandb = wandb.init(dir=str(run), mode=wandb_mode, config=config or {}, resume="allow", id=run.name)
+
+    def log(self, row: dict) -> None:
+        self.rows.append(row)
+        if self._wandb is not None:
+            self._wandb.log(row, step=row["step"])
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=self.path.parent, prefix=".metrics.", suffix=".json")
+        with os.fdopen(fd, "w") as f:
+            json.dump(self.rows, f)
+        os.replace(tmp, self.path)
+
+    def close(self) -> None:
+        if self._wandb is not None:
+            self._wandb.finish()

@@ -1,0 +1,127 @@
+"""The trainer: warmup-cosine schedule, resume equivalence after a kill, two-process DDP, NaN losses."""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, replace
+
+import pytest
+import torch
+import torch.multiprocessing as mp
+from torch.utils.data import Dataset
+
+from vkt_train import NonFiniteLoss, TrainConfig, latest_checkpoint, load_weights, train, warmup_cosine
+
+
+@dataclass
+class Pairs:
+    x: torch.Tensor
+    y: torch.Tensor
+
+    def to(self, device):
+        return Pairs(self.x.to(device), self.y.to(device))
+
+
+class Regression(Dataset):
+    """y = x @ W + noise for a fixed W: something a small network learns, deterministically indexed."""
+
+    def __init__(self, n: int = 256, seed: int = 0):
+        g = torch.Generator().manual_seed(seed)
+        self.x = torch.randn(n, 8, generator=g)
+        self.y = self.x @ torch.randn(8, 2, generator=g) + 0.01 * torch.randn(n, 2, generator=g)
+
+    def __len__(self) -> int:
+        return len(self.x)
+
+    def __getitem__(self, i):
+        return self.x[i], self.y[i]
+
+
+def collate(items) -> Pairs:
+    return Pairs(torch.stack([x for x, _ in items]), torch.stack([y for _, y in items]))
+
+
+def mse(model, batch: Pairs):
+    loss = torch.nn.functional.mse_loss(model(batch.x), batch.y)
+    return loss, {}
+
+
+def network(seed: int = 0) -> torch.nn.Module:
+    torch.manual_seed(seed)
+    return torch.nn.Sequential(torch.nn.Linear(8, 16), torch.nn.Dropout(0.1), torch.nn.Tanh(), torch.nn.Linear(16, 2))
+
+
+CONFIG = TrainConfig(steps=30, batch_size=16, lr=1e-2, warmup_steps=5, checkpoint_every=10, log_every=5)
+
+
+def test_warmup_then_cosine_to_the_floor():
+    config = TrainConfig(steps=110, lr=1e-3, min_lr=1e-5, warmup_steps=10)
+    factor = warmup_cosine(config)
+    assert factor(0) == pytest.approx(0.1) and factor(9) == pytest.approx(1.0)
+    assert factor(60) == pytest.approx(0.01 + 0.99 * 0.5)  # half-way through the cosine
+    assert factor(110) == pytest.approx(0.01) and factor(500) == pytest.approx(0.01)
+
+
+def test_training_reduces_the_loss_and_logs_metrics(tmp_path):
+    config = replace(CONFIG, steps=100, log_every=20)
+    result = train(network(), mse, [Regression()], [1.0], config, tmp_path / "run", collate)
+    rows = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    assert [r["step"] for r in rows] == [20, 40, 60, 80, 100]
+    assert rows[-1]["loss"] < 0.2 * rows[0]["loss"]
+    assert result.steps == 100 and result.checkpoint.name == "step_000100"
+
+
+def test_a_killed_run_resumes_to_the_same_weights(tmp_path):
+    uninterrupted = network()
+    train(uninterrupted, mse, [Regression()], [1.0], CONFIG, tmp_path / "a", collate)
+    killed = network()
+    train(killed, mse, [Regression()], [1.0], CONFIG, tmp_path / "b", collate, stop_after=17)  # dies at step 17
+    assert latest_checkpoint(tmp_path / "b").name == "step_000010"  # the last whole checkpoint
+    resumed = network(seed=123)  # a fresh process: other initial weights, other RNG state
+    torch.manual_seed(999)
+    result = train(resumed, mse, [Regression()], [1.0], CONFIG, tmp_path / "b", collate)
+    assert result.steps == 30
+    for p, q in zip(uninterrupted.state_dict().values(), resumed.state_dict().values(), strict=True):
+        assert torch.equal(p, q)
+    restored = network(seed=5)
+    load_weights(restored, latest_checkpoint(tmp_path / "b"))
+    assert all(torch.equal(p, q) for p, q in zip(restored.state_dict().values(), resumed.state_dict().values()))
+
+
+def test_nan_loss_stops_with_a_clear_error(tmp_path):
+    def poisoned(model, batch):
+        loss, logs = mse(model, batch)
+        return loss * float("nan"), logs
+
+    with pytest.raises(NonFiniteLoss, match="the training loss became nan at step 0"):
+        train(network(), poisoned, [Regression()], [1.0], CONFIG, tmp_path / "run", collate)
+
+
+def _ddp_worker(rank: int, folder: str, port: int) -> None:
+    os.environ.update(
+        RANK=str(rank), WORLD_SIZE="2", LOCAL_RANK=str(rank), MASTER_ADDR="127.0.0.1", MASTER_PORT=str(port)
+    )
+    torch.set_num_threads(1)
+    config = TrainConfig(steps=3, batch_size=16, lr=1e-2, warmup_steps=0, checkpoint_every=3, grad_clip=None)
+    model = torch.nn.Sequential(torch.nn.Linear(8, 16), torch.nn.Tanh(), torch.nn.Linear(16, 2))
+    torch.manual_seed(0)
+    for p in model.parameters():
+        torch.nn.init.normal_(p, std=0.3)
+    train(model, mse, [Regression()], [1.0], config, f"{folder}/ddp", collate)
+    torch.distributed.destroy_process_group()
+
+
+def test_two_process_ddp_makes_the_same_updates_as_one_process(tmp_path):
+    port = 29500 + os.getpid() % 1000
+    mp.start_processes(_ddp_worker, args=(str(tmp_path), port), nprocs=2, start_method="spawn")
+    config = TrainConfig(steps=3, batch_size=16, lr=1e-2, warmup_steps=0, checkpoint_every=3, grad_clip=None)
+    single = torch.nn.Sequential(torch.nn.Linear(8, 16), torch.nn.Tanh(), torch.nn.Linear(16, 2))
+    torch.manual_seed(0)
+    for p in single.parameters():
+        torch.nn.init.normal_(p, std=0.3)
+    train(single, mse, [Regression()], [1.0], config, tmp_path / "single", collate)
+    ddp = torch.nn.Sequential(torch.nn.Linear(8, 16), torch.nn.Tanh(), torch.nn.Linear(16, 2))
+    load_weights(ddp, latest_checkpoint(tmp_path / "ddp"))
+    for p, q in zip(single.state_dict().values(), ddp.state_dict().values(), strict=True):
+        torch.testing.assert_close(p, q, atol=1e-6, rtol=1e-5)
