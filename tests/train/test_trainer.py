@@ -10,7 +10,6 @@ import pytest
 import torch
 import torch.multiprocessing as mp
 from torch.utils.data import Dataset
-
 from vkt_train import NonFiniteLoss, TrainConfig, latest_checkpoint, load_weights, train, warmup_cosine
 
 
@@ -86,7 +85,9 @@ def test_a_killed_run_resumes_to_the_same_weights(tmp_path):
         assert torch.equal(p, q)
     restored = network(seed=5)
     load_weights(restored, latest_checkpoint(tmp_path / "b"))
-    assert all(torch.equal(p, q) for p, q in zip(restored.state_dict().values(), resumed.state_dict().values()))
+    assert all(
+        torch.equal(p, q) for p, q in zip(restored.state_dict().values(), resumed.state_dict().values(), strict=True)
+    )
 
 
 def test_nan_loss_stops_with_a_clear_error(tmp_path):
