@@ -18,11 +18,19 @@ from pathlib import Path
 
 from torch.utils.data import DataLoader, RandomSampler
 
-from vkt_data import AugmentConfig, ChainAugmentation, ChainSamples, EpisodeStore, InstructionTokens, SampleConfig
-from vkt_data import collate, write_episode
+from vkt_data import (
+    AugmentConfig,
+    ChainAugmentation,
+    ChainSamples,
+    EpisodeStore,
+    InstructionTokens,
+    SampleConfig,
+    collate,
+    write_episode,
+)
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-from conftest import synthetic_episode  # noqa: E402  (the tests' synthetic-episode factory)
+from conftest import synthetic_episode
 
 
 def samples_per_second(dataset, workers: int, batches: int, batch_size: int = 32) -> float:

@@ -1,1 +1,13 @@
-"""Action heads on kinematics tokens and head fitting. Not built yet."""
+"""vkt_heads: deploying a pretrained VKT: a tiny head on the frozen backbone's kinematics tokens, its fitting,
+and the `Policy` the evaluators run.
+
+    model = DeployedVKT(backbone, paper_head(config.dim, action_dim=14, horizon=config.horizon))
+    fit_head(model, [samples], TrainConfig(steps=2000), "runs/heads/aloha", data_fraction=0.05)
+    policy = ChainPolicy(model, cameras=["top"], config=ExecutionConfig(execute=10))
+"""
+
+from vkt_heads.deployed import DeployedVKT, paper_head
+from vkt_heads.fitting import episode_fraction, fit_head, head_loss
+from vkt_heads.policy import ChainPolicy, ExecutionConfig
+
+__all__ = ["ChainPolicy", "DeployedVKT", "ExecutionConfig", "episode_fraction", "fit_head", "head_loss", "paper_head"]

@@ -151,7 +151,10 @@ def _optimizer_step(network, loss_fn: LossFn, batches, optimizer, config: TrainC
         with contextlib.nullcontext() if sync else network.no_sync(), autocast:
             loss, logs = loss_fn(network, batch)
             if not torch.isfinite(loss):
-                raise NonFiniteLoss(f"the training loss became {loss.item()} at step {step}; stopping the run")
+                raise NonFiniteLoss(
+                    f"the training loss became {loss.item()} at step {step}; the run stops rather than write NaN "
+                    "weights. Look at the learning rate and the inputs (images in [0, 1], chains in [-1, 1], masks)."
+                )
             (loss / config.accumulate).backward()
         for name, value in {"loss": loss, **logs}.items():
             totals[name] = totals.get(name, 0.0) + float(value.detach()) / config.accumulate

@@ -1,0 +1,45 @@
+"""Backbone plus head: the frozen VKT backbone (point branch dropped) and a head from kinematics tokens to actions.
+
+The paper (Fig. A1): freeze the trained VKT, drop the point-set branch, and apply a 1D convolution over the T
+kinematics tokens to get the actions of the next T steps. The head reads each view's tokens; with several views
+the per-view actions are averaged (as single-view VKT does at deployment, and as BCT's heads do).
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from vkt_model import ConvActionHead, VisualKinematicsTransformer, VKTOutput
+
+
+def paper_head(dim: int, action_dim: int, horizon: int) -> ConvActionHead:
+    """The deployment head: conv (D -> 62, kernel 3) then conv (62 -> A, kernel 3) along T. At the paper's D=512
+    with 8-d actions that is 96.8K parameters, the paper's "about 96K (<0.1%)"."""
+    del horizon  # the convolutions keep the T axis: any horizon works
+    return ConvActionHead(dim, action_dim, hidden=62, kernel=3)
+
+
+class DeployedVKT(nn.Module):
+    """`backbone` frozen (no gradients, eval mode, whatever `train()` says), `head` trained."""
+
+    def __init__(self, backbone: VisualKinematicsTransformer, head: nn.Module):
+        super().__init__()
+        self.backbone, self.head = backbone, head
+        for parameter in backbone.parameters():
+            parameter.requires_grad_(False)
+        backbone.eval()
+
+    def train(self, mode: bool = True) -> DeployedVKT:
+        super().train(mode)
+        self.backbone.eval()  # dropout and the like stay off in the frozen backbone
+        return self
+
+    def forward(self, images, view_mask, text_tokens, text_mask) -> tuple[torch.Tensor, VKTOutput]:
+        """Actions (B, T, A) and the backbone's output (its chains, for overlays)."""
+        with torch.no_grad():
+            out = self.backbone(images, view_mask, text_mask, text_tokens=text_tokens)
+        B, V, T = out.kinematics_tokens.shape[:3]
+        per_view = self.head(out.kinematics_tokens.flatten(0, 1)).view(B, V, T, -1)  # (B, V, T, A)
+        weights = view_mask.to(per_view.dtype) / view_mask.sum(-1, keepdim=True)  # (B, V)
+        return (per_view * weights[:, :, None, None]).sum(1), out

@@ -1,0 +1,58 @@
+"""Head fitting: train a head on the frozen backbone's kinematics tokens with behaviour cloning (L1 on actions).
+
+`data_fraction` keeps the first fraction of each dataset's episodes (at least one), for the paper's figure of
+average length against head training data (1%, 5%, ...). The trainer logs the head's behaviour-cloning loss
+every `log_every` steps to the run's `metrics.json` (the paper's Fig. A2 curves).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+from torch.utils.data import Subset
+from vkt_train import TrainConfig, TrainResult, train
+
+from vkt_data import Batch, ChainSamples, collate
+from vkt_heads.deployed import DeployedVKT
+from vkt_model import action_loss
+
+
+def head_loss(model: DeployedVKT, batch: Batch):
+    actions, _ = model(batch.images, batch.view_mask, batch.text_tokens, batch.text_mask)
+    width = actions.shape[-1]
+    loss = action_loss(actions, batch.actions[..., :width], batch.action_mask[:, :width])
+    return loss, {"head_l1": loss.detach()}
+
+
+def episode_fraction(samples: ChainSamples, fraction: float) -> Subset:
+    """The samples of the first ceil(fraction x episodes) episodes (at least one)."""
+    if not 0 < fraction <= 1:
+        raise ValueError(f"data_fraction must lie in (0, 1], got {fraction}")
+    episodes = max(1, math.ceil(fraction * len(samples.store)))
+    keep = np.flatnonzero(samples.index[:, 0] < episodes)
+    return Subset(samples, keep.tolist())
+
+
+def fit_head(
+    model: DeployedVKT,
+    datasets: Sequence[ChainSamples],
+    config: TrainConfig,
+    run: str | Path,
+    data_fraction: float = 1.0,
+    record: dict | None = None,
+) -> TrainResult:
+    subsets = [episode_fraction(d, data_fraction) for d in datasets]
+    weights = [len(s) for s in subsets]  # one environment at a time in the paper; several mix by size
+    return train(
+        model,
+        head_loss,
+        subsets,
+        weights,
+        config,
+        run,
+        collate,
+        record={"data_fraction": data_fraction, **(record or {})},
+    )

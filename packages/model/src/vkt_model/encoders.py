@@ -1,0 +1,199 @@
+"""CLIP vision and text towers (Hugging Face transformers), LoRA on the vision tower (peft).
+
+The paper uses CLIP ViT-B/16 for both, inputs resized to 224x224, LoRA on the vision encoder with its original weights
+frozen. With no pretrained weights (the CPU profiles) the towers are built from a CLIP config at random and the vision
+tower trains fully. The text tower's per-token features are frozen, so each instruction is encoded once and cached.
+transformers and peft are imported only when a tower is built.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections import OrderedDict
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from vkt_model.config import TextConfig, VisionConfig
+
+log = logging.getLogger(__name__)
+
+# The normalisation CLIP was trained with (its image processor's defaults).
+CLIP_MEAN = (0.48145466, 0.4578275, 0.40821073)
+CLIP_STD = (0.26862954, 0.26130258, 0.27577711)
+
+
+def _check_sizes(owner: str, source: str, loaded: object, expected: dict[str, tuple[str, int]]) -> None:
+    wrong = [
+        f"{owner}.{field}={value} but {source} has {attr}={getattr(loaded, attr)}"
+        for attr, (field, value) in expected.items()
+        if getattr(loaded, attr) != value
+    ]
+    if wrong:
+        raise ValueError("pretrained tower does not match the config: " + "; ".join(wrong))
+
+
+class VisionEncoder(nn.Module):
+    """Images (N, 3, H, W) in [0, 1] -> patch tokens (N, P, width) after CLIP's final LayerNorm; no class token."""
+
+    def __init__(self, config: VisionConfig):
+        super().__init__()
+        from transformers import CLIPVisionConfig, CLIPVisionModel
+
+        self.config = config
+        sizes = {
+            "image_size": ("image_size", config.image_size),
+            "patch_size": ("patch_size", config.patch_size),
+            "hidden_size": ("width", config.width),
+            "num_hidden_layers": ("layers", config.layers),
+            "num_attention_heads": ("heads", config.heads),
+            "intermediate_size": ("mlp_dim", config.mlp_dim),
+        }
+        if config.pretrained:
+            log.info("loading the CLIP vision tower from %s", config.pretrained)
+            self.clip = CLIPVisionModel.from_pretrained(config.pretrained)
+            _check_sizes("VisionConfig", config.pretrained, self.clip.config, sizes)
+        else:
+            self.clip = CLIPVisionModel(CLIPVisionConfig(**{attr: value for attr, (_, value) in sizes.items()}))
+        self.register_buffer("mean", torch.tensor(CLIP_MEAN).view(1, 3, 1, 1), persistent=False)
+        self.register_buffer("std", torch.tensor(CLIP_STD).view(1, 3, 1, 1), persistent=False)
+        if config.finetune == "lora":
+            self._add_lora()
+        elif config.finetune == "frozen":
+            self.clip.requires_grad_(False)
+        if config.finetune == "frozen" and config.pretrained is None:
+            log.warning("VisionConfig.finetune=%r on a randomly initialised tower", config.finetune)
+
+    def _add_lora(self) -> None:
+        from peft import LoraConfig, inject_adapter_in_model
+        from peft.tuners.lora import LoraLayer
+
+        c = self.config
+        lora = LoraConfig(
+            r=c.lora_rank, lora_alpha=c.lora_alpha, lora_dropout=c.lora_dropout, target_modules=list(c.lora_targets)
+        )
+        unmatched = f"VisionConfig.lora_targets: {c.lora_targets} must each name modules of the CLIP vision tower"
+        try:
+            inject_adapter_in_model(lora, self.clip)
+        except ValueError as error:  # peft: no target found at all
+            raise ValueError(f"{unmatched} ({error})") from error
+        wrapped = [name for name, m in self.clip.named_modules() if isinstance(m, LoraLayer)]
+        adapted = len(wrapped)
+        # the release's target names matched nothing and silently trained no adapter: every name must match
+        missing = [t for t in c.lora_targets if not any(name.rsplit(".", 1)[-1] == t for name in wrapped)]
+        if missing:
+            raise ValueError(f"{unmatched}; {missing} match none")
+        for name, param in self.clip.named_parameters():
+            param.requires_grad_("lora_" in name)
+        if c.pretrained is None:
+            log.warning("LoRA on a randomly initialised vision tower: its frozen base weights are random")
+        log.info("LoRA r=%d alpha=%d on %d modules of the vision tower", c.lora_rank, c.lora_alpha, adapted)
+
+    @property
+    def width(self) -> int:
+        return self.clip.config.hidden_size
+
+    def forward(self, images: torch.Tensor) -> torch.Tensor:
+        size = self.config.image_size
+        if images.shape[-2:] != (size, size):
+            images = F.interpolate(images, size=(size, size), mode="bilinear", align_corners=False, antialias=True)
+        pixels = (images - self.mean) / self.std  # (N, 3, S, S)
+        with torch.set_grad_enabled(torch.is_grad_enabled() and self.config.finetune != "frozen"):
+            hidden = self.clip(pixel_values=pixels).last_hidden_state  # (N, 1 + P, width)
+            # CLIP's final LayerNorm, which it applies to the class token only, on every patch token
+            tower = getattr(self.clip, "vision_model", self.clip)  # transformers 4 nests the tower, 5 does not
+            return tower.post_layernorm(hidden[:, 1:])  # (N, P, width)
+
+
+class TextEncoder(nn.Module):
+    """Token ids (B, L) with a mask of real tokens (a prefix of each row) -> per-token features (B, L, width).
+
+    Frozen (the default): always in eval mode, run without gradients, and each distinct instruction's features are
+    cached (CLIP's text attention is causal, so a sentence's features do not depend on the padding after it).
+    """
+
+    def __init__(self, config: TextConfig):
+        super().__init__()
+        from transformers import CLIPTextConfig, CLIPTextModel
+
+        self.config = config
+        sizes = {
+            "vocab_size": ("vocab_size", config.vocab_size),
+            "max_position_embeddings": ("max_length", config.max_length),
+            "hidden_size": ("width", config.width),
+            "num_hidden_layers": ("layers", config.layers),
+            "num_attention_heads": ("heads", config.heads),
+            "intermediate_size": ("mlp_dim", config.mlp_dim),
+        }
+        if config.pretrained:
+            log.info("loading the CLIP text tower from %s", config.pretrained)
+            self.clip = CLIPTextModel.from_pretrained(config.pretrained)
+            _check_sizes("TextConfig", config.pretrained, self.clip.config, sizes)
+        else:
+            kwargs = {attr: value for attr, (_, value) in sizes.items()}
+            if config.vocab_size < CLIPTextConfig().eos_token_id + 1:  # a toy vocabulary: keep special ids inside it
+                kwargs |= {"bos_token_id": config.vocab_size - 2, "eos_token_id": config.vocab_size - 1}
+            self.clip = CLIPTextModel(CLIPTextConfig(**kwargs))
+        self.frozen = config.finetune == "frozen"
+        if self.frozen:
+            self.clip.requires_grad_(False)
+            self.clip.eval()
+        self._cache: OrderedDict[tuple[int, ...], torch.Tensor] = OrderedDict()
+        self.register_load_state_dict_post_hook(lambda module, _keys: module.clear_cache())
+
+    @property
+    def width(self) -> int:
+        return self.clip.config.hidden_size
+
+    def train(self, mode: bool = True) -> TextEncoder:
+        super().train(mode)
+        if self.frozen:
+            self.clip.eval()
+        return self
+
+    def clear_cache(self) -> None:
+        self._cache.clear()
+
+    def _encode(self, tokens: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        out = self.clip(input_ids=tokens, attention_mask=mask.long()).last_hidden_state  # (B, L, width)
+        return out * mask.unsqueeze(-1)
+
+    def forward(self, tokens: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        B, L = tokens.shape
+        if self.config.max_length < L:
+            raise ValueError(f"text has {L} tokens; TextConfig.max_length is {self.config.max_length}")
+        lengths = mask.sum(-1)  # (B,)
+        prefix = torch.arange(L, device=mask.device) < lengths.unsqueeze(-1)
+        if not torch.equal(prefix, mask.bool()):
+            raise ValueError("text_mask must mark a prefix of each row (real tokens first, padding after)")
+        if not self.frozen:
+            return self._encode(tokens, mask)
+        with torch.no_grad():
+            if self.config.cache_size == 0:
+                return self._encode(tokens, mask)
+            keys = [tuple(row[:n].tolist()) for row, n in zip(tokens, lengths.tolist(), strict=True)]
+            missing = list(dict.fromkeys(k for k in keys if k and k not in self._cache))
+            if missing:
+                longest = max(len(k) for k in missing)
+                ids = torch.zeros(len(missing), longest, dtype=tokens.dtype, device=tokens.device)
+                real = torch.zeros(len(missing), longest, dtype=torch.bool, device=tokens.device)
+                for i, key in enumerate(missing):
+                    ids[i, : len(key)] = torch.tensor(key, dtype=tokens.dtype)
+                    real[i, : len(key)] = True
+                for key, feats, n in zip(missing, self._encode(ids, real), map(len, missing), strict=True):
+                    self._cache[key] = feats[:n]
+                    if len(self._cache) > self.config.cache_size:
+                        self._cache.popitem(last=False)
+            dtype = self.clip.get_input_embeddings().weight.dtype
+            out = torch.zeros(B, L, self.width, dtype=dtype, device=tokens.device)
+            for b, key in enumerate(keys):
+                if not key:  # an empty instruction: no features
+                    continue
+                feats = self._cache.get(key)
+                if feats is None:  # evicted within this batch (more distinct rows than the cache holds)
+                    feats = self._encode(tokens[b : b + 1, : len(key)], mask[b : b + 1, : len(key)])[0]
+                else:
+                    self._cache.move_to_end(key)
+                out[b, : len(key)] = feats
+            return out
