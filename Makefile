@@ -10,7 +10,7 @@ STAMP := $(VENV)/.installed
 # libosmesa6: MuJoCo software rendering (MUJOCO_GL=osmesa). PyBullet's ER_TINY_RENDERER needs nothing.
 APT_PACKAGES := libosmesa6 libgl1
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
-MEMBERS := packages/chain[sim] packages/data packages/model packages/train packages/heads packages/envs packages/pipeline
+MEMBERS := packages/chain[sim] packages/data[calvin,aloha] packages/model packages/train packages/heads packages/envs packages/pipeline
 PROJECT_FILES := pyproject.toml constraints.txt $(wildcard packages/*/pyproject.toml)
 export MUJOCO_GL ?= osmesa
 export PYOPENGL_PLATFORM ?= osmesa
