@@ -9,13 +9,13 @@ import numpy as np
 import pytest
 import torch
 from torch.utils.data import Dataset
-from vkt_train import TrainConfig, train
 
 from vkt_data import ChainSamples, EpisodeStore, InstructionTokens, SampleConfig, collate, write_episode
 from vkt_envs.evaluation import rollout
 from vkt_heads import ChainPolicy, DeployedVKT, ExecutionConfig, episode_fraction, paper_head
 from vkt_heads.fitting import head_loss
 from vkt_model import ConvActionHead, VisualKinematicsTransformer, preset
+from vkt_train import TrainConfig, train
 
 sys.path.insert(0, str(Path(__file__).parents[1] / "envs"))
 from toy_env import ToyReach, write_robot

@@ -10,6 +10,7 @@ import pytest
 import torch
 import torch.multiprocessing as mp
 from torch.utils.data import Dataset
+
 from vkt_train import NonFiniteLoss, TrainConfig, latest_checkpoint, load_weights, train, warmup_cosine
 
 

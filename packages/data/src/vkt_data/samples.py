@@ -83,6 +83,11 @@ class ChainSamples(Dataset):
         if len(self.index) == 0:
             raise ValueError(f"dataset {store.root} holds no sample (no episodes, or no keyframes)")
 
+    @property
+    def actions_per_episode(self) -> list[np.ndarray]:
+        """Every episode's actions (S, A), float32: what action statistics (BCT's normalisation) are fitted on."""
+        return self._actions
+
     def _index(self) -> np.ndarray:
         pairs = []
         for e in range(len(self.store)):

@@ -13,11 +13,11 @@ from pathlib import Path
 
 import numpy as np
 from torch.utils.data import Subset
-from vkt_train import TrainConfig, TrainResult, train
 
 from vkt_data import Batch, ChainSamples, collate
 from vkt_heads.deployed import DeployedVKT
 from vkt_model import action_loss
+from vkt_train import TrainConfig, TrainResult, train
 
 
 def head_loss(model: DeployedVKT, batch: Batch):

@@ -94,15 +94,20 @@ def train(
     batches = iter(loader)
     progress = tqdm(total=config.steps, initial=start, desc=f"train {run.name}", unit="step", disable=not context.main)
     started, loss_value, step = time.perf_counter(), float("nan"), start
+    window: dict[str, list[float]] = {}  # logged values since the last log row, averaged into it
     model.train()
     for step in range(start, config.steps):
         logs = _optimizer_step(network, loss_fn, batches, optimizer, config, context, step)
         scheduler.step()
         loss_value = float(logs["loss"])
+        for name, value in logs.items():
+            window.setdefault(name, []).append(value)
         done = step + 1
         rate = (done - start) * config.batch_size / (time.perf_counter() - started)
         if context.main and (done % config.log_every == 0 or done == config.steps):
-            metrics.log({"step": done, "lr": scheduler.get_last_lr()[0], "samples_per_second": rate, **logs})
+            means = {name: sum(values) / len(values) for name, values in window.items()}
+            metrics.log({"step": done, "lr": scheduler.get_last_lr()[0], "samples_per_second": rate, **means})
+            window.clear()
         progress.set_postfix(loss=f"{loss_value:.4f}", samples_s=f"{rate:.0f}")
         progress.update()
         if done % config.checkpoint_every == 0 or done == config.steps or done in config.keep_steps:
