@@ -105,3 +105,19 @@ def test_a_fitted_policy_acts_in_an_environment(tmp_path):
     predicted = ensembled.predict(observation)
     expected = (predicted[1] + np.exp(-0.5) * predicted[0]) / (1 + np.exp(-0.5))
     assert first.shape == (1, 2) and np.allclose(second[0], expected, atol=1e-5)
+
+
+def test_deployed_bct_uses_its_own_head_and_undoes_the_normalisation():
+    from vkt_heads import DeployedBCT
+    from vkt_train.pretraining import ActionNormalisation
+
+    backbone = VisualKinematicsTransformer(preset("smoke", variant="bct", action_dims=(3, 2)))
+    normalisation = ActionNormalisation(mean=((0, 0, 0), (10.0, -5.0)), std=((1, 1, 1), (2.0, 4.0)))
+    deployed = DeployedBCT(backbone, env_id=1, normalisation=normalisation)
+    images, view_mask = torch.rand(1, 1, 3, 32, 32), torch.ones(1, 1, dtype=torch.bool)
+    tokens = InstructionTokens()("push the button")[None]
+    actions, out = deployed(images, view_mask, tokens, torch.ones_like(tokens, dtype=torch.bool))
+    assert actions.shape == (1, 4, 2)
+    torch.testing.assert_close(actions, out.actions[..., :2] * torch.tensor([2.0, 4.0]) + torch.tensor([10.0, -5.0]))
+    with pytest.raises(ValueError, match="DeployedBCT needs a BCT network"):
+        DeployedBCT(VisualKinematicsTransformer(preset("smoke")), 0, normalisation)

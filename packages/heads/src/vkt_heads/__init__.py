@@ -6,8 +6,17 @@ and the `Policy` the evaluators run.
     policy = ChainPolicy(model, cameras=["top"], config=ExecutionConfig(execute=10))
 """
 
-from vkt_heads.deployed import DeployedVKT, paper_head
+from vkt_heads.deployed import DeployedBCT, DeployedVKT, paper_head
 from vkt_heads.fitting import episode_fraction, fit_head, head_loss
 from vkt_heads.policy import ChainPolicy, ExecutionConfig
 
-__all__ = ["ChainPolicy", "DeployedVKT", "ExecutionConfig", "episode_fraction", "fit_head", "head_loss", "paper_head"]
+__all__ = [
+    "ChainPolicy",
+    "DeployedBCT",
+    "DeployedVKT",
+    "ExecutionConfig",
+    "episode_fraction",
+    "fit_head",
+    "head_loss",
+    "paper_head",
+]

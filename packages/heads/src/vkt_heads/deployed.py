@@ -11,6 +11,7 @@ import torch
 from torch import nn
 
 from vkt_model import ConvActionHead, VisualKinematicsTransformer, VKTOutput
+from vkt_train.pretraining import ActionNormalisation
 
 
 def paper_head(dim: int, action_dim: int, horizon: int) -> ConvActionHead:
@@ -43,3 +44,20 @@ class DeployedVKT(nn.Module):
         per_view = self.head(out.kinematics_tokens.flatten(0, 1)).view(B, V, T, -1)  # (B, V, T, A)
         weights = view_mask.to(per_view.dtype) / view_mask.sum(-1, keepdim=True)  # (B, V)
         return (per_view * weights[:, :, None, None]).sum(1), out
+
+
+class DeployedBCT(nn.Module):
+    """BCT at deployment: the network's own head for one environment, its actions de-normalised."""
+
+    def __init__(self, backbone: VisualKinematicsTransformer, env_id: int, normalisation: ActionNormalisation):
+        super().__init__()
+        if backbone.config.variant != "bct":
+            raise ValueError(f"DeployedBCT needs a BCT network, got variant {backbone.config.variant!r}")
+        self.backbone, self.env_id, self.normalisation = backbone.eval(), env_id, normalisation
+        self.action_dim = backbone.config.action_dims[env_id]
+
+    def forward(self, images, view_mask, text_tokens, text_mask) -> tuple[torch.Tensor, VKTOutput]:
+        env = torch.full((images.shape[0],), self.env_id, dtype=torch.int64, device=images.device)
+        with torch.no_grad():
+            out = self.backbone(images, view_mask, text_mask, text_tokens=text_tokens, env_id=env)
+        return self.normalisation.denormalise(out.actions[..., : self.action_dim], self.env_id), out
