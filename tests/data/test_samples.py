@@ -95,3 +95,14 @@ def test_collate_pads_views_tokens_and_actions_across_environments(tmp_path, tok
     assert batch.action_mask.sum(1).tolist() == [8, 5]
     assert not batch.chain_visible[1, 1:].any() and batch.env_id.tolist() == [0, 1]
     assert batch.text_mask.sum(1).tolist() == [len(a[0]["text_tokens"]), len(short["text_tokens"])]
+
+
+def test_chains_rendered_again_match_the_stored_ones_and_the_end_effector_variant_is_the_fork(store, tokens):
+    stored = ChainSamples(store, SampleConfig(horizon=3, image_size=32), tokens)[5]
+    again = ChainSamples(store, SampleConfig(horizon=3, image_size=32, chain="full", n_points=20), tokens)[5]
+    torch.testing.assert_close(again["chains"], stored["chains"], atol=1e-4, rtol=0)  # static cameras: identical
+    ee = ChainSamples(store, SampleConfig(horizon=3, image_size=32, chain="end_effector", n_points=20), tokens)[5]
+    spread = lambda c: (c.amax(-2) - c.amin(-2)).norm(dim=-1).mean()  # noqa: E731
+    assert ee["chains"].shape == stored["chains"].shape and spread(ee["chains"]) < 0.5 * spread(stored["chains"])
+    with pytest.raises(ValueError, match=r"SampleConfig\.chain must be one of"):
+        SampleConfig(chain="wrist")

@@ -78,8 +78,12 @@ class Episode:
         return image.shape[2], image.shape[1]
 
     def instruction_at(self, step: int) -> str:
-        """The instruction of the segment holding `step`, else the episode's."""
-        for segment in self.segments:
-            if segment.start <= step < segment.end:
-                return segment.instruction
-        return self.instruction
+        return instruction_at(self.segments, self.instruction, step)
+
+
+def instruction_at(segments: tuple[Segment, ...], default: str, step: int) -> str:
+    """The instruction of the segment holding `step`, else the episode's own."""
+    for segment in segments:
+        if segment.start <= step < segment.end:
+            return segment.instruction
+    return default

@@ -16,11 +16,14 @@ import torch
 import torch.nn.functional as F
 from torch.utils.data import Dataset
 
+from vkt_chain import Camera, load_robot_spec, project_points
 from vkt_data.batch import Batch
+from vkt_data.episode import instruction_at
 from vkt_data.store import EpisodeStore
 from vkt_data.tokenizer import InstructionTokens
 
 STARTS = ("any", "keyframes")
+CHAINS = ("stored", "full", "end_effector")
 
 
 @dataclass(frozen=True)
@@ -33,6 +36,10 @@ class SampleConfig:
     rest_tolerance: float = 1e-3  # joint motion per step below which the arm is at rest (keyframes)
     shuffle_views: bool = False  # a random order of a sample's views, as the paper does for RLBench
     min_views: int | None = None  # with shuffling: keep a random subset of at least this many views
+    # "stored": the chains recorded with the episode; "full" / "end_effector": rendered again from the stored
+    # joints and cameras with that chain variant (the paper's end-effector ablation), n_points per chain.
+    chain: str = "stored"
+    n_points: int = 50
 
     def __post_init__(self) -> None:
         for name in ("horizon", "stride", "image_size"):
@@ -40,6 +47,8 @@ class SampleConfig:
                 raise ValueError(f"SampleConfig.{name} must be at least 1, got {getattr(self, name)}")
         if self.start not in STARTS:
             raise ValueError(f"SampleConfig.start must be one of {STARTS}, got {self.start!r}")
+        if self.chain not in CHAINS:
+            raise ValueError(f"SampleConfig.chain must be one of {CHAINS}, got {self.chain!r}")
         if self.min_views is not None and self.min_views < 1:
             raise ValueError(f"SampleConfig.min_views must be at least 1, got {self.min_views}")
 
@@ -78,6 +87,7 @@ class ChainSamples(Dataset):
         self._visible = [store.array(i, "chain_visible") for i in range(len(store))]
         self._actions = [store.array(i, "actions").astype(np.float32) for i in range(len(store))]
         self._attrs = [store.attributes(i) for i in range(len(store))]
+        self._chain_of: dict[str, object] = {}  # robot -> chain, when chains are rendered again
         self.task_ids = task_ids or {t: k for k, t in enumerate(sorted({a["task"] for a in self._attrs}))}
         self.index = self._index()
         if len(self.index) == 0:
@@ -112,6 +122,21 @@ class ChainSamples(Dataset):
                 order = order[:keep]
         return order
 
+    def _render(self, episode: int, steps: np.ndarray, t: int, views: list[int], width: int, height: int):
+        """The forecast chains drawn again with the configured variant, in the views of step t: the model
+        predicts future chains in the image it sees, which matters for cameras that move (wrist cameras)."""
+        robot = self._attrs[episode]["robot"]
+        if not robot:
+            raise ValueError(
+                f"SampleConfig.chain={self.config.chain!r} needs a robot model; {self.store.root} has none"
+            )
+        if robot not in self._chain_of:
+            self._chain_of[robot] = load_robot_spec(robot).chain(self.config.chain)
+        f = self.store.file(episode)
+        q = f["joint_positions"][()][steps]
+        K, E = f["intrinsics"][t][views], f["world_to_camera"][t][views]
+        return _render_in_current_view(self._chain_of[robot], q, K, E, width, height, self.config.n_points)
+
     def __getitem__(self, i: int) -> dict:
         episode, t = (int(x) for x in self.index[i])
         generator = np.random.default_rng((self.seed, i))
@@ -123,18 +148,18 @@ class ChainSamples(Dataset):
         height, width = frames.shape[1:3]
         images = torch.from_numpy(frames).permute(0, 3, 1, 2).float() / 255  # (V, 3, H, W)
         images = F.interpolate(images, size=(config.image_size,) * 2, mode="bilinear", antialias=True)
-        pixels = torch.from_numpy(self._chains[episode][steps][:, views]).transpose(0, 1)  # (V, T, N, 2)
+        if config.chain == "stored":
+            pixels = torch.from_numpy(self._chains[episode][steps][:, views]).transpose(0, 1)  # (V, T, N, 2)
+            visible = torch.from_numpy(self._visible[episode][steps][:, views]).transpose(0, 1)  # (V, T, N)
+        else:
+            pixels, visible = self._render(episode, steps, t, views, width, height)
         size = torch.tensor([width, height], dtype=torch.float32)
         chains = (pixels.float() + 0.5) * 2 / size - 1
-        visible = torch.from_numpy(self._visible[episode][steps][:, views]).transpose(0, 1)  # (V, T, N)
         intrinsics = torch.from_numpy(self.store.file(episode)["intrinsics"][t][views]).float()
         scale = torch.tensor([config.image_size / width, config.image_size / height, 1.0])
         intrinsics = intrinsics * scale[:, None]  # rows u and v scale with the image (pixel centres kept)
         intrinsics[:, :2, 2] += 0.5 * (scale[:2] - 1)
-        instruction = attrs["instruction"]
-        for segment in attrs["segments"]:
-            if segment.start <= t < segment.end:
-                instruction = segment.instruction
+        instruction = instruction_at(attrs["segments"], attrs["instruction"], t)
         sample = {
             "images": images,
             "chains": chains,
@@ -150,6 +175,13 @@ class ChainSamples(Dataset):
             sample = self.augment(sample, generator)
         sample["text_tokens"] = self.tokens(sample["instruction"])
         return sample
+
+
+def _render_in_current_view(chain, q: np.ndarray, intrinsics, extrinsics, width: int, height: int, n_points: int):
+    """Chains of joint positions q (T, J), all drawn in the cameras of the current step: (V, T, N, 2), (V, T, N)."""
+    cameras = [Camera(K, E, width, height) for K, E in zip(intrinsics, extrinsics, strict=True)]
+    projected = project_points(chain.points_3d(torch.from_numpy(q), n_points=n_points), cameras)  # (T, V, N, 2)
+    return projected.pixels.transpose(0, 1), projected.visible.transpose(0, 1)
 
 
 def collate(samples: Sequence[dict]) -> Batch:
