@@ -1,0 +1,152 @@
+"""Calvin's long-horizon evaluation: each chain of 5 subtasks runs from its initial state without resets, 360
+steps per subtask at most, and stops at its first failure.
+
+Reported, as Calvin does: the success rate at each chain step k (the share of chains whose first k subtasks all
+succeeded), the average length (mean number of consecutive successes = the sum of those 5 rates) and the
+success of each task over the times it was attempted. The paper's protocol is 3 runs x 1000 chains.
+
+Chains run in spawned worker processes that build their environment and policy once (the machinery of
+`vkt_envs.evaluation`); the policy factory receives the environment, so the scripted expert evaluates like any
+learned policy. Before each subtask the policy is reset with that subtask's instruction.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import tempfile
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass
+from multiprocessing import get_context
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from vkt_envs.calvin.chains import CHAIN_LENGTH, Chain, check_chain
+from vkt_envs.evaluation import _Worker
+from vkt_envs.protocols import Env, Policy
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class ChainResult:
+    index: int
+    seed: int
+    tasks: tuple[str, ...]
+    successes: tuple[bool, ...]  # one per subtask attempted; a chain stops after its first False
+    steps: tuple[int, ...]
+
+    @property
+    def length(self) -> int:
+        """Consecutive successes from the start."""
+        count = 0
+        for success in self.successes:
+            if not success:
+                break
+            count += 1
+        return count
+
+
+def run_chain(env, policy: Policy, chain: Chain, index: int = 0, max_steps: int | None = None) -> ChainResult:
+    """One chain: reset to its initial state, then each subtask until success, its step limit, or failure."""
+    limit = max_steps or env.max_steps
+    successes, steps = [], []
+    for k, task in enumerate(chain.tasks):
+        observation = env.reset(chain.seed, task) if k == 0 else env.begin(task)
+        policy.reset(observation.instruction)
+        success, count, done = False, 0, False
+        while not done and count < limit:
+            for action in np.atleast_2d(policy.act(observation)):
+                result = env.step(action)
+                count += 1
+                observation, success, done = result.observation, result.success, result.done
+                if done or count >= limit:
+                    break
+        successes.append(bool(success))
+        steps.append(count)
+        if not success:
+            break
+    return ChainResult(index, chain.seed, chain.tasks, tuple(successes), tuple(steps))
+
+
+def _run_chain(make_env, make_policy, chain: Chain, index: int, max_steps: int | None) -> ChainResult:
+    if _Worker.env is None:
+        _Worker.env = make_env()
+        _Worker.policy = make_policy(_Worker.env)
+    return run_chain(_Worker.env, _Worker.policy, chain, index, max_steps)
+
+
+def evaluate_chains(
+    make_env: Callable[[], Env],
+    make_policy: Callable[[Env], Policy],
+    chains: Sequence[Chain],
+    workers: int | None = None,
+    max_steps: int | None = None,
+    description: str = "calvin chains",
+) -> list[ChainResult]:
+    """Every chain, over worker processes (default: every core); results in chain order. Each chain is checked
+    first: an infeasible one raises a ValueError naming its first infeasible task before anything runs."""
+    if not chains:
+        raise ValueError("calvin: evaluate_chains needs at least one chain")
+    for chain in chains:
+        check_chain(chain)
+    workers = min(workers or os.cpu_count() or 1, len(chains))
+    results: dict[int, ChainResult] = {}
+    with tqdm(total=len(chains), desc=description, unit="chain") as progress:
+        if workers == 1:
+            for i, chain in enumerate(chains):
+                results[i] = _run_chain(make_env, make_policy, chain, i, max_steps)
+                progress.update()
+            if _Worker.env is not None:
+                _Worker.env.close()
+            _Worker.env = _Worker.policy = None
+        else:
+            with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
+                futures = {
+                    pool.submit(_run_chain, make_env, make_policy, chain, i, max_steps): i
+                    for i, chain in enumerate(chains)
+                }
+                for future in as_completed(futures):
+                    results[futures[future]] = future.result()
+                    progress.update()
+    return [results[i] for i in range(len(chains))]
+
+
+def summarize(results: Sequence[ChainResult], length: int = CHAIN_LENGTH) -> dict:
+    """Success rate at each chain step, average length, and per-task successes / attempts."""
+    if not results:
+        raise ValueError("calvin: no chain results to summarize")
+    lengths = np.array([r.length for r in results])
+    rates = [float(np.mean(lengths >= k)) for k in range(1, length + 1)]
+    per_task: dict[str, dict[str, float]] = {}
+    for r in results:
+        for task, success in zip(r.tasks, r.successes, strict=False):
+            entry = per_task.setdefault(task, {"successes": 0, "attempts": 0})
+            entry["attempts"] += 1
+            entry["successes"] += int(success)
+    for entry in per_task.values():
+        entry["rate"] = entry["successes"] / entry["attempts"]
+    return {
+        "chains": len(results),
+        "success_rates": rates,
+        "average_length": float(lengths.mean()),
+        "per_task": dict(sorted(per_task.items())),
+    }
+
+
+def write_chain_record(path: str | Path, results: Sequence[ChainResult], **fields) -> dict:
+    """The run's JSON record: every chain (scene seed, tasks, successes, steps), the summary and `fields`;
+    written atomically."""
+    record = {**fields, **summarize(results), "results": [asdict(r) for r in results]}
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    text = json.dumps(record, indent=2)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".json")
+    with os.fdopen(fd, "w") as f:
+        f.write(text)
+    os.replace(tmp, path)
+    return json.loads(text)

@@ -1,0 +1,59 @@
+"""The Kuka pick-and-place (PyBullet): a stand-in for the paper's real Kuka LBR iiwa experiment.
+
+The iiwa from pybullet_data with a WSG50 gripper (`robot`, spec `assets/iiwa_wsg50.yaml`) stands at the origin
+before a table with two containers (a blue box and a red box) and objects named after the paper's YCB set
+(crackers box, cup, ball, chips can, brick, tomato can, mustard bottle, sugar box, orange), laid out at random per
+seed. Instructions read "put the cup into the blue box"; one of 18 tasks ("cup_into_blue_box"). The learner's
+action is the pick pose and the place pose; the motion between is planned by IK (`env.motion`).
+
+    from vkt_envs.kuka import MakeKuka, make_env, make_expert
+    from vkt_envs.kuka.demos import record_demos
+    from vkt_envs.kuka.trials import evaluate_trials, summarize_trials
+    env = make_env(record_frames=True)                    # KukaConfig fields
+    demos = list(record_demos(env))                       # the paper's 90: 5 per object-container pair
+    results = evaluate_trials(MakeKuka(), make_policy)     # 65 trials; summarize_trials(results)["per_object"]
+
+Measured with the scripted expert (2-core shared CPU): 65/65 trials (every object 7/7 or 8/8); the 90
+demonstrations took 90 seeds (no failure to skip), about 82 frames each at frame_every=3, 2 s per demonstration
+with 200 x 200 rendering; a pick and place is about 250 motion steps (0.6 s without rendering).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from vkt_envs.kuka.config import KukaConfig
+
+
+def make_env(**options: Any):
+    """A `KukaEnv`; `options` are `KukaConfig` fields (width, height, distractors, record_frames, ...)."""
+    from vkt_envs.kuka.env import KukaEnv
+
+    return KukaEnv(KukaConfig(**options))
+
+
+def make_expert(env):
+    """The scripted expert: one pick-and-place action from the simulator's state."""
+    from vkt_envs.kuka.expert import KukaExpert
+
+    return KukaExpert(env)
+
+
+@dataclass(frozen=True)
+class MakeKuka:
+    """A picklable environment factory, as the evaluators' worker processes need."""
+
+    options: dict = field(default_factory=dict)
+
+    def __call__(self):
+        return make_env(**self.options)
+
+
+def throughput_cases() -> list[tuple[str, dict]]:
+    """(name, make_env options) pairs for the shared throughput benchmark. A Kuka step is a whole pick and
+    place; with record_frames every third motion step is rendered, which is what steps per second counts."""
+    return [("kuka/front-200-frames", {"width": 200, "height": 200, "record_frames": True})]
+
+
+__all__ = ["KukaConfig", "MakeKuka", "make_env", "make_expert", "throughput_cases"]

@@ -1,0 +1,322 @@
+"""The PyBullet world of the Kuka pick-and-place: the iiwa + WSG50 at the origin, a table, objects and two boxes.
+
+A seeded layout places both containers and the objects (the one to move plus distractors) at random,
+non-overlapping places within the arm's reach. The scene moves the tool centre to a top-down pose by inverse
+kinematics, opens and closes the gripper, and renders the one camera.
+"""
+
+from __future__ import annotations
+
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from vkt_chain import Camera, load_robot_spec
+from vkt_envs.kuka import robot as kuka_robot
+from vkt_envs.kuka.config import KukaConfig
+from vkt_envs.kuka.objects import CONTAINERS, OBJECTS
+
+TABLE_X, TABLE_Y, TABLE_THICKNESS = (0.25, 0.95), (-0.6, 0.6), 0.04
+PLACE_X, PLACE_Y, REACH = (0.38, 0.76), (-0.46, 0.46), 0.72  # where things are put: x, y range and radius
+HOME = (0.45, 0.0, 0.45)
+REST = (0.0, 0.45, 0.0, -1.6, 0.0, 1.1, 0.0, 0.03, 0.03)  # IK null-space posture: elbow up, hand down
+
+
+@dataclass(frozen=True)
+class Layout:
+    containers: dict[str, tuple[float, float]]  # key -> centre x, y
+    objects: dict[str, tuple[float, float, float]]  # key -> x, y, yaw
+
+
+def draw_layout(seed: int, target: str, distractors: int) -> Layout:
+    """Both containers and `target` plus `distractors` other objects, at random free places (a pure function)."""
+    rng = np.random.default_rng(seed)
+    others = [k for k in OBJECTS if k != target]
+    chosen = [target, *(others[i] for i in rng.permutation(len(others))[:distractors])]
+    for _ in range(1000):
+        placed: list[tuple[float, float, float]] = []  # x, y, radius
+        containers, objects = {}, {}
+        for key in [*CONTAINERS, *chosen]:
+            radius = (CONTAINERS[key].inner / 2 + 0.03) * np.sqrt(2) if key in CONTAINERS else OBJECTS[key].footprint
+            for _ in range(200):
+                x, y = rng.uniform(*PLACE_X), rng.uniform(*PLACE_Y)
+                if np.hypot(x, y) <= REACH and all(
+                    np.hypot(x - px, y - py) >= radius + r + 0.03 for px, py, r in placed
+                ):
+                    break
+            else:
+                break
+            placed.append((x, y, radius))
+            if key in CONTAINERS:
+                containers[key] = (x, y)
+            else:
+                objects[key] = (x, y, rng.uniform(-np.pi, np.pi))
+        if len(objects) == len(chosen):
+            return Layout(containers, objects)
+    raise RuntimeError(f"kuka: no free layout found for seed {seed}")
+
+
+class KukaScene:
+    def __init__(self, config: KukaConfig):
+        import pybullet
+        import pybullet_data
+
+        self.config, self.pb = config, pybullet
+        pb = pybullet
+        self.client = pb.connect(pb.DIRECT)
+        self.kw = kw = {"physicsClientId": self.client}
+        self._files = tempfile.TemporaryDirectory(prefix="vkt_kuka_")
+        pb.setAdditionalSearchPath(pybullet_data.getDataPath(), **kw)
+        pb.setGravity(0, 0, -9.81, **kw)
+        pb.setTimeStep(1.0 / config.physics_hz, **kw)
+        floor = pb.createVisualShape(pb.GEOM_BOX, halfExtents=[2, 2, 0.01], rgbaColor=[0.55, 0.56, 0.6, 1], **kw)
+        pb.createMultiBody(0, -1, floor, [0, 0, -0.75], **kw)
+        half = [(TABLE_X[1] - TABLE_X[0]) / 2, (TABLE_Y[1] - TABLE_Y[0]) / 2, TABLE_THICKNESS / 2]
+        table = [sum(TABLE_X) / 2, sum(TABLE_Y) / 2, -TABLE_THICKNESS / 2]
+        self.table = pb.createMultiBody(
+            0,
+            pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half, **kw),
+            pb.createVisualShape(pb.GEOM_BOX, halfExtents=half, rgbaColor=[0.62, 0.47, 0.33, 1], **kw),
+            table,
+            **kw,
+        )
+        urdf = kuka_robot.simulator_urdf(Path(self._files.name))
+        self.robot = pb.loadURDF(str(urdf), [0, 0, 0], useFixedBase=True, **kw)
+        joints = {pb.getJointInfo(self.robot, i, **kw)[1].decode(): i for i in range(pb.getNumJoints(self.robot, **kw))}
+        links = {pb.getJointInfo(self.robot, i, **kw)[12].decode(): i for i in range(pb.getNumJoints(self.robot, **kw))}
+        self.arm = [joints[j] for j in kuka_robot.ARM_JOINTS]
+        self.fingers = [joints[j] for j in kuka_robot.FINGER_JOINTS]
+        self.finger_links = {links["wsg50_finger_left"], links["wsg50_finger_right"]}
+        self.tcp_link = links["wsg50_tcp"]
+        movable = [
+            i
+            for i in range(pb.getNumJoints(self.robot, **kw))
+            if pb.getJointInfo(self.robot, i, **kw)[2] != pb.JOINT_FIXED
+        ]
+        if movable != [*self.arm, *self.fingers]:
+            raise RuntimeError(f"kuka: unexpected joint order in {urdf}: {movable}")
+        limits = [pb.getJointInfo(self.robot, i, **kw)[8:10] for i in movable]
+        self.lower, self.upper = [lo for lo, _ in limits], [hi for _, hi in limits]
+        for link in self.finger_links:
+            pb.changeDynamics(self.robot, link, lateralFriction=2.0, spinningFriction=0.02, **kw)
+        self.containers = {key: self._make_container(c) for key, c in CONTAINERS.items()}
+        self.objects = {key: self._make_object(o) for key, o in OBJECTS.items()}
+        self.home = self._solve_home()
+        self._initial = pb.saveState(**kw)
+        self._camera = self._make_camera()
+
+    # --- bodies ---------------------------------------------------------------------------------------------
+    def _make_container(self, c) -> int:
+        pb, kw = self.pb, self.kw
+        h, w, s = c.height, c.wall, c.inner / 2 + c.wall
+        boxes = [((0, 0, w / 2), (s, s, w / 2))]  # floor
+        for dx, dy in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+            centre = (dx * (s - w / 2), dy * (s - w / 2), h / 2)
+            half = (w / 2 if dx else s, w / 2 if dy else s, h / 2)
+            boxes.append((centre, half))
+        collision = pb.createCollisionShapeArray(
+            [pb.GEOM_BOX] * 5, halfExtents=[b[1] for b in boxes], collisionFramePositions=[b[0] for b in boxes], **kw
+        )
+        visual = pb.createVisualShapeArray(
+            [pb.GEOM_BOX] * 5,
+            halfExtents=[b[1] for b in boxes],
+            visualFramePositions=[b[0] for b in boxes],
+            rgbaColors=[c.rgba] * 5,
+            **kw,
+        )
+        return pb.createMultiBody(0, collision, visual, [0, 0, -5], **kw)
+
+    def _make_object(self, o) -> int:
+        pb, kw = self.pb, self.kw
+        sx, sy, sz = o.size
+        if o.kind in ("box", "bottle"):
+            body = sz * (0.85 if o.kind == "bottle" else 1.0)
+            shapes = [(pb.GEOM_BOX, {"halfExtents": [sx / 2, sy / 2, body / 2]}, (0, 0, body / 2 - sz / 2))]
+            if o.kind == "bottle":  # the cap
+                shapes.append(
+                    (pb.GEOM_CYLINDER, {"radius": 0.013, "height": sz - body}, (0, 0, sz / 2 - (sz - body) / 2))
+                )
+        elif o.kind == "cylinder":
+            shapes = [(pb.GEOM_CYLINDER, {"radius": sx / 2, "height": sz}, (0, 0, 0))]
+        else:
+            shapes = [(pb.GEOM_SPHERE, {"radius": sx / 2}, (0, 0, 0))]
+        collisions, visuals = [], []
+        for kind, size, offset in shapes:
+            collisions.append(pb.createCollisionShape(kind, collisionFramePosition=offset, **size, **kw))
+            visual_size = {"length" if k == "height" else k: v for k, v in size.items()}
+            visuals.append(
+                pb.createVisualShape(kind, visualFramePosition=offset, rgbaColor=o.rgba, **visual_size, **kw)
+            )
+        if len(shapes) == 1:
+            body = pb.createMultiBody(o.mass, collisions[0], visuals[0], [0, 0, -5], **kw)
+        else:  # the cap as a fixed link
+            body = pb.createMultiBody(
+                o.mass * 0.9,
+                collisions[0],
+                visuals[0],
+                [0, 0, -5],
+                linkMasses=[o.mass * 0.1],
+                linkCollisionShapeIndices=[collisions[1]],
+                linkVisualShapeIndices=[visuals[1]],
+                linkPositions=[(0, 0, 0)],
+                linkOrientations=[(0, 0, 0, 1)],
+                linkInertialFramePositions=[(0, 0, 0)],
+                linkInertialFrameOrientations=[(0, 0, 0, 1)],
+                linkParentIndices=[0],
+                linkJointTypes=[pb.JOINT_FIXED],
+                linkJointAxis=[(0, 0, 1)],
+                **kw,
+            )
+        rolling = 0.002 if o.kind in ("sphere", "cylinder") else 0.0
+        pb.changeDynamics(body, -1, lateralFriction=1.0, spinningFriction=0.002, rollingFriction=rolling, **kw)
+        return body
+
+    # --- reset and control ----------------------------------------------------------------------------------
+    def reset(self, layout: Layout) -> None:
+        pb, kw = self.pb, self.kw
+        pb.restoreState(self._initial, **kw)
+        for joint, value in zip([*self.arm, *self.fingers], self.home, strict=True):
+            pb.resetJointState(self.robot, joint, value, **kw)
+        for key, body in self.containers.items():
+            x, y = layout.containers.get(key, (0.0, 3.0))
+            pb.resetBasePositionAndOrientation(body, [x, y, 0.0], [0, 0, 0, 1], **kw)
+        for i, (key, body) in enumerate(self.objects.items()):
+            if key in layout.objects:
+                x, y, yaw = layout.objects[key]
+                z = OBJECTS[key].size[2] / 2 + 1e-3
+            else:  # off the table, out of sight
+                x, y, z, yaw = -2.0, 3.0 + 0.3 * i, 0.1, 0.0
+            pb.resetBasePositionAndOrientation(body, [x, y, z], pb.getQuaternionFromEuler([0, 0, yaw]), **kw)
+        self.command(np.array([*HOME, 0.0]), gripper_open=True, substeps=24)
+
+    def _solve_home(self) -> tuple[float, ...]:
+        for joint, value in zip([*self.arm, *self.fingers], REST, strict=True):
+            self.pb.resetJointState(self.robot, joint, value, **self.kw)
+        q = self.inverse_kinematics(np.array([*HOME, 0.0]), iterations=4)
+        return (*q, kuka_robot.STROKE * 0.9, kuka_robot.STROKE * 0.9)
+
+    def inverse_kinematics(self, pose: np.ndarray, iterations: int = 1) -> np.ndarray:
+        """Arm joint positions (7,) for a top-down tool at pose = (x, y, z, yaw)."""
+        pb, kw = self.pb, self.kw
+        orientation = pb.getQuaternionFromEuler([np.pi, 0.0, pose[3]])
+        ranges = [hi - lo for lo, hi in zip(self.lower, self.upper, strict=True)]
+        saved = [pb.getJointState(self.robot, j, **kw)[0] for j in self.arm]
+        q = np.array(saved)
+        for _ in range(iterations):
+            q = np.array(
+                pb.calculateInverseKinematics(
+                    self.robot,
+                    self.tcp_link,
+                    pose[:3],
+                    orientation,
+                    self.lower,
+                    self.upper,
+                    ranges,
+                    REST,
+                    maxNumIterations=self.config.ik_iterations,
+                    residualThreshold=1e-5,
+                    **kw,
+                )[:7]
+            )
+            if iterations > 1:
+                for joint, value in zip(self.arm, q, strict=True):
+                    pb.resetJointState(self.robot, joint, value, **kw)
+        if iterations > 1:
+            for joint, value in zip(self.arm, saved, strict=True):
+                pb.resetJointState(self.robot, joint, value, **kw)
+        return q
+
+    def command(self, pose: np.ndarray, gripper_open: bool, substeps: int | None = None) -> None:
+        pb, kw = self.pb, self.kw
+        q = self.inverse_kinematics(pose)
+        for joint, target in zip(self.arm, q, strict=True):  # speed-limited, so that a far target is no blow
+            pb.setJointMotorControl2(
+                self.robot, joint, pb.POSITION_CONTROL, target, force=300.0, positionGain=0.3, maxVelocity=2.0, **kw
+            )
+        width = kuka_robot.STROKE * 0.9 if gripper_open else 0.0
+        pb.setJointMotorControlArray(
+            self.robot, self.fingers, pb.POSITION_CONTROL, targetPositions=[width, width], forces=[60.0, 60.0], **kw
+        )
+        for _ in range(substeps or self.config.substeps):
+            pb.stepSimulation(**kw)
+
+    # --- state ----------------------------------------------------------------------------------------------
+    def joint_positions(self) -> np.ndarray:
+        """(9,) in the robot spec's order: lbr_iiwa_joint_1..7, then the left and right fingers."""
+        return np.array([s[0] for s in self.pb.getJointStates(self.robot, [*self.arm, *self.fingers], **self.kw)])
+
+    def tcp(self) -> np.ndarray:
+        return np.array(self.pb.getLinkState(self.robot, self.tcp_link, computeForwardKinematics=True, **self.kw)[4])
+
+    def tcp_yaw(self) -> float:
+        x, y, z, w = self.pb.getLinkState(self.robot, self.tcp_link, computeForwardKinematics=True, **self.kw)[5]
+        return float(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
+
+    def object_pose(self, key: str) -> tuple[np.ndarray, float]:
+        position, orientation = self.pb.getBasePositionAndOrientation(self.objects[key], **self.kw)
+        return np.array(position), float(self.pb.getEulerFromQuaternion(orientation)[2])
+
+    def container_position(self, key: str) -> np.ndarray:
+        return np.array(self.pb.getBasePositionAndOrientation(self.containers[key], **self.kw)[0])
+
+    def grasped(self, key: str) -> bool:
+        touching = {c[4] for c in self.pb.getContactPoints(self.objects[key], self.robot, **self.kw)}
+        return self.finger_links <= touching
+
+    def inside(self, key: str, container: str) -> bool:
+        """The object's centre lies within the container's walls, below their top, and the gripper let go."""
+        position, _ = self.object_pose(key)
+        centre, shape = self.container_position(container), CONTAINERS[container]
+        within = np.all(np.abs(position[:2] - centre[:2]) < shape.inner / 2)
+        touching = self.pb.getContactPoints(self.objects[key], self.robot, **self.kw)
+        return bool(within and position[2] < shape.height + OBJECTS[key].size[2] / 2 and not touching)
+
+    # --- camera ---------------------------------------------------------------------------------------------
+    def _make_camera(self):
+        pb, c = self.pb, self.config
+        view = pb.computeViewMatrix(c.camera_eye, c.camera_target, [0, 0, 1], **self.kw)
+        projection = pb.computeProjectionMatrixFOV(c.camera_fovy, c.width / c.height, 0.05, 4.0, **self.kw)
+        return (
+            view,
+            projection,
+            Camera.from_pybullet(view, projection, c.width, c.height, name="front", tiny_renderer=True),
+        )
+
+    @property
+    def camera(self) -> Camera:
+        return self._camera[2]
+
+    def render(self, segmentation: bool = False):
+        """RGB (H, W, 3) uint8 and, with `segmentation`, the body-id mask and the depth buffer (metres)."""
+        pb, c = self.pb, self.config
+        view, projection, _ = self._camera
+        _, _, rgb, depth, seg = pb.getCameraImage(
+            c.width,
+            c.height,
+            view,
+            projection,
+            shadow=0,
+            renderer=pb.ER_TINY_RENDERER,
+            flags=0 if segmentation else pb.ER_NO_SEGMENTATION_MASK,
+            **self.kw,
+        )
+        image = np.asarray(rgb, dtype=np.uint8).reshape(c.height, c.width, 4)[..., :3].copy()
+        if not segmentation:
+            return image, None, None
+        near, far = 0.05, 4.0
+        z = np.asarray(depth, dtype=np.float64).reshape(c.height, c.width)
+        return image, np.asarray(seg).reshape(c.height, c.width), far * near / (far - (far - near) * z)
+
+    def close(self) -> None:
+        if self.client is not None:
+            self.pb.disconnect(**self.kw)
+            self.client = None
+            self._files.cleanup()
+
+
+def robot_spec_path() -> str:
+    """The vkt_chain spec of the iiwa + WSG50 (checked to load)."""
+    load_robot_spec(kuka_robot.SPEC)
+    return str(kuka_robot.SPEC)

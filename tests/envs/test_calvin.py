@@ -1,0 +1,238 @@
+"""The Calvin-protocol tabletop: oracle, experts, chains, evaluator, play data, labels and bad input."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from vkt_chain import load_robot_spec
+from vkt_envs.calvin import CalvinConfig, MakeCalvin, layout, make_env, make_expert, throughput_cases
+from vkt_envs.calvin.chain_eval import ChainResult, evaluate_chains, summarize, write_chain_record
+from vkt_envs.calvin.chains import Chain, check_chain, sample_chains
+from vkt_envs.calvin.expert import plan
+from vkt_envs.calvin.play import record_play
+from vkt_envs.calvin.symbolic import feasible_start, from_initial, infeasible
+from vkt_envs.calvin.tasks import TASK_NAMES, TASKS
+from vkt_envs.protocols import Env
+from vkt_envs.recording import record
+
+
+@pytest.fixture(scope="module")
+def env():
+    env = make_env(render=False)
+    yield env
+    env.close()
+
+
+def run_plan(env, task: str, seed: int) -> bool:
+    """Reset to a start where `task` is feasible, play the expert's whole plan; did the oracle fire?"""
+    env.reset(seed, task)
+    fired = False
+    for action in plan(env.task, env):
+        fired |= env.step(action).success
+    return fired
+
+
+class HoldStill:
+    """Keeps the hand where it is: the no-op policy."""
+
+    def __init__(self, env):
+        self.env = env
+
+    def reset(self, instruction: str) -> None:
+        pass
+
+    def act(self, observation):
+        state = self.env.scene.snapshot()
+        return np.array([[*state.tcp, np.pi, 0.0, 0.0, 1.0 if state.gripper > 0.03 else -1.0]])
+
+
+def chain_on_robot(env, scene, joint_positions, camera, n_points=100) -> tuple[float, int]:
+    """Share of the chain's unoccluded points (nothing but the robot in front of them) on robot pixels."""
+    points = load_robot_spec(env.robot).chain().points_3d(torch.from_numpy(joint_positions), n_points=n_points)
+    projection = camera.project(points)
+    _, segmentation, depth = scene.render(segmentation=True)
+    body = segmentation & ((1 << 24) - 1)  # PyBullet packs the link index above bit 24
+    on = seen = 0
+    for (u, v), visible, z in zip(
+        projection.pixels.round().long().numpy(), projection.visible, projection.depth, strict=True
+    ):
+        if visible:
+            robot = body[v, u] == scene.robot
+            if robot or depth[v, u] > float(z) - 0.01:
+                seen += 1
+                on += int(robot)
+    return on / max(seen, 1), seen
+
+
+# --- without a simulator ------------------------------------------------------------------------------------
+def test_tasks_cover_calvins_families_with_several_annotations():
+    assert len(TASK_NAMES) >= 20
+    families = {t.family for t in TASKS.values()}
+    expected = {"drawer", "slider", "led", "bulb", "lift", "push", "rotate", "stack", "unstack", "push_into_drawer"}
+    assert expected <= families
+    assert all(len(set(t.annotations)) >= 3 for t in TASKS.values())
+
+
+def test_every_sampled_chain_is_feasible_and_sampling_is_deterministic():
+    chains = sample_chains(300, seed=0)
+    assert chains == sample_chains(300, seed=0) and chains != sample_chains(300, seed=1)
+    assert all(len(c.tasks) == 5 for c in chains)
+    for chain in chains:
+        states = check_chain(chain)  # raises on the first infeasible task
+        for state, task in zip(states, chain.tasks, strict=False):
+            assert infeasible(TASKS[task], state) is None
+    used = {task for chain in chains for task in chain.tasks}
+    assert len(used) == len(TASK_NAMES)  # every task shows up in 300 chains
+
+
+def test_infeasible_chains_and_bad_names_are_refused_clearly():
+    start = layout.initial_state(3)
+    closing = "open_drawer" if start.drawer > layout.DRAWER_IS_OPEN else "close_drawer"
+    with pytest.raises(ValueError, match=rf"task 1 '{closing}' cannot be done because the drawer is already"):
+        check_chain(Chain(3, (closing,)))
+    with pytest.raises(ValueError, match=r"task 2 'stack_block' cannot be done because the hand holds no block"):
+        check_chain(Chain(3, ("turn_on_led" if not start.led else "turn_off_led", "stack_block")))
+    with pytest.raises(ValueError, match=r"is infeasible: task 1 'stack_block' cannot be done"):
+        evaluate_chains(MakeCalvin(), make_expert, [Chain(3, ("stack_block",))], workers=1)  # before any env is built
+    with pytest.raises(ValueError, match=r"unknown tasks \['fly'\]"):
+        Chain(0, ("open_drawer", "fly"))
+    with pytest.raises(ValueError, match=r"number of chains must be at least 1"):
+        sample_chains(0)
+    with pytest.raises(ValueError, match=r"CalvinConfig.width must be a positive integer"):
+        CalvinConfig(width=0)
+    with pytest.raises(ValueError, match=r"CalvinConfig.robot_meshes must be 'collision' or 'visual'"):
+        CalvinConfig(robot_meshes="fancy")
+    assert from_initial(start).where == dict.fromkeys(layout.BLOCKS, "table")
+
+
+def test_summary_follows_calvins_definitions(tmp_path):
+    tasks = ("open_drawer", "turn_on_led", "lift_red_block_table", "stack_block", "close_drawer")
+    results = [
+        ChainResult(0, 1, tasks, (True, True, False), (90, 60, 360)),
+        ChainResult(1, 2, tasks, (True,) * 5, (90, 60, 70, 40, 100)),
+        ChainResult(2, 3, tasks, (False,), (360,)),
+    ]
+    summary = summarize(results)
+    assert summary["success_rates"] == pytest.approx([2 / 3, 2 / 3, 1 / 3, 1 / 3, 1 / 3])
+    assert summary["average_length"] == pytest.approx(sum(summary["success_rates"])) == pytest.approx(7 / 3)
+    assert summary["per_task"]["open_drawer"] == {"successes": 2, "attempts": 3, "rate": 2 / 3}
+    assert summary["per_task"]["lift_red_block_table"]["rate"] == 0.5
+    record = write_chain_record(tmp_path / "chains.json", results, policy="test")
+    assert json.loads((tmp_path / "chains.json").read_text()) == record and record["results"][2]["seed"] == 3
+
+
+# --- in the simulator ----------------------------------------------------------------------------------------
+@pytest.mark.sim
+@pytest.mark.parametrize("task", TASK_NAMES)
+def test_oracle_fires_on_the_experts_execution_and_not_on_a_no_op(env, task):
+    assert run_plan(env, task, seed=0), f"the expert's execution of {task} did not satisfy the oracle"
+    observation = env.reset(0, task)
+    still = HoldStill(env)
+    for _ in range(25):
+        result = env.step(still.act(observation)[0])
+        observation = result.observation
+        assert not result.success, f"the oracle of {task} fired while the robot held still"
+
+
+@pytest.mark.sim
+@pytest.mark.slow
+@pytest.mark.parametrize("task", TASK_NAMES)
+def test_experts_succeed_on_more_seeds(env, task):
+    assert all(run_plan(env, task, seed) for seed in (1, 2, 3))
+
+
+@pytest.mark.sim
+def test_resets_are_deterministic_by_seed():
+    env = make_env(width=64, height=64)
+    try:
+        first = env.reset(5, "push_blue_block_left")
+        for action in plan(env.task, env)[:40]:
+            env.step(action)
+        again = env.reset(5, "push_blue_block_left")
+        fresh = make_env(width=64, height=64)
+        other = fresh.reset(5, "push_blue_block_left")
+        fresh.close()
+        for observation in (again, other):
+            np.testing.assert_array_equal(observation.images["static"], first.images["static"])
+            np.testing.assert_allclose(observation.joint_positions, first.joint_positions, atol=1e-9)
+        blocks = env.scene.snapshot().blocks
+        start, _ = feasible_start(layout.initial_state(5), TASKS["push_blue_block_left"], 5)
+        for color, (x, y, _) in start.blocks.items():  # the seeded layout, settled by a few millimetres at most
+            np.testing.assert_allclose(blocks[color].position[:2], (x, y), atol=3e-3)
+        assert not np.array_equal(env.reset(6, "push_blue_block_left").images["static"], first.images["static"])
+    finally:
+        env.close()
+
+
+@pytest.mark.sim
+def test_recorded_chain_labels_lie_on_the_robot():
+    env = make_env()  # 200 x 200, as Calvin's static camera
+    try:
+        assert isinstance(env, Env) and env.robot == "panda"
+        (episode,) = record(env, make_expert, episodes=1, seed=0, task="open_drawer", n_points=100)
+        assert episode.metadata["success"] and episode.chains.shape == (episode.length, 1, 100, 2)
+        check = {0, episode.length // 2, episode.length - 1}
+        observation = env.reset(0, "open_drawer")  # the same seed replays the same episode
+        expert = make_expert(env)
+        expert.reset(observation.instruction)
+        step = 0
+        while step < episode.length:
+            for action in expert.act(observation):
+                if step in check:
+                    np.testing.assert_allclose(observation.joint_positions, episode.joint_positions[step], atol=1e-9)
+                    share, seen = chain_on_robot(
+                        env, env.scene, observation.joint_positions, observation.cameras["static"]
+                    )
+                    assert seen >= 60 and share >= 0.9, f"step {step}: {share:.0%} of {seen} chain points on the robot"
+                observation = env.step(action).observation
+                step += 1
+        # the check can fail: a wrong joint configuration puts the chain off the robot
+        wrong = episode.joint_positions[-1] + np.array([0.8, -0.5, 0, 0.6, 0, 0, 0, 0, 0])
+        share, _ = chain_on_robot(env, env.scene, wrong, observation.cameras["static"])
+        assert share < 0.9
+    finally:
+        env.close()
+
+
+@pytest.mark.sim
+def test_play_episodes_hold_annotated_consecutive_subtasks():
+    env = make_env(width=64, height=64)
+    try:
+        (episode,) = record_play(env, episodes=1, seed=2, subtasks=2, n_points=40)
+    finally:
+        env.close()
+    assert episode.task == "play" and len(episode.segments) == 2
+    first, second = episode.segments
+    assert first.start == 0 and first.end == second.start and second.end == episode.length
+    for segment in episode.segments:
+        assert segment.instruction in TASKS[segment.task].annotations
+        assert episode.instruction_at(segment.start) == segment.instruction
+    assert episode.actions.shape == (episode.length, 7) and set(np.unique(episode.actions[:, 6])) <= {-1.0, 1.0}
+
+
+@pytest.mark.sim
+def test_chain_evaluator_runs_the_expert_and_stops_a_failing_policy():
+    chains = sample_chains(2, seed=0)
+    results = evaluate_chains(MakeCalvin({"render": False}), make_expert, chains, workers=1)
+    assert [r.seed for r in results] == [c.seed for c in chains] and all(r.length == 5 for r in results)
+    assert summarize(results)["average_length"] == 5.0
+    still = evaluate_chains(MakeCalvin({"render": False}), HoldStill, chains[:1], workers=1, max_steps=20)
+    assert still[0].successes == (False,) and still[0].steps == (20,)
+
+
+@pytest.mark.sim
+def test_bad_task_action_and_annotation_are_named(env):
+    with pytest.raises(ValueError, match=r"calvin: unknown task 'open_the_fridge'; expected one of \['open_drawer'"):
+        env.reset(0, "open_the_fridge")
+    env.reset(0, "open_drawer")
+    with pytest.raises(ValueError, match=r"calvin: action must have shape \(7,\)"):
+        env.step(np.zeros(6))
+    with pytest.raises(ValueError, match=r"is not an annotation of open_drawer"):
+        env.begin("open_drawer", "open sesame")
+    assert env.infeasible("open_drawer") is None and "already closed" in env.infeasible("close_drawer")
+    names = [name for name, options in throughput_cases()]
+    assert names and all(name.startswith("calvin/") for name in names)
