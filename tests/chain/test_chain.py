@@ -84,3 +84,8 @@ def test_keypoint_chain_samples_between_annotated_keypoints_only():
     assert not none.visible.any()
     outside = chain.render(keypoints, width=32, height=32, n_points=7)
     assert outside.visible.tolist() == [True] * 5 + [False] * 2  # v = 40 and 50 lie below a 32 px image
+
+
+def test_a_spec_inside_an_installed_package_loads_by_package_path():
+    spec = load_robot_spec("vkt_chain:robots/panda.yaml")
+    assert spec.model_path.is_file() and spec.chain().edges == load_robot_spec("panda").chain().edges

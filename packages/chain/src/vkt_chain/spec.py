@@ -91,8 +91,11 @@ def robot_names() -> list[str]:
 
 @functools.cache
 def load_robot_spec(name_or_path: str | Path) -> RobotSpec:
-    """A shipped robot by name (see `robot_names()`), or a spec YAML file by path."""
+    """A shipped robot by name (see `robot_names()`), a spec YAML file by path, or one inside an installed
+    package (`vkt_envs:kuka/assets/iiwa_wsg50.yaml`), which stays valid wherever the package is installed."""
     path = Path(name_or_path)
+    if path.suffix in (".yaml", ".yml") and ":" in str(name_or_path):
+        path = resolve_resource(str(name_or_path), Path.cwd())
     if path.suffix not in (".yaml", ".yml"):
         path = ROBOTS_DIR / f"{name_or_path}.yaml"
         if not path.is_file():

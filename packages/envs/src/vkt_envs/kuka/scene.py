@@ -316,7 +316,10 @@ class KukaScene:
             self._files.cleanup()
 
 
+ROBOT_SPEC = "vkt_envs:kuka/assets/iiwa_wsg50.yaml"  # portable: stored in episodes, resolved where installed
+
+
 def robot_spec_path() -> str:
     """The vkt_chain spec of the iiwa + WSG50 (checked to load)."""
-    load_robot_spec(kuka_robot.SPEC)
-    return str(kuka_robot.SPEC)
+    load_robot_spec(ROBOT_SPEC)
+    return ROBOT_SPEC
