@@ -100,18 +100,56 @@ def write_video(frames: Sequence[np.ndarray], path: Path, fps: int = 25) -> None
 
 
 class _Worker:
-    """Per-process state: the environment and policy, built on the first episode and kept."""
+    """Per-process state: the environment and policy, built on the first job and kept."""
 
     env: Env | None = None
     policy: Policy | None = None
 
 
-def _run_episode(make_env, make_policy, seed, task, max_steps, video) -> EpisodeResult:
+def _in_worker(make_env, make_policy, episode_fn, job) -> object:
     if _Worker.env is None:
         _Worker.env = make_env()
         _Worker.policy = make_policy(_Worker.env)
-    steps = max_steps or _Worker.env.max_steps
-    return rollout(_Worker.env, _Worker.policy, seed, task, steps, Path(video) if video else None)
+    return episode_fn(_Worker.env, _Worker.policy, *job)
+
+
+def run_in_workers(
+    make_env: Callable[[], Env],
+    make_policy: Callable[[Env], Policy],
+    episode_fn: Callable[..., object],
+    jobs: Sequence[tuple],
+    workers: int | None = None,
+    description: str = "evaluate",
+) -> list:
+    """`episode_fn(env, policy, *job)` for every job, over spawned worker processes that each build one
+    environment and policy (inline when workers == 1); results in job order. Every protocol's evaluator
+    (single episodes, Calvin's chains, Kuka's trials) runs through here. `episode_fn` must be importable."""
+    workers = min(workers or os.cpu_count() or 1, len(jobs))
+    results: dict[int, object] = {}
+    with tqdm(total=len(jobs), desc=description, unit="episode") as progress:
+        if workers <= 1:
+            try:
+                for i, job in enumerate(jobs):
+                    results[i] = _in_worker(make_env, make_policy, episode_fn, job)
+                    progress.update()
+            finally:
+                if _Worker.env is not None:
+                    _Worker.env.close()
+                _Worker.env = _Worker.policy = None
+        else:
+            with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
+                futures = {
+                    pool.submit(_in_worker, make_env, make_policy, episode_fn, job): i for i, job in enumerate(jobs)
+                }
+                for future in as_completed(futures):
+                    results[futures[future]] = future.result()
+                    progress.update()
+    return [results[i] for i in range(len(jobs))]
+
+
+def rollout_job(env: Env, policy: Policy, seed: int, task, max_steps, video) -> EpisodeResult:
+    """One `rollout` as a worker job (seed, task, step limit or None, video path or None)."""
+    return rollout(env, policy, seed, task, max_steps or env.max_steps, Path(video) if video else None)
 
 
 def evaluate(
@@ -122,27 +160,13 @@ def evaluate(
     description: str = "evaluate",
 ) -> list[EpisodeResult]:
     """Run `config.episodes` seeded episodes over worker processes; results in episode order."""
-    workers = min(config.workers or os.cpu_count() or 1, config.episodes)
     jobs = []
     for i in range(config.episodes):
         video = None
         if i in config.video_episodes:
             video = str(Path(config.video_dir) / f"{task or 'episode'}_{config.start_seed + i}.mp4")
-        jobs.append((make_env, make_policy, config.start_seed + i, task, config.max_steps, video))
-    results: dict[int, EpisodeResult] = {}
-    with tqdm(total=len(jobs), desc=description, unit="episode") as progress:
-        if workers == 1:
-            for i, job in enumerate(jobs):
-                results[i] = _run_episode(*job)
-                progress.update()
-            _Worker.env = _Worker.policy = None
-        else:
-            with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
-                futures = {pool.submit(_run_episode, *job): i for i, job in enumerate(jobs)}
-                for future in as_completed(futures):
-                    results[futures[future]] = future.result()
-                    progress.update()
-    return [results[i] for i in range(len(jobs))]
+        jobs.append((config.start_seed + i, task, config.max_steps, video))
+    return run_in_workers(make_env, make_policy, rollout_job, jobs, config.workers, description)
 
 
 def write_record(path: str | Path, results: Sequence[EpisodeResult], **fields) -> dict:

@@ -17,16 +17,13 @@ import logging
 import os
 import tempfile
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass
-from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
 from vkt_envs.calvin.chains import CHAIN_LENGTH, Chain, check_chain
-from vkt_envs.evaluation import _Worker
+from vkt_envs.evaluation import run_in_workers
 from vkt_envs.protocols import Env, Policy
 
 log = logging.getLogger(__name__)
@@ -73,13 +70,6 @@ def run_chain(env, policy: Policy, chain: Chain, index: int = 0, max_steps: int 
     return ChainResult(index, chain.seed, chain.tasks, tuple(successes), tuple(steps))
 
 
-def _run_chain(make_env, make_policy, chain: Chain, index: int, max_steps: int | None) -> ChainResult:
-    if _Worker.env is None:
-        _Worker.env = make_env()
-        _Worker.policy = make_policy(_Worker.env)
-    return run_chain(_Worker.env, _Worker.policy, chain, index, max_steps)
-
-
 def evaluate_chains(
     make_env: Callable[[], Env],
     make_policy: Callable[[Env], Policy],
@@ -94,26 +84,8 @@ def evaluate_chains(
         raise ValueError("calvin: evaluate_chains needs at least one chain")
     for chain in chains:
         check_chain(chain)
-    workers = min(workers or os.cpu_count() or 1, len(chains))
-    results: dict[int, ChainResult] = {}
-    with tqdm(total=len(chains), desc=description, unit="chain") as progress:
-        if workers == 1:
-            for i, chain in enumerate(chains):
-                results[i] = _run_chain(make_env, make_policy, chain, i, max_steps)
-                progress.update()
-            if _Worker.env is not None:
-                _Worker.env.close()
-            _Worker.env = _Worker.policy = None
-        else:
-            with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
-                futures = {
-                    pool.submit(_run_chain, make_env, make_policy, chain, i, max_steps): i
-                    for i, chain in enumerate(chains)
-                }
-                for future in as_completed(futures):
-                    results[futures[future]] = future.result()
-                    progress.update()
-    return [results[i] for i in range(len(chains))]
+    jobs = [(chain, i, max_steps) for i, chain in enumerate(chains)]
+    return run_in_workers(make_env, make_policy, run_chain, jobs, workers, description)
 
 
 def summarize(results: Sequence[ChainResult], length: int = CHAIN_LENGTH) -> dict:

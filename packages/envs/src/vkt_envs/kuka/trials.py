@@ -7,14 +7,9 @@ of `vkt_envs.evaluation` (environment and policy built once per worker; the poli
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from multiprocessing import get_context
 
-from tqdm import tqdm
-
-from vkt_envs.evaluation import EpisodeResult, _run_episode, _Worker
+from vkt_envs.evaluation import EpisodeResult, rollout_job, run_in_workers
 from vkt_envs.kuka.objects import CONTAINERS, OBJECTS, parse_task, task_name
 from vkt_envs.protocols import Env, Policy
 
@@ -40,24 +35,8 @@ def evaluate_trials(
     description: str = "kuka trials",
 ) -> list[EpisodeResult]:
     """Every trial, in order; each result names its seed and task."""
-    jobs = [(make_env, make_policy, start_seed + i, task, None, None) for i, task in enumerate(trial_tasks(trials))]
-    workers = min(workers or os.cpu_count() or 1, len(jobs))
-    results: dict[int, EpisodeResult] = {}
-    with tqdm(total=len(jobs), desc=description, unit="trial") as progress:
-        if workers == 1:
-            for i, job in enumerate(jobs):
-                results[i] = _run_episode(*job)
-                progress.update()
-            if _Worker.env is not None:
-                _Worker.env.close()
-            _Worker.env = _Worker.policy = None
-        else:
-            with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
-                futures = {pool.submit(_run_episode, *job): i for i, job in enumerate(jobs)}
-                for future in as_completed(futures):
-                    results[futures[future]] = future.result()
-                    progress.update()
-    return [results[i] for i in range(len(jobs))]
+    jobs = [(start_seed + i, task, None, None) for i, task in enumerate(trial_tasks(trials))]
+    return run_in_workers(make_env, make_policy, rollout_job, jobs, workers, description)
 
 
 def summarize_trials(results: Sequence[EpisodeResult]) -> dict:
