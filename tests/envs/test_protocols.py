@@ -68,3 +68,26 @@ def test_bad_task_and_action_are_named(spec):
     env.reset(0)
     with pytest.raises(ValueError, match=r"toy: action must have shape \(2,\) for \['shoulder', 'elbow'\], got \(3,\)"):
         env.step(np.zeros(3))
+
+
+def test_record_tasks_indexes_task_major_and_skips_without_simulating(spec, monkeypatch):
+    from vkt_envs import recording
+
+    env = ToyReach(spec)
+    full = [(i, e.task, e.metadata["seed"]) for i, e in recording.record_tasks(env, GoalExpert, ("reach", "fold"), 2)]
+    assert full == [(0, "reach", 0), (1, "reach", 50), (2, "fold", 10_000), (3, "fold", 10_050)]
+    calls = []
+    real = recording.rollout_expert
+    monkeypatch.setattr(recording, "rollout_expert", lambda *a: calls.append(a[2]) or real(*a))
+    resumed = [
+        (i, e.metadata["seed"]) for i, e in recording.record_tasks(env, GoalExpert, ("reach", "fold"), 2, skip=3)
+    ]
+    assert resumed == [(3, 10_050)] and calls == [10_050]
+
+
+def test_evaluate_tasks_reports_each_task_and_their_mean(spec):
+    from vkt_envs.evaluation import evaluate_tasks
+
+    record_ = evaluate_tasks(MakeToy(spec), GoalExpert, ["reach", "fold"], episodes=2, start_seed=5, workers=1)
+    assert record_["metric"] == "success_rate" and record_["per_task"] == {"reach": 1.0, "fold": 1.0}
+    assert [e["seed"] for e in record_["episodes"]] == [5, 6, 5, 6] and record_["value"] == 1.0

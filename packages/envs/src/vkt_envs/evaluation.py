@@ -169,6 +169,29 @@ def evaluate(
     return run_in_workers(make_env, make_policy, rollout_job, jobs, config.workers, description)
 
 
+def evaluate_tasks(
+    make_env: Callable[[], Env],
+    make_policy: Callable[[Env], Policy],
+    tasks: Sequence[str],
+    episodes: int,
+    start_seed: int,
+    workers: int | None = None,
+    max_steps: int | None = None,
+    description: str = "evaluate",
+) -> dict:
+    """The RLBench-style protocol (also ALOHA's, with one task): `episodes` seeded episodes of every task;
+    the success rate of each task and their mean."""
+    jobs = [(start_seed + i, task, max_steps, None) for task in tasks for i in range(episodes)]
+    results = run_in_workers(make_env, make_policy, rollout_job, jobs, workers, description)
+    per_task = {t: float(np.mean([r.success for r in results if r.task == t])) for t in tasks}
+    return {
+        "metric": "success_rate",
+        "value": float(np.mean(list(per_task.values()))),
+        "per_task": per_task,
+        "episodes": [asdict(r) for r in results],
+    }
+
+
 def write_record(path: str | Path, results: Sequence[EpisodeResult], **fields) -> dict:
     """The run's JSON record: every episode's seed, success, steps and max reward, plus `fields` (env, policy,
     config hash, ...); written atomically."""

@@ -48,6 +48,41 @@ def record(
         )
 
 
+def task_seed(seed: int, task_index: int, demo: int) -> int:
+    """The first seed demo `demo` of task `task_index` tries; failures try the next ones (up to 3)."""
+    return seed + 10_000 * task_index + 50 * demo
+
+
+def record_tasks(
+    env: Env,
+    make_expert: ExpertFactory,
+    tasks: tuple[str, ...],
+    demos_per_task: int,
+    seed: int = 0,
+    n_points: int = 100,
+    skip: int = 0,
+) -> Iterator[tuple[int, Episode]]:
+    """(index, episode) for `demos_per_task` successful demonstrations of each task, indexed task-major; the
+    first `skip` are not simulated at all (a resumed `prepare`), since every demo has seeds of its own."""
+    chain = load_robot_spec(env.robot).chain()
+    total = len(tasks) * demos_per_task
+    with tqdm(total=total, initial=min(skip, total), desc=f"record {env.name}", unit="episode") as progress:
+        for t, task in enumerate(tasks):
+            for d in range(demos_per_task):
+                index = t * demos_per_task + d
+                if index < skip:
+                    continue
+                first = task_seed(seed, t, d)
+                for attempt in range(3):
+                    episode = rollout_expert(env, make_expert, first + attempt, task, chain, n_points)
+                    if episode.metadata["success"]:
+                        break
+                else:
+                    raise RuntimeError(f"{env.name}/{task}: the expert failed seeds {first}..{first + 2}")
+                progress.update()
+                yield index, episode
+
+
 def rollout_expert(env: Env, make_expert: ExpertFactory, seed: int, task: str | None, chain, n_points: int) -> Episode:
     observation = env.reset(seed, task)
     expert = make_expert(env)

@@ -62,3 +62,25 @@ def throughput_cases() -> list[tuple[str, dict]]:
 
 
 __all__ = ["CalvinConfig", "MakeCalvin", "make_env", "make_expert", "throughput_cases"]
+
+
+def record_dataset(env, tasks=(), demos_per_task: int = 10, seed: int = 0, n_points: int = 100, skip: int = 0):
+    """(index, episode) for `demos_per_task` play episodes (Calvin's data is play, not per-task demos; `tasks`
+    is unused). The episodes come from one seeded stream, so the first `skip` are simulated but not returned."""
+    from vkt_envs.calvin.play import record_play
+
+    for index, episode in enumerate(record_play(env, episodes=demos_per_task, seed=seed, n_points=n_points)):
+        if index >= skip:
+            yield index, episode
+
+
+def evaluate_protocol(make_env, make_policy, tasks, episodes: int, start_seed: int, workers=None, max_steps=None):
+    """Calvin's protocol: `episodes` 5-task chains sampled with seed `start_seed`, a chain stops at its first
+    failure; success rate at each chain step, average length, per-task success."""
+    from vkt_envs.calvin.chain_eval import evaluate_chains, summarize
+    from vkt_envs.calvin.chains import sample_chains
+
+    results = evaluate_chains(make_env, make_policy, sample_chains(episodes, seed=start_seed), workers, max_steps)
+    summary = summarize(results)
+    per_task = {task: entry["rate"] for task, entry in summary["per_task"].items()}
+    return {"metric": "average_length", "value": summary["average_length"], **summary, "per_task": per_task}

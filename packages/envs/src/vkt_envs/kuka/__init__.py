@@ -57,3 +57,32 @@ def throughput_cases() -> list[tuple[str, dict]]:
 
 
 __all__ = ["KukaConfig", "MakeKuka", "make_env", "make_expert", "throughput_cases"]
+
+
+def record_dataset(env, tasks=(), demos_per_task: int = 5, seed: int = 0, n_points: int = 100, skip: int = 0):
+    """(index, episode): `demos_per_task` successful demonstrations of each object-container pair (the
+    paper: 5 per pair, 90 in all). The environment must record frames (`record_frames=True`)."""
+    from vkt_envs.kuka.demos import record_demos
+    from vkt_envs.kuka.objects import TASKS
+
+    pairs = tuple(tasks) or TASKS
+    for index, episode in enumerate(record_demos(env, demos_per_task, seed, n_points, pairs)):
+        if index >= skip:
+            yield index, episode
+
+
+def evaluate_protocol(make_env, make_policy, tasks, episodes: int, start_seed: int, workers=None, max_steps=None):
+    """The paper's real-robot protocol: `episodes` trials over random layouts (65 in the paper), success per
+    object as k/n and overall."""
+    from dataclasses import asdict
+
+    from vkt_envs.kuka.trials import evaluate_trials, summarize_trials
+
+    results = evaluate_trials(make_env, make_policy, episodes, start_seed, workers)
+    summary = summarize_trials(results)
+    return {
+        "metric": "success_rate",
+        "value": summary["success_rate"],
+        **summary,
+        "episodes": [asdict(r) for r in results],
+    }
