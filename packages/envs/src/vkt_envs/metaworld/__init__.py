@@ -1,0 +1,39 @@
+"""A 17-task multi-view Meta-World v3 suite (MuJoCo, Sawyer) under the RLBench protocol.
+
+tasks   SUITE: the 17 tasks standing in for the paper's RLBench tasks (the mapping table), instructions
+env     MetaWorldSuite: front/left/right cameras, absolute end-effector target + gripper actions, success flag
+expert  MetaWorldExpert: Meta-World's scripted policies, their delta actions turned into absolute targets
+
+    from vkt_envs.metaworld import make_env, make_expert
+    env = make_env(cameras=["front", "left", "right"], width=128, height=128)
+    observation = env.reset(seed=0, task="drawer-open")
+    expert = make_expert(env)
+"""
+
+from __future__ import annotations
+
+from vkt_envs.metaworld.env import CAMERAS, RIG, MetaWorldConfig, MetaWorldSuite
+from vkt_envs.metaworld.expert import MetaWorldExpert
+from vkt_envs.metaworld.tasks import SUITE, TASKS, SuiteTask
+
+__all__ = [
+    "CAMERAS",
+    "RIG",
+    "SUITE",
+    "TASKS",
+    "MetaWorldConfig",
+    "MetaWorldExpert",
+    "MetaWorldSuite",
+    "SuiteTask",
+    "make_env",
+    "make_expert",
+]
+
+
+def make_env(**options) -> MetaWorldSuite:
+    """The environment; options are `MetaWorldConfig` fields (cameras, width, height, max_steps, ...)."""
+    return MetaWorldSuite(MetaWorldConfig.from_options(**options))
+
+
+def make_expert(env: MetaWorldSuite) -> MetaWorldExpert:
+    return MetaWorldExpert(env)

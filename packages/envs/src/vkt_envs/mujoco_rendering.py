@@ -1,0 +1,199 @@
+"""Rendering the named cameras of a MuJoCo model for the MuJoCo environments (ALOHA, Meta-World).
+
+Only the cameras an environment was asked for are rendered, at one resolution, with shadows and multisampling off
+by default: in software rendering (OSMesa) shadows cost about 10x and 4x multisampling about 5x. Each image comes
+with the vkt_chain `Camera` that projects onto it (`Camera.from_mujoco`, so the chain of a robot whose model root is
+MuJoCo's world frame lands on the robot's pixels). Segmentation and depth renders check exactly that:
+`chain_on_robot` counts the chain points that fall on the robot's own pixels.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import os
+from collections.abc import Iterable, Mapping
+
+# Headless software rendering unless the user chose otherwise, as vkt_chain does; MuJoCo (and dm_control) read
+# these when first imported, so this module is imported before either in the environment packages.
+os.environ.setdefault("MUJOCO_GL", "osmesa")
+os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
+
+import mujoco
+import numpy as np
+
+from vkt_chain import Camera
+
+
+class CameraRenderer:
+    """Renders `cameras` (public name -> the model's camera name) of `model` at `width` x `height`."""
+
+    def __init__(
+        self, model: mujoco.MjModel, cameras: Mapping[str, str], width: int, height: int, antialias: bool = False
+    ):
+        self.model = model
+        self.cameras = dict(cameras)
+        self.width, self.height = int(width), int(height)
+        missing = [c for c in self.cameras.values() if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, c) < 0]
+        if missing:
+            known = [model.camera(i).name for i in range(model.ncam)]
+            raise ValueError(f"the MuJoCo model has no cameras {missing}; it has {known}")
+        model.vis.quality.shadowsize = 0  # read when the rendering context is made, so before the Renderer
+        if not antialias:
+            model.vis.quality.offsamples = 0
+        model.vis.global_.offwidth = max(model.vis.global_.offwidth, self.width)
+        model.vis.global_.offheight = max(model.vis.global_.offheight, self.height)
+        self._renderer: mujoco.Renderer | None = None
+
+    @property
+    def renderer(self) -> mujoco.Renderer:
+        if self._renderer is None:  # the GL context is made on first use, in the process that renders
+            self._renderer = mujoco.Renderer(self.model, self.height, self.width)
+        return self._renderer
+
+    def images(self, data: mujoco.MjData, names: Iterable[str] | None = None) -> dict[str, np.ndarray]:
+        """(H, W, 3) uint8 per camera, for the current state of `data` (after mj_forward or mj_step)."""
+        out = {}
+        for name in names or self.cameras:
+            self.renderer.update_scene(data, camera=self.cameras[name])
+            out[name] = self.renderer.render().copy()
+        return out
+
+    def placed_cameras(self, data: mujoco.MjData, names: Iterable[str] | None = None) -> dict[str, Camera]:
+        out = {}
+        for name in names or self.cameras:
+            camera = Camera.from_mujoco(self.model, data, self.cameras[name], self.width, self.height)
+            out[name] = dataclasses.replace(camera, name=name) if camera.name != name else camera
+        return out
+
+    def segmentation(self, data: mujoco.MjData, name: str) -> np.ndarray:
+        """(H, W, 2) int: per pixel the id and the `mjtObj` type of the object seen (-1, -1: nothing)."""
+        renderer = self.renderer
+        renderer.enable_segmentation_rendering()
+        try:
+            renderer.update_scene(data, camera=self.cameras[name])
+            return renderer.render().copy()
+        finally:
+            renderer.disable_segmentation_rendering()
+
+    def depth(self, data: mujoco.MjData, name: str) -> np.ndarray:
+        """(H, W) float: distance along the optical axis to the surface seen at each pixel, metres."""
+        renderer = self.renderer
+        renderer.enable_depth_rendering()
+        try:
+            renderer.update_scene(data, camera=self.cameras[name])
+            return renderer.render().copy()
+        finally:
+            renderer.disable_depth_rendering()
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            # Renderer.close frees its GL objects in whichever context is current; with several renderers (one per
+            # Meta-World task) that may be another one's, whose textures it would then delete. Make ours current.
+            context = getattr(self._renderer, "_gl_context", None)
+            if context is not None:
+                context.make_current()
+            self._renderer.close()
+            self._renderer = None
+
+    def __del__(self) -> None:  # before the Renderer's own __del__, so that it too frees in its own context
+        with contextlib.suppress(Exception):  # at interpreter shutdown the GL library may be gone already
+            self.close()
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class RobotParts:
+    """Which of a model's rendered objects belong to the robot: its geoms, and the sites (markers) on its bodies."""
+
+    geoms: np.ndarray  # (ngeom,) bool
+    sites: np.ndarray  # (nsite,) bool
+
+    @classmethod
+    def below(cls, model: mujoco.MjModel, root_bodies: Iterable[str]) -> RobotParts:
+        """The objects of `root_bodies` and of every body below them."""
+        roots = set()
+        for name in root_bodies:
+            body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)
+            if body < 0:
+                raise ValueError(f"the MuJoCo model has no body {name!r}")
+            roots.add(body)
+        inside = np.zeros(model.nbody, dtype=bool)
+        for body in range(model.nbody):  # parents come before their children in MuJoCo's body order
+            inside[body] = body in roots or (body > 0 and inside[model.body_parentid[body]])
+        return cls(inside[model.geom_bodyid], inside[model.site_bodyid])
+
+    def mask(self, segmentation: np.ndarray) -> np.ndarray:
+        """(...) bool: where a segmentation render (..., 2) shows the robot."""
+        ids, types = segmentation[..., 0], segmentation[..., 1]
+        geom = (types == int(mujoco.mjtObj.mjOBJ_GEOM)) & self.geoms[
+            np.where(types == int(mujoco.mjtObj.mjOBJ_GEOM), ids, 0)
+        ]
+        site = (types == int(mujoco.mjtObj.mjOBJ_SITE)) & self.sites[
+            np.where(types == int(mujoco.mjtObj.mjOBJ_SITE), ids, 0)
+        ]
+        return geom | site
+
+
+@dataclasses.dataclass(frozen=True)
+class ChainAgreement:
+    """How a camera's chain points fall on a render: on robot pixels, elsewhere, or hidden behind another object."""
+
+    on_robot: int
+    off_robot: int
+    occluded: int  # a non-robot surface in front of the point: the robot cannot be seen there
+
+    @property
+    def fraction(self) -> float:
+        """Of the unoccluded chain points, the share that falls on robot pixels (1.0 when none is unoccluded)."""
+        seen = self.on_robot + self.off_robot
+        return self.on_robot / seen if seen else 1.0
+
+
+def chain_on_robot(
+    renderer: CameraRenderer,
+    data: mujoco.MjData,
+    name: str,
+    pixels: np.ndarray,
+    depth: np.ndarray,
+    robot: RobotParts,
+    tolerance_px: int = 1,
+) -> ChainAgreement:
+    """Checks chain points of camera `name` against its segmentation and depth renders of the state in `data`.
+
+    `pixels` (N, 2) are the points inside the image (u, v), `depth` (N,) their distance along the optical axis. A
+    point is on the robot when the robot is seen within `tolerance_px` pixels of it (a square window: labels run
+    along link axes, and fingers or links seen edge-on are a pixel or two wide); otherwise it is occluded when the
+    pixel shows something nearer than the point, and off the robot when it does not."""
+    uv = np.round(np.asarray(pixels, dtype=np.float64)).astype(int)
+    u = uv[:, 0].clip(0, renderer.width - 1)
+    v = uv[:, 1].clip(0, renderer.height - 1)
+    robot_mask = robot.mask(renderer.segmentation(data, name))
+    on_robot = np.zeros(len(uv), dtype=bool)
+    for du in range(-tolerance_px, tolerance_px + 1):
+        for dv in range(-tolerance_px, tolerance_px + 1):
+            on_robot |= robot_mask[(v + dv).clip(0, renderer.height - 1), (u + du).clip(0, renderer.width - 1)]
+    occluded = ~on_robot & (renderer.depth(data, name)[v, u] < np.asarray(depth))
+    return ChainAgreement(int(on_robot.sum()), int((~on_robot & ~occluded).sum()), int(occluded.sum()))
+
+
+def recorded_chain_agreement(env, observation, n_points: int = 100, tolerance_px: int = 1) -> dict[str, ChainAgreement]:
+    """Per camera, how the chain labels that `vkt_envs.recording` stores for `observation` fall on the robot.
+
+    `env` is a MuJoCo environment of this package (it exposes `renderer`, `data` and `robot_parts`) whose current
+    state is the one `observation` was made in (its last reset or step)."""
+    import torch
+
+    from vkt_chain import load_robot_spec
+    from vkt_envs.recording import to_episode
+
+    chain = load_robot_spec(env.robot).chain()
+    actions = np.zeros((1, env.action_space.size), dtype=np.float32)
+    episode = to_episode(env, None, [observation], actions, chain, n_points, {})
+    points = chain.points_3d(torch.from_numpy(observation.joint_positions[None]), n_points=n_points)[0]
+    out = {}
+    for c, name in enumerate(env.camera_names):
+        visible = episode.chain_visible[0, c]
+        depth = observation.cameras[name].project(points).depth.numpy()[visible]
+        pixels = episode.chains[0, c][visible]
+        out[name] = chain_on_robot(env.renderer, env.data, name, pixels, depth, env.robot_parts, tolerance_px)
+    return out
