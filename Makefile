@@ -12,6 +12,7 @@ APT_PACKAGES := libosmesa6 libgl1
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 MEMBERS := packages/chain[sim] packages/data[calvin,aloha] packages/model packages/train packages/heads packages/envs packages/pipeline
 PROJECT_FILES := pyproject.toml constraints.txt $(wildcard packages/*/pyproject.toml)
+export PATH := $(abspath $(VENV))/bin:$(PATH)  # dvc's stage commands call `vkt`
 export MUJOCO_GL ?= osmesa
 export PYOPENGL_PLATFORM ?= osmesa
 
@@ -41,9 +42,7 @@ test: setup
 	$(PY) -m pytest
 
 repro: setup
-	@echo "make repro: the DVC pipeline (prepare -> pretrain -> fit_head -> evaluate -> aggregate -> report)"
-	@echo "is not built yet, so no table is regenerated. What exists is vkt_chain; rendering its gallery."
-	$(VENV)/bin/vkt-chain-gallery --out reports/figures/chains
+	$(VENV)/bin/dvc repro
 
 gallery: setup
 	$(VENV)/bin/vkt-chain-gallery --out reports/figures/chains

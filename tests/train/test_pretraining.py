@@ -72,3 +72,13 @@ def test_bct_learns_normalised_actions_through_one_head_per_environment(environm
 def test_bct_action_sizes_must_match_the_data(environments, tmp_path):
     with pytest.raises(ValueError, match=r"action_dims \(7, 5\) must match the datasets' action sizes \(8, 5\)"):
         pretrain(preset("smoke", variant="bct", action_dims=(7, 5)), environments, [1, 1], TRAIN, tmp_path / "x")
+
+
+def test_bct_loss_on_a_batch_of_only_the_narrower_environment(environments):
+    from vkt_model import VisualKinematicsTransformer
+    from vkt_train.pretraining import pretraining_loss
+
+    config = preset("smoke", variant="bct", action_dims=(8, 5))
+    batch = collate([environments[1][i] for i in range(3)])  # 5-d actions only; the heads pad to 8
+    loss, logs = pretraining_loss(config)(VisualKinematicsTransformer(config), batch)
+    assert batch.actions.shape[-1] == 5 and torch.isfinite(loss) and "action_l1" in logs

@@ -17,7 +17,8 @@ def training_loss(output: VKTOutput, batch: Batch, config: VKTConfig) -> tuple[t
     if not config.predicts_chains:
         if output.actions is None:
             raise ValueError("the BCT variant's output has no actions")
-        loss = action_loss(output.actions, batch.actions, batch.action_mask)
+        width = batch.actions.shape[-1]  # the widest environment in this batch; the heads pad to the widest overall
+        loss = action_loss(output.actions[..., :width], batch.actions, batch.action_mask)
         logs["action_l1"] = loss.detach()
         return loss, logs
     if output.chains is None:

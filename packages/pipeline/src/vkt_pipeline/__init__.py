@@ -1,1 +1,2 @@
-"""The DVC stages, the vkt CLI, result records, tables and the Slurm launcher. Not built yet."""
+"""vkt_pipeline: one function per DVC stage (prepare, pretrain, fit_head, evaluate, aggregate, report), the
+`vkt` command line, typed parameters and profiles, result records, LaTeX tables and figures."""

@@ -1,0 +1,102 @@
+# The stage graph: prepare -> pretrain -> fit_head -> evaluate -> aggregate -> report, one `vkt` command each.
+# Matrix stages run once per entry of params.yaml (environments, pretrain.runs, policies); every stage lists only
+# the params it reads. `dvc repro` runs what is out of date; `dvc metrics show` and `dvc plots show` read the results.
+stages:
+  prepare:
+    foreach: ${environments}
+    do:
+      cmd: vkt prepare ${key}
+      deps:
+        - packages/envs/src/vkt_envs
+      params:
+        - seed
+        - samples.n_points
+        - environments.${key}
+      outs:
+        - data/${key}
+
+  pretrain:
+    foreach: ${pretrain.runs}
+    do:
+      cmd: vkt pretrain ${key}
+      deps:  # every environment's data: a run reads those its params.yaml entry names
+        - data/aloha
+        - data/metaworld
+        - data/calvin
+        - data/kuka
+        - packages/model/src/vkt_model
+        - packages/train/src/vkt_train
+      params:
+        - seed
+        - samples
+        - augment
+        - model
+        - pretrain.train
+        - pretrain.runs.${key}
+      outs:
+        - runs/pretrain/${key}
+
+  fit_head:
+    foreach: ${policies}
+    do:
+      cmd: vkt fit-head ${key}
+      deps:
+        - runs/pretrain/${item.backbone}
+        - data/${item.env}
+        - packages/heads/src/vkt_heads
+      params:
+        - seed
+        - samples
+        - heads.train
+        - policies.${key}
+      outs:
+        - runs/policies/${key}
+
+  evaluate:
+    foreach: ${policies}
+    do:
+      cmd: vkt evaluate ${key}
+      deps:
+        - runs/policies/${key}
+        - packages/envs/src/vkt_envs
+      params:
+        - execution
+        - environments.${item.env}
+      outs:
+        - results/eval/${key}
+
+  aggregate:
+    cmd: vkt aggregate
+    deps:
+      - results/eval
+    params:
+      - policies
+    outs:
+      - results/results.csv
+    metrics:
+      - results/metrics.json:
+          cache: false
+
+  report:
+    cmd: vkt report
+    deps:
+      - results/results.csv
+      - runs/policies
+      - packages/pipeline/src/vkt_pipeline
+    params:
+      - profile
+    outs:
+      - reports/tables
+      - reports/figures
+      - reports/SUMMARY.md
+
+plots:
+  - runs/pretrain/vkt_general/metrics.json:
+      x: step
+      y: chain
+  - runs/pretrain/bct_general/metrics.json:
+      x: step
+      y: action_l1
+  - runs/policies/vkt_specialized-calvin/metrics.json:
+      x: step
+      y: head_l1

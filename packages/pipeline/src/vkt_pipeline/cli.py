@@ -1,0 +1,121 @@
+"""vkt: the pipeline's command line. `dvc repro` calls one subcommand per stage; every one reads params.yaml.
+
+    vkt prepare aloha                 record demonstrations into data/aloha/
+    vkt pretrain vkt_general          pretrain a backbone into runs/pretrain/vkt_general/
+    vkt fit-head vkt_general@aloha    deploy it: fit the conv head (VKT) into runs/policies/vkt_general@aloha/
+    vkt evaluate vkt_general@aloha    run the environment's protocol: results/eval/<policy>/run_<k>.json
+    vkt aggregate                     results/results.csv from every record
+    vkt report                        reports/tables/*.tex, reports/figures/*.png, reports/SUMMARY.md
+    vkt profile smoke                 install experiments/smoke.yaml as params.yaml (git restores the default)
+    vkt overlay vkt_general@aloha     draw a policy's predicted chains on frames of its environment
+
+Heavy libraries (torch, simulators, transformers) are imported by the subcommand that needs them, so
+`vkt --help` is instant.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from pathlib import Path
+
+
+def _params(args):
+    from vkt_pipeline.params import load_params
+
+    return load_params(args.params)
+
+
+def _prepare(args) -> None:
+    from vkt_pipeline.stages.prepare import prepare
+
+    prepare(_params(args), args.env)
+
+
+def _pretrain(args) -> None:
+    from vkt_pipeline.stages.pretrain import pretrain
+
+    pretrain(_params(args), args.run)
+
+
+def _fit_head(args) -> None:
+    from vkt_pipeline.stages.fit_head import fit_head
+
+    fit_head(_params(args), args.policy)
+
+
+def _evaluate(args) -> None:
+    from vkt_pipeline.stages.evaluate import evaluate
+
+    evaluate(_params(args), args.policy, workers=args.workers)
+
+
+def _aggregate(args) -> None:
+    from vkt_pipeline.stages.aggregate import aggregate
+
+    aggregate(_params(args))
+
+
+def _report(args) -> None:
+    from vkt_pipeline.stages.report import report
+
+    for path in report(_params(args)):
+        logging.getLogger("vkt").info("wrote %s", path)
+
+
+def _profile(args) -> None:
+    from vkt_pipeline.params import install_profile
+
+    logging.getLogger("vkt").info("installed %s", install_profile(args.name, Path(args.params).parent))
+
+
+def _overlay(args) -> None:
+    from vkt_pipeline.figures import predicted_chains
+
+    for path in predicted_chains(_params(args), Path(args.out), args.policies):
+        logging.getLogger("vkt").info("wrote %s", path)
+
+
+def parser() -> argparse.ArgumentParser:
+    main = argparse.ArgumentParser(
+        prog="vkt", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    main.add_argument("--params", default="params.yaml", help="parameter file (default: params.yaml)")
+    commands = main.add_subparsers(dest="command", required=True)
+    for name, function, argument, text in (
+        ("prepare", _prepare, "env", "record an environment's demonstrations"),
+        ("pretrain", _pretrain, "run", "pretrain one backbone"),
+        ("fit-head", _fit_head, "policy", "deploy a backbone on an environment"),
+    ):
+        command = commands.add_parser(name, help=text)
+        command.add_argument(argument)
+        command.set_defaults(function=function)
+    evaluate = commands.add_parser("evaluate", help="evaluate a policy under its environment's protocol")
+    evaluate.add_argument("policy")
+    evaluate.add_argument("--workers", type=int, default=None, help="worker processes (default: every core)")
+    evaluate.set_defaults(function=_evaluate)
+    commands.add_parser("aggregate", help="collect every evaluation record").set_defaults(function=_aggregate)
+    commands.add_parser("report", help="write the tables, figures and summary").set_defaults(function=_report)
+    profile = commands.add_parser("profile", help="install experiments/NAME.yaml as params.yaml")
+    profile.add_argument("name")
+    profile.set_defaults(function=_profile)
+    overlay = commands.add_parser("overlay", help="draw policies' predicted chains on frames")
+    overlay.add_argument("policies", nargs="+")
+    overlay.add_argument("--out", default="reports/figures")
+    overlay.set_defaults(function=_overlay)
+    return main
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = parser().parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s", datefmt="%H:%M:%S")
+    try:
+        args.function(args)
+    except (ValueError, FileNotFoundError) as err:  # the user's mistake: one clear line, no traceback
+        logging.getLogger("vkt").error("%s", err)
+        sys.exit(2)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,102 @@
+"""The paper's figures from our runs: head loss against pretraining steps (A2), average length against head
+data fraction (A3), and predicted chains on frames of every environment (Fig. 5; EMD vs Chamfer side by side)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+import torch
+
+from vkt_chain import PointSet, draw_point_sets, save_png
+from vkt_data import EpisodeStore, InstructionTokens
+from vkt_pipeline.params import Params
+from vkt_pipeline.policies import build_model
+from vkt_pipeline.tables import Results
+from vkt_pipeline.workspace import data_dir, policy_dir
+
+
+def _save(figure, path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}")
+    figure.savefig(tmp, format="png", dpi=120, bbox_inches="tight")
+    plt.close(figure)
+    tmp.replace(path)
+    return path
+
+
+def head_loss_curves(params: Params, out: Path) -> Path | None:
+    """Fig. A2: the head's behaviour-cloning loss while fitting, one curve per backbone pretraining step."""
+    curves = []
+    for name, policy in params.policies.items():
+        metrics = policy_dir(name) / "metrics.json"
+        if params.runs[policy.backbone].variant == "bct" or not metrics.is_file() or policy.data_fraction != 1.0:
+            continue
+        rows = json.loads(metrics.read_text())
+        step = policy.backbone_step or params.runs[policy.backbone].steps or params.pretrain_train.get("steps")
+        curves.append((policy.env, step, [r["step"] for r in rows], [r["head_l1"] for r in rows]))
+    envs = sorted({c[0] for c in curves if sum(1 for d in curves if d[0] == c[0]) > 1})
+    if not envs:
+        return None
+    figure, axes = plt.subplots(1, len(envs), figsize=(4.5 * len(envs), 3.2), squeeze=False)
+    for axis, env in zip(axes[0], envs, strict=True):
+        for _, step, x, y in sorted((c for c in curves if c[0] == env), key=lambda c: c[1]):
+            axis.plot(x, y, label=f"backbone at step {step}")
+        axis.set(title=f"head fitting on {env}", xlabel="head step", ylabel="behaviour-cloning L1")
+        axis.legend(fontsize=8)
+    return _save(figure, out / "head_loss_vs_pretraining_steps.png")
+
+
+def length_vs_fraction(results: Results, out: Path) -> Path | None:
+    """Fig. A3: Calvin-protocol average length against the fraction of demonstrations the head saw."""
+    points = {}
+    for r in results.rows:
+        if (
+            r["env"] == "calvin"
+            and r["metric"] == "average_length"
+            and r["method"] == "vkt"
+            and r["backbone_step"] == ""
+        ):
+            points.setdefault(float(r["data_fraction"]), []).append(float(r["value"]))
+    if len(points) < 2:
+        return None
+    fractions = sorted(points)
+    means = [np.mean(points[f]) for f in fractions]
+    stds = [np.std(points[f]) for f in fractions]
+    figure, axis = plt.subplots(figsize=(4.5, 3.2))
+    axis.errorbar([100 * f for f in fractions], means, yerr=stds, marker="o", capsize=3)
+    axis.set(xscale="log", xlabel="head training data (%)", ylabel="average length", title="Calvin protocol")
+    return _save(figure, out / "average_length_vs_data_fraction.png")
+
+
+def predicted_chains(params: Params, out: Path, policies: list[str]) -> list[Path]:
+    """Fig. 5: each policy's predicted chain (red: current, blue: next step) on a frame of its environment."""
+    written, tokens = [], InstructionTokens()
+    for name in policies:
+        policy = params.policies[name]
+        store = EpisodeStore(data_dir(policy.env))
+        attrs = store.attributes(0)
+        step = store.array(0, "actions").shape[0] // 3
+        frames = [store.images(0, c, step) for c in attrs["camera_names"]]
+        model = build_model(policy_dir(name)).eval()
+        size = model.backbone.config.vision.image_size
+        images = torch.stack([torch.from_numpy(f).permute(2, 0, 1).float() / 255 for f in frames])
+        images = torch.nn.functional.interpolate(images, size=(size, size), mode="bilinear", antialias=True)
+        text = tokens(attrs["instruction"])[None]
+        _, output = model(
+            images[None], torch.ones(1, len(frames), dtype=torch.bool), text, torch.ones_like(text, dtype=torch.bool)
+        )
+        if output.chains is None:
+            continue
+        tiles = []
+        for v, frame in enumerate(frames):
+            height, width = frame.shape[:2]
+            sets = [PointSet.from_normalised(output.chains[0, v, t], width, height) for t in (0, 1)]
+            tiles.append(draw_point_sets(frame, sets))
+        written.append(save_png(np.concatenate(tiles, axis=1), out / f"chains_{name}.png"))
+    return written

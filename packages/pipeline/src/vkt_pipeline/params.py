@@ -1,0 +1,189 @@
+"""The pipeline's parameters (params.yaml and the profiles in experiments/), typed and validated.
+
+Every number that changes a result lives here and nowhere in code. Errors name the field by its path in the file
+(`pretrain.runs.vkt_general.envs`) and say what was expected. A profile is a complete parameter file;
+`vkt profile NAME` installs experiments/NAME.yaml as params.yaml (git restores the default).
+"""
+
+from __future__ import annotations
+
+import difflib
+import os
+import tempfile
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+METHODS = ("vkt", "bct")
+VARIANTS = ("vkt", "single_view", "bct")
+CHAINS = ("full", "end_effector")
+
+
+class ParamsError(ValueError):
+    pass
+
+
+def _require(ok: bool, path: str, expected: str, value: Any) -> None:
+    if not ok:
+        raise ParamsError(f"params {path}: expected {expected}, got {value!r}")
+
+
+def _fields(cls, raw: Any, path: str, required: tuple[str, ...] = ()) -> dict:
+    _require(isinstance(raw, dict), path, "a mapping", raw)
+    known = [f.name for f in fields(cls)]
+    for key in raw:
+        if key not in known:
+            close = difflib.get_close_matches(key, known, n=1) or [k for k in known if key in k][:1]
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            raise ParamsError(f"params {path}.{key}: no such field{hint} (expected some of {known})")
+    for key in required:
+        _require(key in raw, f"{path}.{key}", "a value (the field is required)", None)
+    return raw
+
+
+@dataclass(frozen=True)
+class EnvironmentParams:
+    """One environment of the pipeline: how `prepare` records it and how `evaluate` runs it."""
+
+    env: str  # vkt_envs registry name
+    options: dict = field(default_factory=dict)  # make_env options (cameras, width, height, ...)
+    record_options: dict = field(default_factory=dict)  # make_env options for recording only (over options)
+    tasks: tuple[str, ...] = ()  # tasks recorded and evaluated; () = the environment's own list
+    demos_per_task: int = 5
+    eval_runs: int = 3  # the paper: ALOHA 3 x 100 episodes, RLBench 5 x 25 per task, Calvin 3 x 1000 chains
+    eval_episodes: int = 10  # per run (and per task)
+    eval_start_seed: int = 1000
+    eval_max_steps: int | None = None
+    eval_workers: int | None = None  # worker processes; None: every core (1 runs inline, no process start-up)
+
+    @classmethod
+    def parse(cls, raw: Any, path: str) -> EnvironmentParams:
+        raw = _fields(cls, raw, path, ("env",))
+        values = dict(raw, tasks=tuple(raw.get("tasks", ())))
+        for name in ("demos_per_task", "eval_runs", "eval_episodes"):
+            if name in values:
+                _require(
+                    isinstance(values[name], int) and values[name] > 0,
+                    f"{path}.{name}",
+                    "a positive integer",
+                    values[name],
+                )
+        return cls(**values)
+
+
+@dataclass(frozen=True)
+class RunParams:
+    """One pretraining run: a backbone."""
+
+    variant: str  # "vkt", "single_view" or "bct"
+    envs: tuple[str, ...]  # one environment: specialized; several: general (mixed in every batch)
+    chain: str = "full"  # "full" or "end_effector" (the paper's ablation)
+    loss: str | None = None  # overrides model.loss.backend ("chamfer" for the ablation)
+    steps: int | None = None  # overrides pretrain.train.steps
+
+    @classmethod
+    def parse(cls, raw: Any, path: str, environments: dict) -> RunParams:
+        raw = _fields(cls, raw, path, ("variant", "envs"))
+        values = dict(raw, envs=tuple(raw["envs"]))
+        _require(values["variant"] in VARIANTS, f"{path}.variant", f"one of {VARIANTS}", values["variant"])
+        _require(values.get("chain", "full") in CHAINS, f"{path}.chain", f"one of {CHAINS}", values.get("chain"))
+        _require(len(values["envs"]) > 0, f"{path}.envs", "at least one environment", values["envs"])
+        for env in values["envs"]:
+            _require(env in environments, f"{path}.envs", f"names from environments {sorted(environments)}", env)
+        return cls(**values)
+
+
+@dataclass(frozen=True)
+class PolicyParams:
+    """A deployed policy: a backbone on one environment (VKT: with a head fitted on its tokens)."""
+
+    backbone: str  # a pretrain run
+    env: str  # an environment
+    data_fraction: float = 1.0  # of the environment's demonstrations the head is fitted on (VKT only)
+    backbone_step: int | None = None  # a kept pretraining snapshot (pretrain.train.keep_steps); None: the last
+
+    @classmethod
+    def parse(cls, raw: Any, path: str, runs: dict, environments: dict) -> PolicyParams:
+        raw = _fields(cls, raw, path, ("backbone", "env"))
+        _require(raw["backbone"] in runs, f"{path}.backbone", f"a run of pretrain.runs {sorted(runs)}", raw["backbone"])
+        _require(raw["env"] in environments, f"{path}.env", f"an environment of {sorted(environments)}", raw["env"])
+        run = runs[raw["backbone"]]
+        _require(
+            raw["env"] in run.envs,
+            f"{path}.env",
+            f"an environment backbone {raw['backbone']!r} saw {run.envs}",
+            raw["env"],
+        )
+        fraction = raw.get("data_fraction", 1.0)
+        _require(0 < fraction <= 1, f"{path}.data_fraction", "a fraction in (0, 1]", fraction)
+        return cls(**raw)
+
+
+@dataclass(frozen=True)
+class Params:
+    profile: str
+    seed: int
+    environments: dict[str, EnvironmentParams]
+    samples: dict  # vkt_data.SampleConfig fields
+    augment: dict | None  # vkt_data.AugmentConfig fields, or None for no augmentation
+    model: dict  # {"preset": name, ...VKTConfig overrides}
+    pretrain_train: dict  # vkt_train.TrainConfig fields
+    runs: dict[str, RunParams]
+    head_train: dict  # vkt_train.TrainConfig fields for head fitting
+    policies: dict[str, PolicyParams]
+    execution: dict  # vkt_heads.ExecutionConfig fields
+    raw: dict
+
+    @classmethod
+    def parse(cls, raw: Any, source: str = "params.yaml") -> Params:
+        _require(isinstance(raw, dict), source, "a mapping", type(raw).__name__)
+        for key in ("profile", "seed", "environments", "samples", "model", "pretrain", "heads", "policies"):
+            _require(key in raw, f"{key}", "a value (the section is required)", None)
+        environments = {k: EnvironmentParams.parse(v, f"environments.{k}") for k, v in raw["environments"].items()}
+        pretrain = raw["pretrain"]
+        _require(isinstance(pretrain, dict) and "runs" in pretrain, "pretrain.runs", "a mapping of runs", pretrain)
+        runs = {k: RunParams.parse(v, f"pretrain.runs.{k}", environments) for k, v in pretrain["runs"].items()}
+        policies = {k: PolicyParams.parse(v, f"policies.{k}", runs, environments) for k, v in raw["policies"].items()}
+        return cls(
+            profile=str(raw["profile"]),
+            seed=int(raw["seed"]),
+            environments=environments,
+            samples=dict(raw["samples"]),
+            augment=raw.get("augment"),
+            model=dict(raw["model"]),
+            pretrain_train=dict(pretrain.get("train", {})),
+            runs=runs,
+            head_train=dict(raw["heads"].get("train", {})),
+            policies=policies,
+            execution=dict(raw.get("execution", {})),
+            raw=raw,
+        )
+
+
+def load_params(path: str | Path = "params.yaml") -> Params:
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"parameter file not found: {path}")
+    try:
+        raw = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as err:
+        raise ParamsError(f"{path}: not valid YAML: {err}") from err
+    return Params.parse(raw, str(path))
+
+
+def install_profile(name: str, root: str | Path = ".") -> Path:
+    """Validate experiments/<name>.yaml and write it over params.yaml (atomically)."""
+    root = Path(root)
+    source = root / "experiments" / f"{name}.yaml"
+    if not source.is_file():
+        known = sorted(p.stem for p in (root / "experiments").glob("*.yaml"))
+        raise FileNotFoundError(f"no profile {name!r}: {source} does not exist (profiles: {known})")
+    load_params(source)
+    target = root / "params.yaml"
+    fd, tmp = tempfile.mkstemp(dir=root, prefix=".params.", suffix=".yaml")
+    with os.fdopen(fd, "w") as f:
+        f.write(source.read_text())
+    os.replace(tmp, target)
+    return target

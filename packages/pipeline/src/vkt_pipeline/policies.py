@@ -1,0 +1,67 @@
+"""Deployed policies on disk: runs/policies/<name>/policy.json says how to rebuild one in any process.
+
+VKT: the pretrained backbone with the head fitted on its kinematics tokens (the head's checkpoint holds both).
+BCT: the pretrained network with its own head for the environment and its action normalisation.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, fields
+from pathlib import Path
+
+from vkt_heads import ChainPolicy, DeployedBCT, DeployedVKT, ExecutionConfig, paper_head
+from vkt_model import VisualKinematicsTransformer, VKTConfig
+from vkt_train import latest_checkpoint, load_weights
+from vkt_train.pretraining import ActionNormalisation
+
+POLICY_FILE = "policy.json"
+
+
+def backbone_checkpoint(run: Path, step: int | None = None) -> Path:
+    checkpoint = latest_checkpoint(run) if step is None else run / "checkpoints" / f"step_{step:06d}"
+    if checkpoint is None or not checkpoint.is_dir():
+        which = "any checkpoint" if step is None else f"a checkpoint at step {step} (list it in keep_steps)"
+        raise FileNotFoundError(f"pretraining run {run} has no {which}; run its pretrain stage first")
+    return checkpoint
+
+
+def load_backbone(checkpoint: Path) -> VisualKinematicsTransformer:
+    record = json.loads((checkpoint / "checkpoint.json").read_text())["config"]
+    model = VisualKinematicsTransformer(VKTConfig.from_dict(record["model"]))
+    load_weights(model, checkpoint)
+    return model
+
+
+def write_policy(folder: Path, description: dict) -> Path:
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / POLICY_FILE
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(description, indent=2))
+    tmp.replace(path)
+    return path
+
+
+def build_model(folder: Path):
+    """The DeployedVKT or DeployedBCT that a policy folder describes, with its weights."""
+    description = json.loads((folder / POLICY_FILE).read_text())
+    backbone = load_backbone(Path(description["backbone_checkpoint"]))
+    if description["method"] == "bct":
+        normalisation = ActionNormalisation.load(Path(description["backbone_run"]))
+        return DeployedBCT(backbone, description["env_id"], normalisation)
+    model = DeployedVKT(backbone, paper_head(backbone.config.dim, description["action_dim"], backbone.config.horizon))
+    load_weights(model, backbone_checkpoint(folder))
+    return model
+
+
+@dataclass(frozen=True)
+class LoadPolicy:
+    """A picklable policy factory for the evaluators' worker processes: `LoadPolicy(folder)(env)`."""
+
+    folder: str
+    execution: dict
+
+    def __call__(self, env) -> ChainPolicy:
+        known = {f.name for f in fields(ExecutionConfig)}
+        config = ExecutionConfig(**{k: v for k, v in self.execution.items() if k in known})
+        return ChainPolicy(build_model(Path(self.folder)), env.camera_names, config=config)

@@ -1,0 +1,192 @@
+"""The paper's tables as LaTeX (booktabs), from results/results.csv, each measured number beside the paper's.
+
+Cells are mean +- standard deviation over evaluation runs; "--" where the profile did not run that policy. The
+paper's environments map to ours: RLBench -> Meta-World (17 tasks), Calvin -> the Calvin-protocol tabletop,
+ALOHA -> gym-aloha, the real Kuka -> the PyBullet Kuka. Baselines the paper only cites are marked as cited.
+"""
+
+from __future__ import annotations
+
+import csv
+from collections.abc import Callable
+from pathlib import Path
+
+from vkt_pipeline.statistics import Summary, summarize
+
+PAPER_ENVS = {"calvin": "calvin", "rlbench": "metaworld", "aloha": "aloha"}
+TITLES = {"calvin": "Calvin (avg. length)", "rlbench": "RLBench (success \\%)", "aloha": "ALOHA (success \\%)"}
+SCALE = {"calvin": 1.0, "rlbench": 100.0, "aloha": 100.0}  # our success rates are fractions
+
+
+class Results:
+    def __init__(self, path: Path):
+        with open(path, newline="") as f:
+            self.rows = list(csv.DictReader(f))
+
+    def summary(self, select: Callable[[dict], bool], metric: str, task: str = "") -> Summary:
+        values = [float(r["value"]) for r in self.rows if r["metric"] == metric and r["task"] == task and select(r)]
+        return summarize(values)
+
+
+def headline(env: str) -> str:
+    return "average_length" if env == "calvin" else "success_rate"
+
+
+def plain(method: str, agent: str, chain: str = "full", variant: str | None = None):
+    """Rows of the unablated method: the default loss, the whole data, the last backbone step."""
+
+    def select(r: dict) -> bool:
+        return (
+            r["method"] == method
+            and r["agent"] == agent
+            and r["chain"] == chain
+            and r["variant"] == (variant or method)
+            and r["loss"] != "chamfer"
+            and float(r["data_fraction"]) == 1.0
+            and r["backbone_step"] == ""
+        )
+
+    return select
+
+
+def on(env: str, select):
+    return lambda r: r["env"] == env and select(r)
+
+
+def cell(summary: Summary, scale: float) -> str:
+    return summary.latex(digits=2 if scale == 1.0 else 1, scale=scale)
+
+
+def booktabs(caption: str, label: str, header: list[str], body: list[list[str]], align: str) -> str:
+    lines = [
+        "\\begin{table}[t]\\centering",
+        f"\\caption{{{caption}}}\\label{{{label}}}",
+        f"\\begin{{tabular}}{{{align}}}\\toprule",
+        " & ".join(header) + " \\\\\\midrule",
+        *(" & ".join(row) + " \\\\" for row in body),
+        "\\bottomrule\n\\end{tabular}\n\\end{table}\n",
+    ]
+    return "\n".join(lines)
+
+
+def table_1(results: Results, paper: dict) -> str:
+    body = []
+    for agent in ("specialized", "general"):
+        for method in ("bct", "vkt"):
+            row = [agent.capitalize() if method == "bct" else "", method.upper()]
+            for env in ("calvin", "rlbench", "aloha"):
+                ours = results.summary(on(PAPER_ENVS[env], plain(method, agent)), headline(PAPER_ENVS[env]))
+                row += [cell(ours, SCALE[env]), f"{paper['table1'][env][method][agent]}"]
+            body.append(row)
+    header = ["Agent", "Method", *(f"{TITLES[e]} & paper" for e in ("calvin", "rlbench", "aloha"))]
+    caption = "Table 1: BCT vs VKT, specialized and general agents (ours, mean $\\pm$ std over runs; paper beside)."
+    return booktabs(caption, "tab:main", header, body, "ll" + "rr" * 3)
+
+
+def table_a1(results: Results, paper: dict) -> str:
+    rows = [("BCT", plain("bct", "general"), "bct"), ("VKT full chain", plain("vkt", "general"), "full")]
+    rows.append(("VKT end effector", plain("vkt", "general", chain="end_effector"), "end_effector"))
+    body = []
+    for title, select, key in rows:
+        row = [title]
+        for env in ("calvin", "rlbench", "aloha"):
+            ours = results.summary(on(PAPER_ENVS[env], select), headline(PAPER_ENVS[env]))
+            row += [cell(ours, SCALE[env]), f"{paper['table_a1'][env][key]}"]
+        body.append(row)
+    header = ["General agent", *(f"{TITLES[e]} & paper" for e in ("calvin", "rlbench", "aloha"))]
+    return booktabs(
+        "Table A1: forecasting the full chain vs the end effector only.", "tab:abla-eef", header, body, "l" + "rr" * 3
+    )
+
+
+def table_a2(results: Results, paper: dict) -> str:
+    env = PAPER_ENVS["rlbench"]
+    single = results.summary(on(env, plain("vkt", "specialized", variant="single_view")), "success_rate")
+    multi = results.summary(on(env, plain("vkt", "specialized")), "success_rate")
+    body = [
+        ["Single view", cell(single, 100), f"{paper['table_a2']['rlbench']['single_view']}"],
+        ["Multi view", cell(multi, 100), f"{paper['table_a2']['rlbench']['multi_view']}"],
+    ]
+    return booktabs(
+        "Table A2: multi-view vs single-view VKT on RLBench (Meta-World here).",
+        "tab:abla-multiview",
+        ["Configuration", "ours (\\%)", "paper (\\%)"],
+        body,
+        "lrr",
+    )
+
+
+def table_a3(results: Results, paper: dict) -> str:
+    body = []
+    for env, baseline in (("calvin", "GCBC"), ("rlbench", "PerAct"), ("aloha", "ACT")):
+        ours_env = PAPER_ENVS[env]
+        general = results.summary(on(ours_env, plain("vkt", "general")), headline(ours_env))
+        specialized = results.summary(on(ours_env, plain("vkt", "specialized")), headline(ours_env))
+        cited = f"{baseline} {paper['table_a3'][env][baseline]} (cited)"
+        body.append([TITLES[env], cited, cell(general, SCALE[env]), cell(specialized, SCALE[env])])
+    header = ["Environment", "environment-specific method", "VKT general", "VKT specialized"]
+    return booktabs(
+        "Table A3: VKT against environment-specific methods; their numbers are cited from the paper, not rerun.",
+        "tab:baselines",
+        header,
+        body,
+        "llrr",
+    )
+
+
+def table_a4(results: Results, paper: dict, tasks: list[str]) -> str:
+    """Per task success on the Meta-World stand-ins, in the order of the paper's RLBench columns."""
+    env, body = PAPER_ENVS["rlbench"], []
+    for agent in ("specialized", "general"):
+        for method in ("bct", "vkt"):
+            select = on(env, plain(method, agent))
+            cells = [cell(results.summary(select, "success_rate", task), 100) for task in tasks]
+            key = f"{method}_{agent}"
+            average = f"{cell(results.summary(select, 'success_rate'), 100)} ({paper['table_a4']['average'][key]})"
+            body.append([agent, method.upper(), average, *cells])
+    header = ["Agent", "Method", "Avg. (paper)", *(t.replace("-", " ") for t in tasks)]
+    caption = (
+        "Table A4: success per task (\\%); the columns are the Meta-World tasks standing in for the paper's "
+        "RLBench tasks, in its order."
+    )
+    return booktabs(caption, "tab:main-rlb", header, body, "llr" + "r" * len(tasks))
+
+
+def table_a5(results: Results, paper: dict) -> str:
+    env, body = PAPER_ENVS["calvin"], []
+    for key in ("mcil_specialized", "gcbc_specialized"):
+        entry = paper["table_a5"][key]
+        name = key.split("_")[0].upper()
+        body.append(["specialized", f"{name} (cited)", f"{entry['average_length']}", *(f"{s}" for s in entry["steps"])])
+    for agent in ("specialized", "general"):
+        for method in ("bct", "vkt"):
+            select = on(env, plain(method, agent))
+            length = results.summary(select, "average_length")
+            steps = [cell(results.summary(select, f"success_step_{k}"), 100) for k in range(1, 6)]
+            entry = paper["table_a5"][f"{method}_{agent}"]
+            body.append([agent, method.upper(), f"{cell(length, 1.0)} ({entry['average_length']})", *steps])
+    header = ["Agent", "Method", "Avg. length (paper)", "1", "2", "3", "4", "5"]
+    return booktabs(
+        "Table A5: Calvin-protocol chains: success (\\%) at each of the 5 steps and average length.",
+        "tab:main-calvin",
+        header,
+        body,
+        "llrrrrrr",
+    )
+
+
+def table_real_robot(results: Results, paper: dict, objects: list[str]) -> str:
+    body = []
+    for method in ("bct", "vkt"):
+        select = on("kuka", plain(method, "specialized"))
+        cells = [cell(results.summary(select, "success_rate", o), 100) for o in objects]
+        overall = cell(results.summary(select, "success_rate"), 100)
+        body.append([method.upper(), f"{overall} ({paper['real_robot'][method]})", *cells])
+    header = ["Method", "Overall (paper)", *objects]
+    return booktabs(
+        "Real-robot stand-in: Kuka iiwa pick-and-place success (\\%) per object.",
+        "tab:real-robot",
+        header,
+        body,
+        "lr" + "r" * len(objects),
+    )

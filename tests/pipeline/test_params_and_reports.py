@@ -1,0 +1,90 @@
+"""Parameters and profiles, statistics, aggregation rows and tables, and the instant CLI."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from vkt_pipeline.params import Params, ParamsError, install_profile, load_params
+from vkt_pipeline.stages.aggregate import record_rows
+from vkt_pipeline.statistics import summarize
+
+ROOT = Path(__file__).resolve().parents[2]
+PROFILES = [ROOT / "params.yaml", *sorted((ROOT / "experiments").glob("*.yaml"))]
+
+
+@pytest.mark.parametrize("path", PROFILES, ids=lambda p: p.name)
+def test_every_profile_validates(path):
+    params = load_params(path)
+    assert set(params.runs) and set(params.policies)
+    for policy in params.policies.values():
+        assert policy.env in params.runs[policy.backbone].envs
+
+
+def test_profiles_run_the_same_stages_up_to_their_figure_variants():
+    default, paper = load_params(ROOT / "params.yaml"), load_params(ROOT / "experiments" / "paper.yaml")
+    assert set(default.runs) == set(paper.runs) and set(default.environments) == set(paper.environments)
+    assert paper.model == {"preset": "paper"} and len(paper.environments["metaworld"].tasks) == 17
+
+
+def test_errors_name_the_field():
+    raw = yaml.safe_load((ROOT / "params.yaml").read_text())
+    raw["pretrain"]["runs"]["vkt_general"]["envs"] = ["aloha", "rlbench"]
+    with pytest.raises(ParamsError, match=r"pretrain\.runs\.vkt_general\.envs: expected names from environments"):
+        Params.parse(raw)
+    raw = yaml.safe_load((ROOT / "params.yaml").read_text())
+    raw["environments"]["aloha"]["demos"] = 3
+    with pytest.raises(ParamsError, match=r"environments\.aloha\.demos: no such field; did you mean 'demos_per_task'"):
+        Params.parse(raw)
+    raw = yaml.safe_load((ROOT / "params.yaml").read_text())
+    raw["policies"]["vkt_general-aloha"]["env"] = "kuka"
+    with pytest.raises(ParamsError, match=r"policies\.vkt_general-aloha\.env: expected an environment backbone"):
+        Params.parse(raw)
+
+
+def test_install_profile_copies_a_validated_profile(tmp_path):
+    (tmp_path / "experiments").mkdir()
+    (tmp_path / "experiments" / "smoke.yaml").write_text((ROOT / "experiments" / "smoke.yaml").read_text())
+    install_profile("smoke", tmp_path)
+    assert load_params(tmp_path / "params.yaml").profile == "smoke"
+    with pytest.raises(FileNotFoundError, match=r"no profile 'papr'.*profiles: \['smoke'\]"):
+        install_profile("papr", tmp_path)
+
+
+def test_bootstrap_interval_brackets_the_mean():
+    s = summarize([0.2, 0.4, 0.6, 0.8, 0.5])
+    assert s.mean == pytest.approx(0.5) and s.std == pytest.approx(np.std([0.2, 0.4, 0.6, 0.8, 0.5], ddof=1))
+    assert s.low < s.mean < s.high and s.runs == 5
+    assert summarize([0.3]).latex(scale=100) == "30.0" and summarize([]).latex() == "--"
+
+
+def test_calvin_and_kuka_records_become_rows():
+    calvin = {"run": 0, "metric": "average_length", "value": 1.5, "success_rates": [0.8, 0.5, 0.2, 0.0, 0.0],
+              "per_task": {"open_drawer": 0.9}}  # fmt: skip
+    rows = record_rows(calvin, {"policy": "p"})
+    assert [(r["metric"], r["task"], r["value"]) for r in rows] == [
+        ("average_length", "", 1.5), ("success_rate", "open_drawer", 0.9), ("success_step_1", "", 0.8),
+        ("success_step_2", "", 0.5), ("success_step_3", "", 0.2), ("success_step_4", "", 0.0),
+        ("success_step_5", "", 0.0),
+    ]  # fmt: skip
+    kuka = record_rows({"run": 0, "metric": "success_rate", "value": 0.5, "per_object": {"cup": "3/4"}}, {})
+    assert kuka[-1] == {"run": 0, "metric": "success_rate", "task": "cup", "value": 0.75}
+
+
+def test_vkt_help_is_instant():
+    start = time.perf_counter()
+    out = subprocess.run(
+        [sys.executable, "-m", "vkt_pipeline.cli", "--help"], capture_output=True, text=True, check=True
+    )
+    assert "vkt prepare aloha" in out.stdout and time.perf_counter() - start < 5.0
+    modules = subprocess.run(
+        [sys.executable, "-c", "import sys, vkt_pipeline.cli; print('torch' in sys.modules)"],
+        capture_output=True, text=True, check=True,
+    )  # fmt: skip
+    assert modules.stdout.strip() == "False"  # heavy imports wait for the subcommand that needs them
