@@ -14,13 +14,14 @@ from __future__ import annotations
 
 from vkt_envs.aloha.env import CAMERAS, AlohaConfig, AlohaTransferCube
 from vkt_envs.aloha.expert import ScriptedTransferExpert
+from vkt_envs.protocols import config_from_options
 
 __all__ = ["CAMERAS", "AlohaConfig", "AlohaTransferCube", "ScriptedTransferExpert", "make_env", "make_expert"]
 
 
 def make_env(**options) -> AlohaTransferCube:
     """The environment; options are `AlohaConfig` fields (cameras, width, height, max_steps, ...)."""
-    return AlohaTransferCube(AlohaConfig.from_options(**options))
+    return AlohaTransferCube(config_from_options(AlohaConfig, options, "aloha"))
 
 
 def make_expert(env: AlohaTransferCube) -> ScriptedTransferExpert:

@@ -15,7 +15,7 @@ frame, which is the root frame of vkt_chain's `aloha` robot model, and the joint
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -52,14 +52,6 @@ class AlohaConfig:
                 raise ValueError(f"AlohaConfig.{name} must be a positive integer, got {getattr(self, name)!r}")
         if not self.instructions or not all(isinstance(s, str) and s for s in self.instructions):
             raise ValueError(f"AlohaConfig.instructions must be non-empty strings, got {self.instructions!r}")
-
-    @classmethod
-    def from_options(cls, **options) -> AlohaConfig:
-        known = [f.name for f in fields(cls)]
-        unknown = sorted(set(options) - set(known))
-        if unknown:
-            raise ValueError(f"aloha: unknown options {unknown}; expected some of {known}")
-        return cls(**options)
 
 
 class AlohaTransferCube:

@@ -30,13 +30,14 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from vkt_envs.calvin.config import CalvinConfig
+from vkt_envs.protocols import config_from_options
 
 
 def make_env(**options: Any):
     """A `CalvinEnv`; `options` are `CalvinConfig` fields (width, height, render, task, ...)."""
     from vkt_envs.calvin.env import CalvinEnv
 
-    return CalvinEnv(CalvinConfig(**options))
+    return CalvinEnv(config_from_options(CalvinConfig, options, "calvin"))
 
 
 def make_expert(env):

@@ -24,13 +24,14 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from vkt_envs.kuka.config import KukaConfig
+from vkt_envs.protocols import config_from_options
 
 
 def make_env(**options: Any):
     """A `KukaEnv`; `options` are `KukaConfig` fields (width, height, distractors, record_frames, ...)."""
     from vkt_envs.kuka.env import KukaEnv
 
-    return KukaEnv(KukaConfig(**options))
+    return KukaEnv(config_from_options(KukaConfig, options, "kuka"))
 
 
 def make_expert(env):

@@ -15,6 +15,7 @@ from __future__ import annotations
 from vkt_envs.metaworld.env import CAMERAS, RIG, MetaWorldConfig, MetaWorldSuite
 from vkt_envs.metaworld.expert import MetaWorldExpert
 from vkt_envs.metaworld.tasks import SUITE, TASKS, SuiteTask
+from vkt_envs.protocols import config_from_options
 
 __all__ = [
     "CAMERAS",
@@ -32,7 +33,7 @@ __all__ = [
 
 def make_env(**options) -> MetaWorldSuite:
     """The environment; options are `MetaWorldConfig` fields (cameras, width, height, max_steps, ...)."""
-    return MetaWorldSuite(MetaWorldConfig.from_options(**options))
+    return MetaWorldSuite(config_from_options(MetaWorldConfig, options, "metaworld"))
 
 
 def make_expert(env: MetaWorldSuite) -> MetaWorldExpert:

@@ -19,7 +19,7 @@ vkt_chain's `sawyer` spec (`sawyer_reach_v3.xml`), so the chain of every task is
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -66,14 +66,6 @@ class MetaWorldConfig:
                 raise ValueError(f"MetaWorldConfig.{name} must be a positive integer, got {getattr(self, name)!r}")
         if self.max_steps > MAX_PATH_LENGTH:
             raise ValueError(f"MetaWorldConfig.max_steps must be at most {MAX_PATH_LENGTH}, got {self.max_steps}")
-
-    @classmethod
-    def from_options(cls, **options) -> MetaWorldConfig:
-        known = [f.name for f in fields(cls)]
-        unknown = sorted(set(options) - set(known))
-        if unknown:
-            raise ValueError(f"metaworld: unknown options {unknown}; expected some of {known}")
-        return cls(**options)
 
 
 def look_at(eye, target) -> np.ndarray:
