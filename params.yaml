@@ -69,6 +69,7 @@ pretrain:
     bct_specialized_kuka: {variant: bct, envs: [kuka]}
     vkt_general_end_effector: {variant: vkt, envs: [aloha, metaworld, calvin], chain: end_effector}
     vkt_single_view_metaworld: {variant: single_view, envs: [metaworld]}
+    vkt_general_chamfer: {variant: vkt, envs: [aloha, metaworld, calvin], loss: chamfer}  # EMD vs Chamfer
 
 heads:
   train: {steps: 200, batch_size: 16, lr: 0.001, warmup_steps: 20, checkpoint_every: 100, log_every: 20}
@@ -92,6 +93,7 @@ policies:  # backbone-environment; VKT policies fit a head, BCT policies use the
   vkt_end_effector-metaworld: {backbone: vkt_general_end_effector, env: metaworld}
   vkt_end_effector-calvin: {backbone: vkt_general_end_effector, env: calvin}
   vkt_single_view-metaworld: {backbone: vkt_single_view_metaworld, env: metaworld}
+  vkt_chamfer-metaworld: {backbone: vkt_general_chamfer, env: metaworld}
   vkt_specialized-calvin-data25: {backbone: vkt_specialized_calvin, env: calvin, data_fraction: 0.25}
   vkt_specialized-calvin-step100: {backbone: vkt_specialized_calvin, env: calvin, backbone_step: 100}
 

@@ -90,6 +90,7 @@ pretrain:
     vkt_single_view_metaworld:
       variant: single_view
       envs: [metaworld]
+    vkt_general_chamfer: {variant: vkt, envs: [aloha, metaworld, calvin], loss: chamfer}
 heads:
   train: {steps: 20000, batch_size: 96, lr: 0.0003, warmup_steps: 500, checkpoint_every: 1000, log_every: 50, workers: 8}
 policies:
@@ -111,6 +112,7 @@ policies:
   vkt_end_effector-metaworld: {backbone: vkt_general_end_effector, env: metaworld}
   vkt_end_effector-calvin: {backbone: vkt_general_end_effector, env: calvin}
   vkt_single_view-metaworld: {backbone: vkt_single_view_metaworld, env: metaworld}
+  vkt_chamfer-metaworld: {backbone: vkt_general_chamfer, env: metaworld}
   vkt_specialized-calvin-data1: {backbone: vkt_specialized_calvin, env: calvin, data_fraction: 0.01}
   vkt_specialized-calvin-data5: {backbone: vkt_specialized_calvin, env: calvin, data_fraction: 0.05}
   vkt_specialized-calvin-data20: {backbone: vkt_specialized_calvin, env: calvin, data_fraction: 0.2}

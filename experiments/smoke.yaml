@@ -96,6 +96,7 @@ pretrain:
     vkt_single_view_metaworld:
       variant: single_view
       envs: [metaworld]
+    vkt_general_chamfer: {variant: vkt, envs: [aloha, metaworld, calvin], loss: chamfer}
 heads:
   train: {steps: 8, batch_size: 8, lr: 0.001, warmup_steps: 2, checkpoint_every: 8, log_every: 2}
 policies:
@@ -119,4 +120,5 @@ policies:
   vkt_single_view-metaworld: {backbone: vkt_single_view_metaworld, env: metaworld}
   vkt_specialized-calvin-data50: {backbone: vkt_specialized_calvin, env: calvin, data_fraction: 0.5}
   vkt_specialized-calvin-step6: {backbone: vkt_specialized_calvin, env: calvin, backbone_step: 6}
+  vkt_chamfer-metaworld: {backbone: vkt_general_chamfer, env: metaworld}
 execution: {execute: 4}

@@ -40,7 +40,11 @@ def test_smoke_profile_regenerates_every_table_and_figure(tmp_path):
     summary = (tmp_path / "reports" / "SUMMARY.md").read_text()
     assert "| calvin (calvin) | specialized | VKT |" in summary
     figures = {p.name for p in (tmp_path / "reports" / "figures").iterdir()}
-    assert {"head_loss_vs_pretraining_steps.png", "average_length_vs_data_fraction.png"} <= figures
+    assert {
+        "head_loss_vs_pretraining_steps.png",
+        "average_length_vs_data_fraction.png",
+        "emd_vs_chamfer.png",
+    } <= figures
     assert any(name.startswith("chains_vkt_general") for name in figures)
     assert (tmp_path / "results" / "results.csv").read_text().count("\n") > 20
     status = run("dvc", "status").stdout

@@ -74,29 +74,56 @@ def length_vs_fraction(results: Results, out: Path) -> Path | None:
     return _save(figure, out / "average_length_vs_data_fraction.png")
 
 
+def chain_overlay(params: Params, name: str, tokens: InstructionTokens) -> np.ndarray | None:
+    """A policy's predicted chains (red: current, blue: next step) on a frame of its environment, all views
+    side by side; None for BCT, which predicts no chain."""
+    policy = params.policies[name]
+    store = EpisodeStore(data_dir(policy.env))
+    attrs = store.attributes(0)
+    step = store.array(0, "actions").shape[0] // 3
+    frames = [store.images(0, c, step) for c in attrs["camera_names"]]
+    model = build_model(policy_dir(name)).eval()
+    size = model.backbone.config.vision.image_size
+    images = torch.stack([torch.from_numpy(f).permute(2, 0, 1).float() / 255 for f in frames])
+    images = torch.nn.functional.interpolate(images, size=(size, size), mode="bilinear", antialias=True)
+    text = tokens(attrs["instruction"])[None]
+    views = torch.ones(1, len(frames), dtype=torch.bool)
+    _, output = model(images[None], views, text, torch.ones_like(text, dtype=torch.bool))
+    if output.chains is None:
+        return None
+    tiles = []
+    for v, frame in enumerate(frames):
+        height, width = frame.shape[:2]
+        sets = [PointSet.from_normalised(output.chains[0, v, t], width, height) for t in (0, 1)]
+        tiles.append(draw_point_sets(frame, sets))
+    return np.concatenate(tiles, axis=1)
+
+
 def predicted_chains(params: Params, out: Path, policies: list[str]) -> list[Path]:
-    """Fig. 5: each policy's predicted chain (red: current, blue: next step) on a frame of its environment."""
+    """Fig. 5: each policy's predicted chains on a frame of its environment."""
     written, tokens = [], InstructionTokens()
     for name in policies:
-        policy = params.policies[name]
-        store = EpisodeStore(data_dir(policy.env))
-        attrs = store.attributes(0)
-        step = store.array(0, "actions").shape[0] // 3
-        frames = [store.images(0, c, step) for c in attrs["camera_names"]]
-        model = build_model(policy_dir(name)).eval()
-        size = model.backbone.config.vision.image_size
-        images = torch.stack([torch.from_numpy(f).permute(2, 0, 1).float() / 255 for f in frames])
-        images = torch.nn.functional.interpolate(images, size=(size, size), mode="bilinear", antialias=True)
-        text = tokens(attrs["instruction"])[None]
-        _, output = model(
-            images[None], torch.ones(1, len(frames), dtype=torch.bool), text, torch.ones_like(text, dtype=torch.bool)
-        )
-        if output.chains is None:
-            continue
-        tiles = []
-        for v, frame in enumerate(frames):
-            height, width = frame.shape[:2]
-            sets = [PointSet.from_normalised(output.chains[0, v, t], width, height) for t in (0, 1)]
-            tiles.append(draw_point_sets(frame, sets))
-        written.append(save_png(np.concatenate(tiles, axis=1), out / f"chains_{name}.png"))
+        overlay = chain_overlay(params, name, tokens)
+        if overlay is not None:
+            written.append(save_png(overlay, out / f"chains_{name}.png"))
     return written
+
+
+def emd_vs_chamfer(params: Params, out: Path) -> Path | None:
+    """The paper's EMD vs Chamfer figure: chains of a Chamfer-trained backbone (bottom) under those of the EMD
+    backbone trained on the same environments (top), on the same frame."""
+    tokens = InstructionTokens()
+    for name, policy in params.policies.items():
+        run = params.runs[policy.backbone]
+        if run.loss != "chamfer":
+            continue
+        twins = [
+            n for n, p in params.policies.items()
+            if p.env == policy.env and params.runs[p.backbone].envs == run.envs and params.runs[p.backbone].loss is None
+            and params.runs[p.backbone].variant == run.variant and params.runs[p.backbone].chain == run.chain
+            and p.data_fraction == 1.0 and p.backbone_step is None
+        ]  # fmt: skip
+        if twins:
+            top, bottom = chain_overlay(params, twins[0], tokens), chain_overlay(params, name, tokens)
+            return save_png(np.concatenate([top, bottom], axis=0), out / "emd_vs_chamfer.png")
+    return None

@@ -82,7 +82,12 @@ def report(
         _write(REPORTS / "SUMMARY.md", summary_markdown(results, paper, params.profile)),
     ]
     figure_dir = REPORTS / "figures"
-    for path in (figures.head_loss_curves(params, figure_dir), figures.length_vs_fraction(results, figure_dir)):
+    made = (
+        figures.head_loss_curves(params, figure_dir),
+        figures.length_vs_fraction(results, figure_dir),
+        figures.emd_vs_chamfer(params, figure_dir),
+    )
+    for path in made:
         if path is not None:
             written.append(path)
     shown = [
