@@ -18,6 +18,7 @@ import numpy as np
 from vkt_chain import Camera
 from vkt_envs.calvin import layout
 from vkt_envs.calvin.config import CalvinConfig
+from vkt_envs.pybullet_ik import solve_arm_ik
 
 log = logging.getLogger(__name__)
 
@@ -146,34 +147,11 @@ class CalvinScene:
     # --- control --------------------------------------------------------------------------------------------
     def inverse_kinematics(self, pose: np.ndarray, iterations: int = 1) -> np.ndarray:
         """Arm joint positions (7,) that put the hand at pose = (x, y, z, roll, pitch, yaw), from the current ones."""
-        pb, kw = self.pb, {"physicsClientId": self.client}
-        orientation = pb.getQuaternionFromEuler(pose[3:6])
-        ranges = [u - lo for lo, u in zip(LOWER, UPPER, strict=True)]
-        saved = [pb.getJointState(self.robot, j, **kw)[0] for j in ARM_JOINTS]
-        q = np.array(saved)
-        for _ in range(iterations):  # repeated solves from the last solution converge for far targets
-            q = np.array(
-                pb.calculateInverseKinematics(
-                    self.robot,
-                    TCP_LINK,
-                    pose[:3],
-                    orientation,
-                    LOWER,
-                    UPPER,
-                    ranges,
-                    REST,
-                    maxNumIterations=self.config.ik_iterations,
-                    residualThreshold=1e-5,
-                    **kw,
-                )[:7]
-            )
-            if iterations > 1:
-                for joint, value in zip(ARM_JOINTS, q, strict=True):
-                    pb.resetJointState(self.robot, joint, value, **kw)
-        if iterations > 1:
-            for joint, value in zip(ARM_JOINTS, saved, strict=True):
-                pb.resetJointState(self.robot, joint, value, **kw)
-        return q
+        orientation = self.pb.getQuaternionFromEuler(pose[3:6])
+        return solve_arm_ik(
+            self.pb, self.client, self.robot, TCP_LINK, ARM_JOINTS, pose[:3], orientation, LOWER, UPPER, REST,
+            self.config.ik_iterations, iterations,
+        )  # fmt: skip
 
     def command(self, pose: np.ndarray, gripper_open: bool, substeps: int | None = None) -> None:
         """Drive the arm towards the joint solution of `pose` and the fingers open or closed, then simulate."""

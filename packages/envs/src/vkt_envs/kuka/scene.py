@@ -17,6 +17,7 @@ from vkt_chain import Camera, load_robot_spec
 from vkt_envs.kuka import robot as kuka_robot
 from vkt_envs.kuka.config import KukaConfig
 from vkt_envs.kuka.objects import CONTAINERS, OBJECTS
+from vkt_envs.pybullet_ik import solve_arm_ik
 
 TABLE_X, TABLE_Y, TABLE_THICKNESS = (0.25, 0.95), (-0.6, 0.6), 0.04
 PLACE_X, PLACE_Y, REACH = (0.38, 0.76), (-0.46, 0.46), 0.72  # where things are put: x, y range and radius
@@ -199,34 +200,11 @@ class KukaScene:
 
     def inverse_kinematics(self, pose: np.ndarray, iterations: int = 1) -> np.ndarray:
         """Arm joint positions (7,) for a top-down tool at pose = (x, y, z, yaw)."""
-        pb, kw = self.pb, self.kw
-        orientation = pb.getQuaternionFromEuler([np.pi, 0.0, pose[3]])
-        ranges = [hi - lo for lo, hi in zip(self.lower, self.upper, strict=True)]
-        saved = [pb.getJointState(self.robot, j, **kw)[0] for j in self.arm]
-        q = np.array(saved)
-        for _ in range(iterations):
-            q = np.array(
-                pb.calculateInverseKinematics(
-                    self.robot,
-                    self.tcp_link,
-                    pose[:3],
-                    orientation,
-                    self.lower,
-                    self.upper,
-                    ranges,
-                    REST,
-                    maxNumIterations=self.config.ik_iterations,
-                    residualThreshold=1e-5,
-                    **kw,
-                )[:7]
-            )
-            if iterations > 1:
-                for joint, value in zip(self.arm, q, strict=True):
-                    pb.resetJointState(self.robot, joint, value, **kw)
-        if iterations > 1:
-            for joint, value in zip(self.arm, saved, strict=True):
-                pb.resetJointState(self.robot, joint, value, **kw)
-        return q
+        orientation = self.pb.getQuaternionFromEuler([np.pi, 0.0, pose[3]])
+        return solve_arm_ik(
+            self.pb, self.client, self.robot, self.tcp_link, self.arm, pose[:3], orientation,
+            self.lower, self.upper, REST, self.config.ik_iterations, iterations,
+        )  # fmt: skip
 
     def command(self, pose: np.ndarray, gripper_open: bool, substeps: int | None = None) -> None:
         pb, kw = self.pb, self.kw
