@@ -23,7 +23,7 @@ from vkt_envs.calvin.chains import sample_chain
 from vkt_envs.calvin.env import CalvinEnv
 from vkt_envs.calvin.expert import CalvinExpert
 from vkt_envs.calvin.oracle import succeeded
-from vkt_envs.calvin.symbolic import from_initial
+from vkt_envs.calvin.symbolic import from_initial, from_scene, infeasible
 from vkt_envs.calvin.tasks import TASKS
 from vkt_envs.protocols import Observation
 from vkt_envs.recording import to_episode
@@ -70,6 +70,10 @@ def play_chain(env: CalvinEnv, scene_seed: int, tasks, rng, chain_model, n_point
     segments: list[Segment] = []
     observation = env.reset(scene_seed, tasks[0])
     for name in tasks:
+        blocked = infeasible(TASKS[name], from_scene(env.scene.snapshot()))
+        if blocked is not None:  # the scene left the sampled plan (a stack that toppled, a block that slid)
+            log.info("calvin play: scene %d, subtask %s no longer applies (%s)", scene_seed, name, blocked)
+            break
         annotations = TASKS[name].annotations
         instruction = annotations[rng.integers(len(annotations))]
         observation = env.begin(name, instruction)
