@@ -22,23 +22,26 @@ def paper_head(dim: int, action_dim: int, horizon: int) -> ConvActionHead:
 
 
 class DeployedVKT(nn.Module):
-    """`backbone` frozen (no gradients, eval mode, whatever `train()` says), `head` trained."""
+    """`backbone` frozen (no gradients, eval mode, whatever `train()` says), `head` trained. With `freeze=False`
+    the backbone trains too, its trainable parameters as in pretraining: the paper's full fine-tuning on Open-X."""
 
-    def __init__(self, backbone: VisualKinematicsTransformer, head: nn.Module):
+    def __init__(self, backbone: VisualKinematicsTransformer, head: nn.Module, freeze: bool = True):
         super().__init__()
-        self.backbone, self.head = backbone, head
-        for parameter in backbone.parameters():
-            parameter.requires_grad_(False)
-        backbone.eval()
+        self.backbone, self.head, self.freeze = backbone, head, freeze
+        if freeze:
+            for parameter in backbone.parameters():
+                parameter.requires_grad_(False)
+            backbone.eval()
 
     def train(self, mode: bool = True) -> DeployedVKT:
         super().train(mode)
-        self.backbone.eval()  # dropout and the like stay off in the frozen backbone
+        if self.freeze:
+            self.backbone.eval()  # dropout and the like stay off in the frozen backbone
         return self
 
     def forward(self, images, view_mask, text_tokens, text_mask) -> tuple[torch.Tensor, VKTOutput]:
         """Actions (B, T, A) and the backbone's output (its chains, for overlays)."""
-        with torch.no_grad():
+        with torch.set_grad_enabled(torch.is_grad_enabled() and not self.freeze):
             out = self.backbone(images, view_mask, text_mask, text_tokens=text_tokens)
         B, V, T = out.kinematics_tokens.shape[:3]
         per_view = self.head(out.kinematics_tokens.flatten(0, 1)).view(B, V, T, -1)  # (B, V, T, A)

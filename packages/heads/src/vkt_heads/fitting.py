@@ -12,7 +12,8 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
-from torch.utils.data import Subset
+import torch
+from torch.utils.data import DataLoader, Dataset, Subset
 
 from vkt_data import Batch, ChainSamples, collate
 from vkt_heads.deployed import DeployedVKT
@@ -25,6 +26,22 @@ def head_loss(model: DeployedVKT, batch: Batch):
     width = actions.shape[-1]
     loss = action_loss(actions, batch.actions[..., :width], batch.action_mask[:, :width])
     return loss, {"head_l1": loss.detach()}
+
+
+@torch.no_grad()
+def validation_l1(model: DeployedVKT, dataset: Dataset, batch_size: int = 32) -> np.ndarray:
+    """Each validation sample's action L1 (mean over its T steps and action dimensions), in eval mode."""
+    was_training = model.training
+    model.eval()
+    errors = []
+    for batch in DataLoader(dataset, batch_size=batch_size, collate_fn=collate):
+        actions, _ = model(batch.images, batch.view_mask, batch.text_tokens, batch.text_mask)
+        width = actions.shape[-1]
+        mask = batch.action_mask[:, None, :width].to(actions.dtype)
+        error = ((actions - batch.actions[..., :width]).abs() * mask).sum((1, 2))
+        errors.append(error / (mask.sum((1, 2)) * actions.shape[1]))
+    model.train(was_training)
+    return torch.cat(errors).numpy()
 
 
 def episode_fraction(samples: ChainSamples, fraction: float) -> Subset:

@@ -34,6 +34,32 @@ class ExecutionConfig:
             raise ValueError(f"ExecutionConfig.ensemble_decay must be non-negative, got {self.ensemble_decay}")
 
 
+class ActionExecution:
+    """What runs of each prediction of T actions: its first k (a chunk), or the temporal ensemble of every
+    prediction made for the current step (one action)."""
+
+    def __init__(self, config: ExecutionConfig):
+        self.config = config
+        self.reset()
+
+    def reset(self) -> None:
+        self._predictions: list[tuple[int, np.ndarray]] = []  # (step made, (T, A)) for ensembling
+        self._step = 0
+
+    def __call__(self, actions: np.ndarray) -> np.ndarray:
+        """The (k, A) actions to execute now, from the (T, A) just predicted."""
+        if not self.config.ensemble:
+            k = self.config.execute or len(actions)
+            self._step += k
+            return actions[:k]
+        step = self._step
+        self._predictions = [(made, a) for made, a in self._predictions if step - made < len(a)] + [(step, actions)]
+        candidates = np.stack([a[step - made] for made, a in self._predictions])  # oldest first
+        weights = np.exp(-self.config.ensemble_decay * np.arange(len(candidates)))
+        self._step += 1
+        return (weights[:, None] * candidates).sum(0, keepdims=True) / weights.sum()
+
+
 class ChainPolicy:
     def __init__(
         self,
@@ -45,14 +71,14 @@ class ChainPolicy:
     ):
         self.model = model.to(device).eval()
         self.cameras, self.config, self.device = tuple(cameras), config, device
+        self.execution = ActionExecution(config)
         self.tokens = tokens or InstructionTokens()
         self.image_size = model.backbone.config.vision.image_size
         self._chains: dict[str, list[PointSet]] = {}
 
     def reset(self, instruction: str) -> None:
         self._text = self.tokens(instruction)[None].to(self.device)  # (1, L)
-        self._predictions: list[tuple[int, np.ndarray]] = []  # (step made, (T, A)) for ensembling
-        self._step = 0
+        self.execution.reset()
 
     @torch.no_grad()
     def predict(self, observation: Observation) -> np.ndarray:
@@ -70,16 +96,7 @@ class ChainPolicy:
         return actions[0].cpu().numpy().astype(np.float64)
 
     def act(self, observation: Observation) -> np.ndarray:
-        actions = self.predict(observation)
-        if not self.config.ensemble:
-            self._step += self.config.execute or len(actions)
-            return actions[: self.config.execute or len(actions)]
-        step = self._step
-        self._predictions = [(made, a) for made, a in self._predictions if step - made < len(a)] + [(step, actions)]
-        candidates = np.stack([a[step - made] for made, a in self._predictions])  # oldest first
-        weights = np.exp(-self.config.ensemble_decay * np.arange(len(candidates)))
-        self._step += 1
-        return (weights[:, None] * candidates).sum(0, keepdims=True) / weights.sum()
+        return self.execution(self.predict(observation))
 
     def predicted_chains(self) -> dict[str, list[PointSet]]:
         return self._chains
