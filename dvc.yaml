@@ -65,6 +65,57 @@ stages:
       outs:
         - results/eval/${key}
 
+  openx_prepare:  # the Open-X stand-ins: recorded videos annotated with 2D keypoints, read back by the importer
+    foreach: ${openx.datasets}
+    do:
+      cmd: vkt openx-prepare ${key}
+      deps:
+        - data/${item.source}
+        - packages/data/src/vkt_data/importers/keypoints.py
+      params:
+        - seed
+        - samples.n_points
+        - openx.datasets.${key}
+        - openx.videos
+        - openx.validation_videos
+        - openx.frame_stride
+        - openx.annotation_noise
+      outs:
+        - data/openx/${key}
+
+  openx_pretrain:  # one VKT on every stand-in's keypoint chains
+    cmd: vkt openx-pretrain
+    deps:
+      - data/openx
+      - packages/model/src/vkt_model
+      - packages/train/src/vkt_train
+    params:
+      - seed
+      - samples
+      - augment
+      - model
+      - openx.datasets
+      - openx.pretrain
+    outs:
+      - runs/openx/vkt
+
+  openx_finetune:  # per stand-in: the whole network on actions, from VKT's weights and from scratch (BCT)
+    foreach: ${openx.datasets}
+    do:
+      cmd: vkt openx-finetune ${key}
+      deps:
+        - runs/openx/vkt
+        - data/openx/${key}
+        - packages/heads/src/vkt_heads
+      params:
+        - seed
+        - samples
+        - augment
+        - openx.finetune
+      outs:
+        - runs/openx/finetune/${key}
+        - results/openx/${key}.json
+
   aggregate:
     cmd: vkt aggregate
     deps:
@@ -81,6 +132,7 @@ stages:
     cmd: vkt report
     deps:
       - results/results.csv
+      - results/openx
       - runs/policies
       - packages/pipeline/src/vkt_pipeline
     params:

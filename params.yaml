@@ -98,3 +98,16 @@ policies:  # backbone-environment; VKT policies fit a head, BCT policies use the
   vkt_specialized-calvin-step100: {backbone: vkt_specialized_calvin, env: calvin, backbone_step: 100}
 
 execution: {execute: 4}  # vkt_heads.ExecutionConfig: actions executed per prediction (or ensemble: true)
+
+openx:  # the Open-X stand-in (paper Sec. 4.4): keypoint-annotated videos of four robots, no robot model in training
+  datasets:  # name: the recorded environment annotated, in one view (Open-X keeps one canonical view)
+    aloha: {source: aloha, camera: top}
+    metaworld: {source: metaworld, camera: front}
+    calvin: {source: calvin, camera: static}
+    kuka: {source: kuka, camera: front}
+  videos: 8               # per dataset (the paper: 80 videos over four datasets)
+  validation_videos: 2    # the last ones: held out for the action L1
+  frame_stride: 1         # annotate every k-th frame
+  annotation_noise: 1.0   # pixels: the annotators' clicking error (std)
+  pretrain: {steps: 200, batch_size: 16, lr: 0.0005, warmup_steps: 20, checkpoint_every: 100, log_every: 20}
+  finetune: {steps: 100, batch_size: 16, lr: 0.0005, warmup_steps: 10, checkpoint_every: 50, log_every: 10}

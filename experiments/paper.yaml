@@ -121,3 +121,16 @@ policies:
   vkt_specialized-calvin-step10000: {backbone: vkt_specialized_calvin, env: calvin, backbone_step: 10000}
   vkt_specialized-calvin-step25000: {backbone: vkt_specialized_calvin, env: calvin, backbone_step: 25000}
 execution: {execute: 10}
+
+openx:  # the paper: four datasets, 80 annotated videos; the whole network fine-tuned (VKT) or trained from scratch (BCT)
+  datasets:
+    aloha: {source: aloha, camera: top}
+    metaworld: {source: metaworld, camera: front}
+    calvin: {source: calvin, camera: static}
+    kuka: {source: kuka, camera: front}
+  videos: 20
+  validation_videos: 4
+  frame_stride: 1
+  annotation_noise: 1.0
+  pretrain: {steps: 20000, batch_size: 96, lr: 0.0003, warmup_steps: 1000, checkpoint_every: 1000, log_every: 50, workers: 8}
+  finetune: {steps: 5000, batch_size: 96, lr: 0.0001, warmup_steps: 500, checkpoint_every: 1000, log_every: 50, workers: 8}

@@ -122,3 +122,16 @@ policies:
   vkt_specialized-calvin-step6: {backbone: vkt_specialized_calvin, env: calvin, backbone_step: 6}
   vkt_chamfer-metaworld: {backbone: vkt_general_chamfer, env: metaworld}
 execution: {execute: 4}
+
+openx:
+  datasets:
+    aloha: {source: aloha, camera: top}
+    metaworld: {source: metaworld, camera: front}
+    calvin: {source: calvin, camera: static}
+    kuka: {source: kuka, camera: front}
+  videos: 2
+  validation_videos: 1
+  frame_stride: 1
+  annotation_noise: 1.0
+  pretrain: {steps: 6, batch_size: 4, lr: 0.001, warmup_steps: 1, checkpoint_every: 3, log_every: 3}
+  finetune: {steps: 4, batch_size: 4, lr: 0.001, warmup_steps: 1, checkpoint_every: 2, log_every: 2}

@@ -120,3 +120,54 @@ def test_missing_keys_and_bad_shapes_are_named(videos, tmp_path):
     (folder / "annotation.json").write_text(json.dumps(annotation))
     with pytest.raises(SourceFormatError, match=r"frames\[0\]\.keypoints has shape \(3, 3\); expected \(4, 3\)"):
         import_keypoints(tmp_path, tmp_path / "out")
+
+
+def test_written_annotation_reads_back_through_the_importer(tmp_path):
+    from vkt_data.importers import write_annotation
+
+    rng = np.random.default_rng(0)
+    images = rng.integers(0, 255, size=(4, HEIGHT, WIDTH, 3), dtype=np.uint8)
+    keypoints = rng.uniform(5, 40, size=(4, len(NAMES), 2))
+    visible = np.ones((4, len(NAMES)), dtype=bool)
+    visible[2, 0] = False
+    actions = rng.normal(size=(4, 3)).astype(np.float32)
+    folder = write_annotation(
+        tmp_path / "videos" / "v0",
+        dataset="toy",
+        instruction="wave",
+        keypoint_names=NAMES,
+        edges=EDGES,
+        images=images,
+        keypoints=keypoints,
+        visible=visible,
+        actions=actions,
+        camera="front",
+    )
+    assert sorted(p.name for p in folder.parent.iterdir()) == ["v0"]  # no temporary folder left behind
+    assert import_keypoints(tmp_path / "videos", tmp_path / "store", n_points=30) == 1
+    episode = EpisodeStore(tmp_path / "store").episode(0)
+    assert episode.env == "openx/toy" and episode.camera_names == ("front",)
+    np.testing.assert_array_equal(episode.images["front"], images)  # PNG is lossless
+    np.testing.assert_allclose(episode.actions, actions, rtol=1e-6)
+    expected = KeypointChain(tuple(map(tuple, EDGES)), len(NAMES)).render(
+        torch.from_numpy(keypoints.round(3)), WIDTH, HEIGHT, keypoint_visible=torch.from_numpy(visible), n_points=30
+    )
+    np.testing.assert_allclose(episode.chains[:, 0], expected.pixels.numpy(), atol=1e-4)
+    np.testing.assert_array_equal(episode.chain_visible[:, 0], expected.visible.numpy())
+
+
+def test_write_annotation_rejects_mismatched_keypoints(tmp_path):
+    from vkt_data.importers import write_annotation
+
+    with pytest.raises(ValueError, match=r"keypoints must be \(2, 4, 2\)"):
+        write_annotation(
+            tmp_path / "v",
+            dataset="toy",
+            instruction="wave",
+            keypoint_names=NAMES,
+            edges=EDGES,
+            images=np.zeros((2, HEIGHT, WIDTH, 3), np.uint8),
+            keypoints=np.zeros((2, 3, 2)),
+            visible=np.ones((2, 3), bool),
+        )
+    assert not (tmp_path / "v").exists()

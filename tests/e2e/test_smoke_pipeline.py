@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
-TABLES = ["table1", "table_a1", "table_a2", "table_a3", "table_a4", "table_a5", "table_real_robot"]
+TABLES = ["table1", "table_a1", "table_a2", "table_a3", "table_a4", "table_a5", "table_real_robot", "table_openx"]
 
 
 @pytest.mark.slow
@@ -44,6 +44,7 @@ def test_smoke_profile_regenerates_every_table_and_figure(tmp_path):
         "head_loss_vs_pretraining_steps.png",
         "average_length_vs_data_fraction.png",
         "emd_vs_chamfer.png",
+        "openx_relative_precision.png",
     } <= figures
     assert any(name.startswith("chains_vkt_general") for name in figures)
     assert (tmp_path / "results" / "results.csv").read_text().count("\n") > 20

@@ -5,6 +5,9 @@
     vkt fit-head vkt_general@aloha    deploy it: fit the conv head (VKT) into runs/policies/vkt_general@aloha/
     vkt evaluate vkt_general@aloha    run the environment's protocol: results/eval/<policy>/run_<k>.json
     vkt aggregate                     results/results.csv from every record
+    vkt openx-prepare aloha           annotate an Open-X stand-in with 2D keypoints: data/openx/aloha/
+    vkt openx-pretrain                one VKT on every stand-in's keypoint chains: runs/openx/vkt/
+    vkt openx-finetune aloha          fine-tune VKT and BCT on its actions: results/openx/aloha.json
     vkt report                        reports/tables/*.tex, reports/figures/*.png, reports/SUMMARY.md
     vkt profile smoke                 install experiments/smoke.yaml as params.yaml (git restores the default)
     vkt overlay vkt_general@aloha     draw a policy's predicted chains on frames of its environment
@@ -51,6 +54,24 @@ def _evaluate(args) -> None:
     evaluate(_params(args), args.policy, workers=args.workers)
 
 
+def _openx_prepare(args) -> None:
+    from vkt_pipeline.stages.openx import openx_prepare
+
+    openx_prepare(_params(args), args.dataset)
+
+
+def _openx_pretrain(args) -> None:
+    from vkt_pipeline.stages.openx import openx_pretrain
+
+    openx_pretrain(_params(args))
+
+
+def _openx_finetune(args) -> None:
+    from vkt_pipeline.stages.openx import openx_finetune
+
+    openx_finetune(_params(args), args.dataset)
+
+
 def _aggregate(args) -> None:
     from vkt_pipeline.stages.aggregate import aggregate
 
@@ -87,6 +108,8 @@ def parser() -> argparse.ArgumentParser:
         ("prepare", _prepare, "env", "record an environment's demonstrations"),
         ("pretrain", _pretrain, "run", "pretrain one backbone"),
         ("fit-head", _fit_head, "policy", "deploy a backbone on an environment"),
+        ("openx-prepare", _openx_prepare, "dataset", "annotate an Open-X stand-in with 2D keypoints"),
+        ("openx-finetune", _openx_finetune, "dataset", "fine-tune VKT and BCT on an Open-X stand-in's actions"),
     ):
         command = commands.add_parser(name, help=text)
         command.add_argument(argument)
@@ -95,6 +118,8 @@ def parser() -> argparse.ArgumentParser:
     evaluate.add_argument("policy")
     evaluate.add_argument("--workers", type=int, default=None, help="worker processes (default: every core)")
     evaluate.set_defaults(function=_evaluate)
+    openx = commands.add_parser("openx-pretrain", help="pretrain one VKT on every Open-X stand-in")
+    openx.set_defaults(function=_openx_pretrain)
     commands.add_parser("aggregate", help="collect every evaluation record").set_defaults(function=_aggregate)
     commands.add_parser("report", help="write the tables, figures and summary").set_defaults(function=_report)
     profile = commands.add_parser("profile", help="install experiments/NAME.yaml as params.yaml")

@@ -127,3 +127,21 @@ def emd_vs_chamfer(params: Params, out: Path) -> Path | None:
             top, bottom = chain_overlay(params, twins[0], tokens), chain_overlay(params, name, tokens)
             return save_png(np.concatenate([top, bottom], axis=0), out / "emd_vs_chamfer.png")
     return None
+
+
+def openx_relative_precision(records: list[dict], out: Path) -> Path | None:
+    """The paper's Open-X figure (right): per dataset, BCT's and VKT's validation L1 and VKT's relative precision."""
+    if not records:
+        return None
+    names = [r["dataset"] for r in records]
+    x = np.arange(len(names))
+    figure, (left, right) = plt.subplots(1, 2, figsize=(9, 3.2))
+    for shift, method in ((-0.2, "bct"), (0.2, "vkt")):
+        left.bar(x + shift, [r["l1"][method] for r in records], width=0.4, label=method.upper())
+    left.set(xticks=x, xticklabels=names, ylabel="validation action L1", title="full fine-tuning")
+    left.legend(fontsize=8)
+    signed = [(r["l1"]["bct"] - r["l1"]["vkt"]) / r["l1"]["vkt"] for r in records]
+    right.bar(x, signed, color=["tab:green" if s > 0 else "tab:red" for s in signed])
+    right.axhline(0, color="black", linewidth=0.8)
+    right.set(xticks=x, xticklabels=names, ylabel="(L_bct - L_vkt) / L_vkt", title="relative precision of VKT")
+    return _save(figure, out / "openx_relative_precision.png")

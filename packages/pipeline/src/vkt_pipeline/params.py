@@ -122,6 +122,57 @@ class PolicyParams:
 
 
 @dataclass(frozen=True)
+class OpenXDatasetParams:
+    """One Open-X stand-in dataset: a recorded environment, annotated with 2D keypoints in one view."""
+
+    source: str  # an environment of `environments`; its recorded episodes are the videos
+    camera: str | None = None  # the one annotated view (Open-X keeps one canonical view); None: the first
+
+    @classmethod
+    def parse(cls, raw: Any, path: str, environments: dict) -> OpenXDatasetParams:
+        raw = _fields(cls, raw, path, ("source",))
+        _require(raw["source"] in environments, f"{path}.source", f"an environment of {sorted(environments)}", raw)
+        return cls(**raw)
+
+
+@dataclass(frozen=True)
+class OpenXParams:
+    """The paper's Open-X experiment (Sec. 4.4) on keypoint-annotated stand-ins: one VKT pretrained on the
+    keypoint chains of every dataset, then per dataset the whole network fine-tuned on actions from those weights
+    (VKT) or from a random initialisation (BCT), compared by action L1 on held-out videos."""
+
+    datasets: dict[str, OpenXDatasetParams]
+    videos: int = 20  # annotated videos per dataset (the paper: 80 videos over four datasets)
+    validation_videos: int = 4  # of them, the last ones, held out for the L1 comparison
+    frame_stride: int = 1  # annotate every k-th frame of a video
+    annotation_noise: float = 0.0  # pixels: standard deviation of the annotators' error on every keypoint
+    pretrain: dict = field(default_factory=dict)  # vkt_train.TrainConfig fields
+    finetune: dict = field(default_factory=dict)  # vkt_train.TrainConfig fields, the same for VKT and BCT
+
+    @classmethod
+    def parse(cls, raw: Any, path: str, environments: dict) -> OpenXParams:
+        raw = _fields(cls, raw, path, ("datasets",))
+        datasets = raw["datasets"]
+        _require(isinstance(datasets, dict) and datasets, f"{path}.datasets", "a mapping of datasets", datasets)
+        values = dict(raw)
+        values["datasets"] = {
+            k: OpenXDatasetParams.parse(v, f"{path}.datasets.{k}", environments) for k, v in datasets.items()
+        }
+        for name in ("videos", "validation_videos", "frame_stride"):
+            if name in values:
+                _require(
+                    isinstance(values[name], int) and values[name] > 0,
+                    f"{path}.{name}",
+                    "a positive integer",
+                    values[name],
+                )
+        videos, held_out = values.get("videos", 20), values.get("validation_videos", 4)
+        _require(held_out < videos, f"{path}.validation_videos", f"fewer than videos ({videos})", held_out)
+        _require(values.get("annotation_noise", 0.0) >= 0, f"{path}.annotation_noise", "pixels >= 0", raw)
+        return cls(**values)
+
+
+@dataclass(frozen=True)
 class Params:
     profile: str
     seed: int
@@ -134,6 +185,7 @@ class Params:
     head_train: dict  # vkt_train.TrainConfig fields for head fitting
     policies: dict[str, PolicyParams]
     execution: dict  # vkt_heads.ExecutionConfig fields
+    openx: OpenXParams | None  # the Open-X experiment; None when the profile leaves it out
     raw: dict
 
     @classmethod
@@ -158,6 +210,7 @@ class Params:
             head_train=dict(raw["heads"].get("train", {})),
             policies=policies,
             execution=dict(raw.get("execution", {})),
+            openx=OpenXParams.parse(raw["openx"], "openx", environments) if raw.get("openx") else None,
             raw=raw,
         )
 

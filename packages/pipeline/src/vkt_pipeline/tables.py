@@ -190,3 +190,29 @@ def table_real_robot(results: Results, paper: dict, objects: list[str]) -> str:
         body,
         "lr" + "r" * len(objects),
     )
+
+
+def table_openx(records: list[dict]) -> str:
+    """Open-X stand-ins: validation action L1 of the whole network fine-tuned from VKT's weights and trained from
+    scratch (BCT), and the paper's relative precision |L_vkt - L_bct| / L_vkt (the paper gives it as a figure)."""
+    body = []
+    for r in records:
+        l1 = {m: summarize(r["l1_per_sample"][m]) for m in ("bct", "vkt")}
+        interval = {m: f"{s.mean:.4f} [{s.low:.4f}, {s.high:.4f}]" for m, s in l1.items()}
+        better = "VKT" if r["vkt_better"] else "BCT"
+        videos = f"{r['videos']['train']} / {r['videos']['validation']}"
+        body.append(
+            [
+                f"{r['dataset']} ({r['robot']})",
+                videos,
+                interval["bct"],
+                interval["vkt"],
+                f"{r['relative_precision']:.3f} ({better} lower)",
+            ]
+        )
+    caption = (
+        "Open-X stand-ins: validation action L1 (mean [95\\% bootstrap CI over validation samples]) after full "
+        "fine-tuning from VKT weights vs BCT from scratch; relative precision $|L_{vkt} - L_{bct}| / L_{vkt}$."
+    )
+    header = ["Dataset (robot)", "videos train / val", "BCT L1", "VKT L1", "relative precision"]
+    return booktabs(caption, "tab:openx", header, body, "lcrrr")

@@ -26,4 +26,20 @@ def eval_record(policy: str, run: int) -> Path:
     return RESULTS / "eval" / policy / f"run_{run}.json"
 
 
+def openx_data_dir(dataset: str) -> Path:
+    return DATA / "openx" / dataset
+
+
+def openx_pretrain_dir() -> Path:
+    return RUNS / "openx" / "vkt"
+
+
+def openx_finetune_dir(dataset: str, method: str) -> Path:
+    return RUNS / "openx" / "finetune" / dataset / method
+
+
+def openx_record(dataset: str) -> Path:
+    return RESULTS / "openx" / f"{dataset}.json"
+
+
 RESULTS_CSV = RESULTS / "results.csv"

@@ -27,7 +27,7 @@ from pathlib import Path
 from vkt_data.importers.aloha_act import import_aloha_act
 from vkt_data.importers.calvin import CalvinConfig, CalvinStaticCamera, import_calvin
 from vkt_data.importers.common import SourceFormatError
-from vkt_data.importers.keypoints import import_keypoints
+from vkt_data.importers.keypoints import import_keypoints, write_annotation
 from vkt_data.importers.lerobot import LeRobotKeypoints, import_lerobot
 from vkt_data.importers.rlbench import RLBenchConfig, import_rlbench
 
@@ -63,4 +63,5 @@ __all__ = [
     "import_keypoints",
     "import_lerobot",
     "import_rlbench",
+    "write_annotation",
 ]

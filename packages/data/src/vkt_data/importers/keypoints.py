@@ -29,11 +29,13 @@ intrinsics and world_to_camera are identity matrices (unknown, not a calibration
 from __future__ import annotations
 
 import json
+import shutil
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 import torch
+from PIL import Image
 
 from vkt_chain import KeypointChain
 from vkt_data.episode import Episode
@@ -121,6 +123,60 @@ def import_keypoints(source: str | Path, out_dir: str | Path, n_points: int = 10
         )
 
     return write_episodes(out_dir, ids, load, f"keypoints {root.name}")
+
+
+def write_annotation(
+    folder: str | Path,
+    *,
+    dataset: str,
+    instruction: str,
+    keypoint_names: Sequence[str],
+    edges: Sequence[Sequence[int]],
+    images: np.ndarray,
+    keypoints: np.ndarray,
+    visible: np.ndarray,
+    actions: np.ndarray | None = None,
+    task: str | None = None,
+    camera: str = "image",
+) -> Path:
+    """Write one annotated video in this format: images (S, H, W, 3) uint8, keypoints (S, K, 2) pixels, visible
+    (S, K), actions (S, A) or None. The folder appears whole or not at all (written beside it, then renamed)."""
+    folder = Path(folder)
+    steps, count = len(images), len(keypoint_names)
+    if images.ndim != 4 or images.shape[-1] != 3 or images.dtype != np.uint8:
+        raise ValueError(f"{folder}: images must be (S, H, W, 3) uint8, got {images.shape} {images.dtype}")
+    if keypoints.shape != (steps, count, 2) or visible.shape != (steps, count):
+        raise ValueError(
+            f"{folder}: keypoints must be ({steps}, {count}, 2) and visible ({steps}, {count}), "
+            f"got {keypoints.shape} and {visible.shape}"
+        )
+    if actions is not None and len(actions) != steps:
+        raise ValueError(f"{folder}: {len(actions)} actions for {steps} frames")
+    tmp = folder.with_name(f".{folder.name}.tmp")
+    shutil.rmtree(tmp, ignore_errors=True)
+    (tmp / "frames").mkdir(parents=True)
+    frames = []
+    for s in range(steps):
+        name = f"frames/{s:06d}.png"
+        Image.fromarray(images[s]).save(tmp / name)
+        marks = np.concatenate([keypoints[s], visible[s, :, None]], axis=-1).astype(float)
+        frame = {"image": name, "keypoints": marks.round(3).tolist()}
+        if actions is not None:
+            frame["action"] = np.asarray(actions[s], dtype=float).tolist()
+        frames.append(frame)
+    annotation = {
+        "dataset": dataset,
+        "instruction": instruction,
+        "task": task or instruction,
+        "camera": camera,
+        "keypoint_names": list(keypoint_names),
+        "edges": [[int(a), int(b)] for a, b in edges],
+        "frames": frames,
+    }
+    (tmp / ANNOTATION).write_text(json.dumps(annotation))
+    shutil.rmtree(folder, ignore_errors=True)
+    tmp.rename(folder)
+    return folder
 
 
 def read_annotation(path: Path) -> dict:

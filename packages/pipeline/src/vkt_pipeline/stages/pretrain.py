@@ -22,11 +22,16 @@ def sample_config(params: Params, chain: str = "full") -> SampleConfig:
     return SampleConfig(**{**params.samples, "chain": chain})
 
 
+def augmentation(params: Params) -> ChainAugmentation | None:
+    """The 2D image augmentation of params.augment, or None when it is off."""
+    return ChainAugmentation(AugmentConfig(**params.augment)) if params.augment else None
+
+
 def datasets(params: Params, envs: tuple[str, ...], chain: str = "full", augment: bool = True) -> list[ChainSamples]:
     tokens, config = InstructionTokens(), sample_config(params, chain)
-    augmentation = ChainAugmentation(AugmentConfig(**params.augment)) if augment and params.augment else None
+    augment_with = augmentation(params) if augment else None
     return [
-        ChainSamples(EpisodeStore(data_dir(env)), config, tokens, env_id=i, augment=augmentation, seed=params.seed)
+        ChainSamples(EpisodeStore(data_dir(env)), config, tokens, env_id=i, augment=augment_with, seed=params.seed)
         for i, env in enumerate(envs)
     ]
 

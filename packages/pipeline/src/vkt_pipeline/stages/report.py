@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from importlib import resources
 from pathlib import Path
 
@@ -10,7 +11,7 @@ import yaml
 from vkt_pipeline import figures, tables
 from vkt_pipeline.params import Params
 from vkt_pipeline.tables import PAPER_ENVS, SCALE, Results, headline, on, plain
-from vkt_pipeline.workspace import REPORTS, RESULTS_CSV
+from vkt_pipeline.workspace import REPORTS, RESULTS_CSV, openx_record
 
 STAND_INS = """| paper | here |
 | --- | --- |
@@ -23,6 +24,16 @@ STAND_INS = """| paper | here |
 
 def paper_results() -> dict:
     return yaml.safe_load(resources.files("vkt_pipeline").joinpath("paper_results.yaml").read_text())
+
+
+def openx_records(params: Params) -> list[dict]:
+    """results/openx/<dataset>.json of every Open-X stand-in the profile runs, in params order."""
+    if params.openx is None:
+        return []
+    missing = [n for n in params.openx.datasets if not openx_record(n).is_file()]
+    if missing:
+        raise FileNotFoundError(f"{openx_record(missing[0])} not found; run the openx_finetune stage first")
+    return [json.loads(openx_record(n).read_text()) for n in params.openx.datasets]
 
 
 def _write(path: Path, text: str) -> Path:
@@ -65,7 +76,7 @@ def report(
 ) -> list[Path]:
     if not RESULTS_CSV.is_file():
         raise FileNotFoundError(f"{RESULTS_CSV} not found; run the aggregate stage first")
-    results, paper = Results(RESULTS_CSV), paper_results()
+    results, paper, openx = Results(RESULTS_CSV), paper_results(), openx_records(params)
     out = REPORTS / "tables"
     if tasks_of_rlbench is None:
         tasks_of_rlbench = list(params.environments["metaworld"].tasks) if "metaworld" in params.environments else []
@@ -79,6 +90,7 @@ def report(
         _write(out / "table_a4.tex", tables.table_a4(results, paper, tasks_of_rlbench)),
         _write(out / "table_a5.tex", tables.table_a5(results, paper)),
         _write(out / "table_real_robot.tex", tables.table_real_robot(results, paper, kuka_objects)),
+        _write(out / "table_openx.tex", tables.table_openx(openx)),
         _write(REPORTS / "SUMMARY.md", summary_markdown(results, paper, params.profile)),
     ]
     figure_dir = REPORTS / "figures"
@@ -86,6 +98,7 @@ def report(
         figures.head_loss_curves(params, figure_dir),
         figures.length_vs_fraction(results, figure_dir),
         figures.emd_vs_chamfer(params, figure_dir),
+        figures.openx_relative_precision(openx, figure_dir),
     )
     for path in made:
         if path is not None:
