@@ -65,6 +65,34 @@ stages:
       outs:
         - results/eval/${key}
 
+  fit_image_free:  # the no-vision reference: joints + instruction -> actions, per environment
+    foreach: ${environments}
+    do:
+      cmd: vkt fit-image-free ${key}
+      deps:
+        - data/${key}
+        - packages/heads/src/vkt_heads
+      params:
+        - seed
+        - samples.horizon
+        - samples.stride
+        - image_free
+      outs:
+        - runs/policies/image_free-${key}
+
+  evaluate_image_free:
+    foreach: ${environments}
+    do:
+      cmd: vkt evaluate image_free-${key}
+      deps:
+        - runs/policies/image_free-${key}
+        - packages/envs/src/vkt_envs
+      params:
+        - execution
+        - environments.${key}
+      outs:
+        - results/eval/image_free-${key}
+
   openx_prepare:  # the Open-X stand-ins: recorded videos annotated with 2D keypoints, read back by the importer
     foreach: ${openx.datasets}
     do:

@@ -122,6 +122,9 @@ policies:
   vkt_specialized-calvin-step25000: {backbone: vkt_specialized_calvin, env: calvin, backbone_step: 25000}
 execution: {execute: 10}
 
+image_free:  # not in the paper: the no-vision reference every report shows
+  train: {hidden: 256, layers: 3, steps: 5000, batch_size: 256, lr: 0.001}
+
 openx:  # the paper: four datasets, 80 annotated videos; the whole network fine-tuned (VKT) or trained from scratch (BCT)
   datasets:
     aloha: {source: aloha, camera: top}

@@ -123,6 +123,9 @@ policies:
   vkt_chamfer-metaworld: {backbone: vkt_general_chamfer, env: metaworld}
 execution: {execute: 4}
 
+image_free:
+  train: {hidden: 16, layers: 1, steps: 20, batch_size: 32, lr: 0.001}
+
 openx:
   datasets:
     aloha: {source: aloha, camera: top}

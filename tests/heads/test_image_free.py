@@ -221,6 +221,8 @@ def test_clear_errors_for_instructions_joints_and_datasets(tmp_path):
         policy.act(observation)
     with pytest.raises(ValueError, match=r"unknown instruction 'fly away'.*'open the drawer', 'press the button'"):
         policy.reset("fly away")
+    assert model.instruction_id("press that button") == 1  # an unseen phrasing: the most words in common
+    assert model.instruction_id("drawer: open it") == 0
     policy.reset(TASKS[1])
     with pytest.raises(ValueError, match=r"joint positions of shape \(3,\); the model was trained on \(4,\)"):
         policy.act(Observation({}, {}, np.zeros(3), TASKS[1], 0))

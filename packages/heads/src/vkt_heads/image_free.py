@@ -8,7 +8,8 @@ code"), so the reports show one beside every success rate: a vision policy that 
 
 Inputs: the joint positions (J,) of an `Observation` (the proprio state the episodes store; the image-free stand-in
 for "end-effector state") and a learned embedding of the instruction, from the vocabulary of the instructions seen
-in training (per step, through segments, for play data). Output: the actions at steps t, t+s, ..., t+(T-1)s,
+in training (per step, through segments, for play data); an unseen phrasing maps to the known instruction that
+shares the most words with it. Output: the actions at steps t, t+s, ..., t+(T-1)s,
 clamped at the episode's end as `vkt_data.samples.forecast_steps` does. Joint positions and actions are
 z-normalised with the training statistics, which the model keeps as buffers, so it deploys as one object.
 
@@ -25,6 +26,7 @@ import json
 import logging
 import math
 import os
+import re
 import tempfile
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
@@ -103,12 +105,19 @@ class ImageFreeModel(nn.Module):
         self.register_buffer("action_std", torch.ones(action_size))
 
     def instruction_id(self, instruction: str) -> int:
-        """The vocabulary index of `instruction`, else a ValueError naming it and the known instructions."""
-        if instruction not in self._ids:
+        """The vocabulary index of `instruction`; an unseen phrasing (Calvin samples one of several per task)
+        takes the known instruction sharing the most words with it (Jaccard); none shared is a ValueError."""
+        if instruction in self._ids:
+            return self._ids[instruction]
+        words = _words(instruction)
+        overlap = [len(words & _words(known)) / len(words | _words(known)) for known in self.vocabulary]
+        best = int(np.argmax(overlap))
+        if overlap[best] == 0:
             raise ValueError(
-                f"image-free model: unknown instruction {instruction!r}; it was trained on {list(self.vocabulary)}"
+                f"image-free model: unknown instruction {instruction!r} shares no word with those it was trained "
+                f"on: {list(self.vocabulary)}"
             )
-        return self._ids[instruction]
+        return best
 
     def set_statistics(self, joints: torch.Tensor, actions: torch.Tensor) -> None:
         """Normalisation statistics from training joint positions (N, J) and actions (N, A)."""
@@ -326,6 +335,10 @@ class ImageFreePolicy:
 
     def act(self, observation: Observation) -> np.ndarray:
         return self.execution(self.predict(observation))
+
+
+def _words(text: str) -> set[str]:
+    return set(re.findall(r"[a-z0-9]+", text.lower()))
 
 
 def _atomic(path: Path, write) -> None:

@@ -2,15 +2,17 @@
 
     vkt prepare aloha                 record demonstrations into data/aloha/
     vkt pretrain vkt_general          pretrain a backbone into runs/pretrain/vkt_general/
-    vkt fit-head vkt_general@aloha    deploy it: fit the conv head (VKT) into runs/policies/vkt_general@aloha/
-    vkt evaluate vkt_general@aloha    run the environment's protocol: results/eval/<policy>/run_<k>.json
+    vkt fit-head vkt_general-aloha    deploy it: fit the conv head (VKT) into runs/policies/vkt_general-aloha/
+    vkt fit-image-free aloha          the image-free baseline: runs/policies/image_free-aloha/
+    vkt evaluate vkt_general-aloha    run the environment's protocol: results/eval/<policy>/run_<k>.json
     vkt aggregate                     results/results.csv from every record
     vkt openx-prepare aloha           annotate an Open-X stand-in with 2D keypoints: data/openx/aloha/
     vkt openx-pretrain                one VKT on every stand-in's keypoint chains: runs/openx/vkt/
     vkt openx-finetune aloha          fine-tune VKT and BCT on its actions: results/openx/aloha.json
     vkt report                        reports/tables/*.tex, reports/figures/*.png, reports/SUMMARY.md
     vkt profile smoke                 install experiments/smoke.yaml as params.yaml (git restores the default)
-    vkt overlay vkt_general@aloha     draw a policy's predicted chains on frames of its environment
+    vkt overlay vkt_general-aloha     draw a policy's predicted chains on frames of its environment
+    vkt sweep --cluster example       submit every stage as Slurm job arrays (slurm/example.yaml, slurm/README.md)
 
 Heavy libraries (torch, simulators, transformers) are imported by the subcommand that needs them, so
 `vkt --help` is instant.
@@ -46,6 +48,12 @@ def _fit_head(args) -> None:
     from vkt_pipeline.stages.fit_head import fit_head
 
     fit_head(_params(args), args.policy)
+
+
+def _image_free(args) -> None:
+    from vkt_pipeline.stages.image_free import image_free
+
+    image_free(_params(args), args.env)
 
 
 def _evaluate(args) -> None:
@@ -98,6 +106,13 @@ def _overlay(args) -> None:
         logging.getLogger("vkt").info("wrote %s", path)
 
 
+def _sweep(args) -> None:
+    from vkt_pipeline.sweep import sweep
+
+    for line in sweep(args.cluster, args.profile, args.params, args.stages, args.dry_run):
+        print(line)
+
+
 def parser() -> argparse.ArgumentParser:
     main = argparse.ArgumentParser(
         prog="vkt", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -108,6 +123,7 @@ def parser() -> argparse.ArgumentParser:
         ("prepare", _prepare, "env", "record an environment's demonstrations"),
         ("pretrain", _pretrain, "run", "pretrain one backbone"),
         ("fit-head", _fit_head, "policy", "deploy a backbone on an environment"),
+        ("fit-image-free", _image_free, "env", "fit an environment's image-free baseline (joints + instruction)"),
         ("openx-prepare", _openx_prepare, "dataset", "annotate an Open-X stand-in with 2D keypoints"),
         ("openx-finetune", _openx_finetune, "dataset", "fine-tune VKT and BCT on an Open-X stand-in's actions"),
     ):
@@ -129,6 +145,12 @@ def parser() -> argparse.ArgumentParser:
     overlay.add_argument("policies", nargs="+")
     overlay.add_argument("--out", default="reports/figures")
     overlay.set_defaults(function=_overlay)
+    sweep = commands.add_parser("sweep", help="submit the pipeline's stages as Slurm job arrays (submitit)")
+    sweep.add_argument("--cluster", required=True, help="cluster profile: slurm/NAME.yaml, or NAME")
+    sweep.add_argument("--profile", help="run experiments/NAME.yaml instead of --params")
+    sweep.add_argument("--stages", nargs="+", help="submit only these stages (default: all, in dvc.yaml's order)")
+    sweep.add_argument("--dry-run", action="store_true", help="print what would be submitted, submit nothing")
+    sweep.set_defaults(function=_sweep)
     return main
 
 

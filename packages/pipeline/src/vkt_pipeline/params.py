@@ -186,7 +186,22 @@ class Params:
     policies: dict[str, PolicyParams]
     execution: dict  # vkt_heads.ExecutionConfig fields
     openx: OpenXParams | None  # the Open-X experiment; None when the profile leaves it out
+    image_free: dict | None  # {"train": vkt_heads.ImageFreeConfig fields}: a baseline per environment, or None
     raw: dict
+
+    @property
+    def image_free_policies(self) -> dict[str, str]:
+        """Policy name -> environment of the image-free baselines (none without an image_free section)."""
+        return {f"{IMAGE_FREE}-{env}": env for env in self.environments} if self.image_free is not None else {}
+
+    def policy_env(self, name: str) -> str:
+        """The environment of a policy of params.policies or of an image-free baseline."""
+        if name in self.policies:
+            return self.policies[name].env
+        if name in self.image_free_policies:
+            return self.image_free_policies[name]
+        known = sorted(self.policies) + sorted(self.image_free_policies)
+        raise ValueError(f"unknown policy {name!r}; params.yaml has {known}")
 
     @classmethod
     def parse(cls, raw: Any, source: str = "params.yaml") -> Params:
@@ -211,8 +226,29 @@ class Params:
             policies=policies,
             execution=dict(raw.get("execution", {})),
             openx=OpenXParams.parse(raw["openx"], "openx", environments) if raw.get("openx") else None,
+            image_free=_image_free(raw.get("image_free")),
             raw=raw,
         )
+
+
+def _image_free(raw: Any) -> dict | None:
+    if raw is None:
+        return None
+    raw = _fields(_ImageFreeSection, raw, "image_free")
+    train = dict(raw.get("train", {}))
+    for fixed in ("horizon", "stride", "seed"):
+        _require(
+            fixed not in train, f"image_free.train.{fixed}", "no value (samples and seed fix it)", train.get(fixed)
+        )
+    return {"train": train}
+
+
+@dataclass(frozen=True)
+class _ImageFreeSection:
+    train: dict  # vkt_heads.ImageFreeConfig fields but horizon, stride and seed
+
+
+IMAGE_FREE = "image_free"  # policy names image_free-<environment>: the image-free baseline of each environment
 
 
 def load_params(path: str | Path = "params.yaml") -> Params:

@@ -2,6 +2,7 @@
 
 VKT: the pretrained backbone with the head fitted on its kinematics tokens (the head's checkpoint holds both).
 BCT: the pretrained network with its own head for the environment and its action normalisation.
+Image-free baseline: its own weights (vkt_heads.image_free), no backbone.
 """
 
 from __future__ import annotations
@@ -10,8 +11,17 @@ import json
 from dataclasses import dataclass, fields
 from pathlib import Path
 
-from vkt_heads import ChainPolicy, DeployedBCT, DeployedVKT, ExecutionConfig, paper_head
+from vkt_heads import (
+    ChainPolicy,
+    DeployedBCT,
+    DeployedVKT,
+    ExecutionConfig,
+    ImageFreePolicy,
+    load_image_free,
+    paper_head,
+)
 from vkt_model import VisualKinematicsTransformer, VKTConfig
+from vkt_pipeline.params import IMAGE_FREE
 from vkt_train import latest_checkpoint, load_weights
 from vkt_train.pretraining import ActionNormalisation
 
@@ -61,7 +71,10 @@ class LoadPolicy:
     folder: str
     execution: dict
 
-    def __call__(self, env) -> ChainPolicy:
+    def __call__(self, env) -> ChainPolicy | ImageFreePolicy:
         known = {f.name for f in fields(ExecutionConfig)}
         config = ExecutionConfig(**{k: v for k, v in self.execution.items() if k in known})
-        return ChainPolicy(build_model(Path(self.folder)), env.camera_names, config=config)
+        folder = Path(self.folder)
+        if json.loads((folder / POLICY_FILE).read_text())["method"] == IMAGE_FREE:
+            return ImageFreePolicy(load_image_free(folder), config)
+        return ChainPolicy(build_model(folder), env.camera_names, config=config)

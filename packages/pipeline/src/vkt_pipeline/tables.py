@@ -49,6 +49,14 @@ def plain(method: str, agent: str, chain: str = "full", variant: str | None = No
     return select
 
 
+def image_free(r: dict) -> bool:
+    """Rows of the image-free baseline (joints + instruction, no image): the no-vision reference."""
+    return r["method"] == "image_free"
+
+
+IMAGE_FREE_TITLE = "Image-free (joints + instruction)"
+
+
 def on(env: str, select):
     return lambda r: r["env"] == env and select(r)
 
@@ -78,8 +86,15 @@ def table_1(results: Results, paper: dict) -> str:
                 ours = results.summary(on(PAPER_ENVS[env], plain(method, agent)), headline(PAPER_ENVS[env]))
                 row += [cell(ours, SCALE[env]), f"{paper['table1'][env][method][agent]}"]
             body.append(row)
+    row = ["Reference", IMAGE_FREE_TITLE]
+    for env in ("calvin", "rlbench", "aloha"):
+        row += [cell(results.summary(on(PAPER_ENVS[env], image_free), headline(PAPER_ENVS[env])), SCALE[env]), "--"]
+    body.append(row)
     header = ["Agent", "Method", *(f"{TITLES[e]} & paper" for e in ("calvin", "rlbench", "aloha"))]
-    caption = "Table 1: BCT vs VKT, specialized and general agents (ours, mean $\\pm$ std over runs; paper beside)."
+    caption = (
+        "Table 1: BCT vs VKT, specialized and general agents (ours, mean $\\pm$ std over runs; paper beside). "
+        "The image-free reference sees no image: a policy no better than it has not shown that it used vision."
+    )
     return booktabs(caption, "tab:main", header, body, "ll" + "rr" * 3)
 
 
@@ -144,6 +159,9 @@ def table_a4(results: Results, paper: dict, tasks: list[str]) -> str:
             key = f"{method}_{agent}"
             average = f"{cell(results.summary(select, 'success_rate'), 100)} ({paper['table_a4']['average'][key]})"
             body.append([agent, method.upper(), average, *cells])
+    select = on(env, image_free)
+    cells = [cell(results.summary(select, "success_rate", task), 100) for task in tasks]
+    body.append(["reference", IMAGE_FREE_TITLE, cell(results.summary(select, "success_rate"), 100), *cells])
     header = ["Agent", "Method", "Avg. (paper)", *(t.replace("-", " ") for t in tasks)]
     caption = (
         "Table A4: success per task (\\%); the columns are the Meta-World tasks standing in for the paper's "
@@ -165,6 +183,9 @@ def table_a5(results: Results, paper: dict) -> str:
             steps = [cell(results.summary(select, f"success_step_{k}"), 100) for k in range(1, 6)]
             entry = paper["table_a5"][f"{method}_{agent}"]
             body.append([agent, method.upper(), f"{cell(length, 1.0)} ({entry['average_length']})", *steps])
+    select = on(env, image_free)
+    steps = [cell(results.summary(select, f"success_step_{k}"), 100) for k in range(1, 6)]
+    body.append(["reference", IMAGE_FREE_TITLE, cell(results.summary(select, "average_length"), 1.0), *steps])
     header = ["Agent", "Method", "Avg. length (paper)", "1", "2", "3", "4", "5"]
     return booktabs(
         "Table A5: Calvin-protocol chains: success (\\%) at each of the 5 steps and average length.",
@@ -177,11 +198,12 @@ def table_a5(results: Results, paper: dict) -> str:
 
 def table_real_robot(results: Results, paper: dict, objects: list[str]) -> str:
     body = []
-    for method in ("bct", "vkt"):
-        select = on("kuka", plain(method, "specialized"))
+    rows = [("BCT", plain("bct", "specialized"), paper["real_robot"]["bct"])]
+    rows += [("VKT", plain("vkt", "specialized"), paper["real_robot"]["vkt"]), (IMAGE_FREE_TITLE, image_free, "--")]
+    for title, select, cited in rows:
+        select = on("kuka", select)
         cells = [cell(results.summary(select, "success_rate", o), 100) for o in objects]
-        overall = cell(results.summary(select, "success_rate"), 100)
-        body.append([method.upper(), f"{overall} ({paper['real_robot'][method]})", *cells])
+        body.append([title, f"{cell(results.summary(select, 'success_rate'), 100)} ({cited})", *cells])
     header = ["Method", "Overall (paper)", *objects]
     return booktabs(
         "Real-robot stand-in: Kuka iiwa pick-and-place success (\\%) per object.",

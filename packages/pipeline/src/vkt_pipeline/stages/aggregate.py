@@ -12,7 +12,7 @@ import json
 import os
 import tempfile
 
-from vkt_pipeline.params import Params
+from vkt_pipeline.params import IMAGE_FREE, Params
 from vkt_pipeline.workspace import RESULTS_CSV, eval_record
 
 COLUMNS = (
@@ -22,6 +22,16 @@ COLUMNS = (
 
 
 def policy_columns(params: Params, name: str) -> dict:
+    if name in params.image_free_policies:
+        columns = dict.fromkeys(COLUMNS, "")
+        return columns | {
+            "policy": name,
+            "method": IMAGE_FREE,
+            "variant": IMAGE_FREE,
+            "agent": "specialized",
+            "data_fraction": 1.0,
+            "env": params.image_free_policies[name],
+        }
     policy = params.policies[name]
     run = params.runs[policy.backbone]
     return {
@@ -52,9 +62,9 @@ def record_rows(record: dict, columns: dict) -> list[dict]:
 
 def aggregate(params: Params) -> int:
     rows = []
-    for name, policy in params.policies.items():
+    for name in [*params.policies, *params.image_free_policies]:
         columns = policy_columns(params, name)
-        for run in range(params.environments[policy.env].eval_runs):
+        for run in range(params.environments[params.policy_env(name)].eval_runs):
             path = eval_record(name, run)
             if not path.is_file():
                 raise FileNotFoundError(f"evaluation record missing: {path} (run `vkt evaluate {name}`)")

@@ -26,10 +26,8 @@ def git_revision() -> str:
 
 
 def evaluate(params: Params, policy_name: str, workers: int | None = None) -> list[dict]:
-    if policy_name not in params.policies:
-        raise ValueError(f"unknown policy {policy_name!r}; params.yaml has {sorted(params.policies)}")
-    policy = params.policies[policy_name]
-    settings = params.environments[policy.env]
+    env = params.policy_env(policy_name)
+    settings = params.environments[env]
     module = environment_module(settings.env)
     make_env = _EnvFactory(settings.env, settings.options)
     make_policy = LoadPolicy(str(policy_dir(policy_name)), params.execution)
@@ -50,7 +48,7 @@ def evaluate(params: Params, policy_name: str, workers: int | None = None) -> li
         )
         record = {
             "policy": policy_name,
-            "env": policy.env,
+            "env": env,
             "run": run,
             "start_seed": start,
             "git": git_revision(),

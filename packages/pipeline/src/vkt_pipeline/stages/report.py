@@ -10,16 +10,9 @@ import yaml
 
 from vkt_pipeline import figures, tables
 from vkt_pipeline.params import Params
-from vkt_pipeline.tables import PAPER_ENVS, SCALE, Results, headline, on, plain
+from vkt_pipeline.summary import summary_markdown
+from vkt_pipeline.tables import Results
 from vkt_pipeline.workspace import REPORTS, RESULTS_CSV, openx_record
-
-STAND_INS = """| paper | here |
-| --- | --- |
-| Calvin D (PyBullet, Panda) | the Calvin-protocol PyBullet tabletop (`vkt_envs.calvin`), 5-task chains |
-| RLBench, 17 tasks, 3 views | Meta-World v3, 17 tasks mirroring the paper's (`vkt_envs.metaworld`), 3 cameras |
-| ALOHA sim cube transfer | gym-aloha `AlohaTransferCube-v0` (`vkt_envs.aloha`) |
-| real Kuka iiwa pick-and-place | PyBullet Kuka iiwa + WSG50, 9 objects, 2 boxes (`vkt_envs.kuka`) |
-"""
 
 
 def paper_results() -> dict:
@@ -44,33 +37,6 @@ def _write(path: Path, text: str) -> Path:
     return path
 
 
-def summary_markdown(results: Results, paper: dict, profile: str) -> str:
-    lines = [
-        f"# Reproduction summary ({profile} profile)",
-        "",
-        "Every measured number beside the paper's: mean and standard deviation over evaluation runs, and a 95%",
-        "percentile-bootstrap confidence interval of the mean. Success rates in percent; Calvin in average length.",
-        "",
-        "## Table 1",
-        "",
-        "| environment | agent | method | ours (mean ± std) | 95% CI | runs | paper |",
-        "| --- | --- | --- | --- | --- | --- | --- |",
-    ]
-    for env in ("calvin", "rlbench", "aloha"):
-        scale = SCALE[env]
-        for agent in ("specialized", "general"):
-            for method in ("bct", "vkt"):
-                s = results.summary(on(PAPER_ENVS[env], plain(method, agent)), headline(PAPER_ENVS[env]))
-                measured = "not run" if s.runs == 0 else f"{s.mean * scale:.2f} ± {s.std * scale:.2f}"
-                ci = "" if s.runs == 0 else f"[{s.low * scale:.2f}, {s.high * scale:.2f}]"
-                paper_value = paper["table1"][env][method][agent]
-                where = f"{env} ({PAPER_ENVS[env]})"
-                lines.append(f"| {where} | {agent} | {method.upper()} | {measured} | {ci} | {s.runs} | {paper_value} |")
-    lines += ["", "## Which environment stood in for which", "", STAND_INS]
-    lines += ["Baselines the paper only cites (GCBC, PerAct, ACT, MCIL) are quoted, not rerun.", ""]
-    return "\n".join(lines)
-
-
 def report(
     params: Params, tasks_of_rlbench: list[str] | None = None, kuka_objects: list[str] | None = None
 ) -> list[Path]:
@@ -91,7 +57,10 @@ def report(
         _write(out / "table_a5.tex", tables.table_a5(results, paper)),
         _write(out / "table_real_robot.tex", tables.table_real_robot(results, paper, kuka_objects)),
         _write(out / "table_openx.tex", tables.table_openx(openx)),
-        _write(REPORTS / "SUMMARY.md", summary_markdown(results, paper, params.profile)),
+        _write(
+            REPORTS / "SUMMARY.md",
+            summary_markdown(results, paper, params.profile, tasks_of_rlbench, kuka_objects, openx),
+        ),
     ]
     figure_dir = REPORTS / "figures"
     made = (
