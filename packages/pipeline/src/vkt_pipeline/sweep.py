@@ -1,0 +1,460 @@
+"""`vkt sweep`: the DVC pipeline's stages as Slurm job arrays, all queued in one call through submitit.
+
+`dvc repro` runs one stage entry after another on one machine; a cluster can run every entry of a matrix stage
+(one environment, one backbone, one policy) as its own job. The sweep reads dvc.yaml and expands each stage's
+`foreach` from the chosen parameter file, as DVC does (environments, pretrain.runs, policies, ...; a stage
+without one is a single task), then submits one job array per stage, each array waiting (`afterok`) for the
+arrays whose outputs it reads (a dependency is an output path, or a path inside or around one, as in DVC's own
+graph). So the whole pipeline is queued at once, and the scheduler starts a stage when those have succeeded.
+
+Each task runs its entry's command (`vkt pretrain vkt_general`) in the repository root, in the job's own
+process, with `--params` set to the sweep's parameter file. A task that is preempted or reaches its time limit
+is requeued (submitit's Checkpointable): nothing in memory needs saving, because every stage resumes on its
+own from what it left on disk (finished episodes and annotations, the trainer's last checkpoint, finished
+evaluation runs).
+
+The cluster profile (slurm/<name>.yaml) says where and with what: partition, GPUs, CPUs, memory and time limit
+per stage, the array parallelism cap, the shared log folder. `cluster: local` runs the same tasks on this
+machine through submitit's local executor, one stage after another (no scheduler to hold dependencies).
+The sweep does not write dvc.lock: `dvc commit -f` records its outputs afterwards (slurm/README.md).
+"""
+
+from __future__ import annotations
+
+import difflib
+import logging
+import os
+import re
+import shlex
+import shutil
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path, PurePosixPath
+from typing import Any
+
+import submitit
+import yaml
+from submitit.core.utils import FailedJobError
+
+from vkt_pipeline.params import load_params
+
+log = logging.getLogger("vkt")
+
+CLUSTERS = ("slurm", "local")
+TRAINING = ("pretrain", "fit_head", "openx_pretrain", "openx_finetune")  # a GPU each, unless the profile says
+DATA_PARALLEL = ("pretrain", "openx_pretrain")  # one process per GPU (DDP in vkt_train); others run one process
+_VARIABLE = re.compile(r"\$\{\s*([\w.-]+)\s*\}")
+
+
+class ClusterError(ValueError):
+    pass
+
+
+def _require(ok: bool, where: str, expected: str, value: Any) -> None:
+    if not ok:
+        raise ClusterError(f"{where}: expected {expected}, got {value!r}")
+
+
+def _integer(value: Any, least: int) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and value >= least
+
+
+def dvc_stages(root: str | Path = ".") -> dict[str, dict]:
+    """dvc.yaml's stage definitions, in its order."""
+    path = Path(root) / "dvc.yaml"
+    if not path.is_file():
+        raise FileNotFoundError(f"dvc.yaml not found in {Path(root).absolute()} (run vkt sweep in the repository root)")
+    return dict(yaml.safe_load(path.read_text())["stages"])
+
+
+def _lookup(scope: dict, name: str, where: str) -> Any:
+    value: Any = scope
+    for part in name.split("."):
+        if not isinstance(value, dict) or part not in value:
+            raise ValueError(f"dvc.yaml {where}: ${{{name}}} is not in the parameter file")
+        value = value[part]
+    return value
+
+
+def _fill(text: str, scope: dict, where: str) -> str:
+    """dvc.yaml's ${...} interpolation of one string: ${key}, ${item.field} or a parameter."""
+    return _VARIABLE.sub(lambda m: str(_lookup(scope, m.group(1), where)), text)
+
+
+def _paths(entries: list, scope: dict, where: str) -> tuple[PurePosixPath, ...]:
+    names = [next(iter(e)) if isinstance(e, dict) else e for e in entries or []]  # `- path: {cache: false}`
+    return tuple(PurePosixPath(_fill(str(name), scope, where)) for name in names)
+
+
+@dataclass(frozen=True)
+class Stage:
+    """A stage of dvc.yaml expanded for one parameter file: a task per foreach entry."""
+
+    name: str
+    keys: tuple[str | None, ...]  # the foreach keys; (None,) for a stage without foreach
+    commands: tuple[str, ...]  # each task's cmd, interpolated
+    deps: tuple[PurePosixPath, ...]  # of all its tasks
+    outs: tuple[PurePosixPath, ...]
+    after: tuple[str, ...] = ()  # the stages whose outputs it reads
+
+
+def _reads(deps: tuple[PurePosixPath, ...], outs: tuple[PurePosixPath, ...]) -> bool:
+    """A dependency reads an output when either path holds the other (a file of a folder, or the folder)."""
+    return any(d == o or d in o.parents or o in d.parents for d in deps for o in outs)
+
+
+def expand_pipeline(definitions: dict[str, dict], raw: dict) -> list[Stage]:
+    """Expand every stage with the parameter file `raw`; stages in dvc.yaml's order, moved after those they read
+    where needed."""
+    stages = []
+    for name, spec in definitions.items():
+        where = f"stage {name}"
+        if "matrix" in spec:
+            raise ValueError(f"dvc.yaml {where}: matrix stages are not supported by the sweep (use foreach)")
+        if "foreach" in spec:
+            entries = spec["foreach"]
+            if isinstance(entries, str):
+                match = _VARIABLE.fullmatch(entries.strip())
+                entries = _lookup(raw, match.group(1), where) if match else entries
+            if not isinstance(entries, dict) or not entries:
+                raise ValueError(f"dvc.yaml {where}: foreach must expand to a non-empty mapping, got {entries!r}")
+            body, scopes = spec["do"], [(key, {**raw, "key": key, "item": item}) for key, item in entries.items()]
+        else:
+            body, scopes = spec, [(None, raw)]
+        keys = tuple(key for key, _ in scopes)
+        commands = tuple(_fill(body["cmd"], scope, where) for _, scope in scopes)
+        for command in commands:
+            if shlex.split(command)[:1] != ["vkt"]:
+                raise ValueError(f"dvc.yaml {where}: the sweep runs `vkt` commands, not {command!r}")
+        produced = [*body.get("outs", []), *body.get("metrics", [])]
+        deps = tuple(path for _, scope in scopes for path in _paths(body.get("deps"), scope, where))
+        outs = tuple(path for _, scope in scopes for path in _paths(produced, scope, where))
+        stages.append(Stage(name, keys, commands, deps, outs))
+    stages = [replace(s, after=tuple(o.name for o in stages if o is not s and _reads(s.deps, o.outs))) for s in stages]
+    ordered: list[Stage] = []
+    while len(ordered) < len(stages):  # dvc.yaml's order, each stage after the ones it reads
+        placed = {s.name for s in ordered}
+        ready = [s for s in stages if s.name not in placed and set(s.after) <= placed]
+        if not ready:
+            raise ValueError(f"dvc.yaml: the stages {sorted({d.name for d in stages} - placed)} read each other")
+        ordered.append(ready[0])
+    return ordered
+
+
+@dataclass(frozen=True)
+class Resources:
+    """What one task of a stage's array asks for."""
+
+    gpus: int
+    cpus: int
+    mem_gb: float
+    timeout_min: int
+    tasks: int  # processes per task: one per GPU for data-parallel stages, else 1
+
+    def __str__(self) -> str:
+        per = f" x {self.tasks} processes" if self.tasks > 1 else ""
+        return f"{self.gpus} GPU, {self.cpus} CPU, {self.mem_gb:g} GB, {self.timeout_min} min{per}"
+
+
+def _per_stage(raw: Any, where: str, default: dict, stages: tuple[str, ...], ok, expected: str) -> dict[str, Any]:
+    """A value for every stage: one value sets all of them; a mapping sets the stages it names and, with a
+    `default`, every other stage (without one, the others keep their built-in values)."""
+    values = dict(raw) if isinstance(raw, dict) else {"default": raw}
+    for key, value in values.items():
+        _require(key in ("default", *stages), f"{where}.{key}", f"a stage of {list(stages)} or 'default'", key)
+        _require(ok(value), f"{where}.{key}", expected, value)
+    if "default" not in values:
+        values = {**default, **values}
+    return {stage: values.get(stage, values["default"]) for stage in stages}
+
+
+@dataclass(frozen=True)
+class ClusterProfile:
+    """A cluster profile (slurm/<name>.yaml): where the sweep's tasks run and with what. The four resource fields
+    take one value for every stage or a mapping `{default: ..., <stage>: ...}` of dvc.yaml's stage names."""
+
+    path: str  # the file it was read from (not a field of the file)
+    cluster: str = "slurm"  # "slurm", or "local" (submitit's local executor, on this machine)
+    partition: str | None = None
+    account: str | None = None
+    qos: str | None = None
+    constraint: str | None = None
+    gpus_per_node: dict = field(default_factory=lambda: {"default": 0, **dict.fromkeys(TRAINING, 1)})
+    cpus_per_task: dict = field(default_factory=lambda: {"default": 4})  # evaluate: also its worker processes
+    mem_gb: dict = field(default_factory=lambda: {"default": 16})
+    timeout_min: dict = field(default_factory=lambda: {"default": 240})
+    array_parallelism: int = 16  # at most this many tasks of one array run at once
+    log_folder: str = "slurm/logs/%j"  # relative to the repository root; must be seen by every node
+    setup: tuple[str, ...] = ()  # shell lines run on the node before each task (module load ...)
+    max_retries: int = 3  # requeues after a time-out (submitit's max_num_timeout; preemptions do not count)
+    requeue: bool = True  # #SBATCH --requeue: Slurm may put a preempted task back in the queue
+
+    @classmethod
+    def known(cls) -> list[str]:
+        return [f.name for f in fields(cls) if f.name != "path"]
+
+    @classmethod
+    def parse(cls, raw: Any, path: str, stages: tuple[str, ...]) -> ClusterProfile:
+        """`stages`: dvc.yaml's stage names, which the per-stage mappings may use."""
+        _require(isinstance(raw, dict), path, "a mapping of profile fields", raw)
+        known = cls.known()
+        for key in raw:
+            if key not in known:
+                close = difflib.get_close_matches(str(key), known, n=1)
+                hint = f"; did you mean {close[0]!r}?" if close else ""
+                raise ClusterError(f"{path}: {key}: no such field{hint} (known fields: {known})")
+        defaults = cls(path=path)
+        values: dict[str, Any] = {"path": path}
+        cluster = raw.get("cluster", defaults.cluster)
+        _require(cluster in CLUSTERS, f"{path}: cluster", f"one of {list(CLUSTERS)}", cluster)
+        values["cluster"] = cluster
+        for name in ("partition", "account", "qos", "constraint"):
+            value = raw.get(name)
+            _require(value is None or isinstance(value, str), f"{path}: {name}", "a string", value)
+            values[name] = value
+        checks = {
+            "gpus_per_node": (lambda v: _integer(v, 0), "a whole number of GPUs (0 or more)"),
+            "cpus_per_task": (lambda v: _integer(v, 1), "a positive whole number of CPUs"),
+            "mem_gb": (lambda v: isinstance(v, int | float) and not isinstance(v, bool) and v > 0, "GB above 0"),
+            "timeout_min": (lambda v: _integer(v, 1), "a positive whole number of minutes"),
+        }
+        for name, (ok, expected) in checks.items():
+            default = getattr(defaults, name)
+            values[name] = _per_stage(raw.get(name, default), f"{path}: {name}", default, stages, ok, expected)
+        for name, least in (("array_parallelism", 1), ("max_retries", 0)):
+            value = raw.get(name, getattr(defaults, name))
+            _require(_integer(value, least), f"{path}: {name}", f"a whole number of at least {least}", value)
+            values[name] = value
+        folder = raw.get("log_folder", defaults.log_folder)
+        _require(isinstance(folder, str) and folder.strip() != "", f"{path}: log_folder", "a folder path", folder)
+        values["log_folder"] = folder
+        setup = raw.get("setup") or []
+        _require(
+            isinstance(setup, list) and all(isinstance(line, str) for line in setup),
+            f"{path}: setup",
+            "a list of shell lines",
+            setup,
+        )
+        values["setup"] = tuple(setup)
+        requeue = raw.get("requeue", defaults.requeue)
+        _require(isinstance(requeue, bool), f"{path}: requeue", "true or false", requeue)
+        values["requeue"] = requeue
+        return cls(**values)
+
+    def resources(self, stage: str) -> Resources:
+        gpus = self.gpus_per_node[stage]
+        return Resources(
+            gpus=gpus,
+            cpus=self.cpus_per_task[stage],
+            mem_gb=self.mem_gb[stage],
+            timeout_min=self.timeout_min[stage],
+            tasks=gpus if stage in DATA_PARALLEL and gpus > 1 else 1,
+        )
+
+    def log_dir(self, root: Path) -> Path:
+        return (root / self.log_folder).absolute()  # an absolute log_folder stays as it is
+
+
+def load_cluster(path: str | Path, root: str | Path = ".") -> ClusterProfile:
+    """Read a cluster profile: a path, or a name of slurm/ (`example` is slurm/example.yaml)."""
+    path, root = Path(path), Path(root)
+    if path.suffix not in (".yaml", ".yml") and len(path.parts) == 1:
+        path = Path("slurm") / f"{path}.yaml"
+    file = path if path.is_absolute() else root / path
+    if not file.is_file():
+        known = sorted(p.stem for p in (root / "slurm").glob("*.yaml"))
+        raise FileNotFoundError(f"cluster profile not found: {path} (profiles in slurm/: {known})")
+    try:
+        raw = yaml.safe_load(file.read_text())
+    except yaml.YAMLError as err:
+        raise ClusterError(f"{path}: not valid YAML: {err}") from err
+    return ClusterProfile.parse(raw, str(path), tuple(dvc_stages(root)))
+
+
+def params_file(profile: str | None, params: str | Path = "params.yaml", root: str | Path = ".") -> Path:
+    """The parameter file the tasks read: experiments/<profile>.yaml, or `params` (default params.yaml)."""
+    root = Path(root)
+    if profile is None:
+        path = Path(params)
+        return (path if path.is_absolute() else root / path).absolute()
+    path = root / "experiments" / f"{profile}.yaml"
+    if not path.is_file():
+        known = sorted(p.stem for p in (root / "experiments").glob("*.yaml"))
+        raise FileNotFoundError(f"no profile {profile!r}: {path} does not exist (profiles: {known})")
+    return path.absolute()
+
+
+@dataclass(frozen=True)
+class StageArray:
+    """One stage's job array: its tasks, the resources of each, and the submitted stages it waits for."""
+
+    stage: Stage
+    resources: Resources
+    after: tuple[str, ...]
+
+    def describe(self, cluster: ClusterProfile) -> str:
+        n = len(self.stage.keys)
+        tasks = f"{n} task{'s' if n > 1 else ''}" + (f", at most {cluster.array_parallelism} at once" if n > 1 else "")
+        after = f"; after {', '.join(self.after)}" if self.after else ""
+        return f"{self.stage.name:<19} {tasks}: {self.resources}{after}"
+
+
+def select_stages(pipeline: list[Stage], names: list[str] | None) -> list[Stage]:
+    """The stages to submit, in pipeline order (the CLI's spelling `fit-head` is the stage `fit_head`)."""
+    if not names:
+        return pipeline
+    known = [s.name for s in pipeline]
+    chosen = {name.replace("-", "_") for name in names}
+    unknown = sorted(chosen - set(known))
+    if unknown:
+        raise ValueError(f"--stages: no stage {unknown[0]!r} in dvc.yaml (stages: {known})")
+    return [s for s in pipeline if s.name in chosen]
+
+
+def plan(cluster: ClusterProfile, pipeline: list[Stage], chosen: list[Stage]) -> list[StageArray]:
+    """An array per chosen stage, after the chosen stages it reads; for a stage left out (taken as done), after
+    the chosen ones that stage would have waited for."""
+    by_name, names = {s.name: s for s in pipeline}, {s.name for s in chosen}
+
+    def waits_for(stage: Stage) -> list[str]:
+        found: list[str] = []
+        for before in stage.after:
+            found += [before] if before in names else waits_for(by_name[before])
+        return list(dict.fromkeys(found))
+
+    return [StageArray(s, cluster.resources(s.name), tuple(waits_for(s))) for s in chosen]
+
+
+class StageTask(submitit.helpers.Checkpointable):
+    """One array task: a dvc.yaml command (`vkt <subcommand> <key>`) in the repository root, in the job's own
+    process, reading the sweep's parameter file."""
+
+    def __init__(self, stage: str, command: str, params: Path, root: Path, cpus: int, distributed: bool = False):
+        self.stage, self.command = stage, command  # command: dvc.yaml's cmd of the entry, `vkt ...`
+        self.params, self.root = Path(params), Path(root)
+        self.cpus = cpus
+        self.distributed = distributed
+
+    def argv(self) -> list[str]:
+        """`vkt` arguments: the command's own, after --params; evaluate gets --workers (os.cpu_count() on a node
+        counts every core, not the task's)."""
+        words = shlex.split(self.command)[1:]
+        workers = ["--workers", str(self.cpus)] if words[0] == "evaluate" else []
+        return ["--params", str(self.params), *words, *workers]
+
+    def __call__(self) -> None:
+        from vkt_pipeline.cli import parser
+
+        os.chdir(self.root)  # every stage reads and writes relative to the repository root
+        logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s", datefmt="%H:%M:%S")
+        if self.distributed:  # RANK, WORLD_SIZE, MASTER_ADDR, ... from Slurm's tasks, as torchrun sets them
+            submitit.helpers.TorchDistributedEnvironment().export(set_cuda_visible_devices=False)
+        log.info("sweep task: vkt %s", shlex.join(self.argv()))
+        args = parser().parse_args(self.argv())
+        args.function(args)  # errors propagate: submitit records the trace and the job fails
+
+    def checkpoint(self, *args: Any, **kwargs: Any) -> submitit.helpers.DelayedSubmission:
+        """submitit calls this on preemption or time-out, before it requeues the task: the stage keeps its state on
+        disk, so the requeued task is this same one, and it resumes where the stage stopped."""
+        log.info("requeueing `%s`: it resumes from what the stage left on disk", self.command)
+        return submitit.helpers.DelayedSubmission(self, *args, **kwargs)
+
+    def __repr__(self) -> str:
+        return f"StageTask({self.command!r})"
+
+
+@dataclass(frozen=True)
+class SubmittedArray:
+    array: StageArray
+    jobs: list  # submitit jobs, one per task
+
+    @property
+    def job_id(self) -> str:
+        return str(self.jobs[0].job_id).split("_")[0]  # an array's tasks are <id>_<index>
+
+
+def executor_parameters(cluster: ClusterProfile, array: StageArray, after: list[str]) -> dict:
+    """submitit's AutoExecutor parameters of one stage's array (None: not set); `after`: Slurm job ids."""
+    r = array.resources
+    return {
+        "name": f"vkt-{array.stage.name}",
+        "timeout_min": r.timeout_min,
+        "cpus_per_task": r.cpus,
+        "mem_gb": r.mem_gb,
+        "gpus_per_node": r.gpus or None,  # no --gpus-per-node=0 line for CPU stages
+        "tasks_per_node": r.tasks,
+        "slurm_partition": cluster.partition,
+        "slurm_account": cluster.account,
+        "slurm_qos": cluster.qos,
+        "slurm_constraint": cluster.constraint,
+        "slurm_array_parallelism": cluster.array_parallelism,
+        "slurm_setup": list(cluster.setup) or None,
+        "slurm_dependency": "afterok:" + ":".join(after) if after else None,
+        "slurm_additional_parameters": {"requeue": True} if cluster.requeue else None,
+        "local_setup": list(cluster.setup) or None,
+    }
+
+
+def submit(cluster: ClusterProfile, arrays: list[StageArray], params: Path, root: Path) -> list[SubmittedArray]:
+    """Slurm: queue every array now, each after those it waits for. Local: run them here, one stage at a time."""
+    root = Path(root).absolute()
+    if cluster.cluster == "slurm" and not (shutil.which("sbatch") and shutil.which("srun")):
+        raise ValueError(f"{cluster.path}: cluster: slurm, but sbatch/srun are not on PATH (try --dry-run)")
+    submitted: dict[str, SubmittedArray] = {}
+    for array in arrays:
+        executor = submitit.AutoExecutor(
+            cluster.log_dir(root),
+            cluster=cluster.cluster,
+            slurm_max_num_timeout=cluster.max_retries,
+            local_max_num_timeout=cluster.max_retries,
+        )
+        after = [submitted[name].job_id for name in array.after] if cluster.cluster == "slurm" else []
+        executor.update_parameters(**executor_parameters(cluster, array, after))
+        r, name = array.resources, array.stage.name
+        tasks = [StageTask(name, command, params, root, r.cpus, r.tasks > 1) for command in array.stage.commands]
+        if cluster.cluster == "local":
+            jobs = _run_locally(executor, tasks, cluster.array_parallelism)
+        else:
+            try:
+                jobs = executor.submit_array(tasks)
+            except FailedJobError as err:
+                queued = ", ".join(f"{s.array.stage.name} {s.job_id}" for s in submitted.values()) or "none"
+                raise ValueError(f"sbatch refused stage {name} (already queued: {queued}): {err}") from err
+        submitted[name] = SubmittedArray(array, jobs)
+    return list(submitted.values())
+
+
+def _run_locally(executor, tasks: list[StageTask], cap: int) -> list:
+    """At most `cap` tasks at once; the first failure stops the sweep (its error carries the task's log)."""
+    jobs = []
+    for start in range(0, len(tasks), cap):
+        batch = executor.submit_array(tasks[start : start + cap])
+        for job in batch:
+            job.result()
+        jobs.extend(batch)
+    return jobs
+
+
+def sweep(
+    cluster: str | Path,
+    profile: str | None = None,
+    params: str | Path = "params.yaml",
+    stages: list[str] | None = None,
+    dry_run: bool = False,
+    root: str | Path = ".",
+) -> list[str]:
+    """Validate, expand and submit (or, dry, describe) the sweep; returns what to show, a line per stage."""
+    root = Path(root).absolute()
+    target = load_cluster(cluster, root)
+    path = params_file(profile, params, root)
+    pipeline = expand_pipeline(dvc_stages(root), load_params(path).raw)
+    arrays = plan(target, pipeline, select_stages(pipeline, stages))
+    where = f"partition {target.partition}" if target.partition else "the default partition"
+    if target.cluster == "local":
+        where = "this machine"
+    lines = [f"{target.path}: {target.cluster} on {where}; params {path}; logs in {target.log_dir(root)}"]
+    if dry_run:
+        return [*lines, *(array.describe(target) for array in arrays), "dry run: nothing submitted"]
+    for done in submit(target, arrays, path, root):
+        outcome = "done" if target.cluster == "local" else f"job {done.job_id}"
+        lines.append(f"{done.array.describe(target)} -> {outcome}")
+    return lines

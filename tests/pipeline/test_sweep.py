@@ -1,0 +1,246 @@
+"""`vkt sweep`: the sbatch scripts it submits (to a fake sbatch), a real task through submitit's local executor,
+cluster profile errors, the requeue path, and its expansion of dvc.yaml against DVC's own."""
+
+from __future__ import annotations
+
+import json
+import logging
+import re
+import shutil
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+from submitit.helpers import DelayedSubmission
+
+from vkt_pipeline.cli import main
+from vkt_pipeline.params import load_params
+from vkt_pipeline.sweep import ClusterError, StageTask, dvc_stages, expand_pipeline, load_cluster, plan, submit, sweep
+
+ROOT = Path(__file__).resolve().parents[2]
+SMOKE = ROOT / "experiments" / "smoke.yaml"
+CAP = 3
+
+
+def pipeline(root: Path) -> list:
+    """dvc.yaml expanded for root/params.yaml (test_the_expansion_is_dvc_s checks it against DVC's)."""
+    return expand_pipeline(dvc_stages(root), yaml.safe_load((root / "params.yaml").read_text()))
+
+
+@pytest.fixture
+def root(tmp_path):
+    """A repository root: dvc.yaml, the smoke profile as params.yaml, a slurm/ folder."""
+    root = tmp_path / "repo"
+    (root / "slurm").mkdir(parents=True)
+    shutil.copy(ROOT / "dvc.yaml", root / "dvc.yaml")
+    shutil.copy(SMOKE, root / "params.yaml")
+    return root
+
+
+@pytest.fixture
+def fake_slurm(tmp_path, monkeypatch):
+    """sbatch that keeps each submitted script as capture/<job id>.sh and answers as Slurm does; srun, which
+    submitit only looks for."""
+    bin_dir, capture = tmp_path / "bin", tmp_path / "capture"
+    bin_dir.mkdir()
+    capture.mkdir()
+    (bin_dir / "sbatch").write_text(
+        f'#!/bin/sh\nn=$((100 + $(ls "{capture}" | wc -l)))\ncp "$1" "{capture}/$n.sh"\necho "Submitted batch job $n"\n'
+    )
+    (bin_dir / "srun").write_text("#!/bin/sh\nexit 0\n")
+    for tool in bin_dir.iterdir():
+        tool.chmod(0o755)
+    monkeypatch.setenv("PATH", f"{bin_dir}:{Path(sys.executable).parent}:/usr/bin:/bin")
+    return capture
+
+
+def write_profile(root: Path, name: str, fields: dict) -> str:
+    (root / "slurm" / f"{name}.yaml").write_text(yaml.safe_dump(fields))
+    return f"slurm/{name}.yaml"
+
+
+def sbatch_flags(script: str) -> dict[str, str | bool]:
+    flags = {}
+    for line in script.splitlines():
+        if match := re.fullmatch(r"#SBATCH --([\w-]+)(?:=(.*))?", line):
+            flags[match.group(1)] = match.group(2) if match.group(2) is not None else True
+    return flags
+
+
+def captured(capture: Path) -> list[tuple[str, str]]:
+    """(job id, script) in submission order."""
+    return [(p.stem, p.read_text()) for p in sorted(capture.glob("*.sh"), key=lambda p: int(p.stem))]
+
+
+def test_every_stage_is_one_array_after_the_arrays_it_reads(root, fake_slurm, tmp_path):
+    shared = tmp_path / "shared" / "logs"
+    cluster = write_profile(
+        root,
+        "test",
+        {
+            "partition": "gpu",
+            "account": "vkt",
+            "gpus_per_node": {"default": 0, "pretrain": 2, "fit_head": 1},
+            "cpus_per_task": {"default": 2, "pretrain": 6},
+            "mem_gb": {"default": 8, "pretrain": 32},
+            "timeout_min": {"default": 30, "pretrain": 600},
+            "array_parallelism": CAP,
+            "log_folder": f"{shared}/%j",
+            "setup": ["module load cuda/12.4"],
+        },
+    )
+    lines = sweep(cluster, root=root)
+    stages, scripts = pipeline(root), captured(fake_slurm)
+    assert len(scripts) == len(stages) and len(lines) == len(stages) + 1
+    raw = yaml.safe_load(SMOKE.read_text())  # the matrices, straight from the parameter file
+    sizes = {stage.name: len(stage.keys) for stage in stages}
+    assert sizes["prepare"] == len(raw["environments"]) and sizes["pretrain"] == len(raw["pretrain"]["runs"])
+    assert sizes["fit_head"] == sizes["evaluate"] == len(raw["policies"]) and sizes["aggregate"] == 1
+    ids = {stage.name: job_id for stage, (job_id, _) in zip(stages, scripts, strict=True)}
+    deps = {}
+    for stage, (job_id, script) in zip(stages, scripts, strict=True):
+        flags, n = sbatch_flags(script), len(stage.keys)
+        assert flags["job-name"] == f"vkt-{stage.name}" and flags["partition"] == "gpu" and flags["account"] == "vkt"
+        assert flags.get("array") == (f"0-{n - 1}%{min(n, CAP)}" if n > 1 else None), stage.name
+        assert flags.get("gpus-per-node") == {"pretrain": "2", "fit_head": "1"}.get(stage.name)  # CPU stages: none
+        assert flags["ntasks-per-node"] == ("2" if stage.name == "pretrain" else "1")  # DDP: a process per GPU
+        assert flags["cpus-per-task"] == ("6" if stage.name == "pretrain" else "2")
+        assert flags["mem"] == ("32GB" if stage.name == "pretrain" else "8GB")
+        assert flags["time"] == ("600" if stage.name == "pretrain" else "30")
+        assert flags["requeue"] is True and flags["signal"] == "USR2@90"
+        deps[stage.name] = flags.get("dependency")
+        expected = ":".join(ids[before] for before in stage.after)
+        assert flags.get("dependency") == (f"afterok:{expected}" if expected else None), stage.name
+        for log in ("output", "error"):
+            assert flags[log].startswith(f"{shared}/%A_%a/" if n > 1 else f"{shared}/%j/"), flags[log]
+        assert "module load cuda/12.4" in script and f"-m submitit.core._submit {shared}/%j" in script
+        # one pickled task per foreach entry, in the parameter file's order
+        task_ids = [f"{job_id}_{i}" for i in range(n)] if n > 1 else [job_id]
+        tasks = [DelayedSubmission.load(shared / t / f"{t}_submitted.pkl").function for t in task_ids]
+        assert [t.command for t in tasks] == list(stage.commands)
+        assert all(t.root == root and t.params == root / "params.yaml" for t in tasks)
+        if stage.name == "pretrain":
+            assert [t.command for t in tasks] == [f"vkt pretrain {run}" for run in raw["pretrain"]["runs"]]
+    assert [t.command for t in tasks] == ["vkt report"]
+    assert deps["prepare"] is None and deps["pretrain"] == f"afterok:{ids['prepare']}"
+    assert deps["evaluate"] == f"afterok:{ids['fit_head']}" and ids["evaluate"] in deps["aggregate"]
+    assert f"job {ids['report']}" in lines[-1]
+
+
+def test_dry_run_and_a_subset_of_stages(root, fake_slurm):
+    cluster = write_profile(root, "test", {"partition": "gpu", "array_parallelism": CAP})
+    runs = len(yaml.safe_load(SMOKE.read_text())["pretrain"]["runs"])
+    lines = sweep(cluster, stages=["pretrain", "fit-head"], dry_run=True, root=root)
+    assert not list(fake_slurm.iterdir())  # nothing submitted
+    assert re.match(rf"pretrain +{runs} tasks, at most {CAP} at once: 1 GPU", lines[1]) and "after" not in lines[1]
+    assert lines[2].startswith("fit_head") and lines[2].endswith("after pretrain")
+    sweep(cluster, stages=["fit_head", "pretrain"], root=root)
+    (pretrain_id, pretrain), (_, fit_head) = captured(fake_slurm)
+    assert "dependency" not in sbatch_flags(pretrain)  # prepare is left out: its data is taken as there
+    assert sbatch_flags(fit_head)["dependency"] == f"afterok:{pretrain_id}"
+    assert sbatch_flags(pretrain)["array"] == f"0-{runs - 1}%{CAP}"
+    with pytest.raises(ValueError, match=r"--stages: no stage 'pretrian' in dvc\.yaml \(stages: \['prepare'"):
+        sweep(cluster, stages=["pretrian"], dry_run=True, root=root)
+
+
+def small_profile(root: Path, policies: int = 3) -> int:
+    """root/params.yaml: the smoke profile with its first policies only and without the image-free baselines
+    (whose records aggregate would want too), and an evaluation record for each of their runs; returns the rows
+    aggregate makes of them."""
+    raw = yaml.safe_load(SMOKE.read_text())
+    raw["policies"] = dict(list(raw["policies"].items())[:policies])
+    raw.pop("image_free", None)
+    (root / "params.yaml").write_text(yaml.safe_dump(raw))
+    params, rows = load_params(root / "params.yaml"), 0
+    for name, policy in params.policies.items():
+        for run in range(params.environments[policy.env].eval_runs):
+            path = root / "results" / "eval" / name / f"run_{run}.json"
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(json.dumps({"run": run, "metric": "success_rate", "value": 0.5, "per_task": {"a": 0.5}}))
+            rows += 2
+    return rows
+
+
+def test_the_local_executor_runs_a_real_stage(root, tmp_path, monkeypatch):
+    rows = small_profile(root)
+    monkeypatch.chdir(tmp_path)  # not the root: the task must go there itself
+    cluster = load_cluster(write_profile(root, "here", {"cluster": "local", "log_folder": "logs/%j"}), root)
+    aggregate = [stage for stage in pipeline(root) if stage.name == "aggregate"]
+    (done,) = submit(cluster, plan(cluster, pipeline(root), aggregate), root / "params.yaml", root)
+    (job,) = done.jobs
+    assert job.result() is None and job.done() and job.state == "FINISHED"
+    csv = (root / "results" / "results.csv").read_text().splitlines()
+    assert csv[0].startswith("policy,method,") and len(csv) == 1 + rows
+    assert (root / "results" / "metrics.json").is_file()
+    assert Path(job.paths.stdout).is_relative_to(root / "logs")
+    assert f"sweep task: vkt --params {root / 'params.yaml'} aggregate" in job.stderr()
+
+
+def test_checkpoint_requeues_the_same_stage_and_key(root, tmp_path, monkeypatch):
+    small_profile(root)
+    monkeypatch.chdir(tmp_path)
+    task = StageTask("pretrain", "vkt pretrain vkt_general", root / "params.yaml", root, cpus=4, distributed=True)
+    delayed = task.checkpoint()
+    assert isinstance(delayed, DelayedSubmission) and delayed.function is task and not delayed.args
+    delayed.dump(tmp_path / "requeued.pkl")  # what submitit writes over the job's pickle before it requeues it
+    again = DelayedSubmission.load(tmp_path / "requeued.pkl").function
+    assert (again.stage, again.command, again.distributed) == ("pretrain", "vkt pretrain vkt_general", True)
+    assert again.argv() == ["--params", str(root / "params.yaml"), "pretrain", "vkt_general"]
+    evaluate = StageTask("evaluate", "vkt evaluate image_free-aloha", root / "params.yaml", root, cpus=4)
+    assert evaluate.checkpoint().function.argv()[-3:] == ["image_free-aloha", "--workers", "4"]
+    StageTask("aggregate", "vkt aggregate", root / "params.yaml", root, cpus=1).checkpoint().dump(tmp_path / "a.pkl")
+    DelayedSubmission.load(tmp_path / "a.pkl").result()  # the requeued task runs its stage
+    assert (root / "results" / "results.csv").is_file()
+
+
+def test_bad_cluster_profiles_name_the_file_and_field(root, monkeypatch, caplog):
+    shipped = {path.stem: load_cluster(path.relative_to(ROOT), ROOT) for path in (ROOT / "slurm").glob("*.yaml")}
+    assert shipped["example"].cluster == "slurm" and shipped["local"].cluster == "local"
+    assert shipped["example"].resources("pretrain").gpus == 1 and shipped["example"].resources("evaluate").gpus == 0
+    bad = write_profile(root, "bad", {"partiton": "gpu"})
+    with pytest.raises(ClusterError, match=r"slurm/bad\.yaml: partiton: no such field; did you mean 'partition'\? "):
+        load_cluster(bad, root)
+    with pytest.raises(ClusterError, match=r"known fields: \['cluster', 'partition', .*'requeue'\]"):
+        load_cluster(bad, root)
+    for fields, message in (
+        ({"timeout_min": {"pretrian": 60}}, r"slurm/bad\.yaml: timeout_min\.pretrian: expected a stage of"),
+        ({"gpus_per_node": -1}, r"gpus_per_node\.default: expected a whole number of GPUs .*got -1"),
+        ({"cluster": "pbs"}, r"slurm/bad\.yaml: cluster: expected one of \['slurm', 'local'\], got 'pbs'"),
+        ({"array_parallelism": 0}, r"array_parallelism: expected a whole number of at least 1, got 0"),
+    ):
+        write_profile(root, "bad", fields)
+        with pytest.raises(ClusterError, match=message):
+            load_cluster(bad, root)
+    with pytest.raises(FileNotFoundError, match=r"cluster profile not found: slurm/nope\.yaml .*\['bad'\]"):
+        load_cluster("nope", root)
+    monkeypatch.chdir(root)
+    with caplog.at_level(logging.ERROR, logger="vkt"), pytest.raises(SystemExit) as exit_:
+        main(["sweep", "--cluster", "slurm/nope.yaml", "--dry-run"])
+    assert exit_.value.code == 2 and "cluster profile not found: slurm/nope.yaml" in caplog.text
+
+
+@pytest.mark.filterwarnings("ignore::DeprecationWarning:dvc.*")
+def test_the_expansion_is_dvc_s(root):
+    from dvc.repo import Repo
+
+    Repo.init(str(root), no_scm=True)
+    index = Repo(str(root)).index
+    stages = pipeline(root)
+    ours = {f"{s.name}@{k}" if k else s.name: cmd for s in stages for k, cmd in zip(s.keys, s.commands, strict=True)}
+    assert ours == {stage.name: stage.cmd for stage in index.stages}  # every entry, with DVC's own command
+    group = lambda stage: stage.name.split("@")[0]  # noqa: E731
+    edges = {(group(before), group(stage)) for stage, before in index.graph.edges}
+    assert edges == {(before, s.name) for s in stages for before in s.after}
+    order = [s.name for s in stages]
+    assert all(order.index(before) < order.index(s.name) for s in stages for before in s.after)
+
+
+def test_vkt_help_does_not_import_submitit():
+    import subprocess
+
+    out = subprocess.run(
+        [sys.executable, "-c", "import sys, vkt_pipeline.cli; print('submitit' in sys.modules)"],
+        capture_output=True, text=True, check=True,
+    )  # fmt: skip
+    assert out.stdout.strip() == "False"
