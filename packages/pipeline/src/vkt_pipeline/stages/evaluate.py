@@ -1,5 +1,6 @@
 """Stage `evaluate`: a deployed policy in its environment under that environment's protocol, one JSON record
-per run (seeds start_seed + 100000 x run + i). Records already written are kept (a killed stage resumes)."""
+per run (seeds start_seed + 100000 x run + i). Records already written are kept (a killed stage resumes).
+`vkt eval` runs the same protocol ad hoc: any policy folder, any seeds, tasks and episode count, outside DVC."""
 
 from __future__ import annotations
 
@@ -8,11 +9,12 @@ import logging
 import os
 import subprocess
 import tempfile
+from pathlib import Path
 
 from vkt_envs.evaluation import evaluate_tasks
 from vkt_envs.registry import environment_module
 from vkt_pipeline.params import Params
-from vkt_pipeline.policies import LoadPolicy
+from vkt_pipeline.policies import POLICY_FILE, LoadPolicy
 from vkt_pipeline.workspace import eval_record, policy_dir
 
 log = logging.getLogger(__name__)
@@ -28,13 +30,6 @@ def git_revision() -> str:
 def evaluate(params: Params, policy_name: str, workers: int | None = None) -> list[dict]:
     env = params.policy_env(policy_name)
     settings = params.environments[env]
-    module = environment_module(settings.env)
-    make_env = _EnvFactory(settings.env, settings.options)
-    make_policy = LoadPolicy(str(policy_dir(policy_name)), params.execution)
-    protocol = getattr(module, "evaluate_protocol", evaluate_tasks)
-    probe = make_env()
-    tasks = list(settings.tasks or probe.tasks)
-    probe.close()
     records = []
     for run in range(settings.eval_runs):
         path = eval_record(policy_name, run)
@@ -42,22 +37,73 @@ def evaluate(params: Params, policy_name: str, workers: int | None = None) -> li
             records.append(json.loads(path.read_text()))
             continue
         start = settings.eval_start_seed + 100_000 * run
-        processes = workers or settings.eval_workers
-        result = protocol(
-            make_env, make_policy, tasks, settings.eval_episodes, start, processes, settings.eval_max_steps
-        )
-        record = {
-            "policy": policy_name,
-            "env": env,
-            "run": run,
-            "start_seed": start,
-            "git": git_revision(),
-            **result,
-        }
+        result = run_protocol(params, env, policy_dir(policy_name), settings.eval_episodes, start, workers)
+        record = {"policy": policy_name, "env": env, "run": run, "start_seed": start, "git": git_revision(), **result}
         _write_json(path, record)
         records.append(record)
         log.info("evaluate %s run %d: %s = %.3f", policy_name, run, result["metric"], result["value"])
     return records
+
+
+def run_protocol(
+    params: Params,
+    env: str,
+    folder: Path,
+    episodes: int,
+    start_seed: int,
+    workers: int | None = None,
+    tasks: list[str] | None = None,
+    max_steps: int | None = None,
+) -> dict:
+    """The policy in `folder` under environment `env`'s protocol: `episodes` per task from `start_seed` on."""
+    settings = params.environments[env]
+    if not (folder / POLICY_FILE).is_file():
+        raise FileNotFoundError(f"{folder / POLICY_FILE} not found: not a policy folder (run its fit stage first)")
+    module = environment_module(settings.env)
+    make_env = _EnvFactory(settings.env, settings.options)
+    probe = make_env()
+    known = list(settings.tasks or probe.tasks)
+    probe.close()
+    unknown = sorted(set(tasks or ()) - set(probe.tasks))
+    if unknown:
+        raise ValueError(f"{env}: unknown tasks {unknown}; expected some of {list(probe.tasks)}")
+    protocol = getattr(module, "evaluate_protocol", evaluate_tasks)
+    return protocol(
+        make_env,
+        LoadPolicy(str(folder), params.execution),
+        list(tasks or known),
+        episodes,
+        start_seed,
+        workers or settings.eval_workers,
+        max_steps if max_steps is not None else settings.eval_max_steps,
+    )
+
+
+def evaluate_adhoc(
+    params: Params,
+    policy: str,
+    env: str | None = None,
+    episodes: int = 10,
+    start_seed: int = 5_000_000,
+    workers: int | None = None,
+    tasks: list[str] | None = None,
+    max_steps: int | None = None,
+    out: Path | None = None,
+) -> dict:
+    """`vkt eval`: any policy (a name of params.yaml or a policy folder) on seeds of your choosing, outside DVC;
+    the default seeds lie far from those the pipeline's evaluate stage uses."""
+    folder = Path(policy) if Path(policy, POLICY_FILE).is_file() else policy_dir(policy)
+    if env is None:
+        if not (folder / POLICY_FILE).is_file():
+            raise FileNotFoundError(f"no policy {policy!r}: neither a policy folder nor a built policy of params.yaml")
+        env = json.loads((folder / POLICY_FILE).read_text())["env"]
+    if env not in params.environments:
+        raise ValueError(f"unknown environment {env!r}; params.yaml has {sorted(params.environments)}")
+    result = run_protocol(params, env, folder, episodes, start_seed, workers, tasks, max_steps)
+    record = {"policy": str(folder), "env": env, "start_seed": start_seed, "git": git_revision(), **result}
+    if out is not None:
+        _write_json(Path(out), record)
+    return record
 
 
 class _EnvFactory:

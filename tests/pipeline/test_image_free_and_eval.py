@@ -1,0 +1,86 @@
+"""The image-free baseline through the pipeline (fit, evaluate, aggregate) and `vkt eval`, on the toy planar arm:
+without an image the baseline solves the task whose goal is fixed and fails the one whose goal it cannot see."""
+
+from __future__ import annotations
+
+import json
+import sys
+import types
+from pathlib import Path
+
+import pytest
+
+from vkt_data.store import write_episode
+from vkt_envs import registry
+from vkt_envs.recording import record_tasks
+from vkt_pipeline.cli import main
+from vkt_pipeline.params import Params
+from vkt_pipeline.stages.aggregate import aggregate
+from vkt_pipeline.stages.evaluate import evaluate, evaluate_adhoc
+from vkt_pipeline.stages.image_free import image_free
+from vkt_pipeline.tables import Results
+
+sys.path.insert(0, str(Path(__file__).parents[1] / "envs"))
+from toy_env import GoalExpert, MakeToy, write_robot  # noqa: E402
+
+
+@pytest.fixture
+def toy_workspace(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    spec = str(write_robot(tmp_path / "robot"))
+    module = types.ModuleType("toy_registry")
+    module.make_env = lambda **options: MakeToy(spec)()
+    module.make_expert = GoalExpert
+    monkeypatch.setitem(sys.modules, "toy_registry", module)
+    monkeypatch.setitem(registry.ENVIRONMENTS, "toy", "toy_registry")
+    env = module.make_env()
+    for index, episode in record_tasks(env, GoalExpert, env.tasks, 6, seed=0, n_points=20):
+        write_episode(Path("data/toy"), index, episode)
+    raw = {
+        "profile": "toy",
+        "seed": 0,
+        "environments": {"toy": {"env": "toy", "eval_runs": 2, "eval_episodes": 8, "eval_workers": 1}},
+        "samples": {"horizon": 4, "stride": 1},
+        "model": {"preset": "smoke"},
+        "pretrain": {"runs": {"vkt_toy": {"variant": "vkt", "envs": ["toy"]}}},
+        "heads": {},
+        "policies": {"vkt-toy": {"backbone": "vkt_toy", "env": "toy"}},
+        "execution": {"execute": 2},
+        "image_free": {"train": {"hidden": 64, "layers": 2, "steps": 600, "batch_size": 64, "lr": 0.003}},
+    }
+    (tmp_path / "params.yaml").write_text(json.dumps(raw))
+    return Params.parse(raw)
+
+
+def test_image_free_baseline_solves_what_needs_no_vision_and_no_more(toy_workspace):
+    params = toy_workspace
+    assert params.image_free_policies == {"image_free-toy": "toy"}
+    image_free(params, "toy")
+    records = evaluate(params, "image_free-toy")
+    assert [r["run"] for r in records] == [0, 1] and all(len(r["episodes"]) == 16 for r in records)
+    for record in records:  # "fold" has one goal for every seed; "reach" draws its goal, which only the image shows
+        assert record["per_task"]["fold"] >= 0.75 and record["per_task"]["reach"] <= 0.25, record["per_task"]
+    with pytest.raises(FileNotFoundError, match="vkt-toy"):  # the VKT policy was never fitted
+        aggregate(params)
+    params = Params.parse({**params.raw, "policies": {}})
+    assert aggregate(params) == 2 * 3  # 2 runs x (headline + 2 tasks)
+    rows = Results(Path("results/results.csv")).rows
+    assert {r["method"] for r in rows} == {"image_free"} and {r["env"] for r in rows} == {"toy"}
+
+
+def test_vkt_eval_runs_any_policy_on_chosen_seeds(toy_workspace, capsys, tmp_path):
+    params = toy_workspace
+    image_free(params, "toy")
+    out = tmp_path / "adhoc.json"
+    record = evaluate_adhoc(params, "image_free-toy", episodes=3, start_seed=77, tasks=["fold"], out=out)
+    assert [e["seed"] for e in record["episodes"]] == [77, 78, 79] and list(record["per_task"]) == ["fold"]
+    assert json.loads(out.read_text())["value"] == record["value"]
+    same = evaluate_adhoc(params, "runs/policies/image_free-toy", episodes=3, start_seed=77, tasks=["fold"])
+    assert same["episodes"] == record["episodes"]  # a folder or a name: the same policy, the same seeds
+    main(["eval", "image_free-toy", "--episodes", "2", "--tasks", "reach", "fold"])
+    printed = capsys.readouterr().out
+    assert "image_free-toy on toy: success_rate = " in printed and "  fold: " in printed
+    with pytest.raises(ValueError, match=r"toy: unknown tasks \['swim'\]"):
+        evaluate_adhoc(params, "image_free-toy", tasks=["swim"])
+    with pytest.raises(FileNotFoundError, match="no policy 'nothing'"):
+        evaluate_adhoc(params, "nothing")
