@@ -21,7 +21,7 @@ from vkt_pipeline.stages.image_free import image_free
 from vkt_pipeline.tables import Results
 
 sys.path.insert(0, str(Path(__file__).parents[1] / "envs"))
-from toy_env import GoalExpert, MakeToy, write_robot  # noqa: E402
+from toy_env import GoalExpert, MakeToy, write_robot
 
 
 @pytest.fixture
