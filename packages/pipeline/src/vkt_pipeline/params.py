@@ -30,6 +30,13 @@ def _require(ok: bool, path: str, expected: str, value: Any) -> None:
         raise ParamsError(f"params {path}: expected {expected}, got {value!r}")
 
 
+def _positive_integers(values: dict, names: tuple[str, ...], path: str) -> None:
+    for name in names:
+        if name in values:
+            ok = isinstance(values[name], int) and values[name] > 0
+            _require(ok, f"{path}.{name}", "a positive integer", values[name])
+
+
 def _fields(cls, raw: Any, path: str, required: tuple[str, ...] = ()) -> dict:
     _require(isinstance(raw, dict), path, "a mapping", raw)
     known = [f.name for f in fields(cls)]
@@ -62,14 +69,7 @@ class EnvironmentParams:
     def parse(cls, raw: Any, path: str) -> EnvironmentParams:
         raw = _fields(cls, raw, path, ("env",))
         values = dict(raw, tasks=tuple(raw.get("tasks", ())))
-        for name in ("demos_per_task", "eval_runs", "eval_episodes"):
-            if name in values:
-                _require(
-                    isinstance(values[name], int) and values[name] > 0,
-                    f"{path}.{name}",
-                    "a positive integer",
-                    values[name],
-                )
+        _positive_integers(values, ("demos_per_task", "eval_runs", "eval_episodes"), path)
         return cls(**values)
 
 
@@ -158,14 +158,7 @@ class OpenXParams:
         values["datasets"] = {
             k: OpenXDatasetParams.parse(v, f"{path}.datasets.{k}", environments) for k, v in datasets.items()
         }
-        for name in ("videos", "validation_videos", "frame_stride"):
-            if name in values:
-                _require(
-                    isinstance(values[name], int) and values[name] > 0,
-                    f"{path}.{name}",
-                    "a positive integer",
-                    values[name],
-                )
+        _positive_integers(values, ("videos", "validation_videos", "frame_stride"), path)
         videos, held_out = values.get("videos", 20), values.get("validation_videos", 4)
         _require(held_out < videos, f"{path}.validation_videos", f"fewer than videos ({videos})", held_out)
         _require(values.get("annotation_noise", 0.0) >= 0, f"{path}.annotation_noise", "pixels >= 0", raw)
