@@ -150,6 +150,8 @@ stages:
       - results/eval
     params:
       - policies
+      - image_free
+      - environments  # each one's eval_runs
     outs:
       - results/results.csv
     metrics:
@@ -165,6 +167,11 @@ stages:
       - packages/pipeline/src/vkt_pipeline
     params:
       - profile
+      - policies  # which predicted-chain figures and head curves
+      - pretrain.runs
+      - pretrain.train.steps
+      - openx.datasets
+      - environments.metaworld.tasks  # Table A4's columns
     outs:
       - reports/tables
       - reports/figures
