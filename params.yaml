@@ -17,8 +17,9 @@ environments:  # each: how `prepare` records it and how `evaluate` runs it (vkt_
     options: {cameras: [front, left, right], width: 64, height: 64}
     tasks: [button-press, drawer-open, faucet-open, door-close, push]
     demos_per_task: 4
-    eval_runs: 5          # the paper: 5 runs x 25 episodes per task
-    eval_episodes: 2
+    eval_runs: 3          # the paper: 5 runs x 25 episodes per task
+    eval_episodes: 1
+    eval_max_steps: 150   # these five experts finish in 53-89 steps; the environment's own limit is 300
   calvin:  # Calvin D's stand-in: play data, 5-task chains
     env: calvin
     options: {width: 64, height: 64}

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 
 import imageio.v2 as imageio
 import numpy as np
@@ -11,7 +12,7 @@ import torch
 from toy_env import SIZE, GoalExpert, MakeToy, StandStill, ToyReach, overhead, write_robot
 
 from vkt_chain import load_robot_spec, render_chain
-from vkt_envs.evaluation import EvalConfig, evaluate, write_record
+from vkt_envs.evaluation import EvalConfig, evaluate, run_in_workers, write_record
 from vkt_envs.recording import record
 
 
@@ -59,6 +60,17 @@ def test_evaluator_in_worker_processes_reproduces_the_expert(spec, tmp_path):
     record_ = write_record(tmp_path / "run.json", results, env="toy", policy="expert")
     assert json.loads((tmp_path / "run.json").read_text()) == record_
     assert record_["success_rate"] == 1.0 and record_["episodes"][0]["seed"] == 10
+
+
+def _threads(env, policy, _):
+    return torch.get_num_threads(), os.environ.get("LP_NUM_THREADS")
+
+
+def test_workers_share_the_cores_instead_of_each_taking_all(spec):
+    # torch and Mesa's llvmpipe would each start a thread per core in every worker: oversubscribed
+    seen = run_in_workers(MakeToy(spec), GoalExpert, _threads, [(i,) for i in range(4)], workers=2)
+    share = max(1, (os.cpu_count() or 1) // 2)
+    assert seen == [(share, str(share))] * 4
 
 
 def test_bad_task_and_action_are_named(spec):

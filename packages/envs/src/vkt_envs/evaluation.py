@@ -19,6 +19,7 @@ from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
+import torch
 from tqdm import tqdm
 
 from vkt_chain import draw_point_sets
@@ -106,6 +107,15 @@ class _Worker:
     policy: Policy | None = None
 
 
+def _share_cores(workers: int) -> None:
+    """Runs first in every worker process: its share of the cores for torch and for Mesa's llvmpipe rasteriser
+    (read when the GL context is made). Left alone, each worker starts a thread per core in both, and two
+    workers on two cores ran Meta-World episodes about twice as slowly as one worker alone."""
+    threads = max(1, (os.cpu_count() or 1) // workers)
+    os.environ["LP_NUM_THREADS"] = str(threads)
+    torch.set_num_threads(threads)
+
+
 def _in_worker(make_env, make_policy, episode_fn, job) -> object:
     if _Worker.env is None:
         _Worker.env = make_env()
@@ -137,7 +147,9 @@ def run_in_workers(
                     _Worker.env.close()
                 _Worker.env = _Worker.policy = None
         else:
-            with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
+            with ProcessPoolExecutor(
+                workers, mp_context=get_context("spawn"), initializer=_share_cores, initargs=(workers,)
+            ) as pool:
                 futures = {
                     pool.submit(_in_worker, make_env, make_policy, episode_fn, job): i for i, job in enumerate(jobs)
                 }
