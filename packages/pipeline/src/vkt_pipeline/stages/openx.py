@@ -186,7 +186,8 @@ def openx_finetune(params: Params, name: str) -> dict:
     record = {
         "dataset": name,
         "source": dataset.source,
-        "robot": EpisodeStore(data_dir(dataset.source)).attributes(0)["robot"],  # the annotations do not name it
+        # the annotations do not name the robot; the recording they came from does
+        "robot": load_robot_spec(EpisodeStore(data_dir(dataset.source)).attributes(0)["robot"]).name,
         "videos": {split: len(EpisodeStore(openx_data_dir(name) / split)) for split in SPLITS},
         "validation_samples": len(validation),
         "l1": l1,
