@@ -72,7 +72,7 @@ def test_head_fitting_learns_a_token_to_action_mapping_and_leaves_the_backbone_u
     before = float(head_loss(student, batch)[0].detach())
     config = TrainConfig(steps=150, batch_size=16, lr=3e-3, warmup_steps=10, checkpoint_every=150, log_every=50)
     train(student, head_loss, [data], [1.0], config, tmp_path / "head", collate)
-    after = float(head_loss(student, batch)[0])
+    after = float(head_loss(student, batch)[0].detach())
     assert after < 0.1 * before
     for name, value in backbone.state_dict().items():
         assert torch.equal(value, frozen[name]), f"the frozen backbone changed: {name}"
