@@ -35,7 +35,7 @@ def test_sample_carries_the_stored_chains_of_its_future_steps(store, episodes, t
     assert sample["images"].shape == (3, 3, 32, 32) and sample["chains"].shape == (3, 4, 20, 2)
     expected = episodes[1].chains[[1, 4, 7, 10]].transpose(1, 0, 2, 3)  # (V, T, N, 2) pixels of a 48 px image
     np.testing.assert_allclose(((sample["chains"] + 1) * 48 / 2 - 0.5).numpy(), expected, atol=1e-4)
-    np.testing.assert_allclose(sample["actions"].numpy(), episodes[1].actions[[1, 4, 7, 10]])
+    np.testing.assert_allclose(sample["actions"].numpy(), episodes[1].actions[[1, 2, 3, 4]])  # executed: stride 1
     assert sample["instruction"] == "reach to the right"  # the segment's instruction at step 1
     assert samples[20]["instruction"] == "move the arm to the left"  # outside the segment
     assert sample["text_tokens"][0] == 49406 and sample["task_id"] == samples.task_ids["grasp"]

@@ -91,6 +91,21 @@ class GoalExpert:
         return np.repeat(self.env.goal[None], 3, axis=0)
 
 
+class StepExpert:
+    """One target per step, at most 0.1 rad from the current joints towards the goal: every action differs, so a
+    policy that replays them at the wrong speed or in the wrong order sends other actions than these."""
+
+    def __init__(self, env: ToyReach):
+        self.env = env
+
+    def reset(self, instruction: str) -> None:
+        self.instruction = instruction
+
+    def act(self, observation: Observation) -> np.ndarray:
+        q = observation.joint_positions
+        return (q + np.clip(self.env.goal - q, -0.1, 0.1))[None]
+
+
 class StandStill:
     def reset(self, instruction: str) -> None:
         pass

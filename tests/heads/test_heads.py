@@ -10,7 +10,15 @@ import pytest
 import torch
 from torch.utils.data import Dataset
 
-from vkt_data import ChainSamples, EpisodeStore, InstructionTokens, SampleConfig, collate, write_episode
+from vkt_data import (
+    ActionNormalisation,
+    ChainSamples,
+    EpisodeStore,
+    InstructionTokens,
+    SampleConfig,
+    collate,
+    write_episode,
+)
 from vkt_envs.evaluation import rollout
 from vkt_heads import ChainPolicy, DeployedVKT, ExecutionConfig, episode_fraction, paper_head
 from vkt_heads.fitting import head_loss
@@ -38,6 +46,9 @@ def samples(tmp_path_factory, make_episode) -> ChainSamples:
     return ChainSamples(EpisodeStore(root), config, InstructionTokens())
 
 
+UNIT3 = ActionNormalisation(((0.0, 0.0, 0.0),), ((1.0, 1.0, 1.0),))  # z units are action units
+
+
 class TeacherActions(Dataset):
     """The samples, with actions replaced by what a hidden conv head makes of the frozen backbone's tokens."""
 
@@ -60,11 +71,11 @@ def test_head_fitting_learns_a_token_to_action_mapping_and_leaves_the_backbone_u
     torch.manual_seed(0)
     backbone = VisualKinematicsTransformer(preset("smoke"))
     frozen = {k: v.clone() for k, v in backbone.state_dict().items()}
-    teacher = DeployedVKT(backbone, ConvActionHead(64, 3, hidden=16))
+    teacher = DeployedVKT(backbone, ConvActionHead(64, 3, hidden=16), UNIT3)
     for p in teacher.head.parameters():
         torch.nn.init.normal_(p, std=0.5)
     data = TeacherActions(samples, teacher)
-    student = DeployedVKT(backbone, paper_head(64, 3, horizon=4))
+    student = DeployedVKT(backbone, paper_head(64, 3, horizon=4), UNIT3)
     assert [n for n, p in student.named_parameters() if p.requires_grad] == [
         f"head.{n}" for n, _ in student.head.named_parameters()
     ]
@@ -89,7 +100,7 @@ def test_data_fraction_keeps_the_first_episodes(samples):
 def test_a_fitted_policy_acts_in_an_environment(tmp_path):
     env = ToyReach(str(write_robot(tmp_path / "robot")))
     backbone = VisualKinematicsTransformer(preset("smoke"))
-    model = DeployedVKT(backbone, paper_head(64, 2, horizon=4))
+    model = DeployedVKT(backbone, paper_head(64, 2, horizon=4), ActionNormalisation(((0.0, 0.0),), ((1.0, 1.0),)))
     policy = ChainPolicy(model, cameras=["top"], config=ExecutionConfig(execute=2))
     result = rollout(env, policy, seed=0, task="reach", max_steps=6)
     assert result.steps == 6
@@ -109,7 +120,6 @@ def test_a_fitted_policy_acts_in_an_environment(tmp_path):
 
 def test_deployed_bct_uses_its_own_head_and_undoes_the_normalisation():
     from vkt_heads import DeployedBCT
-    from vkt_train.pretraining import ActionNormalisation
 
     backbone = VisualKinematicsTransformer(preset("smoke", variant="bct", action_dims=(3, 2)))
     normalisation = ActionNormalisation(mean=((0, 0, 0), (10.0, -5.0)), std=((1, 1, 1), (2.0, 4.0)))

@@ -12,7 +12,6 @@ import pytest
 import torch
 
 from vkt_data import Episode, EpisodeStore, Segment, write_episode
-from vkt_data.samples import forecast_steps
 from vkt_envs.evaluation import rollout
 from vkt_envs.protocols import Observation
 from vkt_heads import (
@@ -30,8 +29,8 @@ sys.path.insert(0, str(Path(__file__).parents[1] / "envs"))
 from toy_env import ToyReach, write_robot
 
 TASKS = ("open the drawer", "press the button")
-J, S, HORIZON, STRIDE = 4, 20, 4, 2
-CONFIG = ImageFreeConfig(horizon=HORIZON, stride=STRIDE, hidden=64, layers=2, steps=1500, batch_size=128, lr=3e-3)
+J, S, HORIZON = 4, 20, 4
+CONFIG = ImageFreeConfig(horizon=HORIZON, hidden=64, layers=2, steps=1500, batch_size=128, lr=3e-3)
 
 
 @pytest.fixture(autouse=True)
@@ -112,21 +111,21 @@ def fitted(train_store, tmp_path_factory) -> tuple[ImageFreeModel, Path]:
         torch.set_num_threads(threads)
 
 
-def test_the_data_follows_the_segments_and_clamps_forecasts_at_the_episode_end(train_store):
-    data = image_free_data(train_store, HORIZON, STRIDE)
+def test_the_data_follows_the_segments_and_clamps_the_next_actions_at_the_episode_end(train_store):
+    data = image_free_data(train_store, HORIZON)
     assert data.vocabulary == TASKS  # "play freely" covers no step: every play step has a segment
     assert data.joints.shape == (18 * S, J) and data.actions.shape == (18 * S, HORIZON, J)
     play = 16 * S  # the first play episode: first half one task, second half the other
     assert data.instructions[play : play + S].tolist() == [0] * (S // 2) + [1] * (S // 2)
     actions = train_store.array(0, "actions")
-    assert np.array_equal(data.actions[S - 3].numpy(), actions[forecast_steps(S - 3, S, HORIZON, STRIDE)])
+    assert np.array_equal(data.actions[S - 3].numpy(), actions[[S - 3, S - 2, S - 1, S - 1]])
     assert np.array_equal(data.actions[S - 1].numpy(), np.repeat(actions[-1:], HORIZON, axis=0))
 
 
 def test_the_fitted_model_learns_the_rule_far_better_than_the_mean_action(fitted, train_store, tmp_path):
     model, run = fitted
-    held_out = image_free_data(make_store(tmp_path / "held_out", range(100, 108)), HORIZON, STRIDE)
-    train = image_free_data(train_store, HORIZON, STRIDE)
+    held_out = image_free_data(make_store(tmp_path / "held_out", range(100, 108)), HORIZON)
+    train = image_free_data(train_store, HORIZON)
     ids = torch.tensor([model.instruction_id(held_out.vocabulary[i]) for i in held_out.instructions])
     with torch.no_grad():
         predicted = model(held_out.joints, ids)
@@ -155,7 +154,7 @@ def test_save_and_load_round_trip_and_the_same_seed_gives_the_same_model(fitted,
     with torch.no_grad():
         assert torch.equal(model(q, ids), loaded(q, ids))
     assert loaded.vocabulary == TASKS and loaded.config == CONFIG
-    quick = ImageFreeConfig(horizon=HORIZON, stride=STRIDE, hidden=32, layers=2, steps=60, batch_size=64, seed=7)
+    quick = ImageFreeConfig(horizon=HORIZON, hidden=32, layers=2, steps=60, batch_size=64, seed=7)
     first = fit_image_free(train_store, quick, tmp_path / "a")
     second = fit_image_free(train_store, quick, tmp_path / "b")
     other = fit_image_free(train_store, ImageFreeConfig(**{**vars(quick), "seed": 8}), tmp_path / "c")

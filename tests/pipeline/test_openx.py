@@ -13,6 +13,7 @@ import yaml
 
 from vkt_chain import load_robot_spec, render_chain
 from vkt_chain.camera import Camera
+from vkt_data import ActionNormalisation
 from vkt_data.store import EpisodeStore, write_episode
 from vkt_heads import DeployedVKT, paper_head
 from vkt_pipeline.params import Params, ParamsError
@@ -98,8 +99,10 @@ def test_fine_tuning_starts_from_the_pretrained_weights(workspace):
     pretrained = load_backbone(backbone_checkpoint(Path("runs/openx/vkt")))
     for method, same in (("vkt", True), ("bct", False)):
         head = paper_head(pretrained.config.dim, 8, pretrained.config.horizon)
-        tuned = DeployedVKT(load_backbone(backbone_checkpoint(Path("runs/openx/vkt"))), head, freeze=False)
-        load_weights(tuned, backbone_checkpoint(Path(f"runs/openx/finetune/arm/{method}")))
+        run = Path(f"runs/openx/finetune/arm/{method}")
+        backbone = load_backbone(backbone_checkpoint(Path("runs/openx/vkt")))
+        tuned = DeployedVKT(backbone, head, ActionNormalisation.load(run), freeze=False)
+        load_weights(tuned, backbone_checkpoint(run))
         weights = [
             (a - b).abs().max().item()
             for a, b in zip(tuned.backbone.parameters(), pretrained.parameters(), strict=True)

@@ -7,10 +7,18 @@ import json
 import pytest
 import torch
 
-from vkt_data import ChainSamples, EpisodeStore, InstructionTokens, SampleConfig, collate, write_episode
+from vkt_data import (
+    ActionNormalisation,
+    ChainSamples,
+    EpisodeStore,
+    InstructionTokens,
+    SampleConfig,
+    collate,
+    write_episode,
+)
 from vkt_model import preset
 from vkt_train import TrainConfig
-from vkt_train.pretraining import ActionNormalisation, pretrain
+from vkt_train.pretraining import pretrain
 
 
 @pytest.fixture(autouse=True)

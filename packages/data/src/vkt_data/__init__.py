@@ -8,11 +8,13 @@ batch = collate([samples[i] for i in range(8)])              # a vkt_data.batch.
 from vkt_data.augment import AugmentConfig, ChainAugmentation
 from vkt_data.batch import Batch
 from vkt_data.episode import Episode, Segment
+from vkt_data.normalisation import ActionNormalisation
 from vkt_data.samples import ChainSamples, SampleConfig, collate, keyframes
 from vkt_data.store import CorruptDataset, EpisodeStore, finished_episodes, write_episode
 from vkt_data.tokenizer import InstructionTokens, TextFeatureCache
 
 __all__ = [
+    "ActionNormalisation",
     "AugmentConfig",
     "Batch",
     "ChainAugmentation",

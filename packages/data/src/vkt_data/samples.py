@@ -1,6 +1,8 @@
 """Training samples: for a time step t, its views, instruction tokens, T future chains per view and T actions.
 
-The chains and actions are those of steps t, t+s, ..., t+(T-1)s (stride s); past the episode's end the last
+The chains are those of steps t, t+s, ..., t+(T-1)s (stride s: the forecast may look further ahead than T steps);
+the actions are those of steps t, t+1, ..., t+T-1, the ones a policy executes one per environment step, so a
+deployed policy plays the demonstration at its own speed whatever the stride. Past the episode's end the last
 state repeats. Samples start at any step, or only at keyframes (the gripper changes, or the arm comes to rest),
 as the authors' release does for RLBench. Images are resized to the model's input size; chains are carried in
 normalised coordinates, which a resize leaves unchanged.
@@ -64,8 +66,13 @@ def keyframes(joint_positions: np.ndarray, gripper: np.ndarray, rest_tolerance: 
 
 
 def forecast_steps(t: int, length: int, horizon: int, stride: int) -> np.ndarray:
-    """t, t+s, ..., t+(T-1)s, clamped to the last step."""
+    """t, t+s, ..., t+(T-1)s, clamped to the last step: the steps of the forecast chains."""
     return np.minimum(t + stride * np.arange(horizon), length - 1)
+
+
+def action_steps(t: int, length: int, horizon: int) -> np.ndarray:
+    """t, t+1, ..., t+T-1, clamped to the last step: the steps of the T actions executed from step t on."""
+    return forecast_steps(t, length, horizon, 1)
 
 
 class ChainSamples(Dataset):
@@ -142,7 +149,8 @@ class ChainSamples(Dataset):
         generator = np.random.default_rng((self.seed, i))
         attrs, config = self._attrs[episode], self.config
         views = self.views(episode, generator)
-        steps = forecast_steps(t, len(self._actions[episode]), config.horizon, config.stride)
+        length = len(self._actions[episode])
+        steps = forecast_steps(t, length, config.horizon, config.stride)
         cameras = [attrs["camera_names"][v] for v in views]
         frames = np.stack([self.store.images(episode, c, t) for c in cameras])  # (V, H, W, 3)
         height, width = frames.shape[1:3]
@@ -164,7 +172,7 @@ class ChainSamples(Dataset):
             "images": images,
             "chains": chains,
             "chain_visible": visible & (chains.abs() <= 1).all(-1),
-            "actions": torch.from_numpy(self._actions[episode][steps]),
+            "actions": torch.from_numpy(self._actions[episode][action_steps(t, length, config.horizon)]),
             "instruction": instruction,
             "env_id": self.env_id,
             "task_id": self.task_ids.get(attrs["task"], -1),

@@ -2,7 +2,10 @@
 
 The paper (Fig. A1): freeze the trained VKT, drop the point-set branch, and apply a 1D convolution over the T
 kinematics tokens to get the actions of the next T steps. The head reads each view's tokens; with several views
-the per-view actions are averaged (as single-view VKT does at deployment, and as BCT's heads do).
+the per-view actions are averaged (as single-view VKT does at deployment, and as BCT's heads do). The head
+speaks in the environment's z-normalised action units (`vkt_data.ActionNormalisation`, fitted on the head's
+training actions, as BCT's and the image-free reference's are); `DeployedVKT` undoes that, so it returns
+actions in the environment's own units.
 """
 
 from __future__ import annotations
@@ -10,8 +13,8 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from vkt_data import ActionNormalisation
 from vkt_model import ConvActionHead, VisualKinematicsTransformer, VKTOutput
-from vkt_train.pretraining import ActionNormalisation
 
 
 def paper_head(dim: int, action_dim: int, horizon: int) -> ConvActionHead:
@@ -22,12 +25,24 @@ def paper_head(dim: int, action_dim: int, horizon: int) -> ConvActionHead:
 
 
 class DeployedVKT(nn.Module):
-    """`backbone` frozen (no gradients, eval mode, whatever `train()` says), `head` trained. With `freeze=False`
-    the backbone trains too, its trainable parameters as in pretraining: the paper's full fine-tuning on Open-X."""
+    """`backbone` frozen (no gradients, eval mode, whatever `train()` says), `head` trained, `normalisation` the
+    one environment's action normalisation (env_id 0). With `freeze=False` the backbone trains too, its trainable
+    parameters as in pretraining: the paper's full fine-tuning on Open-X."""
 
-    def __init__(self, backbone: VisualKinematicsTransformer, head: nn.Module, freeze: bool = True):
+    def __init__(
+        self,
+        backbone: VisualKinematicsTransformer,
+        head: nn.Module,
+        normalisation: ActionNormalisation,
+        freeze: bool = True,
+    ):
         super().__init__()
+        if len(normalisation.mean) != 1:
+            raise ValueError(
+                f"DeployedVKT acts in one environment: its normalisation must have one, got {len(normalisation.mean)}"
+            )
         self.backbone, self.head, self.freeze = backbone, head, freeze
+        self.normalisation = normalisation
         if freeze:
             for parameter in backbone.parameters():
                 parameter.requires_grad_(False)
@@ -40,13 +55,13 @@ class DeployedVKT(nn.Module):
         return self
 
     def forward(self, images, view_mask, text_tokens, text_mask) -> tuple[torch.Tensor, VKTOutput]:
-        """Actions (B, T, A) and the backbone's output (its chains, for overlays)."""
+        """Actions (B, T, A) in the environment's units and the backbone's output (its chains, for overlays)."""
         with torch.set_grad_enabled(torch.is_grad_enabled() and not self.freeze):
             out = self.backbone(images, view_mask, text_mask, text_tokens=text_tokens)
         B, V, T = out.kinematics_tokens.shape[:3]
         per_view = self.head(out.kinematics_tokens.flatten(0, 1)).view(B, V, T, -1)  # (B, V, T, A)
         weights = view_mask.to(per_view.dtype) / view_mask.sum(-1, keepdim=True)  # (B, V)
-        return (per_view * weights[:, :, None, None]).sum(1), out
+        return self.normalisation.denormalise((per_view * weights[:, :, None, None]).sum(1), 0), out
 
 
 class DeployedBCT(nn.Module):

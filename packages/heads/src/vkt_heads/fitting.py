@@ -1,4 +1,5 @@
-"""Head fitting: train a head on the frozen backbone's kinematics tokens with behaviour cloning (L1 on actions).
+"""Head fitting: train a head on the frozen backbone's kinematics tokens with behaviour cloning (L1 on the
+environment's z-normalised actions, the model's own `ActionNormalisation`, as BCT trains).
 
 `data_fraction` keeps the first fraction of each dataset's episodes (at least one), for the paper's figure of
 average length against head training data (1%, 5%, ...). The trainer logs the head's behaviour-cloning loss
@@ -9,6 +10,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -22,9 +24,13 @@ from vkt_train import TrainConfig, TrainResult, train
 
 
 def head_loss(model: DeployedVKT, batch: Batch):
+    """L1 in the environment's z units: the predicted and the demonstrated actions normalised alike."""
     actions, _ = model(batch.images, batch.view_mask, batch.text_tokens, batch.text_mask)
+    normalisation = getattr(model, "module", model).normalisation  # unwrapped from DistributedDataParallel
     width = actions.shape[-1]
-    loss = action_loss(actions, batch.actions[..., :width], batch.action_mask[:, :width])
+    batch = replace(batch, actions=batch.actions[..., :width], action_mask=batch.action_mask[:, :width])
+    batch = normalisation.normalise(replace(batch, env_id=torch.zeros_like(batch.env_id)))
+    loss = action_loss(normalisation.normalise_actions(actions, 0), batch.actions, batch.action_mask)
     return loss, {"head_l1": loss.detach()}
 
 
@@ -61,6 +67,8 @@ def fit_head(
     data_fraction: float = 1.0,
     record: dict | None = None,
 ) -> TrainResult:
+    """Train `model`'s head on the datasets' samples; its action normalisation is saved beside the checkpoints."""
+    model.normalisation.save(Path(run))
     subsets = [episode_fraction(d, data_fraction) for d in datasets]
     weights = [len(s) for s in subsets]  # one environment at a time in the paper; several mix by size
     return train(

@@ -9,9 +9,10 @@ code"), so the reports show one beside every success rate: a vision policy that 
 Inputs: the joint positions (J,) of an `Observation` (the proprio state the episodes store; the image-free stand-in
 for "end-effector state") and a learned embedding of the instruction, from the vocabulary of the instructions seen
 in training (per step, through segments, for play data); an unseen phrasing maps to the known instruction that
-shares the most words with it. Output: the actions at steps t, t+s, ..., t+(T-1)s,
-clamped at the episode's end as `vkt_data.samples.forecast_steps` does. Joint positions and actions are
-z-normalised with the training statistics, which the model keeps as buffers, so it deploys as one object.
+shares the most words with it. Output: the actions at steps t, t+1, ..., t+T-1 (those executed from step t
+on), clamped at the episode's end as `vkt_data.samples.action_steps` does. Joint positions and actions are
+z-normalised with the training statistics (the actions as every policy's are: `vkt_data.normalisation`), which
+the model keeps as buffers, so it deploys as one object.
 
 Training is behaviour cloning (L1 on the z-normalised actions, AdamW, cosine decay), all in memory: only
 joint positions, actions and instructions are read, never images. The run folder gets `model.safetensors` and
@@ -40,7 +41,8 @@ from torch import nn
 from tqdm import tqdm
 
 from vkt_data.episode import instruction_at
-from vkt_data.samples import forecast_steps
+from vkt_data.normalisation import action_statistics
+from vkt_data.samples import action_steps
 from vkt_data.store import EpisodeStore
 from vkt_envs.protocols import Observation
 from vkt_heads.policy import ActionExecution, ExecutionConfig
@@ -49,13 +51,12 @@ from vkt_train.checkpoint import load_weights
 log = logging.getLogger(__name__)
 
 WEIGHTS, METADATA = "model.safetensors", "image_free.json"
-_MIN_STD = 1e-6  # a dimension that never varies is only centred
+_MIN_STD = 1e-6  # a joint that never moves is only centred
 
 
 @dataclass(frozen=True)
 class ImageFreeConfig:
     horizon: int = 10  # T: actions predicted per call
-    stride: int = 1  # s: steps between the predicted actions
     hidden: int = 256  # width of the MLP and of the instruction embedding
     layers: int = 3  # hidden layers of the MLP
     steps: int = 3000  # optimiser steps
@@ -65,7 +66,7 @@ class ImageFreeConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        for name in ("horizon", "stride", "hidden", "layers", "steps", "batch_size"):
+        for name in ("horizon", "hidden", "layers", "steps", "batch_size"):
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                 raise ValueError(f"ImageFreeConfig.{name} must be an integer of at least 1, got {value!r}")
@@ -120,11 +121,13 @@ class ImageFreeModel(nn.Module):
         return best
 
     def set_statistics(self, joints: torch.Tensor, actions: torch.Tensor) -> None:
-        """Normalisation statistics from training joint positions (N, J) and actions (N, A)."""
+        """Normalisation statistics from training joint positions (N, J) and recorded actions (N, A); the actions'
+        are `vkt_data.normalisation.action_statistics`, the convention every policy shares."""
         self.joint_mean.copy_(joints.mean(0))
         self.joint_std.copy_(joints.std(0, unbiased=False).clamp_min(_MIN_STD))
-        self.action_mean.copy_(actions.mean(0))
-        self.action_std.copy_(actions.std(0, unbiased=False).clamp_min(_MIN_STD))
+        mean, std = action_statistics(actions.numpy())
+        self.action_mean.copy_(torch.from_numpy(mean))
+        self.action_std.copy_(torch.from_numpy(std))
 
     def normalised(self, joint_positions: torch.Tensor, instruction_ids: torch.Tensor) -> torch.Tensor:
         """The prediction in z-normalised action units (B, T, A): what training compares with."""
@@ -151,8 +154,8 @@ class ImageFreeData:
     episodes: int
 
 
-def image_free_data(stores: EpisodeStore | Sequence[EpisodeStore], horizon: int, stride: int) -> ImageFreeData:
-    """One sample per step of every episode (targets at t, t+s, ... clamped at the end); never reads images."""
+def image_free_data(stores: EpisodeStore | Sequence[EpisodeStore], horizon: int) -> ImageFreeData:
+    """One sample per step of every episode (targets at t, t+1, ... clamped at the end); never reads images."""
     stores = [stores] if isinstance(stores, EpisodeStore) else list(stores)
     if not stores:
         raise ValueError("image-free baseline: no dataset given")
@@ -178,7 +181,7 @@ def image_free_data(stores: EpisodeStore | Sequence[EpisodeStore], horizon: int,
                 )
             attrs = store.attributes(e)
             steps = np.arange(len(a))
-            targets = np.stack([forecast_steps(int(t), len(a), horizon, stride) for t in steps])  # (S, T)
+            targets = np.stack([action_steps(int(t), len(a), horizon) for t in steps])  # (S, T)
             joints.append(q)
             actions.append(a[targets])
             texts += [instruction_at(attrs["segments"], attrs["instruction"], int(t)) for t in steps]
@@ -202,11 +205,11 @@ def fit_image_free(
     """Train the baseline on every step of `stores` and save it into `run_folder`; deterministic given the seed
     (on one machine and thread count). `progress`: a tqdm bar (None: only on a terminal)."""
     stores = [stores] if isinstance(stores, EpisodeStore) else list(stores)
-    data = image_free_data(stores, config.horizon, config.stride)
+    data = image_free_data(stores, config.horizon)
     with torch.random.fork_rng(devices=[]):  # the initialisation is seeded without touching the caller's RNG
         torch.manual_seed(config.seed)
         model = ImageFreeModel(config, data.vocabulary, data.joints.shape[1], data.actions.shape[-1])
-    model.set_statistics(data.joints, data.actions.reshape(-1, data.actions.shape[-1]))
+    model.set_statistics(data.joints, data.actions[:, 0])  # each step's own action
     targets = (data.actions - model.action_mean) / model.action_std
     optimiser = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
     schedule = torch.optim.lr_scheduler.LambdaLR(

@@ -11,6 +11,7 @@ import json
 from dataclasses import dataclass, fields
 from pathlib import Path
 
+from vkt_data import ActionNormalisation
 from vkt_heads import (
     ChainPolicy,
     DeployedBCT,
@@ -23,7 +24,6 @@ from vkt_heads import (
 from vkt_model import VisualKinematicsTransformer, VKTConfig
 from vkt_pipeline.params import IMAGE_FREE
 from vkt_train import latest_checkpoint, load_weights
-from vkt_train.pretraining import ActionNormalisation
 
 POLICY_FILE = "policy.json"
 
@@ -59,7 +59,8 @@ def build_model(folder: Path):
     if description["method"] == "bct":
         normalisation = ActionNormalisation.load(Path(description["backbone_run"]))
         return DeployedBCT(backbone, description["env_id"], normalisation)
-    model = DeployedVKT(backbone, paper_head(backbone.config.dim, description["action_dim"], backbone.config.horizon))
+    head = paper_head(backbone.config.dim, description["action_dim"], backbone.config.horizon)
+    model = DeployedVKT(backbone, head, ActionNormalisation.load(folder))
     load_weights(model, backbone_checkpoint(folder))
     return model
 

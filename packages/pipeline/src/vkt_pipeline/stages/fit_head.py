@@ -1,12 +1,13 @@
 """Stage `fit_head`: deploy a backbone on one environment.
 
 VKT: freeze the backbone, drop its point branch, fit the conv head on the kinematics tokens (behaviour cloning
-on a fraction of the environment's demonstrations). BCT: nothing to fit, its heads were trained with it; the
-policy folder records which head and which action normalisation to use.
+on a fraction of the environment's demonstrations, in z units of its actions). BCT: nothing to fit, its heads
+were trained with it; the policy folder records which head and which action normalisation to use.
 """
 
 from __future__ import annotations
 
+from vkt_data import ActionNormalisation
 from vkt_heads import DeployedVKT, paper_head
 from vkt_heads import fit_head as fit
 from vkt_pipeline.params import Params
@@ -36,9 +37,8 @@ def fit_head(params: Params, policy_name: str) -> None:
         (samples,) = datasets(params, (policy.env,), chain=run.chain, augment=False)
         description["action_dim"] = int(samples.actions_per_episode[0].shape[-1])
         backbone = load_backbone(checkpoint)
-        model = DeployedVKT(
-            backbone, paper_head(backbone.config.dim, description["action_dim"], backbone.config.horizon)
-        )
+        head = paper_head(backbone.config.dim, description["action_dim"], backbone.config.horizon)
+        model = DeployedVKT(backbone, head, ActionNormalisation.of([samples]))
         config = train_config(params.head_train, params.seed)
         fit(model, [samples], config, folder, data_fraction=policy.data_fraction, record={"policy": description})
     write_policy(folder, description)

@@ -22,7 +22,6 @@ def image_free(params: Params, env: str) -> None:
     name = f"{IMAGE_FREE}-{env}"
     config = ImageFreeConfig(
         horizon=params.samples.get("horizon", 10),
-        stride=params.samples.get("stride", 1),
         seed=params.seed,
         **params.image_free["train"],
     )

@@ -22,7 +22,7 @@ import numpy as np
 import torch
 
 from vkt_chain import Camera, load_robot_spec, project_points
-from vkt_data import ChainSamples, EpisodeStore, InstructionTokens
+from vkt_data import ActionNormalisation, ChainSamples, EpisodeStore, InstructionTokens
 from vkt_data.episode import Episode
 from vkt_data.importers import import_keypoints, write_annotation
 from vkt_data.importers.keypoints import ANNOTATION
@@ -178,7 +178,7 @@ def openx_finetune(params: Params, name: str) -> dict:
             backbone = VisualKinematicsTransformer(load_backbone(checkpoint).config)
         torch.manual_seed(params.seed)  # the same head initialisation for both
         head = paper_head(backbone.config.dim, action_dim, backbone.config.horizon)
-        model = DeployedVKT(backbone, head, freeze=False)
+        model = DeployedVKT(backbone, head, ActionNormalisation.of([train_samples]), freeze=False)
         run = openx_finetune_dir(name, method)
         fit(model, [train_samples], train_config(settings.finetune, params.seed), run, record={"openx": name})
         errors[method] = validation_l1(model, validation)
