@@ -40,7 +40,6 @@ samples:  # vkt_data.SampleConfig
   stride: 2
   image_size: 48
   n_points: 32            # N
-  shuffle_views: true
 
 augment: null             # vkt_data.AugmentConfig fields to turn 2D augmentation on (the real-robot setup uses it)
 

@@ -37,7 +37,7 @@ environments:
     demos_per_task: 5
     eval_runs: 1
     eval_episodes: 65
-samples: {horizon: 20, stride: 1, image_size: 224, n_points: 100, shuffle_views: true}
+samples: {horizon: 20, stride: 1, image_size: 224, n_points: 100}
 augment: null
 model: {preset: paper}
 pretrain:

@@ -44,7 +44,7 @@ environments:
     eval_episodes: 2
     eval_max_steps: 12
     eval_workers: 1
-samples: {horizon: 4, stride: 2, image_size: 32, n_points: 16, shuffle_views: true}
+samples: {horizon: 4, stride: 2, image_size: 32, n_points: 16}
 augment: null
 model:
   preset: smoke

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import torch
 
+from vkt_data.augment import AugmentConfig, ChainAugmentation
 from vkt_data.samples import ChainSamples, SampleConfig, collate, forecast_steps, keyframes
 from vkt_data.store import EpisodeStore, write_episode
 from vkt_data.tokenizer import InstructionTokens
@@ -68,17 +69,17 @@ def test_keyframe_start_only_samples_keyframes(store, tokens):
     assert set(samples.index[samples.index[:, 0] == 0, 1].tolist()) == {0, 6}  # gripper closes at step 6
 
 
-def test_view_shuffling_permutes_views_consistently(store, tokens):
+def test_view_subsets_keep_camera_order_and_are_drawn_afresh_at_every_visit(store, tokens):
     plain = ChainSamples(store, SampleConfig(horizon=2), tokens)[7]
-    shuffled_samples = ChainSamples(store, SampleConfig(horizon=2, shuffle_views=True), tokens, seed=3)
-    shuffled = shuffled_samples[7]
-    order = [next(v for v in range(3) if torch.equal(plain["chains"][v], shuffled["chains"][w])) for w in range(3)]
-    assert sorted(order) == [0, 1, 2]
-    for w, v in enumerate(order):
-        assert torch.equal(plain["images"][v], shuffled["images"][w])
-    assert torch.equal(shuffled_samples[7]["chains"], shuffled["chains"])  # deterministic per sample
-    subsets = ChainSamples(store, SampleConfig(shuffle_views=True, min_views=1), tokens)
-    assert {subsets[i]["images"].shape[0] for i in range(30)} >= {1, 2, 3}
+    subsets = ChainSamples(store, SampleConfig(horizon=2, min_views=1), tokens, seed=3)
+    torch.manual_seed(0)
+    visits = [subsets[7] for _ in range(30)]
+    assert {v["images"].shape[0] for v in visits} == {1, 2, 3}
+    for visit in visits:  # every kept view is one of the sample's own, in camera order
+        kept = [next(c for c in range(3) if torch.equal(plain["chains"][c], view)) for view in visit["chains"]]
+        assert kept == sorted(kept) and len(set(kept)) == len(kept)
+    torch.manual_seed(0)
+    assert all(torch.equal(subsets[7]["images"], v["images"]) for v in visits[:1])  # reproducible from the seed
 
 
 def test_collate_pads_views_tokens_and_actions_across_environments(tmp_path, tokens, make_episode):
@@ -106,3 +107,12 @@ def test_chains_rendered_again_match_the_stored_ones_and_the_end_effector_varian
     assert ee["chains"].shape == stored["chains"].shape and spread(ee["chains"]) < 0.5 * spread(stored["chains"])
     with pytest.raises(ValueError, match=r"SampleConfig\.chain must be one of"):
         SampleConfig(chain="wrist")
+
+
+def test_augmentation_is_drawn_afresh_at_every_visit_and_reproducibly_from_the_seed(store, tokens):
+    samples = ChainSamples(store, SampleConfig(horizon=2), tokens, augment=ChainAugmentation(AugmentConfig()), seed=1)
+    torch.manual_seed(5)
+    first, second = samples[4], samples[4]
+    assert not torch.equal(first["chains"], second["chains"])  # another warp on the second visit
+    torch.manual_seed(5)
+    assert torch.equal(samples[4]["chains"], first["chains"]) and torch.equal(samples[4]["chains"], second["chains"])

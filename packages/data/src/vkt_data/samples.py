@@ -36,8 +36,10 @@ class SampleConfig:
     start: str = "any"  # "any" step, or only "keyframes"
     gripper_dim: int = -1  # the action dimension that opens and closes the gripper (keyframes)
     rest_tolerance: float = 1e-3  # joint motion per step below which the arm is at rest (keyframes)
-    shuffle_views: bool = False  # a random order of a sample's views, as the paper does for RLBench
-    min_views: int | None = None  # with shuffling: keep a random subset of at least this many views
+    # a random subset of at least this many of a sample's views (in camera order), drawn afresh at every visit,
+    # so one network learns to act from fewer views; None keeps every view. (The paper shuffles RLBench's views;
+    # VKT has no camera embedding and attends across views symmetrically, so an order alone changes nothing.)
+    min_views: int | None = None
     # "stored": the chains recorded with the episode; "full" / "end_effector": rendered again from the stored
     # joints and cameras with that chain variant (the paper's end-effector ablation), n_points per chain.
     chain: str = "stored"
@@ -120,14 +122,12 @@ class ChainSamples(Dataset):
         return len(self.index)
 
     def views(self, episode: int, generator: np.random.Generator) -> list[int]:
+        """The sample's views: all of them, or (min_views) a random subset in camera order."""
         cameras = len(self._attrs[episode]["camera_names"])
-        order = list(range(cameras))
-        if self.config.shuffle_views:
-            order = list(generator.permutation(cameras))
-            if self.config.min_views is not None:
-                keep = generator.integers(min(self.config.min_views, cameras), cameras + 1)
-                order = order[:keep]
-        return order
+        if self.config.min_views is None:
+            return list(range(cameras))
+        keep = generator.integers(min(self.config.min_views, cameras), cameras + 1)
+        return sorted(int(v) for v in generator.permutation(cameras)[:keep])
 
     def _render(self, episode: int, steps: np.ndarray, t: int, views: list[int], width: int, height: int):
         """The forecast chains drawn again with the configured variant, in the views of step t: the model
@@ -145,8 +145,11 @@ class ChainSamples(Dataset):
         return _render_in_current_view(self._chain_of[robot], q, K, E, width, height, self.config.n_points)
 
     def __getitem__(self, i: int) -> dict:
+        """Sample i; its random draws (view subset, augmentation) are new at every visit, seeded by the run's
+        seed, the index and one draw of torch's RNG, which the trainer seeds from the run's seed (and per
+        DataLoader worker) and restores on resume."""
         episode, t = (int(x) for x in self.index[i])
-        generator = np.random.default_rng((self.seed, i))
+        generator = np.random.default_rng((self.seed, i, int(torch.randint(2**62, ()))))
         attrs, config = self._attrs[episode], self.config
         views = self.views(episode, generator)
         length = len(self._actions[episode])
