@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from vkt_chain import load_robot_spec
-from vkt_envs.calvin import CalvinConfig, MakeCalvin, layout, make_env, make_expert, throughput_cases
+from vkt_envs.calvin import CalvinConfig, MakeCalvin, evaluate_protocol, layout, make_env, make_expert, throughput_cases
 from vkt_envs.calvin.chain_eval import ChainResult, evaluate_chains, summarize, write_chain_record
 from vkt_envs.calvin.chains import Chain, check_chain, sample_chains
 from vkt_envs.calvin.expert import plan
@@ -18,6 +18,7 @@ from vkt_envs.calvin.symbolic import feasible_start, from_initial, infeasible
 from vkt_envs.calvin.tasks import TASK_NAMES, TASKS
 from vkt_envs.protocols import Env
 from vkt_envs.recording import record
+from vkt_heads.image_free import _words  # the image-free baseline's words, by which it matches unseen phrasings
 
 
 @pytest.fixture(scope="module")
@@ -50,6 +51,27 @@ class HoldStill:
         return np.array([[*state.tcp, np.pi, 0.0, 0.0, 1.0 if state.gripper > 0.03 else -1.0]])
 
 
+class Listening:
+    """The scripted expert, noting (subtask, instruction) for every instruction it is given or observes."""
+
+    def __init__(self, env, heard: list[tuple[str, str]]):
+        self.env, self.expert, self.heard = env, make_expert(env), heard
+
+    def reset(self, instruction: str) -> None:
+        self.heard.append((self.env.task.name, instruction))
+        self.expert.reset(instruction)
+
+    def act(self, observation):
+        self.heard.append((self.env.task.name, observation.instruction))
+        return self.expert.act(observation)
+
+
+def jaccard(a: str, b: str) -> float:
+    """Word overlap, as the image-free baseline scores an unseen phrasing against the instructions it knows."""
+    a, b = _words(a), _words(b)
+    return len(a & b) / len(a | b)
+
+
 def chain_on_robot(env, scene, joint_positions, camera, n_points=100) -> tuple[float, int]:
     """Share of the chain's unoccluded points (nothing but the robot in front of them) on robot pixels."""
     points = load_robot_spec(env.robot).chain().points_3d(torch.from_numpy(joint_positions), n_points=n_points)
@@ -75,6 +97,20 @@ def test_tasks_cover_calvins_families_with_several_annotations():
     expected = {"drawer", "slider", "led", "bulb", "lift", "push", "rotate", "stack", "unstack", "push_into_drawer"}
     assert expected <= families
     assert all(len(set(t.annotations)) >= 3 for t in TASKS.values())
+
+
+def test_evaluation_phrasings_are_held_out_and_nearest_to_their_own_tasks_training_ones():
+    training = {a: name for name, task in TASKS.items() for a in task.annotations}  # every phrasing play draws
+    held_out = {a: name for name, task in TASKS.items() for a in getattr(task, "held_out", ())}
+    assert {name for name in held_out.values()} == set(TASK_NAMES), "every task needs a held-out phrasing"
+    assert not set(training) & set(held_out), "a held-out phrasing is also a training annotation"
+    for phrasing, name in held_out.items():
+        own = max(jaccard(phrasing, a) for a in TASKS[name].annotations)
+        assert own > 0, f"{phrasing!r} shares no word with the training annotations of {name}"
+        other, nearest = max((jaccard(phrasing, a), a) for a, task in training.items() if task != name)
+        assert own > other, f"{phrasing!r} ({name}) is as close to {nearest!r} ({training[nearest]}) as to its own"
+    with pytest.raises(ValueError, match=r"CalvinConfig.instructions must be 'held_out' or 'training'"):
+        CalvinConfig(instructions="validation")
 
 
 def test_every_sampled_chain_is_feasible_and_sampling_is_deterministic():
@@ -209,7 +245,8 @@ def test_play_episodes_hold_annotated_consecutive_subtasks():
     first, second = episode.segments
     assert first.start == 0 and first.end == second.start and second.end == episode.length
     for segment in episode.segments:
-        assert segment.instruction in TASKS[segment.task].annotations
+        assert segment.instruction in TASKS[segment.task].annotations  # a training phrasing, never a held-out one
+        assert segment.instruction not in TASKS[segment.task].held_out
         assert episode.instruction_at(segment.start) == segment.instruction
     assert episode.actions.shape == (episode.length, 7) and set(np.unique(episode.actions[:, 6])) <= {-1.0, 1.0}
 
@@ -222,6 +259,32 @@ def test_chain_evaluator_runs_the_expert_and_stops_a_failing_policy():
     assert summarize(results)["average_length"] == 5.0
     still = evaluate_chains(MakeCalvin({"render": False}), HoldStill, chains[:1], workers=1, max_steps=20)
     assert still[0].successes == (False,) and still[0].steps == (20,)
+
+
+@pytest.mark.sim
+def test_evaluation_rollouts_are_instructed_with_held_out_phrasings_only(env):
+    training = {a for task in TASKS.values() for a in task.annotations}
+    heard: list[tuple[str, str]] = []
+    summary = evaluate_protocol(
+        MakeCalvin({"render": False}), lambda e: Listening(e, heard), TASK_NAMES, 2, start_seed=0, workers=1
+    )
+    assert summary["average_length"] == 5.0  # the expert does not read its instruction; held-out phrasings do not hurt
+    assert {task for task, _ in heard} == set(summary["per_task"]) and len(heard) >= 2 * 5 * 2  # reset + act
+    for task, instruction in heard:
+        assert instruction not in training, f"{task} was evaluated with the training phrasing {instruction!r}"
+        assert instruction in TASKS[task].held_out
+    (result,) = evaluate_chains(
+        MakeCalvin({"render": False}), HoldStill, sample_chains(1, seed=3), workers=1, max_steps=3
+    )
+    assert result.instructions == (TASKS[result.tasks[0]].held_out[0],)
+    # the environment's own default (a generic evaluator's reset) is held-out too; training phrasings on request
+    assert env.reset(0, "open_drawer").instruction in TASKS["open_drawer"].held_out
+    assert env.begin("open_drawer", "pull the drawer out").instruction == "pull the drawer out"
+    trained = make_env(render=False, instructions="training")
+    try:
+        assert trained.reset(0, "open_drawer").instruction in TASKS["open_drawer"].annotations
+    finally:
+        trained.close()
 
 
 @pytest.mark.sim

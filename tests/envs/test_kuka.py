@@ -10,13 +10,14 @@ import torch
 from test_calvin import chain_on_robot
 
 from vkt_chain import load_robot_spec
-from vkt_envs.kuka import KukaConfig, MakeKuka, make_env, make_expert, throughput_cases
+from vkt_envs.kuka import KukaConfig, MakeKuka, evaluate_protocol, make_env, make_expert, throughput_cases
 from vkt_envs.kuka.demos import PER_PAIR, record_demos
 from vkt_envs.kuka.objects import CONTAINERS, OBJECTS, TASKS, instruction, parse_task, task_name
 from vkt_envs.kuka.robot import URDF, arm_urdf_text, compose_urdf
 from vkt_envs.kuka.scene import REACH, draw_layout
-from vkt_envs.kuka.trials import TRIALS, evaluate_trials, summarize_trials, trial_tasks
-from vkt_envs.protocols import Env
+from vkt_envs.kuka.trials import PAIRS, TRIALS, evaluate_trials, summarize_trials, trial_tasks
+from vkt_envs.protocols import Env, Observation, StepResult
+from vkt_envs.seeds import EVALUATION
 
 
 @pytest.fixture(scope="module")
@@ -111,6 +112,56 @@ def test_trials_follow_the_papers_protocol():
     per_object = Counter(parse_task(t)[0] for t in tasks)
     assert set(per_object) == set(OBJECTS) and set(per_object.values()) <= {7, 8}
     assert {parse_task(t)[1] for t in tasks} == set(CONTAINERS)
+
+
+def test_trials_take_the_given_pairs_in_turn():
+    assert trial_tasks(TRIALS, TASKS) == trial_tasks() == trial_tasks(TRIALS, PAIRS)  # all 18: the paper's order
+    pairs = ["orange_into_blue_box", "ball_into_red_box", "cup_into_blue_box"]  # the default profile's, reordered
+    assert trial_tasks(6, pairs) == ["cup_into_blue_box", "orange_into_blue_box", "ball_into_red_box"] * 2
+    with pytest.raises(ValueError, match=r"kuka: unknown tasks \['cup_into_green_box'\]"):
+        trial_tasks(3, ["cup_into_green_box"])
+
+
+class ResetRecorder:
+    """A Kuka stand-in that never simulates: it records every reset, and no action ends its episode."""
+
+    name, tasks, camera_names, max_steps = "kuka", TASKS, ("front",), 1
+
+    def __init__(self):
+        self.resets = []
+        self.observation = Observation({}, {}, np.zeros(9), "", 0)
+
+    def reset(self, seed, task=None):
+        self.resets.append((seed, task))
+        return self.observation
+
+    def step(self, action):
+        return StepResult(self.observation, 0.0, False, False)
+
+    def close(self):
+        pass
+
+
+class StandStill:
+    def __init__(self, env):
+        pass
+
+    def reset(self, instruction):
+        pass
+
+    def act(self, observation):
+        return np.zeros((1, 8))
+
+
+def test_protocol_runs_the_configured_pairs_under_the_step_limit():
+    env, pairs = ResetRecorder(), ["cup_into_blue_box", "ball_into_red_box", "orange_into_blue_box"]
+    record = evaluate_protocol(lambda: env, StandStill, pairs, 6, EVALUATION.start, workers=1, max_steps=3)
+    assert [task for _, task in env.resets] == trial_tasks(6, pairs) and set(trial_tasks(6, pairs)) == set(pairs)
+    assert [seed for seed, _ in env.resets] == list(range(EVALUATION.start, EVALUATION.start + 6))  # a layout each
+    assert [e["steps"] for e in record["episodes"]] == [3] * 6  # the step limit, not the environment's one
+    assert record["overall"] == "0/6" and record["per_object"] == {"cup": "0/2", "orange": "0/2", "ball": "0/2"}
+    evaluate_protocol(lambda: env, StandStill, [], 65, EVALUATION.start, workers=1)  # no pairs: the paper's
+    assert [task for _, task in env.resets[6:]] == trial_tasks()
 
 
 # --- in the simulator ----------------------------------------------------------------------------------------

@@ -24,6 +24,7 @@ from tqdm import tqdm
 
 from vkt_chain import draw_point_sets
 from vkt_envs.protocols import Env, Policy
+from vkt_envs.seeds import EVALUATION
 
 log = logging.getLogger(__name__)
 
@@ -31,7 +32,7 @@ log = logging.getLogger(__name__)
 @dataclass(frozen=True)
 class EvalConfig:
     episodes: int = 10
-    start_seed: int = 1000  # far from the seeds demonstrations are recorded with (0, 1, ...)
+    start_seed: int = EVALUATION.start  # evaluation seeds: demonstrations never use them (vkt_envs.seeds)
     max_steps: int | None = None  # default: the environment's own limit
     workers: int | None = None  # default: every core
     video_episodes: tuple[int, ...] = ()  # episode indices to film, with the policy's predicted chain drawn

@@ -13,6 +13,7 @@ from tqdm import tqdm
 from vkt_chain import load_robot_spec, project_points
 from vkt_data import Episode
 from vkt_envs.protocols import Env, ExpertFactory, Observation
+from vkt_envs.seeds import demonstration_seed
 
 log = logging.getLogger(__name__)
 
@@ -27,8 +28,9 @@ def record(
     keep_failures: bool = False,
     max_attempts: int | None = None,
 ) -> Iterator[Episode]:
-    """`episodes` demonstrations from seeds seed, seed + 1, ...; failed rollouts are skipped (and the next seed
-    tried, at most `max_attempts` seeds in all, default 3 x episodes) unless `keep_failures`."""
+    """`episodes` demonstrations from seeds seed, seed + 1, ... (demonstration seeds, `vkt_envs.seeds`); failed
+    rollouts are skipped (and the next seed tried, at most `max_attempts` seeds in all, default 3 x episodes) unless
+    `keep_failures`."""
     chain = load_robot_spec(env.robot).chain()
     max_attempts = max_attempts or 3 * episodes
     kept = 0
@@ -36,7 +38,7 @@ def record(
         for attempt in range(max_attempts):
             if kept == episodes:
                 return
-            episode = rollout_expert(env, make_expert, seed + attempt, task, chain, n_points)
+            episode = rollout_expert(env, make_expert, demonstration_seed(seed + attempt), task, chain, n_points)
             if episode.metadata["success"] or keep_failures:
                 kept += 1
                 progress.update()
@@ -48,9 +50,12 @@ def record(
         )
 
 
-def task_seed(seed: int, task_index: int, demo: int) -> int:
-    """The first seed demo `demo` of task `task_index` tries; failures try the next ones (up to 3)."""
-    return seed + 10_000 * task_index + 50 * demo
+ATTEMPTS = 3  # seeds a demo of `record_tasks` tries before it gives up
+
+
+def task_seed(seed: int, task_index: int, demo: int, attempt: int = 0) -> int:
+    """The seed of attempt `attempt` (< ATTEMPTS) at demo `demo` of task `task_index`: a demonstration seed."""
+    return demonstration_seed(seed + 10_000 * task_index + 50 * demo + attempt)
 
 
 def record_tasks(
@@ -73,12 +78,12 @@ def record_tasks(
                 if index < skip:
                     continue
                 first = task_seed(seed, t, d)
-                for attempt in range(3):
-                    episode = rollout_expert(env, make_expert, first + attempt, task, chain, n_points)
+                for attempt in range(ATTEMPTS):
+                    episode = rollout_expert(env, make_expert, task_seed(seed, t, d, attempt), task, chain, n_points)
                     if episode.metadata["success"]:
                         break
                 else:
-                    raise RuntimeError(f"{env.name}/{task}: the expert failed seeds {first}..{first + 2}")
+                    raise RuntimeError(f"{env.name}/{task}: the expert failed seeds {first}..{first + ATTEMPTS - 1}")
                 progress.update()
                 yield index, episode
 

@@ -16,6 +16,8 @@ from typing import Any
 
 import yaml
 
+from vkt_envs.seeds import EVALUATION
+
 METHODS = ("vkt", "bct")
 VARIANTS = ("vkt", "single_view", "bct")
 CHAINS = ("full", "end_effector")
@@ -61,7 +63,7 @@ class EnvironmentParams:
     demos_per_task: int = 5
     eval_runs: int = 3  # the paper: ALOHA 3 x 100 episodes, RLBench 5 x 25 per task, Calvin 3 x 1000 chains
     eval_episodes: int = 10  # per run (and per task)
-    eval_start_seed: int = 1000
+    eval_start_seed: int = EVALUATION.start  # an evaluation seed (vkt_envs.seeds): never a demonstration's
     eval_max_steps: int | None = None
     eval_workers: int | None = None  # worker processes; None: every core (1 runs inline, no process start-up)
 
@@ -70,6 +72,9 @@ class EnvironmentParams:
         raw = _fields(cls, raw, path, ("env",))
         values = dict(raw, tasks=tuple(raw.get("tasks", ())))
         _positive_integers(values, ("demos_per_task", "eval_runs", "eval_episodes"), path)
+        start = values.get("eval_start_seed", EVALUATION.start)
+        seeds = f"an evaluation seed in [{EVALUATION.start}, {EVALUATION.stop}) (demonstrations use those below)"
+        _require(isinstance(start, int) and start in EVALUATION, f"{path}.eval_start_seed", seeds, start)
         return cls(**values)
 
 
@@ -229,7 +234,7 @@ def _image_free(raw: Any) -> dict | None:
         return None
     raw = _fields(_ImageFreeSection, raw, "image_free")
     train = dict(raw.get("train", {}))
-    for fixed in ("horizon", "stride", "seed"):
+    for fixed in ("horizon", "seed"):
         _require(
             fixed not in train, f"image_free.train.{fixed}", "no value (samples and seed fix it)", train.get(fixed)
         )
@@ -238,7 +243,7 @@ def _image_free(raw: Any) -> dict | None:
 
 @dataclass(frozen=True)
 class _ImageFreeSection:
-    train: dict  # vkt_heads.ImageFreeConfig fields but horizon, stride and seed
+    train: dict  # vkt_heads.ImageFreeConfig fields but horizon and seed
 
 
 IMAGE_FREE = "image_free"  # policy names image_free-<environment>: the image-free baseline of each environment

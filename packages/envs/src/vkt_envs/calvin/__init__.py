@@ -2,9 +2,10 @@
 
 The Panda from pybullet_data stands at the origin before a desk with a drawer, a sliding door, a button that
 toggles a green LED, a lever switch that lights a bulb, and three blocks (red, blue, pink); one static camera,
-200 x 200 by default. 27 tasks over Calvin's families (see `tasks`), each with three language annotations; a
-task oracle that compares the state at the start of a subtask with the current one; scripted IK experts for
-every task from any feasible state; play-like demonstrations; Calvin's 5-task chains and their evaluator.
+200 x 200 by default. 27 tasks over Calvin's families (see `tasks`), each with three training annotations and a
+held-out phrasing that only evaluation uses; a task oracle that compares the state at the start of a subtask with
+the current one; scripted IK experts for every task from any feasible state; play-like demonstrations; Calvin's
+5-task chains and their evaluator.
 
     from vkt_envs.calvin import MakeCalvin, make_env, make_expert
     from vkt_envs.calvin.chains import sample_chains
@@ -20,7 +21,8 @@ chains (the deterministic sampler), chain_eval (Calvin's evaluator), play (play 
 
 Measured with the scripted expert (2-core shared CPU; render=False, which changes nothing but the images):
 every task 20/20 from seeds 100-119 (540/540; 44-164 steps, mean 83, of the 360 allowed); 100 chains sampled
-with seed 0: success 1.0 at every chain step, average length 5.00. With 200 x 200 rendering one worker runs
+with seed 0 (scene seeds drawn from the evaluation range): success 1, 1, 1, 0.99, 0.99 at the five chain steps,
+average length 4.98 (chain 8's rotate_blue_block_left times out after a push). With 200 x 200 rendering one worker runs
 about 63 steps/s (the "visual" Panda meshes are 8x slower to render).
 """
 

@@ -7,7 +7,9 @@ success of each task over the times it was attempted. The paper's protocol is 3 
 
 Chains run in spawned worker processes that build their environment and policy once (the machinery of
 `vkt_envs.evaluation`); the policy factory receives the environment, so the scripted expert evaluates like any
-learned policy. Before each subtask the policy is reset with that subtask's instruction.
+learned policy. Before each subtask the policy is reset with that subtask's instruction: always a held-out
+phrasing (`tasks.evaluation_instruction`), never one of the training annotations play data is labelled with,
+as Calvin evaluates with phrasings of its own; each result records the instructions given.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from vkt_envs.calvin.chains import CHAIN_LENGTH, Chain, check_chain
+from vkt_envs.calvin.tasks import evaluation_instruction
 from vkt_envs.evaluation import run_in_workers
 from vkt_envs.protocols import Env, Policy
 
@@ -36,6 +39,7 @@ class ChainResult:
     tasks: tuple[str, ...]
     successes: tuple[bool, ...]  # one per subtask attempted; a chain stops after its first False
     steps: tuple[int, ...]
+    instructions: tuple[str, ...] = ()  # the held-out phrasing each attempted subtask was given
 
     @property
     def length(self) -> int:
@@ -51,9 +55,11 @@ class ChainResult:
 def run_chain(env, policy: Policy, chain: Chain, index: int = 0, max_steps: int | None = None) -> ChainResult:
     """One chain: reset to its initial state, then each subtask until success, its step limit, or failure."""
     limit = max_steps or env.max_steps
-    successes, steps = [], []
+    successes, steps, instructions = [], [], []
     for k, task in enumerate(chain.tasks):
-        observation = env.reset(chain.seed, task) if k == 0 else env.begin(task)
+        instruction = evaluation_instruction(task, chain.seed + k)
+        observation = env.reset(chain.seed, task, instruction) if k == 0 else env.begin(task, instruction)
+        instructions.append(observation.instruction)
         policy.reset(observation.instruction)
         success, count, done = False, 0, False
         while not done and count < limit:
@@ -67,7 +73,7 @@ def run_chain(env, policy: Policy, chain: Chain, index: int = 0, max_steps: int 
         steps.append(count)
         if not success:
             break
-    return ChainResult(index, chain.seed, chain.tasks, tuple(successes), tuple(steps))
+    return ChainResult(index, chain.seed, chain.tasks, tuple(successes), tuple(steps), tuple(instructions))
 
 
 def evaluate_chains(

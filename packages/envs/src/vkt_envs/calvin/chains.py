@@ -1,9 +1,10 @@
 """Calvin's long-horizon chains: five subtasks in a row, each feasible from the state the previous ones leave.
 
 `sample_chains(n, seed=0)` is deterministic: one generator drives both the scene seed of each chain's initial
-state and its tasks. The next task is drawn family first (uniformly among the families with a feasible task),
-then task, so that the many block tasks do not crowd out the drawer, slider, LED and bulb. The sampler plans
-over the symbolic state (`tasks.Symbolic`) of the seeded initial state, without a simulator.
+state (an evaluation seed, `vkt_envs.seeds`: play data never starts there) and its tasks. The next task is drawn
+family first (uniformly among the families with a feasible task), then task, so that the many block tasks do not
+crowd out the drawer, slider, LED and bulb. The sampler plans over the symbolic state (`tasks.Symbolic`) of the
+seeded initial state, without a simulator.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import numpy as np
 from vkt_envs.calvin import layout
 from vkt_envs.calvin.symbolic import Symbolic, effect, from_initial, infeasible
 from vkt_envs.calvin.tasks import TASK_NAMES, TASKS
+from vkt_envs.seeds import EVALUATION, draw
 
 CHAIN_LENGTH = 5  # Calvin's
 
@@ -80,7 +82,7 @@ def sample_chains(count: int, seed: int = 0, length: int = CHAIN_LENGTH) -> list
     rng = np.random.default_rng(seed)
     chains = []
     while len(chains) < count:
-        scene_seed = int(rng.integers(0, 2**31 - 1))
+        scene_seed = draw(rng, EVALUATION)
         tasks = sample_chain(rng, from_initial(layout.initial_state(scene_seed)), length)
         if tasks is not None:
             chains.append(Chain(scene_seed, tasks))

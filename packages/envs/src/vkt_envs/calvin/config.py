@@ -19,9 +19,8 @@ class CalvinConfig:
     position_gain: float = 0.3  # the arm's joint position controller
     robot_meshes: str = "collision"  # "collision": coarse Panda meshes, 8x faster to render; "visual": detailed
     render: bool = True  # False: observations carry black images (for oracle and expert checks only)
-    annotation: str = (
-        "first"  # instruction at reset: a task's "first" annotation (evaluation) or "seeded" (seed-chosen)
-    )
+    instructions: str = "held_out"  # default phrasings: "held_out" (evaluation's) or "training" (demonstrations')
+    annotation: str = "first"  # which of them a reset picks: the "first" or "seeded" (seed-chosen)
     task: str | None = None  # the subtask a reset starts with; None: the first of TASKS
 
     def __post_init__(self) -> None:
@@ -35,6 +34,8 @@ class CalvinConfig:
             raise ValueError(f"CalvinConfig.position_gain must be in (0, 1], got {self.position_gain}")
         if self.robot_meshes not in ("collision", "visual"):
             raise ValueError(f"CalvinConfig.robot_meshes must be 'collision' or 'visual', got {self.robot_meshes!r}")
+        if self.instructions not in ("held_out", "training"):
+            raise ValueError(f"CalvinConfig.instructions must be 'held_out' or 'training', got {self.instructions!r}")
         if self.annotation not in ("first", "seeded"):
             raise ValueError(f"CalvinConfig.annotation must be 'first' or 'seeded', got {self.annotation!r}")
         for name in ("camera_eye", "camera_target"):

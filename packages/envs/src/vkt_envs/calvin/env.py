@@ -4,6 +4,10 @@ An action is an absolute end-effector pose in the robot's base frame (x, y, z in
 radians, PyBullet's Euler convention) plus a binary gripper command (> 0 open, <= 0 close), applied at 30 Hz.
 A subtask succeeds when the oracle sees its task between the state at its start and the current one; it ends
 on success or after `max_steps` (360) actions.
+
+Instructions: by default a subtask is worded with its task's held-out phrasing, as an evaluation is
+(`CalvinConfig.instructions`); the chain evaluator always uses held-out phrasings and play data always training
+annotations, whatever the config, by passing them to `reset` / `begin`.
 """
 
 from __future__ import annotations
@@ -40,14 +44,16 @@ class CalvinEnv:
         self.max_steps = self.config.max_steps
         self.scene = CalvinScene(self.config)
         self.task: Task = TASKS[check_task(self.config.task, self.tasks, self.name)]
-        self.instruction = self.task.annotations[0]
+        self.instruction = self._phrasings(self.task)[0]
         self.steps = 0
         self.start: SceneState | None = None
         self._black = np.zeros((self.config.height, self.config.width, 3), dtype=np.uint8)
 
-    def reset(self, seed: int, task: str | None = None) -> Observation:
+    def reset(self, seed: int, task: str | None = None, instruction: str | None = None) -> Observation:
         """The seeded start (`layout.initial_state(seed)`), adjusted when `task` is infeasible from it: the
-        fixture flipped, blocks re-drawn, or a block lifted (and stacked) first by the scripted expert."""
+        fixture flipped, blocks re-drawn, or a block lifted (and stacked) first by the scripted expert.
+        `instruction`: one of the task's phrasings (default: from `config.instructions`, as `config.annotation`
+        picks)."""
         task = check_task(task if task is not None else self.config.task, self.tasks, self.name)
         start, setup = feasible_start(layout.initial_state(seed), TASKS[task], seed)
         self.scene.reset(start)
@@ -57,22 +63,28 @@ class CalvinEnv:
                 self.scene.command(action[:6], gripper_open=action[6] > 0)
             if not succeeded(self.task, self.start, self.scene.snapshot()):
                 raise RuntimeError(f"calvin: seed {seed}: setting up {task} failed at its step {name}")
-        annotations = TASKS[task].annotations
-        return self.begin(task, annotations[seed % len(annotations)] if self.config.annotation == "seeded" else None)
+        if instruction is None and self.config.annotation == "seeded":
+            phrasings = self._phrasings(TASKS[task])
+            instruction = phrasings[seed % len(phrasings)]
+        return self.begin(task, instruction)
 
     def begin(self, task: str | None, instruction: str | None = None) -> Observation:
         """Start subtask `task` from the current state (no reset): the oracle's start state is taken now.
-        `instruction`: one of the task's annotations (default: its first, as Calvin's evaluation uses one)."""
+        `instruction`: one of the task's phrasings, training or held-out (default: the first of those
+        `config.instructions` names; held-out ones unless configured otherwise, as Calvin evaluates with one)."""
         self.task = TASKS[check_task(task, self.tasks, self.name)]
-        if instruction is not None and instruction not in self.task.annotations:
+        if instruction is not None and instruction not in self.task.phrasings:
             raise ValueError(
                 f"calvin: {instruction!r} is not an annotation of {self.task.name}; "
-                f"expected one of {list(self.task.annotations)}"
+                f"expected one of {list(self.task.phrasings)}"
             )
-        self.instruction = instruction or self.task.annotations[0]
+        self.instruction = instruction or self._phrasings(self.task)[0]
         self.steps = 0
         self.start = self.scene.snapshot()
         return self._observe()
+
+    def _phrasings(self, task: Task) -> tuple[str, ...]:
+        return task.held_out if self.config.instructions == "held_out" else task.annotations
 
     def infeasible(self, task: str) -> str | None:
         """Why `task` cannot be done from the current state (the chain sampler's preconditions), or None."""

@@ -2,8 +2,9 @@
 
 Calvin's training data is teleoperated play with language annotations on windows of it. Here the scripted
 expert plays a random feasible chain from a seeded initial state, subtask after subtask without resets, and each
-subtask becomes a `vkt_data.Segment` (its steps, a randomly drawn annotation of its task, the task's name). A
-subtask whose oracle does not fire at the end of its plan ends the episode; the segments before it are kept.
+subtask becomes a `vkt_data.Segment` (its steps, a randomly drawn training annotation of its task, never a
+held-out evaluation phrasing, and the task's name). A subtask whose oracle does not fire at the end of its plan
+ends the episode; the segments before it are kept.
 """
 
 from __future__ import annotations
@@ -24,9 +25,10 @@ from vkt_envs.calvin.env import CalvinEnv
 from vkt_envs.calvin.expert import CalvinExpert
 from vkt_envs.calvin.oracle import succeeded
 from vkt_envs.calvin.symbolic import from_initial, from_scene, infeasible
-from vkt_envs.calvin.tasks import TASKS
+from vkt_envs.calvin.tasks import TASKS, training_instruction
 from vkt_envs.protocols import Observation
 from vkt_envs.recording import to_episode
+from vkt_envs.seeds import DEMONSTRATION, draw
 
 log = logging.getLogger(__name__)
 
@@ -39,8 +41,9 @@ def record_play(
     n_points: int = 100,
     max_attempts: int | None = None,
 ) -> Iterator[Episode]:
-    """`episodes` play episodes of up to `subtasks` segments each; episode e's scene seed and chain come from
-    one generator seeded with `seed`, so the same call gives the same episodes."""
+    """`episodes` play episodes of up to `subtasks` segments each; episode e's scene seed (a demonstration seed,
+    `vkt_envs.seeds`) and chain come from one generator seeded with `seed`, so the same call gives the same
+    episodes."""
     if episodes < 1 or subtasks < 1:
         raise ValueError(f"calvin: record_play needs episodes >= 1 and subtasks >= 1, got {episodes}, {subtasks}")
     chain_model = load_robot_spec(env.robot).chain()
@@ -50,7 +53,7 @@ def record_play(
         for _ in range(max_attempts or 3 * episodes):
             if kept == episodes:
                 return
-            scene_seed = int(rng.integers(0, 2**31 - 1))
+            scene_seed = draw(rng, DEMONSTRATION)
             tasks = sample_chain(rng, from_initial(layout.initial_state(scene_seed)), subtasks)
             if tasks is None:
                 continue
@@ -74,8 +77,7 @@ def play_chain(env: CalvinEnv, scene_seed: int, tasks, rng, chain_model, n_point
         if blocked is not None:  # the scene left the sampled plan (a stack that toppled, a block that slid)
             log.info("calvin play: scene %d, subtask %s no longer applies (%s)", scene_seed, name, blocked)
             break
-        annotations = TASKS[name].annotations
-        instruction = annotations[rng.integers(len(annotations))]
+        instruction = training_instruction(name, rng)
         observation = env.begin(name, instruction)
         expert = CalvinExpert(env)
         expert.reset(instruction)

@@ -73,13 +73,13 @@ def record_dataset(env, tasks=(), demos_per_task: int = 5, seed: int = 0, n_poin
 
 
 def evaluate_protocol(make_env, make_policy, tasks, episodes: int, start_seed: int, workers=None, max_steps=None):
-    """The paper's real-robot protocol: `episodes` trials over random layouts (65 in the paper), success per
-    object as k/n and overall."""
+    """The paper's real-robot protocol over the pairs `tasks` (none: all 18): `episodes` trials (65 in the paper),
+    the pairs in turn, each on a random layout of its own; success per object as k/n and overall."""
     from dataclasses import asdict
 
     from vkt_envs.kuka.trials import evaluate_trials, summarize_trials
 
-    results = evaluate_trials(make_env, make_policy, episodes, start_seed, workers)
+    results = evaluate_trials(make_env, make_policy, episodes, start_seed, workers, tasks, max_steps)
     summary = summarize_trials(results)
     return {
         "metric": "success_rate",

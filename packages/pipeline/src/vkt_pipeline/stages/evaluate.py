@@ -1,6 +1,7 @@
 """Stage `evaluate`: a deployed policy in its environment under that environment's protocol, one JSON record
-per run (seeds start_seed + 100000 x run + i). Records already written are kept (a killed stage resumes).
-`vkt eval` runs the same protocol ad hoc: any policy folder, any seeds, tasks and episode count, outside DVC."""
+per run (seeds eval_start_seed + 100000 x run + i, every one an evaluation seed of `vkt_envs.seeds`, which no
+demonstration uses). Records already written are kept (a killed stage resumes). `vkt eval` runs the same
+protocol ad hoc: any policy folder, any seeds, tasks and episode count, outside DVC."""
 
 from __future__ import annotations
 
@@ -13,11 +14,13 @@ from pathlib import Path
 
 from vkt_envs.evaluation import evaluate_tasks
 from vkt_envs.registry import environment_module
+from vkt_envs.seeds import EVALUATION, evaluation_seed
 from vkt_pipeline.params import Params
 from vkt_pipeline.policies import POLICY_FILE, LoadPolicy
 from vkt_pipeline.workspace import eval_record, policy_dir
 
 log = logging.getLogger(__name__)
+ADHOC_START_SEED = EVALUATION.start + 5_000_000  # `vkt eval`'s default: far from the evaluate stage's
 
 
 def git_revision() -> str:
@@ -36,7 +39,8 @@ def evaluate(params: Params, policy_name: str, workers: int | None = None) -> li
         if path.is_file():
             records.append(json.loads(path.read_text()))
             continue
-        start = settings.eval_start_seed + 100_000 * run
+        start = evaluation_seed(settings.eval_start_seed + 100_000 * run)
+        evaluation_seed(start + settings.eval_episodes - 1)  # and the run's last seed
         result = run_protocol(params, env, policy_dir(policy_name), settings.eval_episodes, start, workers)
         record = {"policy": policy_name, "env": env, "run": run, "start_seed": start, "git": git_revision(), **result}
         _write_json(path, record)
@@ -84,14 +88,17 @@ def evaluate_adhoc(
     policy: str,
     env: str | None = None,
     episodes: int = 10,
-    start_seed: int = 5_000_000,
+    start_seed: int = ADHOC_START_SEED,
     workers: int | None = None,
     tasks: list[str] | None = None,
     max_steps: int | None = None,
     out: Path | None = None,
 ) -> dict:
     """`vkt eval`: any policy (a name of params.yaml or a policy folder) on seeds of your choosing, outside DVC;
-    the default seeds lie far from those the pipeline's evaluate stage uses."""
+    the default seeds are evaluation seeds far from those the pipeline's evaluate stage uses (seeds outside the
+    evaluation range are run too, with a warning: demonstrations may have been recorded on them)."""
+    if not EVALUATION.start <= start_seed < EVALUATION.stop:
+        log.warning("vkt eval: seed %d is no evaluation seed (vkt_envs.seeds); demonstrations may use it", start_seed)
     folder = Path(policy) if Path(policy, POLICY_FILE).is_file() else policy_dir(policy)
     if env is None:
         if not (folder / POLICY_FILE).is_file():

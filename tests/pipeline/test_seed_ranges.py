@@ -1,0 +1,120 @@
+"""Demonstrations and evaluations never share a layout: every seed that `prepare` and `evaluate` would reset an
+environment with, for every profile and environment, collected without simulating anything."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+import yaml
+
+from vkt_envs.aloha.env import AlohaTransferCube
+from vkt_envs.calvin import play
+from vkt_envs.calvin.env import CalvinEnv
+from vkt_envs.kuka.demos import MAX_ATTEMPTS, demo_seed
+from vkt_envs.kuka.env import KukaEnv
+from vkt_envs.metaworld.env import MetaWorldSuite
+from vkt_envs.protocols import Observation, StepResult
+from vkt_envs.recording import ATTEMPTS, task_seed
+from vkt_envs.seeds import DEMONSTRATION, EVALUATION, demonstration_seed, evaluation_seed
+from vkt_pipeline.params import Params, ParamsError, load_params
+from vkt_pipeline.policies import POLICY_FILE
+from vkt_pipeline.stages import evaluate as evaluate_stage
+from vkt_pipeline.workspace import policy_dir
+
+ROOT = Path(__file__).resolve().parents[2]
+PROFILES = [  # complete parameter files (experiments/ also holds other settings)
+    path
+    for path in [ROOT / "params.yaml", *sorted((ROOT / "experiments").glob("*.yaml"))]
+    if "profile" in yaml.safe_load(path.read_text())
+]
+ENV_TASKS = {env.name: env.tasks for env in (AlohaTransferCube, MetaWorldSuite, CalvinEnv, KukaEnv)}
+
+
+def demonstration_seeds(params: Params, name: str, monkeypatch) -> set[int]:
+    """Every seed `prepare` may record environment `name` from, retries included, from the seed functions its
+    recorders call (Calvin's play: every scene seed it may draw, with the expert's part stubbed out)."""
+    settings = params.environments[name]
+    tasks, demos = settings.tasks or ENV_TASKS[settings.env], settings.demos_per_task
+    if settings.env == "kuka":
+        return {demo_seed(params.seed, p, a) for p in range(len(tasks)) for a in range(MAX_ATTEMPTS * demos)}
+    if settings.env == "calvin":  # every play episode fails: record_play draws all the scene seeds it may draw
+        drawn = []
+        monkeypatch.setattr(play, "play_chain", lambda env, scene_seed, *rest: drawn.append(scene_seed))
+        with pytest.raises(RuntimeError, match="play episodes succeeded"):
+            list(play.record_play(SimpleNamespace(robot=CalvinEnv.robot), demos, params.seed))
+        return set(drawn)
+    return {task_seed(params.seed, t, d, a) for t in range(len(tasks)) for d in range(demos) for a in range(ATTEMPTS)}
+
+
+class ResetRecorder:
+    """An environment that records the seed of every reset and ends every episode, failed, at its first step."""
+
+    camera_names, max_steps = ("front",), 1
+
+    def __init__(self, tasks):
+        self.tasks, self.seeds = tuple(tasks), []
+        self.observation = Observation({}, {}, np.zeros(1), "", 0)
+
+    def reset(self, seed, task=None, *instruction):
+        self.seeds.append(seed)
+        return self.observation
+
+    def step(self, action):
+        return StepResult(self.observation, 0.0, True, False)
+
+    def close(self):
+        pass
+
+
+class StandStill:
+    def __init__(self, env):
+        pass
+
+    def reset(self, instruction):
+        pass
+
+    def act(self, observation):
+        return np.zeros((1, 1))
+
+
+def evaluation_seeds(params: Params, name: str, monkeypatch) -> set[int]:
+    """Every seed the `evaluate` stage resets environment `name` with: the stage, `run_protocol` and the
+    environment's protocol as they are, on a `ResetRecorder` with a policy that stands still."""
+    settings = params.environments[name]
+    env = ResetRecorder(ENV_TASKS[settings.env])
+    monkeypatch.setattr(evaluate_stage, "_EnvFactory", lambda *args: lambda: env)
+    monkeypatch.setattr(evaluate_stage, "LoadPolicy", lambda *args: StandStill)
+    policy = next(p for p in [*params.policies, *params.image_free_policies] if params.policy_env(p) == name)
+    policy_dir(policy).mkdir(parents=True, exist_ok=True)
+    (policy_dir(policy) / POLICY_FILE).write_text("{}")
+    evaluate_stage.evaluate(params, policy, workers=1)
+    return set(env.seeds)
+
+
+@pytest.mark.parametrize("path", PROFILES, ids=lambda p: p.name)
+def test_no_evaluation_starts_from_a_demonstration_layout(path, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    params = load_params(path)
+    for name in params.environments:
+        demos = demonstration_seeds(params, name, monkeypatch)
+        evals = evaluation_seeds(params, name, monkeypatch)
+        assert demos and evals
+        assert max(demos) < min(evals), f"{path.name}: {name} evaluates on seeds its demonstrations use"
+        assert DEMONSTRATION.start <= min(demos) and max(evals) < EVALUATION.stop
+
+
+def test_a_seed_outside_its_range_is_refused():
+    assert demonstration_seed(np.int64(7)) == 7 and evaluation_seed(EVALUATION.start) == EVALUATION.start
+    with pytest.raises(ValueError, match=r"demonstration seed 1073741834 is outside \[0, 1073741824\)"):
+        task_seed(EVALUATION.start - 9_990, 1, 0)  # a demonstration would reach the evaluation range
+    with pytest.raises(ValueError, match=r"demonstration seed"):
+        demo_seed(EVALUATION.start - 1, 0, 1)
+    with pytest.raises(ValueError, match=r"evaluation seed 1000 is outside \[1073741824, 2147483648\)"):
+        evaluation_seed(1000)
+    raw = yaml.safe_load((ROOT / "experiments" / "paper.yaml").read_text())
+    raw["environments"]["kuka"]["eval_start_seed"] = 1000  # the old default: the layout of a demonstration
+    with pytest.raises(ParamsError, match=r"environments\.kuka\.eval_start_seed: expected an evaluation seed"):
+        Params.parse(raw)
