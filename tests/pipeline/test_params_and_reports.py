@@ -2,18 +2,23 @@
 
 from __future__ import annotations
 
+import csv
+import json
 import subprocess
 import sys
 import time
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
 
+from vkt_model.config import preset
 from vkt_pipeline.params import Params, ParamsError, install_profile, load_params
-from vkt_pipeline.stages.aggregate import record_rows
+from vkt_pipeline.stages.aggregate import aggregate, policy_columns, record_rows
 from vkt_pipeline.statistics import summarize
+from vkt_pipeline.workspace import RESULTS_CSV, eval_record, pretrain_dir
 
 ROOT = Path(__file__).resolve().parents[2]
 PROFILES = [ROOT / "params.yaml", *sorted((ROOT / "experiments").glob("*.yaml"))]
@@ -75,6 +80,46 @@ def test_calvin_and_kuka_records_become_rows():
     ]  # fmt: skip
     kuka = record_rows({"run": 0, "metric": "success_rate", "value": 0.5, "per_object": {"cup": "3/4"}}, {})
     assert kuka[-1] == {"run": 0, "metric": "success_rate", "task": "cup", "value": 0.75}
+
+
+def write_pretrain_record(run: str, step: int, **model) -> None:
+    """The checkpoint.json of pretraining run `run`'s checkpoint `step`, as the trainer writes it (no weights): the
+    train config and the run's record, whose "model" is the VKTConfig it trained (the smoke preset with `model`)."""
+    folder = pretrain_dir(run) / "checkpoints" / f"step_{step:06d}"
+    folder.mkdir(parents=True)
+    config = {"train": {"steps": step}, "model": asdict(preset("smoke", **model)), "run": run}
+    (folder / "checkpoint.json").write_text(json.dumps({"step": step, "config": config}))
+
+
+def test_the_loss_column_says_what_each_backbone_trained_with(tmp_path, monkeypatch):
+    (tmp_path / "default").mkdir()
+    monkeypatch.chdir(tmp_path / "default")
+    params = load_params(ROOT / "params.yaml")  # its model.loss.backend is "exact"
+    write_pretrain_record("vkt_general", 300, variant="vkt", loss={"backend": "sinkhorn"})  # the record, not params
+    write_pretrain_record("vkt_general_chamfer", 300, variant="vkt", loss={"backend": "chamfer"})
+    write_pretrain_record("bct_general", 300, variant="bct", action_dims=(14, 4, 7, 7))  # its point loss is unused
+    write_pretrain_record("vkt_specialized_calvin", 100, variant="vkt", loss={"backend": "pot"})
+    write_pretrain_record("vkt_specialized_calvin", 300, variant="vkt", loss={"backend": "sinkhorn"})
+    for name in [*params.policies, *params.image_free_policies]:
+        for run in range(params.environments[params.policy_env(name)].eval_runs):
+            eval_record(name, run).parent.mkdir(parents=True, exist_ok=True)
+            eval_record(name, run).write_text(json.dumps({"run": run, "metric": "success_rate", "value": 0.5}))
+    aggregate(params)
+    with RESULTS_CSV.open() as f:
+        loss = {row["policy"]: row["loss"] for row in csv.DictReader(f)}
+    assert loss["vkt_general-aloha"] == loss["vkt_general-calvin"] == "sinkhorn"
+    assert loss["vkt_chamfer-metaworld"] == "chamfer"
+    assert loss["bct_general-aloha"] == "l1 (actions)"  # BCT regresses actions: no point loss
+    assert loss["bct_specialized-kuka"] == "l1 (actions)"  # no record on disk: from params, BCT all the same
+    assert loss["vkt_specialized-calvin-step100"] == "pot" and loss["vkt_specialized-calvin"] == "sinkhorn"
+    assert loss["vkt_specialized-aloha"] == "exact"  # no record: params.yaml's model.loss.backend
+    assert loss["image_free-calvin"] == ""
+    (tmp_path / "paper").mkdir()
+    monkeypatch.chdir(tmp_path / "paper")  # no records: resolved from params as `pretrain` resolves them
+    paper = load_params(ROOT / "experiments" / "paper.yaml")  # the paper preset trains with Sinkhorn
+    assert policy_columns(paper, "vkt_general-aloha")["loss"] == preset("paper").loss.backend == "sinkhorn"
+    assert policy_columns(paper, "vkt_chamfer-metaworld")["loss"] == "chamfer"
+    assert policy_columns(paper, "bct_general-aloha")["loss"] == "l1 (actions)"
 
 
 def test_vkt_help_is_instant():

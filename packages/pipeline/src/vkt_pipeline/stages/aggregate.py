@@ -3,6 +3,11 @@
 Columns say what each policy is (method, variant, general or specialized agent, chain, loss, data fraction,
 backbone step), so tables select rows by meaning, not by name. Task "" is the environment's headline metric;
 Calvin adds `success_step_k` rows (k = 1..5), Kuka per-object rows.
+
+`loss` is what the backbone trained with: "l1 (actions)" for BCT, which regresses actions and has no point loss,
+else the chain loss backend ("exact", "sinkhorn", "pot", "chamfer"), read from the pretraining record (the model
+config in its checkpoint's checkpoint.json) and, where no checkpoint is on disk, resolved from params as
+`pretrain` resolves it.
 """
 
 from __future__ import annotations
@@ -10,15 +15,55 @@ from __future__ import annotations
 import csv
 import json
 import os
+import re
 import tempfile
+from pathlib import Path
 
-from vkt_pipeline.params import IMAGE_FREE, Params
-from vkt_pipeline.workspace import RESULTS_CSV, eval_record
+from vkt_pipeline.params import IMAGE_FREE, Params, PolicyParams
+from vkt_pipeline.workspace import RESULTS_CSV, eval_record, pretrain_dir
 
 COLUMNS = (
     "policy", "method", "variant", "agent", "chain", "loss", "backbone_step", "data_fraction", "env", "run", "metric",
     "task", "value",
 )  # fmt: skip
+BCT_LOSS = "l1 (actions)"  # BCT's objective: L1 on its (normalised) actions; it predicts no chains
+
+
+def backbone_loss(params: Params, policy: PolicyParams) -> str:
+    """The loss the policy's backbone trained with: BCT's L1 on actions, else the chain loss backend. Read from the
+    model config its pretraining record holds (checkpoint.json of the checkpoint the policy uses: its
+    `backbone_step`, else the last); without one on disk, resolved from params as `pretrain.model_config` does
+    (the run's `loss`, else model.loss.backend, else the model preset's own)."""
+    model = _pretrained_model(pretrain_dir(policy.backbone), policy.backbone_step)
+    if model is not None:
+        variant, backend = model["variant"], model["loss"]["backend"]
+    else:
+        run = params.runs[policy.backbone]
+        variant, backend = run.variant, run.loss or params.model.get("loss", {}).get("backend")
+        if backend is None and variant != "bct":
+            from vkt_model.config import preset
+
+            backend = preset(params.model.get("preset", "default")).loss.backend
+    return BCT_LOSS if variant == "bct" else str(backend)
+
+
+def _pretrained_model(run: Path, step: int | None) -> dict | None:
+    """The model config in the checkpoint.json of checkpoint `step` of pretraining run `run` (None: of its last
+    checkpoint), or None when there is no such checkpoint."""
+    if step is None:
+        found = [
+            (int(m.group(1)), path)
+            for path in run.glob("checkpoints/step_*/checkpoint.json")
+            if (m := re.fullmatch(r"step_(\d{6,})", path.parent.name))
+        ]
+        if not found:
+            return None
+        path = max(found)[1]
+    else:
+        path = run / "checkpoints" / f"step_{step:06d}" / "checkpoint.json"
+        if not path.is_file():
+            return None
+    return json.loads(path.read_text())["config"]["model"]
 
 
 def policy_columns(params: Params, name: str) -> dict:
@@ -40,7 +85,7 @@ def policy_columns(params: Params, name: str) -> dict:
         "variant": run.variant,
         "agent": "general" if len(run.envs) > 1 else "specialized",
         "chain": run.chain,
-        "loss": run.loss or params.model.get("loss", {}).get("backend", "exact"),
+        "loss": backbone_loss(params, policy),
         "backbone_step": policy.backbone_step if policy.backbone_step is not None else "",
         "data_fraction": policy.data_fraction,
         "env": policy.env,
