@@ -16,7 +16,7 @@ export PATH := $(abspath $(VENV))/bin:$(PATH)  # dvc's stage commands call `vkt`
 export MUJOCO_GL ?= osmesa
 export PYOPENGL_PLATFORM ?= osmesa
 
-.PHONY: setup test repro bench gallery lint
+.PHONY: setup test repro bench controls gallery lint
 
 setup: $(STAMP)
 
@@ -47,8 +47,11 @@ repro: setup
 gallery: setup
 	$(VENV)/bin/vkt-chain-gallery --out reports/figures/chains
 
-bench: setup
-	@for b in benchmarks/*.py; do echo "# $$b"; $(PY) $$b; done
+bench: setup  # every benchmark but the closed-loop controls (about 15 minutes each: `make controls`)
+	@for b in benchmarks/*.py; do [ $$b = benchmarks/closed_loop.py ] || { echo "# $$b"; $(PY) $$b; }; done
+
+controls: setup  # the positive control of every environment of controls.yaml
+	@for env in metaworld kuka calvin aloha; do echo "# control $$env"; $(PY) benchmarks/closed_loop.py $$env; done
 
 lint: setup
 	$(VENV)/bin/ruff check .

@@ -14,6 +14,7 @@
     vkt profile smoke                 install experiments/smoke.yaml as params.yaml (git restores the default)
     vkt overlay vkt_general-aloha     draw a policy's predicted chains on frames of its environment
     vkt sweep --cluster example       submit every stage as Slurm job arrays (slurm/example.yaml, slurm/README.md)
+    vkt control metaworld             positive control: one task, BCT / VKT / image-free / expert in closed loop
 
 Heavy libraries (torch, simulators, transformers) are imported by the subcommand that needs them, so
 `vkt --help` is instant.
@@ -82,14 +83,14 @@ def _openx_finetune(args) -> None:
 
 
 def _eval(args) -> None:
-    from vkt_pipeline.stages.evaluate import evaluate_adhoc
+    from vkt_pipeline.stages.evaluate import ADHOC_START_SEED, evaluate_adhoc
 
     record = evaluate_adhoc(
         _params(args),
         args.policy,
         env=args.env,
         episodes=args.episodes,
-        start_seed=args.start_seed,
+        start_seed=ADHOC_START_SEED if args.start_seed is None else args.start_seed,
         workers=args.workers,
         tasks=args.tasks,
         max_steps=args.max_steps,
@@ -133,6 +134,13 @@ def _sweep(args) -> None:
         print(line)
 
 
+def _control(args) -> None:
+    from vkt_pipeline.control import run_control, summary_lines
+
+    record = run_control(args.env, args.out, Path(args.params), args.controls)
+    print("\n".join(summary_lines(record)))
+
+
 def parser() -> argparse.ArgumentParser:
     main = argparse.ArgumentParser(
         prog="vkt", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -160,7 +168,7 @@ def parser() -> argparse.ArgumentParser:
     adhoc.add_argument("policy", help="a policy of params.yaml (vkt_general-aloha) or a policy folder")
     adhoc.add_argument("--env", help="environment of params.yaml (default: the policy's own)")
     adhoc.add_argument("--episodes", type=int, default=10, help="episodes per task (default: 10)")
-    adhoc.add_argument("--start-seed", type=int, default=5_000_000, help="seed of the first episode")
+    adhoc.add_argument("--start-seed", type=int, help="seed of the first episode (default: an evaluation seed)")
     adhoc.add_argument("--tasks", nargs="+", help="tasks to run (default: the environment's list)")
     adhoc.add_argument("--max-steps", type=int, help="step limit per episode (default: the environment's)")
     adhoc.add_argument("--workers", type=int, help="worker processes (default: params.yaml's or every core)")
@@ -181,6 +189,11 @@ def parser() -> argparse.ArgumentParser:
     sweep.add_argument("--stages", nargs="+", help="submit only these stages (default: all, in dvc.yaml's order)")
     sweep.add_argument("--dry-run", action="store_true", help="print what would be submitted, submit nothing")
     sweep.set_defaults(function=_sweep)
+    control = commands.add_parser("control", help="positive control: can a learned policy succeed in closed loop")
+    control.add_argument("env")
+    control.add_argument("--controls", type=Path, default=Path("controls.yaml"), help="control settings")
+    control.add_argument("--out", type=Path, help="work folder (default: controls/ENV)")
+    control.set_defaults(function=_control)
     return main
 
 

@@ -59,6 +59,9 @@ class EnvironmentParams:
     env: str  # vkt_envs registry name
     options: dict = field(default_factory=dict)  # make_env options (cameras, width, height, ...)
     record_options: dict = field(default_factory=dict)  # make_env options for recording only (over options)
+    # "environment": its own recorder where it has one (Calvin's play, Kuka's pick-and-place demos);
+    # "per_task": scripted-expert demonstrations of each task (every environment has them)
+    recording: str = "environment"
     tasks: tuple[str, ...] = ()  # tasks recorded and evaluated; () = the environment's own list
     demos_per_task: int = 5
     eval_runs: int = 3  # the paper: ALOHA 3 x 100 episodes, RLBench 5 x 25 per task, Calvin 3 x 1000 chains
@@ -72,6 +75,8 @@ class EnvironmentParams:
         raw = _fields(cls, raw, path, ("env",))
         values = dict(raw, tasks=tuple(raw.get("tasks", ())))
         _positive_integers(values, ("demos_per_task", "eval_runs", "eval_episodes"), path)
+        recordings = ("environment", "per_task")
+        _require(values.get("recording", "environment") in recordings, f"{path}.recording", f"one of {recordings}", raw)
         start = values.get("eval_start_seed", EVALUATION.start)
         seeds = f"an evaluation seed in [{EVALUATION.start}, {EVALUATION.stop}) (demonstrations use those below)"
         _require(isinstance(start, int) and start in EVALUATION, f"{path}.eval_start_seed", seeds, start)

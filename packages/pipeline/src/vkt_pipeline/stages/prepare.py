@@ -28,7 +28,7 @@ def prepare(params: Params, env_name: str) -> int:
     tasks = settings.tasks or env.tasks
     n_points = params.samples.get("n_points", 50)
     try:
-        if hasattr(module, "record_dataset"):  # environments whose data is not one demo per task (play, macro)
+        if hasattr(module, "record_dataset") and settings.recording == "environment":  # play, macro actions
             episodes = module.record_dataset(env, tasks, settings.demos_per_task, params.seed, n_points, skip=done)
         else:
             episodes = record_tasks(

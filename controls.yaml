@@ -1,0 +1,36 @@
+# Positive controls (`vkt control ENV`, benchmarks/closed_loop.py ENV): one task per environment, enough expert
+# demonstrations, VKT+head and BCT pretrained on them through the pipeline's stages (everything not set here is
+# params.yaml's), evaluated with the image-free reference and the expert on never-demonstrated seeds.
+# target: the success rate the better learned policy should reach on 2 CPU cores in about 15 minutes.
+metaworld:
+  task: push            # its goal moves with the seed, so the policy has to look
+  demos: 30
+  episodes: 20
+  pretrain_steps: 1500
+  head_steps: 600
+  max_steps: 150
+  target: 0.8
+kuka:
+  task: cup_into_blue_box
+  demos: 30
+  episodes: 20
+  pretrain_steps: 1500
+  head_steps: 600
+  protocol: environment
+  target: 0.7
+calvin:
+  task: open_drawer
+  recording: per_task   # expert demonstrations of the one subtask, not play
+  record_options: {instructions: training}  # evaluation keeps the held-out phrasings
+  demos: 30
+  episodes: 20
+  pretrain_steps: 1500
+  head_steps: 600
+  target: 0.7
+aloha:
+  task: transfer_cube
+  demos: 30
+  episodes: 20
+  pretrain_steps: 1500
+  head_steps: 600
+  target: 0.3

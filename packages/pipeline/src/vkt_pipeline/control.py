@@ -1,0 +1,229 @@
+"""Positive controls (`vkt control ENV`, `benchmarks/closed_loop.py ENV`): can a learned policy succeed in closed
+loop at all, through the pipeline's own code?
+
+For one environment, one task: record enough expert demonstrations, pretrain a specialized VKT (chains only) and
+BCT on them, fit VKT's head, fit the image-free reference, and evaluate all of them and the expert on seeded
+episodes that were never demonstrated (evaluation seeds, `vkt_envs.seeds`). Every step is the pipeline's stage
+function on a parameter set composed from params.yaml (the default profile) and that environment's entry of
+controls.yaml, which is the one home of the controls' settings; so the samples, policies and
+evaluator are exactly those of `dvc repro`. The work folder (controls/<env>/ by default) holds data/, runs/ and
+results/ as the pipeline lays them out; a killed control resumes stage by stage, as the pipeline does. The first
+evaluation episode of the better learned policy is filmed (its predicted chain drawn) and saved with a strip of
+its frames as control_<env>.png.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import copy
+import json
+import logging
+import os
+import time
+from collections.abc import Iterator
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from vkt_pipeline.params import Params, ParamsError, load_params
+
+log = logging.getLogger(__name__)
+
+CONTROLS = Path("controls.yaml")
+METHODS = ("vkt", "bct")
+
+
+@dataclass(frozen=True)
+class ControlParams:
+    """One environment's control (an entry of controls.yaml)."""
+
+    task: str  # the one task recorded and evaluated
+    demos: int  # expert demonstrations of it
+    episodes: int  # evaluation episodes (never demonstrated)
+    pretrain_steps: int  # VKT and BCT pretraining steps
+    head_steps: int  # VKT head fitting steps
+    target: float  # the success rate the better learned policy should reach (the issue's target)
+    protocol: str = "episodes"  # "episodes": one task per episode (evaluate_tasks); "environment": its own protocol
+    recording: str = "environment"  # params' environments.<env>.recording: "per_task" records demos of the task
+    record_options: dict | None = None  # over the environment's record_options (Calvin: training phrasings)
+    max_steps: int | None = None  # evaluation step limit (None: the environment's own)
+    batch_size: int | None = None  # pretraining and head batch size (None: params.yaml's)
+
+    @classmethod
+    def parse(cls, raw, path: str) -> ControlParams:
+        if not isinstance(raw, dict):
+            raise ParamsError(f"{path}: expected a mapping of control settings, got {raw!r}")
+        known = [f.name for f in fields(cls)]
+        unknown = sorted(set(raw) - set(known))
+        if unknown:
+            raise ParamsError(f"{path}.{unknown[0]}: no such field (expected some of {known})")
+        missing = [name for name in REQUIRED if name not in raw]
+        if missing:
+            raise ParamsError(f"{path}.{missing[0]}: a value is required")
+        if raw.get("protocol", "episodes") not in ("episodes", "environment"):
+            raise ParamsError(f"{path}.protocol: expected 'episodes' or 'environment', got {raw['protocol']!r}")
+        return cls(**raw)
+
+
+REQUIRED = ("task", "demos", "episodes", "pretrain_steps", "head_steps", "target")
+
+
+def load_control(env: str, controls: Path = CONTROLS) -> ControlParams:
+    if not controls.is_file():
+        raise FileNotFoundError(f"{controls} not found: it holds every environment's control settings")
+    raw = yaml.safe_load(controls.read_text()) or {}
+    if env not in raw:
+        raise ValueError(f"no control for environment {env!r} in {controls} (it has {sorted(raw)})")
+    return ControlParams.parse(raw[env], f"{controls}:{env}")
+
+
+def control_params(base: Params, env: str, control: ControlParams) -> Params:
+    """params.yaml reduced to one environment and one task, with the control's counts and two backbones."""
+    if env not in base.environments:
+        raise ValueError(f"unknown environment {env!r}; params.yaml has {sorted(base.environments)}")
+    raw = copy.deepcopy(base.raw)
+    settings = dict(raw["environments"][env])
+    settings.update(tasks=[control.task], demos_per_task=control.demos, eval_runs=1, eval_episodes=control.episodes)
+    settings.update(recording=control.recording, record_options={**settings.get("record_options", {})})
+    settings["record_options"].update(control.record_options or {})
+    if control.max_steps is not None:
+        settings["eval_max_steps"] = control.max_steps
+    raw["environments"] = {env: settings}
+    raw["pretrain"]["train"] = dict(raw["pretrain"]["train"], steps=control.pretrain_steps, keep_steps=[])
+    raw["heads"]["train"] = dict(raw["heads"]["train"], steps=control.head_steps)
+    if control.batch_size is not None:
+        raw["pretrain"]["train"]["batch_size"] = raw["heads"]["train"]["batch_size"] = control.batch_size
+    raw["pretrain"]["runs"] = {f"{m}_control": {"variant": m, "envs": [env]} for m in METHODS}
+    raw["policies"] = {f"{m}_control-{env}": {"backbone": f"{m}_control", "env": env} for m in METHODS}
+    raw.pop("openx", None)
+    return Params.parse(raw, f"params.yaml + {CONTROLS}:{env}")
+
+
+@contextlib.contextmanager
+def _inside(folder: Path) -> Iterator[None]:
+    """Run with `folder` as the workspace root (the stages read and write relative to it)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    before = Path.cwd()
+    os.chdir(folder)
+    try:
+        yield
+    finally:
+        os.chdir(before)
+
+
+def run_control(
+    env: str, folder: Path | None = None, params_file: Path = Path("params.yaml"), controls: Path = CONTROLS
+) -> dict:
+    """The control of `env` in `folder` (default controls/<env>); returns and writes its record."""
+    from vkt_envs.evaluation import evaluate_tasks
+    from vkt_envs.registry import environment_module
+    from vkt_pipeline.policies import LoadPolicy
+    from vkt_pipeline.stages.evaluate import _EnvFactory
+    from vkt_pipeline.stages.fit_head import fit_head
+    from vkt_pipeline.stages.image_free import image_free
+    from vkt_pipeline.stages.prepare import prepare
+    from vkt_pipeline.stages.pretrain import pretrain
+    from vkt_pipeline.workspace import policy_dir
+
+    control = load_control(env, controls)
+    params = control_params(load_params(params_file), env, control)
+    folder = (folder or Path("controls") / env).resolve()
+    settings = params.environments[env]
+    policies = {"vkt": f"vkt_control-{env}", "bct": f"bct_control-{env}", "image_free": f"image_free-{env}"}
+    minutes: dict[str, float] = {}
+    with _inside(folder):
+        started = time.perf_counter()
+        demos = prepare(params, env)
+        minutes["record"] = (time.perf_counter() - started) / 60
+        for method in METHODS:
+            started = time.perf_counter()
+            pretrain(params, f"{method}_control")
+            fit_head(params, policies[method])
+            minutes[f"train_{method}"] = (time.perf_counter() - started) / 60
+        started = time.perf_counter()
+        image_free(params, env)
+        minutes["train_image_free"] = (time.perf_counter() - started) / 60
+        module = environment_module(settings.env)
+        start = settings.eval_start_seed
+        tasks = [control.task]
+
+        def protocol(make_policy) -> dict:
+            if control.protocol == "environment":
+                run = getattr(module, "evaluate_protocol", evaluate_tasks)
+            else:
+                run = evaluate_tasks
+            make_env = _EnvFactory(settings.env, settings.options)
+            return run(make_env, make_policy, tasks, control.episodes, start, settings.eval_workers, control.max_steps)
+
+        results, started = {}, time.perf_counter()
+        for method, name in policies.items():
+            results[method] = protocol(LoadPolicy(str(policy_dir(name)), params.execution))
+        results["expert"] = protocol(module.make_expert)
+        minutes["evaluate"] = (time.perf_counter() - started) / 60
+        best = max(METHODS, key=lambda m: results[m]["value"])
+        strip = film(params, env, policy_dir(policies[best]), control, start, Path(f"control_{env}.png"))
+    record = {
+        "env": env,
+        "control": asdict(control),
+        "demonstrations": demos,
+        "evaluation_seeds": [start, start + control.episodes - 1],
+        "metric": results["vkt"]["metric"],
+        **{f"success_{m}": results[m]["value"] for m in results},
+        "best_learned": best,
+        "target_met": results[best]["value"] >= control.target,
+        "minutes": minutes,
+        "filmed": str(folder / strip),
+        "episodes": {m: r["episodes"] for m, r in results.items()},
+    }
+    _write_json(folder / "control.json", record)
+    return record
+
+
+def film(params: Params, env: str, folder: Path, control: ControlParams, seed: int, strip: Path) -> Path:
+    """One evaluation episode of the policy in `folder`, filmed with its predicted chain drawn (an MP4 beside
+    the strip), and a strip of 8 of its frames; returns the strip's path."""
+    from vkt_envs.evaluation import rollout
+    from vkt_pipeline.policies import LoadPolicy
+    from vkt_pipeline.stages.evaluate import _EnvFactory
+
+    settings = params.environments[env]
+    environment = _EnvFactory(settings.env, settings.options)()
+    try:
+        policy = LoadPolicy(str(folder), params.execution)(environment)
+        video = strip.with_suffix(".mp4")
+        result = rollout(environment, policy, seed, control.task, control.max_steps or environment.max_steps, video)
+        frames = _read_video(video)
+    finally:
+        environment.close()
+    picks = np.linspace(0, len(frames) - 1, min(8, len(frames))).round().astype(int)
+    scale = max(1, 128 // frames[0].shape[0])  # small frames enlarged (nearest neighbour) so a reader can see
+    big = [frames[i].repeat(scale, axis=0).repeat(scale, axis=1) for i in picks]
+    row = np.concatenate([np.pad(f, ((2, 2), (2, 2), (0, 0)), constant_values=255) for f in big], axis=1)
+    import imageio.v2 as imageio
+
+    imageio.imwrite(strip, row)
+    log.info("control %s: filmed seed %d (%s) into %s", env, seed, "success" if result.success else "failure", strip)
+    return strip
+
+
+def _read_video(path: Path) -> list[np.ndarray]:
+    import imageio.v2 as imageio
+
+    return list(imageio.mimread(path, memtest=False))
+
+
+def _write_json(path: Path, record: dict) -> None:
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(record, indent=2))
+    tmp.replace(path)
+
+
+def summary_lines(record: dict) -> list[str]:
+    """The `name: value` lines of a control (benchmarks print these)."""
+    lines = [f"{record['env']}_{name}: {record[name]:.3f}" for name in record if name.startswith("success_")]
+    lines += [f"{record['env']}_train_minutes: {sum(v for k, v in record['minutes'].items() if k != 'evaluate'):.1f}"]
+    lines += [f"{record['env']}_evaluate_minutes: {record['minutes']['evaluate']:.1f}"]
+    lines += [f"{record['env']}_target_met: {int(record['target_met'])}"]
+    return lines
