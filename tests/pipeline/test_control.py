@@ -42,7 +42,7 @@ def test_bad_control_settings_are_named(tmp_path):
     controls.write_text("metaworld: {task: push, demos: 3}\n")
     with pytest.raises(ParamsError, match=r"metaworld\.episodes: a value is required"):
         load_control("metaworld", controls)
-    with pytest.raises(FileNotFoundError, match="missing.yaml"):
+    with pytest.raises(FileNotFoundError, match=r"missing\.yaml"):
         load_control("metaworld", tmp_path / "missing.yaml")
 
 
