@@ -81,25 +81,35 @@ def test_instructions_are_phrased_several_ways_and_fixed_by_the_seed(env):
     assert env.reset(5, "drawer-open").instruction == env.reset(5, "drawer-open").instruction
 
 
-def test_absolute_targets_reproduce_metaworlds_own_delta_rollout(env):
-    """The learner's action (end-effector target + gripper) steps Meta-World exactly as the policy's delta would."""
+@pytest.mark.parametrize("actions", ["delta", "target"])
+def test_both_action_spaces_reproduce_metaworlds_own_delta_rollout(actions):
+    """The learner's action (the clipped delta, or the end-effector target + gripper it reaches) steps Meta-World
+    exactly as the scripted policy's own delta does."""
     from metaworld.env_dict import ALL_V3_ENVIRONMENTS_GOAL_OBSERVABLE
     from metaworld.policies import ENV_POLICY_MAP
 
+    env = make_env(cameras=("front",), width=16, height=16, actions=actions)
     native = ALL_V3_ENVIRONMENTS_GOAL_OBSERVABLE["drawer-open-v3-goal-observable"](seed=0)
     native.seeded_rand_vec, native._freeze_rand_vec = True, False
     native.seed(6)
     obs, _ = native.reset()
     policy = ENV_POLICY_MAP["drawer-open-v3"]()
-    actions, observations = expert_actions(env, 6, "drawer-open", 40)
-    for step in range(40):
-        delta = policy.get_action(obs)
-        np.testing.assert_allclose(actions[step, :3], native.data.mocap_pos[0] + np.clip(delta[:3], -1, 1) / 100)
-        obs, *_ = native.step(delta)
-    np.testing.assert_allclose(env.metaworld_observation, obs, atol=1e-6)
-    assert np.abs(observations[-1].joint_positions[:7] - observations[0].joint_positions[:7]).max() > 0.05
-    target = np.append(env.data.mocap_pos[0] + [0.004, -0.003, 0.002], 0.5)  # within one step: the two invert
-    np.testing.assert_allclose(env.delta_to_target(env.target_to_delta(target)), target)
+    try:
+        actions_sent, observations = expert_actions(env, 6, "drawer-open", 40)
+        for step in range(40):
+            delta = np.clip(policy.get_action(obs), -1, 1)
+            expected = delta[:3] if actions == "delta" else native.data.mocap_pos[0] + delta[:3] / 100
+            np.testing.assert_allclose(actions_sent[step, :3], expected, atol=1e-7)
+            obs, *_ = native.step(delta)
+        np.testing.assert_allclose(env.metaworld_observation, obs, atol=1e-6)
+        assert np.abs(observations[-1].joint_positions[:7] - observations[0].joint_positions[:7]).max() > 0.05
+        assert env.action_space.names[0] == ("dx" if actions == "delta" else "x")
+        target = np.append(env.data.mocap_pos[0] + [0.004, -0.003, 0.002], 0.5)  # within one step: the two invert
+        np.testing.assert_allclose(env.delta_to_target(env.target_to_delta(target)), target)
+    finally:
+        env.close()
+    with pytest.raises(ValueError, match="MetaWorldConfig.actions must be one of"):
+        make_env(actions="velocity")
 
 
 def test_sawyer_spec_is_the_robot_of_every_task(env):
@@ -160,7 +170,7 @@ def test_bad_input_is_named(env):
     with pytest.raises(ValueError, match=re.escape("metaworld: unknown options ['camera']")):
         registry.make_env("metaworld", camera="front")
     env.reset(0, "push")
-    with pytest.raises(ValueError, match=r"metaworld: action must have shape \(4,\) for \['x', 'y', 'z', 'gripper'\]"):
+    with pytest.raises(ValueError, match=r"metaworld: action must have shape \(4,\) for \['dx', 'dy', 'dz', 'gripper'\]"):
         env.step(np.zeros(3))
     with pytest.raises(TypeError, match="needs a MetaWorldSuite"):
         make_expert(object())

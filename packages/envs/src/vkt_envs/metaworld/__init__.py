@@ -1,8 +1,8 @@
 """A 17-task multi-view Meta-World v3 suite (MuJoCo, Sawyer) under the RLBench protocol.
 
 tasks   SUITE: the 17 tasks standing in for the paper's RLBench tasks (the mapping table), instructions
-env     MetaWorldSuite: front/left/right cameras, absolute end-effector target + gripper actions, success flag
-expert  MetaWorldExpert: Meta-World's scripted policies, their delta actions turned into absolute targets
+env     MetaWorldSuite: front/left/right cameras, end-effector motion (or absolute target) + gripper, success flag
+expert  MetaWorldExpert: Meta-World's scripted policies, in the environment's action space
 
     from vkt_envs.metaworld import make_env, make_expert
     env = make_env(cameras=["front", "left", "right"], width=128, height=128)

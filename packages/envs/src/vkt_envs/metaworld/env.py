@@ -2,12 +2,18 @@
 
 Each task is Meta-World's goal-observable v3 environment with its object and goal positions drawn from the
 episode's seed (Meta-World's `seeded_rand_vec`: `env.seed(seed)` then `reset()`), so seed i is the same scene in
-every process. What a learner acts with is an absolute end-effector target plus the gripper:
-`(x, y, z, gripper)`, the target in metres in MuJoCo's world frame (the Sawyer's root frame) and the gripper
-effort in [-1, 1] (-1 open, 1 closed) as Meta-World takes it. A step converts the target into Meta-World's delta
-action, (target - mocap position) / action_scale (1 cm), which Meta-World clips to [-1, 1] (so a step moves at
-most 1 cm per axis) and then to the task's hand box. Success is the environment's own `info["success"]`; the
-episode ends there (as RLBench's does) unless `terminate_on_success` is off, or after `max_steps`.
+every process. What a learner acts with (`MetaWorldConfig.actions`):
+- "delta" (the default): Meta-World's own action `(dx, dy, dz, gripper)` in [-1, 1], the end-effector's motion
+  this step in units of `action_scale` (1 cm; Meta-World clips each axis to [-1, 1] and the hand to the task's box)
+  and the gripper effort (-1 open, 1 closed);
+- "target": an absolute end-effector target `(x, y, z, gripper)` in metres in MuJoCo's world frame (the Sawyer's
+  root frame); a step converts it into the delta (target - mocap position) / action_scale.
+The expert moves at most 1 cm per step, so consecutive absolute targets differ by 2-5 mm: a learner predicting
+targets to within 1 cm (the BCT of the push control reached 0.6-1.1 cm on its own training frames) gets the
+direction of every step wrong, while the same error on a delta is a fraction of the step. Measured on the push
+control: absolute targets 10% (BCT) and 5% (VKT) success; see README, positive controls. Success is the
+environment's own `info["success"]`; the episode ends there (as RLBench's does) unless `terminate_on_success` is
+off, or after `max_steps`.
 
 Cameras: Meta-World's corner cameras look at the scene from odd angles (and upside down), so three of them
 (corner, corner2, corner4) are moved to play RLBench's front, left-shoulder and right-shoulder views (the Sawyer
@@ -47,6 +53,7 @@ RIG = {  # the paper's RLBench views, each seeing the arm and the table
 CAMERAS = (*RIG, "corner3", "topview")
 ROBOT_BODIES = ("base",)  # the Sawyer: pedestal, arm and gripper
 MAX_PATH_LENGTH = 500  # Meta-World refuses to step further
+ACTIONS = ("delta", "target")
 
 
 @dataclass(frozen=True)
@@ -57,6 +64,7 @@ class MetaWorldConfig:
     max_steps: int = 300  # the slowest expert (peg-insert-side) needs up to about 250 steps
     terminate_on_success: bool = True  # RLBench ends an episode at success; off: run max_steps, success if ever
     antialias: bool = False  # 4x multisampling, about 5x slower in software rendering
+    actions: str = "delta"  # "delta": Meta-World's per-step motion; "target": absolute end-effector targets
 
     def __post_init__(self) -> None:
         cameras = (self.cameras,) if isinstance(self.cameras, str) else tuple(self.cameras)
@@ -64,6 +72,8 @@ class MetaWorldConfig:
         for name in ("width", "height", "max_steps"):
             if not isinstance(getattr(self, name), int) or getattr(self, name) < 1:
                 raise ValueError(f"MetaWorldConfig.{name} must be a positive integer, got {getattr(self, name)!r}")
+        if self.actions not in ACTIONS:
+            raise ValueError(f"MetaWorldConfig.actions must be one of {ACTIONS}, got {self.actions!r}")
         if self.max_steps > MAX_PATH_LENGTH:
             raise ValueError(f"MetaWorldConfig.max_steps must be at most {MAX_PATH_LENGTH}, got {self.max_steps}")
 
@@ -118,8 +128,12 @@ class MetaWorldSuite:
         self.config = config or MetaWorldConfig()
         self.camera_names = self.config.cameras
         self.max_steps = self.config.max_steps
-        hand = (np.array([-0.525, 0.348, -0.0525]), np.array([0.525, 1.025, 0.7]))  # Meta-World's _HAND_SPACE
-        self.action_space = ActionSpace(np.append(hand[0], -1.0), np.append(hand[1], 1.0), ("x", "y", "z", "gripper"))
+        if self.config.actions == "delta":
+            self.action_space = ActionSpace(-np.ones(4), np.ones(4), ("dx", "dy", "dz", "gripper"))
+        else:
+            hand = (np.array([-0.525, 0.348, -0.0525]), np.array([0.525, 1.025, 0.7]))  # Meta-World's _HAND_SPACE
+            low, high = np.append(hand[0], -1.0), np.append(hand[1], 1.0)
+            self.action_space = ActionSpace(low, high, ("x", "y", "z", "gripper"))
         self._joints = load_robot_spec(self.robot).load_model().joint_names
         self._scenes: dict[str, TaskScene] = {}
         self.task = self.tasks[0]  # the task of the last reset (the first task, as for every Env, by default)
@@ -185,8 +199,9 @@ class MetaWorldSuite:
     def step(self, action: np.ndarray) -> StepResult:
         if self._raw is None:
             raise RuntimeError("metaworld: reset() the environment before stepping it")
-        target = self.action_space.check(action, self.name)
-        self._raw, reward, _, _, info = self.sim.step(self.target_to_delta(target).astype(np.float32))
+        action = self.action_space.check(action, self.name)
+        delta = action if self.config.actions == "delta" else self.target_to_delta(action)
+        self._raw, reward, _, _, info = self.sim.step(delta.astype(np.float32))
         self._steps += 1
         succeeded = bool(info["success"])
         self._ever_succeeded |= succeeded

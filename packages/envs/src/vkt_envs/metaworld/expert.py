@@ -1,9 +1,10 @@
 """Meta-World's own scripted policies as experts, acting in the learner's action space.
 
 Each task's policy (`metaworld.policies.ENV_POLICY_MAP`) reads Meta-World's 39-d state observation (privileged:
-object and goal positions) and returns a delta action; the expert turns it into the absolute end-effector target
-that delta reaches, so a recorded demonstration holds the actions a learner is asked to predict, and replaying
-them through `MetaWorldSuite.step` takes exactly the policy's steps. Closed loop: one action per call.
+object and goal positions) and returns a delta action; the expert hands it over in the environment's action space
+(the delta clipped to [-1, 1], as Meta-World clips it, or the absolute end-effector target it reaches), so a
+recorded demonstration holds the actions a learner is asked to predict, and replaying them through
+`MetaWorldSuite.step` takes exactly the policy's steps. Closed loop: one action per call.
 """
 
 from __future__ import annotations
@@ -40,4 +41,6 @@ class MetaWorldExpert:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # "Constant(s) may be too high": Meta-World clips, as intended
             delta = self.policy(self.env.task).get_action(self.env.metaworld_observation)
+        if self.env.config.actions == "delta":
+            return np.clip(delta, -1.0, 1.0)[None]
         return self.env.delta_to_target(delta)[None]
