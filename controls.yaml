@@ -12,10 +12,10 @@ metaworld:
   target: 0.8
 kuka:
   task: cup_into_blue_box
-  demos: 30
+  demos: 150            # with 30, BCT replays every demonstrated layout (5/5) but places none of 20 new ones
   episodes: 20
-  pretrain_steps: 1500
-  head_steps: 600
+  pretrain_steps: 3000
+  head_steps: 1000
   protocol: environment
   target: 0.7
 calvin:

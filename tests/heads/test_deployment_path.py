@@ -35,14 +35,6 @@ SEED, TASK, HORIZON = 3, "reach", 4
 EXECUTIONS = {"chunks of 3": ExecutionConfig(execute=3), "ensembled": ExecutionConfig(ensemble=True)}
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
-
-
 class SentActions:
     """The environment, remembering every action it was sent."""
 

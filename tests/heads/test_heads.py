@@ -29,14 +29,6 @@ sys.path.insert(0, str(Path(__file__).parents[1] / "envs"))
 from toy_env import ToyReach, write_robot
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
-
-
 @pytest.fixture(scope="module")
 def samples(tmp_path_factory, make_episode) -> ChainSamples:
     root = tmp_path_factory.mktemp("store")

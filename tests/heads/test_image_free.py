@@ -33,14 +33,6 @@ J, S, HORIZON = 4, 20, 4
 CONFIG = ImageFreeConfig(horizon=HORIZON, hidden=64, layers=2, steps=1500, batch_size=128, lr=3e-3)
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
-
-
 def _rules() -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Per instruction, the expert's action a = W q + b (an absolute joint target)."""
     rng = np.random.default_rng(123)

@@ -16,16 +16,6 @@ def _quiet_transformers():
     transformers.logging.set_verbosity_error()
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    """Tiny models are dominated by per-op overhead: one intra-op thread is faster on 2 cores, and far steadier when
-    the other core is busy (two OpenMP threads spin-waiting on a shared core made a 5 s test take 60 s)."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
-
-
 @pytest.fixture
 def smoke() -> VKTConfig:
     return preset("smoke")

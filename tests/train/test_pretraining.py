@@ -21,14 +21,6 @@ from vkt_train import TrainConfig
 from vkt_train.pretraining import pretrain
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
-
-
 @pytest.fixture(scope="module")
 def environments(tmp_path_factory, make_episode) -> list[ChainSamples]:
     """Two environments: three views and 8-d actions, one view and 5-d actions scaled by 100."""

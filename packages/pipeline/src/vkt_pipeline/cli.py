@@ -5,7 +5,7 @@
     vkt fit-head vkt_general-aloha    deploy it: fit the conv head (VKT) into runs/policies/vkt_general-aloha/
     vkt fit-image-free aloha          the image-free baseline: runs/policies/image_free-aloha/
     vkt evaluate vkt_general-aloha    run the environment's protocol: results/eval/<policy>/run_<k>.json
-    vkt eval vkt_general-aloha --episodes 20 --start-seed 7   ad hoc: any policy, seeds and tasks, outside DVC
+    vkt eval vkt_general-aloha --episodes 20    ad hoc: any policy, seeds and tasks, outside DVC
     vkt aggregate                     results/results.csv from every record
     vkt openx-prepare aloha           annotate an Open-X stand-in with 2D keypoints: data/openx/aloha/
     vkt openx-pretrain                one VKT on every stand-in's keypoint chains: runs/openx/vkt/

@@ -162,6 +162,7 @@ def run_control(
             results[method] = protocol(LoadPolicy(str(policy_dir(name)), params.execution))
         results["expert"] = protocol(module.make_expert)
         minutes["evaluate"] = (time.perf_counter() - started) / 60
+        fit = {m: training_l1(params, env, policy_dir(policies[m])) for m in METHODS}
         best = max(METHODS, key=lambda m: results[m]["value"])
         strip = film(params, env, policy_dir(policies[best]), control, start, Path(f"control_{env}.png"))
     record = {
@@ -171,6 +172,7 @@ def run_control(
         "evaluation_seeds": [start, start + control.episodes - 1],
         "metric": results["vkt"]["metric"],
         **{f"success_{m}": results[m]["value"] for m in results},
+        **{f"train_l1_{m}": fit[m] for m in METHODS},
         "best_learned": best,
         "target_met": results[best]["value"] >= control.target,
         "minutes": minutes,
@@ -179,6 +181,24 @@ def run_control(
     }
     _write_json(folder / "control.json", record)
     return record
+
+
+def training_l1(params: Params, env: str, folder: Path, samples: int = 256) -> float:
+    """Mean action L1 (the environment's units) of the policy in `folder` on training frames: evenly spaced samples
+    of its own demonstrations, without augmentation. Near zero here but failing in closed loop points at
+    deployment or compounding errors; large here, at fitting."""
+    import torch
+    from torch.utils.data import Subset
+
+    from vkt_heads import validation_l1
+    from vkt_pipeline.policies import build_model
+    from vkt_pipeline.stages.pretrain import datasets
+
+    chain = params.runs[json.loads((folder / "policy.json").read_text())["backbone"]].chain
+    (data,) = datasets(params, (env,), chain=chain, augment=False)
+    picks = np.linspace(0, len(data) - 1, min(samples, len(data))).round().astype(int).tolist()
+    with torch.no_grad():
+        return float(validation_l1(build_model(folder), Subset(data, picks)).mean())
 
 
 def film(params: Params, env: str, folder: Path, control: ControlParams, seed: int, strip: Path) -> Path:
@@ -223,6 +243,7 @@ def _write_json(path: Path, record: dict) -> None:
 def summary_lines(record: dict) -> list[str]:
     """The `name: value` lines of a control (benchmarks print these)."""
     lines = [f"{record['env']}_{name}: {record[name]:.3f}" for name in record if name.startswith("success_")]
+    lines += [f"{record['env']}_{name}: {record[name]:.4f}" for name in record if name.startswith("train_l1_")]
     lines += [f"{record['env']}_train_minutes: {sum(v for k, v in record['minutes'].items() if k != 'evaluate'):.1f}"]
     lines += [f"{record['env']}_evaluate_minutes: {record['minutes']['evaluate']:.1f}"]
     lines += [f"{record['env']}_target_met: {int(record['target_met'])}"]
