@@ -108,7 +108,7 @@ def test_both_action_spaces_reproduce_metaworlds_own_delta_rollout(actions):
         np.testing.assert_allclose(env.delta_to_target(env.target_to_delta(target)), target)
     finally:
         env.close()
-    with pytest.raises(ValueError, match="MetaWorldConfig.actions must be one of"):
+    with pytest.raises(ValueError, match=r"MetaWorldConfig\.actions must be one of"):
         make_env(actions="velocity")
 
 
@@ -170,7 +170,8 @@ def test_bad_input_is_named(env):
     with pytest.raises(ValueError, match=re.escape("metaworld: unknown options ['camera']")):
         registry.make_env("metaworld", camera="front")
     env.reset(0, "push")
-    with pytest.raises(ValueError, match=r"metaworld: action must have shape \(4,\) for \['dx', 'dy', 'dz', 'gripper'\]"):
+    shape = r"metaworld: action must have shape \(4,\) for \['dx', 'dy', 'dz', 'gripper'\]"
+    with pytest.raises(ValueError, match=shape):
         env.step(np.zeros(3))
     with pytest.raises(TypeError, match="needs a MetaWorldSuite"):
         make_expert(object())
