@@ -24,6 +24,7 @@ stages:
         - data/metaworld
         - data/calvin
         - data/kuka
+        - packages/data/src/vkt_data
         - packages/model/src/vkt_model
         - packages/train/src/vkt_train
       params:
@@ -43,6 +44,7 @@ stages:
       deps:
         - runs/pretrain/${item.backbone}
         - data/${item.env}
+        - packages/data/src/vkt_data
         - packages/heads/src/vkt_heads
       params:
         - seed
@@ -71,11 +73,11 @@ stages:
       cmd: vkt fit-image-free ${key}
       deps:
         - data/${key}
+        - packages/data/src/vkt_data
         - packages/heads/src/vkt_heads
       params:
         - seed
         - samples.horizon
-        - samples.stride
         - image_free
       outs:
         - runs/policies/image_free-${key}

@@ -1,7 +1,8 @@
 """The image-free baseline: the robot's joint positions and the instruction, never an image, to the next T actions.
 
-At CPU scale an image-free policy can match small vision policies (docs: ARCHITECTURE.md, "Numbers that shape the
-code"), so the reports show one beside every success rate: a vision policy that does no better has not used vision.
+At CPU scale an image-free policy can match small vision policies (README: the image-free reference and the
+positive controls), so the reports show one beside every success rate: a vision policy that does no better has
+not used vision.
 
     model = fit_image_free([EpisodeStore("data/metaworld")], ImageFreeConfig(horizon=10), "runs/image_free/metaworld")
     policy = ImageFreePolicy(load_image_free("runs/image_free/metaworld"), ExecutionConfig(execute=5))

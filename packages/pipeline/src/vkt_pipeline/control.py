@@ -7,9 +7,9 @@ episodes that were never demonstrated (evaluation seeds, `vkt_envs.seeds`). Ever
 function on a parameter set composed from params.yaml (the default profile) and that environment's entry of
 controls.yaml, which is the one home of the controls' settings; so the samples, policies and
 evaluator are exactly those of `dvc repro`. The work folder (controls/<env>/ by default) holds data/, runs/ and
-results/ as the pipeline lays them out; a killed control resumes stage by stage, as the pipeline does. The first
+results/ as the pipeline lays them out; a killed control keeps its episodes and checkpoints and resumes from them. One
 evaluation episode of the better learned policy is filmed (its predicted chain drawn) and saved with a strip of
-its frames as control_<env>.png.
+its frames as control_<env>.png: its first successful episode, or its first episode when none succeeded.
 """
 
 from __future__ import annotations
@@ -164,7 +164,9 @@ def run_control(
         minutes["evaluate"] = (time.perf_counter() - started) / 60
         fit = {m: training_l1(params, env, policy_dir(policies[m])) for m in METHODS}
         best = max(METHODS, key=lambda m: results[m]["value"])
-        strip = film(params, env, policy_dir(policies[best]), control, start, Path(f"control_{env}.png"))
+        wins = [e["seed"] for e in results[best]["episodes"] if e["success"]]
+        filmed = wins[0] if wins else start  # a success where there is one, so a reader sees the policy work
+        strip = film(params, env, policy_dir(policies[best]), control, filmed, Path(f"control_{env}.png"))
     record = {
         "env": env,
         "control": asdict(control),

@@ -1,4 +1,4 @@
-# The paper's reported numbers (../shared/paper/vkt-paper.tex), as data: reports place ours beside them.
+# The paper's reported numbers (VKT, CoRL 2024: its tables), as data: reports place ours beside them.
 # Success rates in percent, Calvin in average length. "cited" baselines are numbers the paper quotes from others.
 table1:  # main table: BCT vs VKT, specialized and general agents
   calvin:  {bct: {specialized: 1.36, general: 0.48}, vkt: {specialized: 1.58, general: 1.46}}

@@ -1,8 +1,8 @@
 """Stage `fit_image_free`: the image-free baseline of one environment (joint positions and instruction to
 actions, never an image), so every success rate in the reports has a no-vision reference beside it.
 
-ARCHITECTURE.md found that at CPU scale such a baseline can match small vision policies; a VKT or BCT number that
-is no better than this one has not shown that the policy used its camera.
+At CPU scale such a baseline can match small vision policies (README); a VKT or BCT number that is no better
+than this one has not shown that the policy used its camera.
 """
 
 from __future__ import annotations
