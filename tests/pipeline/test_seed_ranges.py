@@ -85,7 +85,7 @@ def evaluation_seeds(params: Params, name: str, monkeypatch) -> set[int]:
     environment's protocol as they are, on a `ResetRecorder` with a policy that stands still."""
     settings = params.environments[name]
     env = ResetRecorder(ENV_TASKS[settings.env])
-    monkeypatch.setattr(evaluate_stage, "_EnvFactory", lambda *args: lambda: env)
+    monkeypatch.setattr(evaluate_stage, "EnvFactory", lambda *args: lambda: env)
     monkeypatch.setattr(evaluate_stage, "LoadPolicy", lambda *args: StandStill)
     policy = next(p for p in [*params.policies, *params.image_free_policies] if params.policy_env(p) == name)
     policy_dir(policy).mkdir(parents=True, exist_ok=True)

@@ -120,7 +120,7 @@ def run_control(
     from vkt_envs.evaluation import evaluate_tasks
     from vkt_envs.registry import environment_module
     from vkt_pipeline.policies import LoadPolicy
-    from vkt_pipeline.stages.evaluate import _EnvFactory
+    from vkt_pipeline.stages.evaluate import EnvFactory
     from vkt_pipeline.stages.fit_head import fit_head
     from vkt_pipeline.stages.image_free import image_free
     from vkt_pipeline.stages.prepare import prepare
@@ -154,7 +154,7 @@ def run_control(
                 run = getattr(module, "evaluate_protocol", evaluate_tasks)
             else:
                 run = evaluate_tasks
-            make_env = _EnvFactory(settings.env, settings.options)
+            make_env = EnvFactory(settings.env, settings.options)
             return run(make_env, make_policy, tasks, control.episodes, start, settings.eval_workers, control.max_steps)
 
         results, started = {}, time.perf_counter()
@@ -208,10 +208,10 @@ def film(params: Params, env: str, folder: Path, control: ControlParams, seed: i
     the strip), and a strip of 8 of its frames; returns the strip's path."""
     from vkt_envs.evaluation import rollout
     from vkt_pipeline.policies import LoadPolicy
-    from vkt_pipeline.stages.evaluate import _EnvFactory
+    from vkt_pipeline.stages.evaluate import EnvFactory
 
     settings = params.environments[env]
-    environment = _EnvFactory(settings.env, settings.options)()
+    environment = EnvFactory(settings.env, settings.options)()
     try:
         policy = LoadPolicy(str(folder), params.execution)(environment)
         video = strip.with_suffix(".mp4")

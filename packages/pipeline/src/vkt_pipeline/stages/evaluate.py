@@ -64,7 +64,7 @@ def run_protocol(
     if not (folder / POLICY_FILE).is_file():
         raise FileNotFoundError(f"{folder / POLICY_FILE} not found: not a policy folder (run its fit stage first)")
     module = environment_module(settings.env)
-    make_env = _EnvFactory(settings.env, settings.options)
+    make_env = EnvFactory(settings.env, settings.options)
     probe = make_env()
     known = list(settings.tasks or probe.tasks)
     probe.close()
@@ -113,7 +113,7 @@ def evaluate_adhoc(
     return record
 
 
-class _EnvFactory:
+class EnvFactory:
     """Picklable: builds the environment inside each worker process."""
 
     def __init__(self, env: str, options: dict):
