@@ -15,6 +15,11 @@ PROJECT_FILES := pyproject.toml constraints.txt $(wildcard packages/*/pyproject.
 export PATH := $(abspath $(VENV))/bin:$(PATH)  # dvc's stage commands call `vkt`
 export MUJOCO_GL ?= osmesa
 export PYOPENGL_PLATFORM ?= osmesa
+# One intra-op thread per process: the default profile's tiny models are dominated by per-op overhead, and two
+# OpenMP threads spin-waiting on cores that anything else uses ran training 5x slower (the default profile's
+# bct_general beside one other job: 0.28 s per step with one thread, 1.4 s with two). Evaluation workers set
+# their own share.
+export OMP_NUM_THREADS ?= 1
 
 .PHONY: setup test repro bench controls gallery lint
 
