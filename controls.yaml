@@ -12,14 +12,14 @@ metaworld:
   target: 0.8
 kuka:
   task: cup_into_blue_box
-  demos: 150            # with 30, BCT replays every demonstrated layout (5/5) but places none of 20 new ones
+  demos: 150            # with 30 or 150, BCT replays demonstrated layouts (5/5) but places none of 20 new ones
   episodes: 20
   pretrain_steps: 3000
   head_steps: 1000
   protocol: environment
   target: 0.7
 calvin:
-  task: open_drawer
+  task: open_drawer     # needs no vision (the image-free reference succeeds too); lift_red_block_table: 0 for all
   recording: per_task   # expert demonstrations of the one subtask, not play
   record_options: {instructions: training}  # evaluation keeps the held-out phrasings
   demos: 30
