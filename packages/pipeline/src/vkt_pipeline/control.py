@@ -120,7 +120,7 @@ def run_control(
     from vkt_envs.evaluation import evaluate_tasks
     from vkt_envs.registry import environment_module
     from vkt_pipeline.policies import LoadPolicy
-    from vkt_pipeline.stages.evaluate import EnvFactory
+    from vkt_pipeline.stages.evaluate import EnvFactory, write_json
     from vkt_pipeline.stages.fit_head import fit_head
     from vkt_pipeline.stages.image_free import image_free
     from vkt_pipeline.stages.prepare import prepare
@@ -181,7 +181,7 @@ def run_control(
         "filmed": str(folder / strip),
         "episodes": {m: r["episodes"] for m, r in results.items()},
     }
-    _write_json(folder / "control.json", record)
+    write_json(folder / "control.json", record)
     return record
 
 
@@ -234,12 +234,6 @@ def _read_video(path: Path) -> list[np.ndarray]:
     import imageio.v2 as imageio
 
     return list(imageio.mimread(path, memtest=False))
-
-
-def _write_json(path: Path, record: dict) -> None:
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(record, indent=2))
-    tmp.replace(path)
 
 
 def summary_lines(record: dict) -> list[str]:

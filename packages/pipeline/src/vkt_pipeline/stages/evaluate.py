@@ -43,7 +43,7 @@ def evaluate(params: Params, policy_name: str, workers: int | None = None) -> li
         evaluation_seed(start + settings.eval_episodes - 1)  # and the run's last seed
         result = run_protocol(params, env, policy_dir(policy_name), settings.eval_episodes, start, workers)
         record = {"policy": policy_name, "env": env, "run": run, "start_seed": start, "git": git_revision(), **result}
-        _write_json(path, record)
+        write_json(path, record)
         records.append(record)
         log.info("evaluate %s run %d: %s = %.3f", policy_name, run, result["metric"], result["value"])
     return records
@@ -109,7 +109,7 @@ def evaluate_adhoc(
     result = run_protocol(params, env, folder, episodes, start_seed, workers, tasks, max_steps)
     record = {"policy": str(folder), "env": env, "start_seed": start_seed, "git": git_revision(), **result}
     if out is not None:
-        _write_json(Path(out), record)
+        write_json(Path(out), record)
     return record
 
 
@@ -123,7 +123,8 @@ class EnvFactory:
         return environment_module(self.env).make_env(**self.options)
 
 
-def _write_json(path, record: dict) -> None:
+def write_json(path: Path, record: dict) -> None:
+    """`record` as indented JSON at `path`, written to a temporary file and renamed."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".json")
     with os.fdopen(fd, "w") as f:
