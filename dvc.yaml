@@ -150,6 +150,8 @@ stages:
     cmd: vkt aggregate
     deps:
       - results/eval
+      - runs/pretrain  # the loss column: each backbone's checkpoint.json
+      - packages/train/src/vkt_train
     params:
       - policies
       - image_free

@@ -15,7 +15,6 @@ from __future__ import annotations
 import csv
 import json
 import os
-import re
 import tempfile
 from pathlib import Path
 
@@ -50,20 +49,12 @@ def backbone_loss(params: Params, policy: PolicyParams) -> str:
 def _pretrained_model(run: Path, step: int | None) -> dict | None:
     """The model config in the checkpoint.json of checkpoint `step` of pretraining run `run` (None: of its last
     checkpoint), or None when there is no such checkpoint."""
-    if step is None:
-        found = [
-            (int(m.group(1)), path)
-            for path in run.glob("checkpoints/step_*/checkpoint.json")
-            if (m := re.fullmatch(r"step_(\d{6,})", path.parent.name))
-        ]
-        if not found:
-            return None
-        path = max(found)[1]
-    else:
-        path = run / "checkpoints" / f"step_{step:06d}" / "checkpoint.json"
-        if not path.is_file():
-            return None
-    return json.loads(path.read_text())["config"]["model"]
+    from vkt_train.checkpoint import latest_checkpoint
+
+    checkpoint = latest_checkpoint(run) if step is None else run / "checkpoints" / f"step_{step:06d}"
+    if checkpoint is None or not (checkpoint / "checkpoint.json").is_file():
+        return None
+    return json.loads((checkpoint / "checkpoint.json").read_text())["config"]["model"]
 
 
 def policy_columns(params: Params, name: str) -> dict:
