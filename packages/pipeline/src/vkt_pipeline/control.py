@@ -86,8 +86,8 @@ def control_params(base: Params, env: str, control: ControlParams) -> Params:
     raw = copy.deepcopy(base.raw)
     settings = dict(raw["environments"][env])
     settings.update(tasks=[control.task], demos_per_task=control.demos, eval_runs=1, eval_episodes=control.episodes)
-    settings.update(recording=control.recording, record_options={**settings.get("record_options", {})})
-    settings["record_options"].update(control.record_options or {})
+    settings["recording"] = control.recording
+    settings["record_options"] = {**settings.get("record_options", {}), **(control.record_options or {})}
     if control.max_steps is not None:
         settings["eval_max_steps"] = control.max_steps
     raw["environments"] = {env: settings}
