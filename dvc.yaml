@@ -7,7 +7,15 @@ stages:
     do:
       cmd: vkt prepare ${key}
       deps:
+        - packages/chain/src/vkt_chain
+        - packages/data/src/vkt_data
         - packages/envs/src/vkt_envs
+        - packages/pipeline/src/vkt_pipeline/__init__.py
+        - packages/pipeline/src/vkt_pipeline/cli.py
+        - packages/pipeline/src/vkt_pipeline/params.py
+        - packages/pipeline/src/vkt_pipeline/workspace.py
+        - packages/pipeline/src/vkt_pipeline/stages/__init__.py
+        - packages/pipeline/src/vkt_pipeline/stages/prepare.py
       params:
         - seed
         - samples.n_points
@@ -24,15 +32,25 @@ stages:
         - data/metaworld
         - data/calvin
         - data/kuka
+        - packages/chain/src/vkt_chain
         - packages/data/src/vkt_data
         - packages/model/src/vkt_model
         - packages/train/src/vkt_train
+        - packages/envs/src/vkt_envs/__init__.py
+        - packages/envs/src/vkt_envs/seeds.py
+        - packages/pipeline/src/vkt_pipeline/__init__.py
+        - packages/pipeline/src/vkt_pipeline/cli.py
+        - packages/pipeline/src/vkt_pipeline/params.py
+        - packages/pipeline/src/vkt_pipeline/workspace.py
+        - packages/pipeline/src/vkt_pipeline/stages/__init__.py
+        - packages/pipeline/src/vkt_pipeline/stages/pretrain.py
       params:
         - seed
         - samples
-        - augment
         - model
         - pretrain.train
+        - pretrain.augment
+        - pretrain.mix_weights
         - pretrain.runs.${key}
       outs:
         - runs/pretrain/${key}
@@ -44,12 +62,27 @@ stages:
       deps:
         - runs/pretrain/${item.backbone}
         - data/${item.env}
+        - packages/chain/src/vkt_chain
         - packages/data/src/vkt_data
+        - packages/model/src/vkt_model
+        - packages/train/src/vkt_train
         - packages/heads/src/vkt_heads
+        - packages/envs/src/vkt_envs/__init__.py
+        - packages/envs/src/vkt_envs/protocols.py
+        - packages/envs/src/vkt_envs/seeds.py
+        - packages/pipeline/src/vkt_pipeline/__init__.py
+        - packages/pipeline/src/vkt_pipeline/cli.py
+        - packages/pipeline/src/vkt_pipeline/params.py
+        - packages/pipeline/src/vkt_pipeline/workspace.py
+        - packages/pipeline/src/vkt_pipeline/stages/__init__.py
+        - packages/pipeline/src/vkt_pipeline/policies.py
+        - packages/pipeline/src/vkt_pipeline/stages/fit_head.py
+        - packages/pipeline/src/vkt_pipeline/stages/pretrain.py
       params:
         - seed
         - samples
         - heads.train
+        - pretrain.runs.${item.backbone}  # its forecast targets and chain
         - policies.${key}
       outs:
         - runs/policies/${key}
@@ -60,7 +93,19 @@ stages:
       cmd: vkt evaluate ${key}
       deps:
         - runs/policies/${key}
+        - packages/chain/src/vkt_chain
+        - packages/data/src/vkt_data
         - packages/envs/src/vkt_envs
+        - packages/model/src/vkt_model
+        - packages/train/src/vkt_train
+        - packages/heads/src/vkt_heads
+        - packages/pipeline/src/vkt_pipeline/__init__.py
+        - packages/pipeline/src/vkt_pipeline/cli.py
+        - packages/pipeline/src/vkt_pipeline/params.py
+        - packages/pipeline/src/vkt_pipeline/workspace.py
+        - packages/pipeline/src/vkt_pipeline/stages/__init__.py
+        - packages/pipeline/src/vkt_pipeline/policies.py
+        - packages/pipeline/src/vkt_pipeline/stages/evaluate.py
       params:
         - execution
         - environments.${item.env}
@@ -73,8 +118,21 @@ stages:
       cmd: vkt fit-image-free ${key}
       deps:
         - data/${key}
+        - packages/chain/src/vkt_chain
         - packages/data/src/vkt_data
+        - packages/model/src/vkt_model
+        - packages/train/src/vkt_train
         - packages/heads/src/vkt_heads
+        - packages/envs/src/vkt_envs/__init__.py
+        - packages/envs/src/vkt_envs/protocols.py
+        - packages/envs/src/vkt_envs/seeds.py
+        - packages/pipeline/src/vkt_pipeline/__init__.py
+        - packages/pipeline/src/vkt_pipeline/cli.py
+        - packages/pipeline/src/vkt_pipeline/params.py
+        - packages/pipeline/src/vkt_pipeline/workspace.py
+        - packages/pipeline/src/vkt_pipeline/stages/__init__.py
+        - packages/pipeline/src/vkt_pipeline/policies.py
+        - packages/pipeline/src/vkt_pipeline/stages/image_free.py
       params:
         - seed
         - samples.horizon
@@ -88,7 +146,19 @@ stages:
       cmd: vkt evaluate image_free-${key}
       deps:
         - runs/policies/image_free-${key}
+        - packages/chain/src/vkt_chain
+        - packages/data/src/vkt_data
         - packages/envs/src/vkt_envs
+        - packages/model/src/vkt_model
+        - packages/train/src/vkt_train
+        - packages/heads/src/vkt_heads
+        - packages/pipeline/src/vkt_pipeline/__init__.py
+        - packages/pipeline/src/vkt_pipeline/cli.py
+        - packages/pipeline/src/vkt_pipeline/params.py
+        - packages/pipeline/src/vkt_pipeline/workspace.py
+        - packages/pipeline/src/vkt_pipeline/stages/__init__.py
+        - packages/pipeline/src/vkt_pipeline/policies.py
+        - packages/pipeline/src/vkt_pipeline/stages/evaluate.py
       params:
         - execution
         - environments.${key}
@@ -101,7 +171,22 @@ stages:
       cmd: vkt openx-prepare ${key}
       deps:
         - data/${item.source}
-        - packages/data/src/vkt_data/importers/keypoints.py
+        - packages/chain/src/vkt_chain
+        - packages/data/src/vkt_data
+        - packages/model/src/vkt_model
+        - packages/train/src/vkt_train
+        - packages/heads/src/vkt_heads
+        - packages/envs/src/vkt_envs/__init__.py
+        - packages/envs/src/vkt_envs/protocols.py
+        - packages/envs/src/vkt_envs/seeds.py
+        - packages/pipeline/src/vkt_pipeline/__init__.py
+        - packages/pipeline/src/vkt_pipeline/cli.py
+        - packages/pipeline/src/vkt_pipeline/params.py
+        - packages/pipeline/src/vkt_pipeline/workspace.py
+        - packages/pipeline/src/vkt_pipeline/stages/__init__.py
+        - packages/pipeline/src/vkt_pipeline/policies.py
+        - packages/pipeline/src/vkt_pipeline/stages/openx.py
+        - packages/pipeline/src/vkt_pipeline/stages/pretrain.py
       params:
         - seed
         - samples.n_points
@@ -117,13 +202,27 @@ stages:
     cmd: vkt openx-pretrain
     deps:
       - data/openx
+      - packages/chain/src/vkt_chain
+      - packages/data/src/vkt_data
       - packages/model/src/vkt_model
       - packages/train/src/vkt_train
+      - packages/heads/src/vkt_heads
+      - packages/envs/src/vkt_envs/__init__.py
+      - packages/envs/src/vkt_envs/protocols.py
+      - packages/envs/src/vkt_envs/seeds.py
+      - packages/pipeline/src/vkt_pipeline/__init__.py
+      - packages/pipeline/src/vkt_pipeline/cli.py
+      - packages/pipeline/src/vkt_pipeline/params.py
+      - packages/pipeline/src/vkt_pipeline/workspace.py
+      - packages/pipeline/src/vkt_pipeline/stages/__init__.py
+      - packages/pipeline/src/vkt_pipeline/policies.py
+      - packages/pipeline/src/vkt_pipeline/stages/openx.py
+      - packages/pipeline/src/vkt_pipeline/stages/pretrain.py
     params:
       - seed
       - samples
-      - augment
       - model
+      - pretrain.augment  # each stand-in is augmented as its source environment
       - openx.datasets
       - openx.pretrain
     outs:
@@ -136,11 +235,26 @@ stages:
       deps:
         - runs/openx/vkt
         - data/openx/${key}
+        - packages/chain/src/vkt_chain
+        - packages/data/src/vkt_data
+        - packages/model/src/vkt_model
+        - packages/train/src/vkt_train
         - packages/heads/src/vkt_heads
+        - packages/envs/src/vkt_envs/__init__.py
+        - packages/envs/src/vkt_envs/protocols.py
+        - packages/envs/src/vkt_envs/seeds.py
+        - packages/pipeline/src/vkt_pipeline/__init__.py
+        - packages/pipeline/src/vkt_pipeline/cli.py
+        - packages/pipeline/src/vkt_pipeline/params.py
+        - packages/pipeline/src/vkt_pipeline/workspace.py
+        - packages/pipeline/src/vkt_pipeline/stages/__init__.py
+        - packages/pipeline/src/vkt_pipeline/policies.py
+        - packages/pipeline/src/vkt_pipeline/stages/openx.py
+        - packages/pipeline/src/vkt_pipeline/stages/pretrain.py
       params:
         - seed
         - samples
-        - augment
+        - pretrain.augment
         - openx.finetune
       outs:
         - runs/openx/finetune/${key}
@@ -151,7 +265,18 @@ stages:
     deps:
       - results/eval
       - runs/pretrain  # the loss column: each backbone's checkpoint.json
+      - packages/chain/src/vkt_chain
+      - packages/data/src/vkt_data
+      - packages/model/src/vkt_model
       - packages/train/src/vkt_train
+      - packages/envs/src/vkt_envs/__init__.py
+      - packages/envs/src/vkt_envs/seeds.py
+      - packages/pipeline/src/vkt_pipeline/__init__.py
+      - packages/pipeline/src/vkt_pipeline/cli.py
+      - packages/pipeline/src/vkt_pipeline/params.py
+      - packages/pipeline/src/vkt_pipeline/workspace.py
+      - packages/pipeline/src/vkt_pipeline/stages/__init__.py
+      - packages/pipeline/src/vkt_pipeline/stages/aggregate.py
     params:
       - policies
       - image_free
@@ -168,7 +293,26 @@ stages:
       - results/results.csv
       - results/openx
       - runs/policies
-      - packages/pipeline/src/vkt_pipeline
+      - packages/chain/src/vkt_chain
+      - packages/data/src/vkt_data
+      - packages/model/src/vkt_model
+      - packages/train/src/vkt_train
+      - packages/heads/src/vkt_heads
+      - packages/envs/src/vkt_envs/__init__.py
+      - packages/envs/src/vkt_envs/protocols.py
+      - packages/envs/src/vkt_envs/seeds.py
+      - packages/pipeline/src/vkt_pipeline/__init__.py
+      - packages/pipeline/src/vkt_pipeline/cli.py
+      - packages/pipeline/src/vkt_pipeline/params.py
+      - packages/pipeline/src/vkt_pipeline/workspace.py
+      - packages/pipeline/src/vkt_pipeline/stages/__init__.py
+      - packages/pipeline/src/vkt_pipeline/figures.py
+      - packages/pipeline/src/vkt_pipeline/paper_results.yaml
+      - packages/pipeline/src/vkt_pipeline/policies.py
+      - packages/pipeline/src/vkt_pipeline/statistics.py
+      - packages/pipeline/src/vkt_pipeline/summary.py
+      - packages/pipeline/src/vkt_pipeline/tables.py
+      - packages/pipeline/src/vkt_pipeline/stages/report.py
     params:
       - profile
       - policies  # which predicted-chain figures and head curves

@@ -40,8 +40,7 @@ samples:  # vkt_data.SampleConfig
   stride: 2
   image_size: 48
   n_points: 32            # N
-
-augment: null             # vkt_data.AugmentConfig fields to turn 2D augmentation on (the real-robot setup uses it)
+  targets: stride         # the forecast chains: "stride", "keyframes", "subtask", or per env ({metaworld: keyframes})
 
 model:  # a vkt_model preset and its overrides (the run sets variant, horizon, n_points, action sizes)
   preset: default
@@ -56,6 +55,8 @@ model:  # a vkt_model preset and its overrides (the run sets variant, horizon, n
 
 pretrain:
   train: {steps: 300, batch_size: 16, lr: 0.0005, warmup_steps: 30, checkpoint_every: 100, keep_steps: [100], log_every: 20}
+  augment: {}      # environment -> vkt_data.AugmentConfig fields: 2D augmentation of its samples (none here)
+  mix_weights: {aloha: 1.0, metaworld: 1.0, calvin: 1.0}  # odds of each environment in a general run
   runs:
     vkt_general: {variant: vkt, envs: [aloha, metaworld, calvin]}
     bct_general: {variant: bct, envs: [aloha, metaworld, calvin]}
@@ -70,6 +71,7 @@ pretrain:
     vkt_general_end_effector: {variant: vkt, envs: [aloha, metaworld, calvin], chain: end_effector}
     vkt_single_view_metaworld: {variant: single_view, envs: [metaworld]}
     vkt_general_chamfer: {variant: vkt, envs: [aloha, metaworld, calvin], loss: chamfer}  # EMD vs Chamfer
+    vkt_specialized_metaworld_targets: {variant: vkt, envs: [metaworld], targets: keyframes}  # vs samples.targets
 
 heads:
   train: {steps: 200, batch_size: 16, lr: 0.001, warmup_steps: 20, checkpoint_every: 100, log_every: 20}
@@ -94,6 +96,7 @@ policies:  # backbone-environment; VKT policies fit a head, BCT policies use the
   vkt_end_effector-calvin: {backbone: vkt_general_end_effector, env: calvin}
   vkt_single_view-metaworld: {backbone: vkt_single_view_metaworld, env: metaworld}
   vkt_chamfer-metaworld: {backbone: vkt_general_chamfer, env: metaworld}
+  vkt_targets-metaworld: {backbone: vkt_specialized_metaworld_targets, env: metaworld}
   vkt_specialized-calvin-data25: {backbone: vkt_specialized_calvin, env: calvin, data_fraction: 0.25}
   vkt_specialized-calvin-step100: {backbone: vkt_specialized_calvin, env: calvin, backbone_step: 100}
 

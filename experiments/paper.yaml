@@ -37,8 +37,14 @@ environments:
     demos_per_task: 5
     eval_runs: 1
     eval_episodes: 65
-samples: {horizon: 20, stride: 1, image_size: 224, n_points: 100}
-augment: null
+samples:
+  horizon: 20
+  stride: 1
+  image_size: 224
+  n_points: 100
+  # the release's forecast targets: RLBench's chains from the current step to the next keyframe, Calvin's over the
+  # whole subtask; ALOHA and the Kuka (not in the release) keep the fixed stride
+  targets: {metaworld: keyframes, calvin: subtask}
 model: {preset: paper}
 pretrain:
   train:
@@ -52,6 +58,13 @@ pretrain:
     keep_steps: [5000, 10000, 25000]
     log_every: 50
     workers: 8
+  # 2D augmentation per environment (vkt_data.AugmentConfig fields), the paper's for the real robot (Sec. 4.3):
+  # scaling, translation, rotation and perspective (no colour jitter), essential against overfitting 90 demos
+  augment:
+    kuka: {brightness: 0.0, contrast: 0.0, saturation: 0.0, hue: 0.0}
+  # The paper gives no mixing odds; the release draws RLBench 0.7 and Calvin 0.3 (it has no ALOHA). Ours: every
+  # environment of a general run equally, so no benchmark is favoured.
+  mix_weights: {aloha: 1.0, metaworld: 1.0, calvin: 1.0}
   runs:
     vkt_general:
       variant: vkt
@@ -91,6 +104,7 @@ pretrain:
       variant: single_view
       envs: [metaworld]
     vkt_general_chamfer: {variant: vkt, envs: [aloha, metaworld, calvin], loss: chamfer}
+    vkt_specialized_metaworld_targets: {variant: vkt, envs: [metaworld], targets: stride}  # vs keyframes
 heads:
   train: {steps: 20000, batch_size: 96, lr: 0.0003, warmup_steps: 500, checkpoint_every: 1000, log_every: 50, workers: 8}
 policies:
@@ -113,6 +127,7 @@ policies:
   vkt_end_effector-calvin: {backbone: vkt_general_end_effector, env: calvin}
   vkt_single_view-metaworld: {backbone: vkt_single_view_metaworld, env: metaworld}
   vkt_chamfer-metaworld: {backbone: vkt_general_chamfer, env: metaworld}
+  vkt_targets-metaworld: {backbone: vkt_specialized_metaworld_targets, env: metaworld}
   vkt_specialized-calvin-data1: {backbone: vkt_specialized_calvin, env: calvin, data_fraction: 0.01}
   vkt_specialized-calvin-data5: {backbone: vkt_specialized_calvin, env: calvin, data_fraction: 0.05}
   vkt_specialized-calvin-data20: {backbone: vkt_specialized_calvin, env: calvin, data_fraction: 0.2}

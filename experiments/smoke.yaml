@@ -45,7 +45,6 @@ environments:
     eval_max_steps: 12
     eval_workers: 1
 samples: {horizon: 4, stride: 2, image_size: 32, n_points: 16}
-augment: null
 model:
   preset: smoke
   loss: {backend: exact}
@@ -58,6 +57,8 @@ pretrain:
     checkpoint_every: 6
     keep_steps: [6]
     log_every: 3
+  augment: {}      # environment -> vkt_data.AugmentConfig fields: 2D augmentation of its samples (none here)
+  mix_weights: {aloha: 1.0, metaworld: 1.0, calvin: 1.0}  # odds of each environment in a general run
   runs:
     vkt_general:
       variant: vkt

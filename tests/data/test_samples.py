@@ -1,4 +1,5 @@
-"""Samples: future chains with stride and end clamping, keyframes, view shuffling, padding across environments."""
+"""Samples: future chains with stride and end clamping, keyframe and subtask targets, keyframes, view subsets,
+padding across environments."""
 
 from __future__ import annotations
 
@@ -67,6 +68,51 @@ def test_keyframe_start_only_samples_keyframes(store, tokens):
     samples = ChainSamples(store, SampleConfig(start="keyframes"), tokens)
     assert samples.index[:, 1].tolist().count(0) == 3  # step 0 of every episode
     assert set(samples.index[samples.index[:, 0] == 0, 1].tolist()) == {0, 6}  # gripper closes at step 6
+
+
+def pixels(sample) -> np.ndarray:
+    """A sample's chains back in pixels of the synthetic episodes' 48 px images: (V, T, N, 2)."""
+    return ((sample["chains"] + 1) * 48 / 2 - 0.5).numpy()
+
+
+def test_keyframe_targets_span_to_the_next_keyframe_between_recorded_steps(store, episodes, tokens):
+    """Episode 0's keyframes are 0 and 6 (the gripper closes): from step 1, three chains at 1, 3.5 and 6, the middle
+    one halfway between the stored chains of steps 3 and 4; from the last keyframe on, up to the episode's end."""
+    samples = ChainSamples(store, SampleConfig(horizon=3, targets="keyframes", image_size=48), tokens)
+    assert samples.target_steps(0, 1).tolist() == [1.0, 3.5, 6.0]
+    assert samples.target_steps(0, 6).tolist() == [6.0, 8.5, 11.0]
+    chains = episodes[0].chains.transpose(1, 0, 2, 3)  # (V, S, N, 2)
+    got = pixels(samples[1])
+    np.testing.assert_allclose(got[:, [0, 2]], chains[:, [1, 6]], atol=1e-4)
+    np.testing.assert_allclose(got[:, 1], (chains[:, 3] + chains[:, 4]) / 2, atol=1e-4)
+    np.testing.assert_allclose(samples[1]["actions"].numpy(), episodes[0].actions[[1, 2, 3]])  # executed: stride 1
+
+
+def test_subtask_targets_span_to_the_end_of_the_steps_segment(store, tokens):
+    """Steps 0-5 lie in the episode's one segment; the steps after it count as the episode's own subtask."""
+    samples = ChainSamples(store, SampleConfig(horizon=4, targets="subtask"), tokens)
+    assert samples.target_steps(0, 2).tolist() == [2.0, 3.0, 4.0, 5.0]
+    assert samples.target_steps(0, 8).tolist() == [8.0, 9.0, 10.0, 11.0]
+    assert samples.target_steps(0, 5).tolist() == [5.0] * 4  # the segment's last step
+
+
+def test_chains_rendered_at_a_step_between_two_interpolate_the_joints(store, episodes, tokens):
+    """The synthetic arm moves linearly in joint space, so the joints halfway between steps 3 and 4 are the arm's
+    pose at 3.5: rendering them must give the chain that the projection of that pose gives."""
+    from vkt_chain import Camera, load_robot_spec, render_chain
+
+    episode = episodes[0]
+    cameras = [Camera(K, E, 48, 48) for K, E in zip(episode.intrinsics[1], episode.world_to_camera[1], strict=True)]
+    config = SampleConfig(horizon=3, targets="keyframes", image_size=48, chain="full", n_points=20)
+    got = pixels(ChainSamples(store, config, tokens)[1])[:, 1]  # (V, N, 2) at step 3.5
+    q = (episode.joint_positions[3] + episode.joint_positions[4]) / 2
+    expected = render_chain(load_robot_spec("panda").chain(), torch.from_numpy(q[None]), cameras, n_points=20)
+    np.testing.assert_allclose(got, expected.pixels[0].numpy(), atol=1e-3)
+
+
+def test_unknown_targets_are_refused_by_name():
+    with pytest.raises(ValueError, match=r"SampleConfig\.targets must be one of"):
+        SampleConfig(targets="keyframe")
 
 
 def test_view_subsets_keep_camera_order_and_are_drawn_afresh_at_every_visit(store, tokens):

@@ -53,6 +53,75 @@ def test_errors_name_the_field():
         Params.parse(raw)
 
 
+def test_forecast_targets_augmentation_and_mixing_are_per_environment():
+    paper = load_params(ROOT / "experiments" / "paper.yaml")
+    assert paper.targets == {"aloha": "stride", "metaworld": "keyframes", "calvin": "subtask", "kuka": "stride"}
+    assert set(paper.augment) == {"kuka"} and paper.mix_weights == dict.fromkeys(paper.environments, 1.0)
+    default = load_params(ROOT / "params.yaml")
+    assert set(default.targets.values()) == {"stride"} and "targets" not in default.samples
+    assert default.runs["vkt_specialized_metaworld_targets"].targets == "keyframes"
+    raw = yaml.safe_load((ROOT / "params.yaml").read_text())
+    raw["samples"]["targets"] = {"metaworld": "keyframe"}
+    with pytest.raises(ParamsError, match=r"samples\.targets\.metaworld: expected one of \('stride', 'keyframes'"):
+        Params.parse(raw)
+    raw["samples"]["targets"] = {"rlbench": "keyframes"}
+    with pytest.raises(ParamsError, match=r"samples\.targets: expected environments of"):
+        Params.parse(raw)
+    raw = yaml.safe_load((ROOT / "params.yaml").read_text())
+    raw["pretrain"]["mix_weights"] = {"calvin": 0}
+    with pytest.raises(ParamsError, match=r"pretrain\.mix_weights\.calvin: expected a number > 0"):
+        Params.parse(raw)
+    raw = yaml.safe_load((ROOT / "params.yaml").read_text())
+    raw["pretrain"]["augmentation"] = {}
+    with pytest.raises(ParamsError, match=r"pretrain\.augmentation: no such field; did you mean 'augment'"):
+        Params.parse(raw)
+    raw = yaml.safe_load((ROOT / "params.yaml").read_text())
+    raw["augment"] = {"degrees": 5}  # the old global section: refused, pointing at its new home
+    with pytest.raises(ParamsError, match=r"augment: expected no section \(it is per environment: pretrain\.augment"):
+        Params.parse(raw)
+
+
+def test_a_general_run_draws_its_environments_by_their_mix_weights(tmp_path, monkeypatch, make_episode):
+    """pretrain hands the mixture each environment's weight (1 unless listed); only the listed one augments."""
+    from vkt_data.store import write_episode
+    from vkt_pipeline.stages import pretrain as stage
+
+    monkeypatch.chdir(tmp_path)
+    raw = yaml.safe_load((ROOT / "experiments" / "smoke.yaml").read_text())
+    raw["pretrain"] |= {"mix_weights": {"aloha": 3.0}, "augment": {"calvin": {"degrees": 5.0}}}
+    params = Params.parse(raw)
+    for env in ("aloha", "metaworld", "calvin"):
+        write_episode(Path("data") / env, 0, make_episode(env=env))
+    seen = {}
+    monkeypatch.setattr(stage, "pretrain_backbone", lambda config, samples, probabilities, *a, **k: seen.update(
+        probabilities=probabilities, augment=[s.augment is not None for s in samples]))  # fmt: skip
+    stage.pretrain(params, "vkt_general")
+    assert seen == {"probabilities": [3.0, 1.0, 1.0], "augment": [False, False, True]}
+
+
+def test_forecast_targets_table_sets_the_profiles_targets_against_the_runs_override(tmp_path):
+    from vkt_pipeline.stages.aggregate import COLUMNS
+    from vkt_pipeline.tables import Results, table_forecast_targets
+
+    rows = []
+    for run, (targets, value) in enumerate([("", 0.2), ("", 0.4), ("keyframes", 0.6), ("keyframes", 0.8)]):
+        base = dict.fromkeys(COLUMNS, "") | {
+            "method": "vkt",
+            "variant": "vkt",
+            "agent": "specialized",
+            "env": "metaworld",
+        }
+        rows.append(base | {"chain": "full", "loss": "exact", "data_fraction": 1.0, "targets": targets, "run": run,
+                            "metric": "success_rate", "value": value})  # fmt: skip
+    with open(tmp_path / "results.csv", "w", newline="") as f:
+        writer = csv.DictWriter(f, COLUMNS)
+        writer.writeheader()
+        writer.writerows(rows)
+    table = table_forecast_targets(Results(tmp_path / "results.csv"), "stride")
+    assert "stride (samples.targets) & 30.0 $\\pm$ 14.1" in table
+    assert "keyframes (the run's targets) & 70.0 $\\pm$ 14.1" in table
+
+
 def test_install_profile_copies_a_validated_profile(tmp_path):
     (tmp_path / "experiments").mkdir()
     (tmp_path / "experiments" / "smoke.yaml").write_text((ROOT / "experiments" / "smoke.yaml").read_text())

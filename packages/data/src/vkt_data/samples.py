@@ -1,11 +1,17 @@
 """Training samples: for a time step t, its views, instruction tokens, T future chains per view and T actions.
 
-The chains are those of steps t, t+s, ..., t+(T-1)s (stride s: the forecast may look further ahead than T steps);
-the actions are those of steps t, t+1, ..., t+T-1, the ones a policy executes one per environment step, so a
-deployed policy plays the demonstration at its own speed whatever the stride. Past the episode's end the last
-state repeats. Samples start at any step, or only at keyframes (the gripper changes, or the arm comes to rest),
-as the authors' release does for RLBench. Images are resized to the model's input size; chains are carried in
-normalised coordinates, which a resize leaves unchanged.
+The T forecast chains (`SampleConfig.targets`) are those of
+- "stride": steps t, t+s, ..., t+(T-1)s (stride s: the forecast may look further ahead than T steps);
+- "keyframes": T evenly spaced steps from t to the next keyframe after t, as the authors' release forecasts RLBench;
+- "subtask": T evenly spaced steps from t to the last step of t's subtask (its instruction segment; the whole
+  episode when it has none), as the release forecasts Calvin's annotated subtasks.
+Evenly spaced steps fall between recorded ones: their chains are interpolated linearly between the two neighbouring
+steps (stored chains point by point, rendered ones through the joints), as the release does. The actions are those
+of steps t, t+1, ..., t+T-1, the ones a policy executes one per environment step, so a deployed policy plays the
+demonstration at its own speed whatever the targets. Past the episode's end the last state repeats. Samples start
+at any step, or only at keyframes (the gripper changes, or the arm comes to rest), as the release does for RLBench.
+Images are resized to the model's input size; chains are carried in normalised coordinates, which a resize leaves
+unchanged.
 """
 
 from __future__ import annotations
@@ -25,13 +31,15 @@ from vkt_data.store import EpisodeStore
 from vkt_data.tokenizer import InstructionTokens
 
 STARTS = ("any", "keyframes")
+TARGETS = ("stride", "keyframes", "subtask")
 CHAINS = ("stored", "full", "end_effector")
 
 
 @dataclass(frozen=True)
 class SampleConfig:
     horizon: int = 10  # T: kinematics tokens, one per future step
-    stride: int = 1  # s: steps between consecutive forecast chains
+    stride: int = 1  # s: steps between consecutive forecast chains ("stride" targets)
+    targets: str = "stride"  # the steps the T chains forecast: "stride", "keyframes" or "subtask" (module doc)
     image_size: int = 64  # square model input, pixels
     start: str = "any"  # "any" step, or only "keyframes"
     gripper_dim: int = -1  # the action dimension that opens and closes the gripper (keyframes)
@@ -49,6 +57,8 @@ class SampleConfig:
         for name in ("horizon", "stride", "image_size"):
             if getattr(self, name) < 1:
                 raise ValueError(f"SampleConfig.{name} must be at least 1, got {getattr(self, name)}")
+        if self.targets not in TARGETS:
+            raise ValueError(f"SampleConfig.targets must be one of {TARGETS}, got {self.targets!r}")
         if self.start not in STARTS:
             raise ValueError(f"SampleConfig.start must be one of {STARTS}, got {self.start!r}")
         if self.chain not in CHAINS:
@@ -70,6 +80,17 @@ def keyframes(joint_positions: np.ndarray, gripper: np.ndarray, rest_tolerance: 
 def forecast_steps(t: int, length: int, horizon: int, stride: int) -> np.ndarray:
     """t, t+s, ..., t+(T-1)s, clamped to the last step: the steps of the forecast chains."""
     return np.minimum(t + stride * np.arange(horizon), length - 1)
+
+
+def span_steps(t: int, end: int, horizon: int) -> np.ndarray:
+    """T evenly spaced, possibly fractional steps from t to end, both included: the "keyframes" and "subtask"
+    targets."""
+    return np.linspace(t, max(t, end), horizon)
+
+
+def segment_end(segments, t: int, length: int) -> int:
+    """The last step of the segment holding step t; the episode's last step when no segment holds it."""
+    return next((s.end - 1 for s in segments if s.start <= t < s.end), length - 1)
 
 
 def action_steps(t: int, length: int, horizon: int) -> np.ndarray:
@@ -98,6 +119,8 @@ class ChainSamples(Dataset):
         self._attrs = [store.attributes(i) for i in range(len(store))]
         self._chain_of: dict[str, object] = {}  # robot -> chain, when chains are rendered again
         self.task_ids = task_ids or {t: k for k, t in enumerate(sorted({a["task"] for a in self._attrs}))}
+        needs_keyframes = "keyframes" in (config.start, config.targets)
+        self._keyframes = [self._episode_keyframes(e) for e in range(len(store))] if needs_keyframes else []
         self.index = self._index()
         if len(self.index) == 0:
             raise ValueError(f"dataset {store.root} holds no sample (no episodes, or no keyframes)")
@@ -107,16 +130,28 @@ class ChainSamples(Dataset):
         """Every episode's actions (S, A), float32: what action statistics (BCT's normalisation) are fitted on."""
         return self._actions
 
+    def _episode_keyframes(self, episode: int) -> np.ndarray:
+        q = self.store.array(episode, "joint_positions")
+        return keyframes(q, self._actions[episode][:, self.config.gripper_dim], self.config.rest_tolerance)
+
     def _index(self) -> np.ndarray:
         pairs = []
         for e in range(len(self.store)):
-            if self.config.start == "keyframes":
-                q = self.store.array(e, "joint_positions")
-                steps = keyframes(q, self._actions[e][:, self.config.gripper_dim], self.config.rest_tolerance)
-            else:
-                steps = np.arange(len(self._actions[e]))
+            steps = self._keyframes[e] if self.config.start == "keyframes" else np.arange(len(self._actions[e]))
             pairs.extend((e, int(t)) for t in steps)
         return np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+
+    def target_steps(self, episode: int, t: int) -> np.ndarray:
+        """The (possibly fractional) steps of the T forecast chains of a sample at step t (module doc)."""
+        config, length = self.config, len(self._actions[episode])
+        if config.targets == "stride":
+            return forecast_steps(t, length, config.horizon, config.stride).astype(np.float64)
+        if config.targets == "keyframes":
+            later = self._keyframes[episode][self._keyframes[episode] > t]
+            end = int(later[0]) if len(later) else length - 1
+        else:
+            end = segment_end(self._attrs[episode]["segments"], t, length)
+        return span_steps(t, end, config.horizon)
 
     def __len__(self) -> int:
         return len(self.index)
@@ -131,7 +166,8 @@ class ChainSamples(Dataset):
 
     def _render(self, episode: int, steps: np.ndarray, t: int, views: list[int], width: int, height: int):
         """The forecast chains drawn again with the configured variant, in the views of step t: the model
-        predicts future chains in the image it sees, which matters for cameras that move (wrist cameras)."""
+        predicts future chains in the image it sees, which matters for cameras that move (wrist cameras). Joints
+        of fractional steps are interpolated between their neighbours."""
         robot = self._attrs[episode]["robot"]
         if not robot:
             raise ValueError(
@@ -140,7 +176,7 @@ class ChainSamples(Dataset):
         if robot not in self._chain_of:
             self._chain_of[robot] = load_robot_spec(robot).chain(self.config.chain)
         f = self.store.file(episode)
-        q = f["joint_positions"][()][steps]
+        q = _interpolate(f["joint_positions"][()], steps)
         K, E = f["intrinsics"][t][views], f["world_to_camera"][t][views]
         return _render_in_current_view(self._chain_of[robot], q, K, E, width, height, self.config.n_points)
 
@@ -153,15 +189,16 @@ class ChainSamples(Dataset):
         attrs, config = self._attrs[episode], self.config
         views = self.views(episode, generator)
         length = len(self._actions[episode])
-        steps = forecast_steps(t, length, config.horizon, config.stride)
+        steps = self.target_steps(episode, t)
         cameras = [attrs["camera_names"][v] for v in views]
         frames = np.stack([self.store.images(episode, c, t) for c in cameras])  # (V, H, W, 3)
         height, width = frames.shape[1:3]
         images = torch.from_numpy(frames).permute(0, 3, 1, 2).float() / 255  # (V, 3, H, W)
         images = F.interpolate(images, size=(config.image_size,) * 2, mode="bilinear", antialias=True)
         if config.chain == "stored":
-            pixels = torch.from_numpy(self._chains[episode][steps][:, views]).transpose(0, 1)  # (V, T, N, 2)
-            visible = torch.from_numpy(self._visible[episode][steps][:, views]).transpose(0, 1)  # (V, T, N)
+            chains, seen = self._chains[episode][:, views], self._visible[episode][:, views]
+            pixels = torch.from_numpy(_interpolate(chains, steps)).transpose(0, 1)  # (V, T, N, 2)
+            visible = torch.from_numpy(_visible_at(seen, steps)).transpose(0, 1)  # (V, T, N)
         else:
             pixels, visible = self._render(episode, steps, t, views, width, height)
         size = torch.tensor([width, height], dtype=torch.float32)
@@ -186,6 +223,27 @@ class ChainSamples(Dataset):
             sample = self.augment(sample, generator)
         sample["text_tokens"] = self.tokens(sample["instruction"])
         return sample
+
+
+def _neighbours(steps: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The recorded steps either side of each (fractional) step and the weight of the later one."""
+    before = np.floor(steps).astype(np.int64)
+    return before, np.ceil(steps).astype(np.int64), steps - before
+
+
+def _interpolate(values: np.ndarray, steps: np.ndarray) -> np.ndarray:
+    """values (S, ...) at fractional steps (T,), linearly between neighbouring steps: (T, ...); exact at whole ones."""
+    before, after, w = _neighbours(steps)
+    if not w.any():
+        return values[before]
+    w = w.reshape(-1, *([1] * (values.ndim - 1))).astype(values.dtype)
+    return values[before] * (1 - w) + values[after] * w
+
+
+def _visible_at(visible: np.ndarray, steps: np.ndarray) -> np.ndarray:
+    """A point between two steps is visible when it is visible at both: (S, ...) bool -> (T, ...)."""
+    before, after, _ = _neighbours(steps)
+    return visible[before] & visible[after]
 
 
 def _render_in_current_view(chain, q: np.ndarray, intrinsics, extrinsics, width: int, height: int, n_points: int):

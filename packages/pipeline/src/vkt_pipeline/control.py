@@ -91,6 +91,9 @@ def control_params(base: Params, env: str, control: ControlParams) -> Params:
     if control.max_steps is not None:
         settings["eval_max_steps"] = control.max_steps
     raw["environments"] = {env: settings}
+    for section, key in (("pretrain", "augment"), ("pretrain", "mix_weights"), ("samples", "targets")):
+        if isinstance(raw[section].get(key), dict):  # per environment: this one's entry alone
+            raw[section][key] = {e: v for e, v in raw[section][key].items() if e == env}
     raw["pretrain"]["train"] = dict(raw["pretrain"]["train"], steps=control.pretrain_steps, keep_steps=[])
     raw["heads"]["train"] = dict(raw["heads"]["train"], steps=control.head_steps)
     if control.batch_size is not None:

@@ -16,6 +16,7 @@ from typing import Any
 
 import yaml
 
+from vkt_data.samples import TARGETS
 from vkt_envs.seeds import EVALUATION
 
 METHODS = ("vkt", "bct")
@@ -92,11 +93,14 @@ class RunParams:
     chain: str = "full"  # "full" or "end_effector" (the paper's ablation)
     loss: str | None = None  # overrides model.loss.backend ("chamfer" for the ablation)
     steps: int | None = None  # overrides pretrain.train.steps
+    targets: str | None = None  # overrides samples.targets for every env of the run (the forecast-target ablation)
 
     @classmethod
     def parse(cls, raw: Any, path: str, environments: dict) -> RunParams:
         raw = _fields(cls, raw, path, ("variant", "envs"))
         values = dict(raw, envs=tuple(raw["envs"]))
+        targets = values.get("targets")
+        _require(targets is None or targets in TARGETS, f"{path}.targets", f"one of {TARGETS}", targets)
         _require(values["variant"] in VARIANTS, f"{path}.variant", f"one of {VARIANTS}", values["variant"])
         _require(values.get("chain", "full") in CHAINS, f"{path}.chain", f"one of {CHAINS}", values.get("chain"))
         _require(len(values["envs"]) > 0, f"{path}.envs", "at least one environment", values["envs"])
@@ -180,8 +184,10 @@ class Params:
     profile: str
     seed: int
     environments: dict[str, EnvironmentParams]
-    samples: dict  # vkt_data.SampleConfig fields
-    augment: dict | None  # vkt_data.AugmentConfig fields, or None for no augmentation
+    samples: dict  # vkt_data.SampleConfig fields but targets
+    targets: dict[str, str]  # environment -> vkt_data.SampleConfig.targets (samples.targets: one kind, or per env)
+    augment: dict[str, dict]  # environment -> vkt_data.AugmentConfig fields (pretrain.augment); others: none
+    mix_weights: dict[str, float]  # environment -> odds of its samples in a general run (pretrain.mix_weights)
     model: dict  # {"preset": name, ...VKTConfig overrides}
     pretrain_train: dict  # vkt_train.TrainConfig fields
     runs: dict[str, RunParams]
@@ -214,14 +220,19 @@ class Params:
         environments = {k: EnvironmentParams.parse(v, f"environments.{k}") for k, v in raw["environments"].items()}
         pretrain = raw["pretrain"]
         _require(isinstance(pretrain, dict) and "runs" in pretrain, "pretrain.runs", "a mapping of runs", pretrain)
+        _fields(_PretrainSection, pretrain, "pretrain")
         runs = {k: RunParams.parse(v, f"pretrain.runs.{k}", environments) for k, v in pretrain["runs"].items()}
         policies = {k: PolicyParams.parse(v, f"policies.{k}", runs, environments) for k, v in raw["policies"].items()}
+        _require("augment" not in raw, "augment", "no section (it is per environment: pretrain.augment)", raw)
+        samples = dict(raw["samples"])
         return cls(
             profile=str(raw["profile"]),
             seed=int(raw["seed"]),
             environments=environments,
-            samples=dict(raw["samples"]),
-            augment=raw.get("augment"),
+            samples=samples,
+            targets=_targets(samples.pop("targets", "stride"), environments),
+            augment=_augment(pretrain.get("augment") or {}, environments),
+            mix_weights=_mix_weights(pretrain.get("mix_weights") or {}, environments),
             model=dict(raw["model"]),
             pretrain_train=dict(pretrain.get("train", {})),
             runs=runs,
@@ -232,6 +243,47 @@ class Params:
             image_free=_image_free(raw.get("image_free")),
             raw=raw,
         )
+
+
+def _targets(raw: Any, environments: dict) -> dict[str, str]:
+    """samples.targets: one kind for every environment, or a mapping environment -> kind (others: "stride")."""
+    kinds = raw if isinstance(raw, dict) else dict.fromkeys(environments, raw)
+    for env, kind in kinds.items():
+        _require(env in environments, "samples.targets", f"environments of {sorted(environments)}", env)
+        _require(
+            kind in TARGETS,
+            f"samples.targets.{env}" if isinstance(raw, dict) else "samples.targets",
+            f"one of {TARGETS}",
+            kind,
+        )
+    return {env: kinds.get(env, "stride") for env in environments}
+
+
+def _augment(raw: Any, environments: dict) -> dict[str, dict]:
+    _require(isinstance(raw, dict), "pretrain.augment", "a mapping environment -> AugmentConfig fields", raw)
+    for env, settings in raw.items():
+        _require(env in environments, "pretrain.augment", f"environments of {sorted(environments)}", env)
+        _require(isinstance(settings, dict), f"pretrain.augment.{env}", "vkt_data.AugmentConfig fields", settings)
+    return dict(raw)
+
+
+def _mix_weights(raw: Any, environments: dict) -> dict[str, float]:
+    _require(isinstance(raw, dict), "pretrain.mix_weights", "a mapping environment -> weight", raw)
+    for env, weight in raw.items():
+        _require(env in environments, "pretrain.mix_weights", f"environments of {sorted(environments)}", env)
+        ok = isinstance(weight, int | float) and not isinstance(weight, bool) and weight > 0
+        _require(ok, f"pretrain.mix_weights.{env}", "a number > 0", weight)
+    return {env: float(raw.get(env, 1.0)) for env in environments}
+
+
+@dataclass(frozen=True)
+class _PretrainSection:
+    runs: dict  # name -> RunParams
+    train: dict = field(default_factory=dict)  # vkt_train.TrainConfig fields
+    # environment -> vkt_data.AugmentConfig fields: 2D augmentation of its training samples (the paper augments
+    # the real robot's images, Sec. 4.3); an environment not listed is not augmented
+    augment: dict = field(default_factory=dict)
+    mix_weights: dict = field(default_factory=dict)  # environment -> odds in a general run's batches (default 1)
 
 
 def _image_free(raw: Any) -> dict | None:

@@ -33,7 +33,7 @@ def headline(env: str) -> str:
 
 
 def plain(method: str, agent: str, chain: str = "full", variant: str | None = None):
-    """Rows of the unablated method: the default loss, the whole data, the last backbone step."""
+    """Rows of the unablated method: the default loss and forecast targets, the whole data, the last backbone step."""
 
     def select(r: dict) -> bool:
         return (
@@ -42,6 +42,7 @@ def plain(method: str, agent: str, chain: str = "full", variant: str | None = No
             and r["chain"] == chain
             and r["variant"] == (variant or method)
             and r["loss"] != "chamfer"
+            and r["targets"] == ""
             and float(r["data_fraction"]) == 1.0
             and r["backbone_step"] == ""
         )
@@ -129,6 +130,26 @@ def table_a2(results: Results, paper: dict) -> str:
         body,
         "lrr",
     )
+
+
+def table_forecast_targets(results: Results, profile_targets: str) -> str:
+    """Ours, not the paper's: specialized VKT on Meta-World with the profile's forecast targets against each run
+    that overrides them (fixed stride vs keyframe to keyframe, the release's choice for RLBench)."""
+    env = PAPER_ENVS["rlbench"]
+    ablations = sorted({r["targets"] for r in results.rows if r["env"] == env and r["targets"]})
+    rows = [(f"{profile_targets} (samples.targets)", plain("vkt", "specialized"))]
+    for kind in ablations:
+        rows.append((f"{kind} (the run's targets)", lambda r, kind=kind: _targets_ablation(r, kind)))
+    body = [[title, cell(results.summary(on(env, select), "success_rate"), 100)] for title, select in rows]
+    caption = (
+        "Forecast targets (ours, not in the paper): specialized VKT on Meta-World, the T chains at a fixed stride "
+        "or spread from the current step to the next keyframe."
+    )
+    return booktabs(caption, "tab:abla-targets", ["Forecast targets", "success (\\%)"], body, "lr")
+
+
+def _targets_ablation(r: dict, kind: str) -> bool:
+    return r["method"] == "vkt" and r["agent"] == "specialized" and r["variant"] == "vkt" and r["targets"] == kind
 
 
 def table_a3(results: Results, paper: dict) -> str:

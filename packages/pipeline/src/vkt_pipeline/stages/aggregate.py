@@ -1,7 +1,9 @@
 """Stage `aggregate`: every evaluation record -> results/results.csv, one row per (policy, run, metric, task).
 
-Columns say what each policy is (method, variant, general or specialized agent, chain, loss, data fraction,
-backbone step), so tables select rows by meaning, not by name. Task "" is the environment's headline metric;
+Columns say what each policy is (method, variant, general or specialized agent, chain, loss, forecast targets,
+data fraction, backbone step), so tables select rows by meaning, not by name. `targets` is the run's override of
+samples.targets (the forecast-target ablation), "" where it forecasts what samples.targets sets for the env;
+`backbone_step` "" is the last one. Task "" is the environment's headline metric;
 Calvin adds `success_step_k` rows (k = 1..5), Kuka per-object rows.
 
 `loss` is what the backbone trained with: "l1 (actions)" for BCT, which regresses actions and has no point loss,
@@ -22,8 +24,8 @@ from vkt_pipeline.params import IMAGE_FREE, Params, PolicyParams
 from vkt_pipeline.workspace import RESULTS_CSV, eval_record, pretrain_dir
 
 COLUMNS = (
-    "policy", "method", "variant", "agent", "chain", "loss", "backbone_step", "data_fraction", "env", "run", "metric",
-    "task", "value",
+    "policy", "method", "variant", "agent", "chain", "loss", "targets", "backbone_step", "data_fraction", "env", "run",
+    "metric", "task", "value",
 )  # fmt: skip
 BCT_LOSS = "l1 (actions)"  # BCT's objective: L1 on its (normalised) actions; it predicts no chains
 
@@ -77,6 +79,7 @@ def policy_columns(params: Params, name: str) -> dict:
         "agent": "general" if len(run.envs) > 1 else "specialized",
         "chain": run.chain,
         "loss": backbone_loss(params, policy),
+        "targets": run.targets or "",
         "backbone_step": policy.backbone_step if policy.backbone_step is not None else "",
         "data_fraction": policy.data_fraction,
         "env": policy.env,

@@ -34,7 +34,7 @@ def fit_head(params: Params, policy_name: str) -> None:
     }
     folder = policy_dir(policy_name)
     if run.variant != "bct":
-        (samples,) = datasets(params, (policy.env,), chain=run.chain, augment=False)
+        (samples,) = datasets(params, (policy.env,), chain=run.chain, augment=False, targets=run.targets)
         description["action_dim"] = int(samples.actions_per_episode[0].shape[-1])
         backbone = load_backbone(checkpoint)
         head = paper_head(backbone.config.dim, description["action_dim"], backbone.config.horizon)

@@ -138,9 +138,11 @@ def openx_prepare(params: Params, name: str) -> dict[str, int]:
 
 def openx_samples(params: Params, name: str, split: str, env_id: int = 0, augment: bool = False) -> ChainSamples:
     """One split of a stand-in as samples: the stored keypoint chains (there is no robot model to render)."""
-    config = replace(sample_config(params, "stored"), start="any")  # keyframes need joint positions
+    source = _dataset(params, name).source
+    # keyframes need joint positions, which annotated videos lack: any start, fixed-stride targets
+    config = replace(sample_config(params, source, "stored", targets="stride"), start="any")
     store = EpisodeStore(openx_data_dir(name) / split)
-    augment_with = augmentation(params) if augment else None
+    augment_with = augmentation(params, source) if augment else None
     return ChainSamples(store, config, InstructionTokens(), env_id=env_id, augment=augment_with, seed=params.seed)
 
 

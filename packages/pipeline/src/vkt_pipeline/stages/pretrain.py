@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import fields
+from dataclasses import asdict, fields
 
 from vkt_data import AugmentConfig, ChainAugmentation, ChainSamples, EpisodeStore, InstructionTokens, SampleConfig
 from vkt_model import VKTConfig, preset
@@ -12,26 +12,37 @@ from vkt_train import TrainConfig
 from vkt_train.pretraining import pretrain as pretrain_backbone
 
 
-def sample_config(params: Params, chain: str = "full") -> SampleConfig:
-    """The sample layout; chains are rendered again from joints and cameras for the configured variant (data
-    without a robot model keeps its stored keypoint chains)."""
-    known = {f.name for f in fields(SampleConfig)}
+def sample_config(params: Params, env: str, chain: str = "full", targets: str | None = None) -> SampleConfig:
+    """The sample layout of one environment: samples, its forecast targets (or the run's), and the chain variant
+    (chains are rendered again from joints and cameras; data without a robot model keeps its stored chains)."""
+    known = {f.name for f in fields(SampleConfig)} - {"targets", "chain"}
     unknown = sorted(set(params.samples) - known)
     if unknown:
         raise ValueError(f"params samples.{unknown[0]}: no such field (expected some of {sorted(known)})")
-    return SampleConfig(**{**params.samples, "chain": chain})
+    return SampleConfig(**params.samples, chain=chain, targets=targets or params.targets[env])
 
 
-def augmentation(params: Params) -> ChainAugmentation | None:
-    """The 2D image augmentation of params.augment, or None when it is off."""
-    return ChainAugmentation(AugmentConfig(**params.augment)) if params.augment else None
+def augmentation(params: Params, env: str) -> ChainAugmentation | None:
+    """The 2D image augmentation of pretrain.augment.<env>, or None when the environment is not augmented."""
+    settings = params.augment.get(env)
+    return ChainAugmentation(AugmentConfig(**settings)) if settings is not None else None
 
 
-def datasets(params: Params, envs: tuple[str, ...], chain: str = "full", augment: bool = True) -> list[ChainSamples]:
-    tokens, config = InstructionTokens(), sample_config(params, chain)
-    augment_with = augmentation(params) if augment else None
+def datasets(
+    params: Params, envs: tuple[str, ...], chain: str = "full", augment: bool = True, targets: str | None = None
+) -> list[ChainSamples]:
+    """The samples of each environment (env_id = its position), augmented as it is configured unless `augment`
+    is False (head fitting and the positive controls fit on plain samples)."""
+    tokens = InstructionTokens()
     return [
-        ChainSamples(EpisodeStore(data_dir(env)), config, tokens, env_id=i, augment=augment_with, seed=params.seed)
+        ChainSamples(
+            EpisodeStore(data_dir(env)),
+            sample_config(params, env, chain, targets),
+            tokens,
+            env_id=i,
+            augment=augmentation(params, env) if augment else None,
+            seed=params.seed,
+        )
         for i, env in enumerate(envs)
     ]
 
@@ -59,14 +70,19 @@ def pretrain(params: Params, run_name: str) -> None:
     if run_name not in params.runs:
         raise ValueError(f"unknown pretrain run {run_name!r}; params.yaml has {sorted(params.runs)}")
     run = params.runs[run_name]
-    samples = datasets(params, run.envs, chain=run.chain)
+    samples = datasets(params, run.envs, chain=run.chain, targets=run.targets)
     config = model_config(params, run, samples)
-    probabilities = [1.0 / len(samples)] * len(samples)  # the paper mixes every environment in each batch
+    probabilities = [params.mix_weights[env] for env in run.envs]  # every environment in each batch
     pretrain_backbone(
         config,
         samples,
         probabilities,
         train_config(params.pretrain_train, params.seed, steps=run.steps),
         pretrain_dir(run_name),
-        record={"run": run_name, "envs": list(run.envs), "chain": run.chain},
+        record={
+            "run": run_name,
+            "envs": list(run.envs),
+            "chain": run.chain,
+            "samples": [asdict(d.config) for d in samples],
+        },
     )

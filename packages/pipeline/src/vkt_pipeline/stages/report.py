@@ -46,6 +46,7 @@ def report(
     out = REPORTS / "tables"
     if tasks_of_rlbench is None:
         tasks_of_rlbench = list(params.environments["metaworld"].tasks) if "metaworld" in params.environments else []
+    metaworld_targets = params.targets.get("metaworld", "stride")
     if kuka_objects is None:
         kuka_objects = sorted({r["task"] for r in results.rows if r["env"] == "kuka" and r["task"]})
     written = [
@@ -55,6 +56,7 @@ def report(
         _write(out / "table_a3.tex", tables.table_a3(results, paper)),
         _write(out / "table_a4.tex", tables.table_a4(results, paper, tasks_of_rlbench)),
         _write(out / "table_a5.tex", tables.table_a5(results, paper)),
+        _write(out / "table_forecast_targets.tex", tables.table_forecast_targets(results, metaworld_targets)),
         _write(out / "table_real_robot.tex", tables.table_real_robot(results, paper, kuka_objects)),
         _write(out / "table_openx.tex", tables.table_openx(openx)),
         _write(
