@@ -16,6 +16,7 @@ from vkt_data import (
     collate,
     write_episode,
 )
+from vkt_data.normalisation import NORMALISATION_FILE
 from vkt_model import preset
 from vkt_train import TrainConfig
 from vkt_train.pretraining import pretrain
@@ -82,3 +83,22 @@ def test_bct_loss_on_a_batch_of_only_the_narrower_environment(environments):
     batch = collate([environments[1][i] for i in range(3)])  # 5-d actions only; the heads pad to 8
     loss, logs = pretraining_loss(config)(VisualKinematicsTransformer(config), batch)
     assert batch.actions.shape[-1] == 5 and torch.isfinite(loss) and "action_l1" in logs
+
+
+def test_resuming_with_other_model_widths_is_refused(environments, tmp_path):
+    short = TrainConfig(steps=2, batch_size=4, lr=1e-3, warmup_steps=1, checkpoint_every=1, log_every=1)
+    pretrain(preset("smoke", n_points=16), environments, [0.5, 0.5], short, tmp_path / "vkt", stop_after=1)
+    wider = preset("smoke", n_points=16, mlp_dim=256)
+    with pytest.raises(ValueError, match=r"at step 1 was trained with model\.mlp_dim=128; the config now says "):
+        pretrain(wider, environments, [0.5, 0.5], short, tmp_path / "vkt")
+    _, result = pretrain(wider, environments, [0.5, 0.5], short, tmp_path / "vkt", fresh=True)
+    assert result.steps == 2
+
+
+def test_a_refused_bct_resume_keeps_the_runs_normalisation(environments, tmp_path):
+    short = TrainConfig(steps=1, batch_size=4, lr=1e-3, warmup_steps=1, log_every=1)
+    pretrain(preset("smoke", variant="bct", action_dims=(8, 5)), environments, [0.5, 0.5], short, tmp_path / "bct")
+    saved = (tmp_path / "bct" / NORMALISATION_FILE).read_text()
+    with pytest.raises(ValueError, match=r"model\.action_dims=\[8, 5\]; the config now says model\.action_dims=\[8\]"):
+        pretrain(preset("smoke", variant="bct", action_dims=(8,)), environments[:1], [1.0], short, tmp_path / "bct")
+    assert (tmp_path / "bct" / NORMALISATION_FILE).read_text() == saved

@@ -1,38 +1,93 @@
 """Checkpoints: model weights (safetensors), optimizer, scheduler and RNG states, step and config (JSON).
 
-A checkpoint is a folder `step_000200/`, written under a temporary name and renamed, so a killed run leaves the
-last whole checkpoint or nothing. `latest_checkpoint(run)` finds where a restarted run resumes.
+A checkpoint is a folder `step_000200/`, written under a temporary name `.step_000200.XXXX` and renamed, so a
+killed run leaves the last whole checkpoint or nothing, plus at worst a temporary folder that is never taken
+for a checkpoint and that `remove_leftovers(run)` deletes at the next start. `latest_checkpoint(run)` is the
+newest checkpoint by name; `resume_point(run)` is where a restarted run resumes: the newest checkpoint whose
+files all read and whose weights and optimizer state are finite. A checkpoint that fails is moved to
+`rejected/` beside `checkpoints/` (kept for inspection, never resumed from), with a warning naming the file.
 """
 
 from __future__ import annotations
 
 import json
+import logging
 import random
 import re
 import shutil
 import tempfile
+from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 from safetensors.torch import load_file, save_file
 
+log = logging.getLogger(__name__)
 _STEP = re.compile(r"step_(\d{6,})")
+_TEMPORARY = re.compile(r"\.step_\d{6,}\..+")  # save_checkpoint's temporary and replaced folders
+
+
+class UnusableCheckpoint(ValueError):
+    """A checkpoint file that does not read, or holds non-finite numbers; the message names the file."""
+
+
+@dataclass(frozen=True)
+class Checkpoint:
+    """Everything one checkpoint folder holds, read and checked."""
+
+    path: Path
+    step: int
+    config: dict  # the run's record: {"train": TrainConfig fields, "model": ..., ...}
+    weights: dict[str, torch.Tensor]
+    state: dict  # optimizer, scheduler and RNG states
 
 
 def checkpoint_path(run: Path, step: int) -> Path:
     return run / "checkpoints" / f"step_{step:06d}"
 
 
+def checkpoints(run: Path) -> list[Path]:
+    """The run's checkpoint folders, oldest first."""
+    folder = Path(run) / "checkpoints"
+    if not folder.is_dir():
+        return []
+    steps = sorted((int(m.group(1)), p) for p in folder.iterdir() if (m := _STEP.fullmatch(p.name)))
+    return [p for _, p in steps]
+
+
+def non_finite(tensors: object, prefix: str = "") -> list[str]:
+    """The names (dotted paths) of the floating-point tensors holding NaN or infinity in a nest of dicts,
+    lists and tuples, such as a state dict or an optimizer's state dict."""
+    if isinstance(tensors, torch.Tensor):
+        finite = not tensors.is_floating_point() or bool(torch.isfinite(tensors).all())
+        return [] if finite else [prefix or "tensor"]
+    if isinstance(tensors, Mapping):
+        items = tensors.items()
+    elif isinstance(tensors, list | tuple):
+        items = enumerate(tensors)
+    else:
+        return []
+    return [name for key, value in items for name in non_finite(value, f"{prefix}.{key}" if prefix else str(key))]
+
+
+def _listed(names: list[str], most: int = 3) -> str:
+    return ", ".join(names[:most]) + (f" and {len(names) - most} more" if len(names) > most else "")
+
+
 def save_checkpoint(run: Path, step: int, model: torch.nn.Module, optimizer, scheduler, config: dict) -> Path:
     final = checkpoint_path(run, step)
+    weights = {k: v.detach().contiguous().cpu() for k, v in model.state_dict().items()}
+    optimizer_state = optimizer.state_dict()
+    if bad := non_finite(weights) + non_finite(optimizer_state["state"], "optimizer"):
+        raise FloatingPointError(f"not writing {final}: non-finite values in {_listed(bad)}")
     final.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(dir=final.parent, prefix=f".{final.name}."))
     try:
-        weights = {k: v.detach().contiguous().cpu() for k, v in model.state_dict().items()}
         save_file(weights, tmp / "model.safetensors")
         state = {
-            "optimizer": optimizer.state_dict(),
+            "optimizer": optimizer_state,
             "scheduler": scheduler.state_dict(),
             "rng": {
                 "torch": torch.get_rng_state(),
@@ -43,9 +98,13 @@ def save_checkpoint(run: Path, step: int, model: torch.nn.Module, optimizer, sch
         }
         torch.save(state, tmp / "training_state.pt")
         (tmp / "checkpoint.json").write_text(json.dumps({"step": step, "config": config}, indent=2))
-        if final.exists():
-            shutil.rmtree(final)
-        tmp.rename(final)
+        if final.exists():  # moved aside, not deleted in place: a kill now leaves leftovers, not half a folder
+            replaced = Path(tempfile.mkdtemp(dir=final.parent, prefix=f".{final.name}.replaced."))
+            final.rename(replaced)  # onto the empty folder
+            tmp.rename(final)
+            shutil.rmtree(replaced)
+        else:
+            tmp.rename(final)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
@@ -53,26 +112,70 @@ def save_checkpoint(run: Path, step: int, model: torch.nn.Module, optimizer, sch
 
 
 def latest_checkpoint(run: Path) -> Path | None:
-    folder = run / "checkpoints"
-    if not folder.is_dir():
-        return None
-    steps = sorted((int(m.group(1)), p) for p in folder.iterdir() if (m := _STEP.fullmatch(p.name)))
-    return steps[-1][1] if steps else None
+    found = checkpoints(run)
+    return found[-1] if found else None
 
 
-def load_weights(model: torch.nn.Module, checkpoint: Path, strict: bool = True) -> None:
+def _read_weights(checkpoint: Path) -> dict[str, torch.Tensor]:
     path = Path(checkpoint) / "model.safetensors"
     if not path.is_file():
         raise FileNotFoundError(f"checkpoint weights not found: {path}")
-    missing, unexpected = model.load_state_dict(load_file(path), strict=False)
+    try:
+        return load_file(path)
+    except Exception as err:  # SafetensorError, OSError, ...: any failure means the file is unusable
+        raise UnusableCheckpoint(f"{path} does not read ({type(err).__name__}: {err})") from err
+
+
+def _fit(model: torch.nn.Module, weights: dict[str, torch.Tensor], checkpoint: Path, strict: bool = True) -> None:
+    own = model.state_dict()
+    wrong = [
+        f"{k} {tuple(v.shape)} (the model's: {tuple(own[k].shape)})"
+        for k, v in weights.items()
+        if k in own and own[k].shape != v.shape
+    ]
+    if wrong:
+        raise ValueError(f"checkpoint {checkpoint} does not fit the model: shapes {_listed(wrong)}")
+    missing, unexpected = model.load_state_dict(weights, strict=False)
     if strict and (missing or unexpected):
         raise ValueError(f"checkpoint {checkpoint} does not fit the model: missing {missing}, unexpected {unexpected}")
 
 
-def load_checkpoint(checkpoint: Path, model: torch.nn.Module, optimizer, scheduler) -> int:
-    """Restore everything a run needs to continue exactly; returns the step the checkpoint was taken at."""
-    load_weights(model, checkpoint)
-    state = torch.load(checkpoint / "training_state.pt", weights_only=False)
+def load_weights(model: torch.nn.Module, checkpoint: Path, strict: bool = True) -> None:
+    _fit(model, _read_weights(checkpoint), checkpoint, strict)
+
+
+def read_checkpoint(checkpoint: Path) -> Checkpoint:
+    """Read every file of a checkpoint folder; UnusableCheckpoint (naming the file) when one does not read or
+    holds non-finite weights or optimizer state."""
+    checkpoint = Path(checkpoint)
+    meta = checkpoint / "checkpoint.json"
+    try:
+        record = json.loads(meta.read_text())
+        step, config = int(record["step"]), dict(record["config"])
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        raise UnusableCheckpoint(f"{meta} does not read ({type(err).__name__}: {err})") from err
+    try:
+        weights = _read_weights(checkpoint)
+    except FileNotFoundError as err:
+        raise UnusableCheckpoint(str(err)) from err
+    if bad := non_finite(weights):
+        raise UnusableCheckpoint(f"{checkpoint / 'model.safetensors'} holds non-finite weights: {_listed(bad)}")
+    path = checkpoint / "training_state.pt"
+    try:
+        state = torch.load(path, weights_only=False, map_location="cpu")
+        if not isinstance(state, dict) or not {"optimizer", "scheduler", "rng"} <= state.keys():
+            raise ValueError("not a training state (optimizer, scheduler, rng)")
+    except Exception as err:  # EOFError, UnpicklingError, RuntimeError, ...: any failure means it is unusable
+        raise UnusableCheckpoint(f"{path} does not read ({type(err).__name__}: {err})") from err
+    if bad := non_finite(state["optimizer"].get("state", {}), "optimizer"):
+        raise UnusableCheckpoint(f"{path} holds a non-finite optimizer state: {_listed(bad)}")
+    return Checkpoint(checkpoint, step, config, weights, state)
+
+
+def restore(checkpoint: Checkpoint, model: torch.nn.Module, optimizer, scheduler) -> int:
+    """Put a read checkpoint back into the model, optimizer, scheduler and RNGs; returns its step."""
+    _fit(model, checkpoint.weights, checkpoint.path)
+    state = checkpoint.state
     optimizer.load_state_dict(state["optimizer"])
     scheduler.load_state_dict(state["scheduler"])
     torch.set_rng_state(state["rng"]["torch"])
@@ -80,12 +183,57 @@ def load_checkpoint(checkpoint: Path, model: torch.nn.Module, optimizer, schedul
     random.setstate(state["rng"]["python"])
     if state["rng"]["cuda"]:
         torch.cuda.set_rng_state_all(state["rng"]["cuda"])
-    return int(json.loads((checkpoint / "checkpoint.json").read_text())["step"])
+    return checkpoint.step
+
+
+def load_checkpoint(checkpoint: Path, model: torch.nn.Module, optimizer, scheduler) -> int:
+    """Restore everything a run needs to continue exactly; returns the step the checkpoint was taken at."""
+    return restore(read_checkpoint(checkpoint), model, optimizer, scheduler)
+
+
+def resume_point(run: Path) -> Checkpoint | None:
+    """The newest intact checkpoint of `run`, read; newer ones that fail are moved to `run/rejected/` with a
+    warning naming the file. None when there is none left: the run starts from step 0 (with a warning when
+    there were checkpoints)."""
+    run = Path(run)
+    found = checkpoints(run)
+    for path in reversed(found):
+        try:
+            return read_checkpoint(path)
+        except UnusableCheckpoint as err:
+            aside = run / "rejected" / path.name
+            if aside.exists():
+                shutil.rmtree(aside)
+            aside.parent.mkdir(exist_ok=True)
+            path.rename(aside)
+            log.warning("%s; moved %s to %s; falling back to the checkpoint before it", err, path.name, aside)
+    if found:
+        log.warning("%s: no intact checkpoint is left; the run starts again from step 0", run / "checkpoints")
+    return None
+
+
+def remove_leftovers(run: Path) -> list[Path]:
+    """Delete the temporary folders of checkpoint writes that a kill interrupted; returns what it deleted."""
+    folder = Path(run) / "checkpoints"
+    if not folder.is_dir():
+        return []
+    removed = sorted(p for p in folder.iterdir() if _TEMPORARY.fullmatch(p.name))
+    for path in removed:
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path)
+        else:
+            path.unlink()
+        log.info("removed %s, left by an interrupted checkpoint write", path)
+    return removed
+
+
+def discard_checkpoints(run: Path) -> None:
+    """Delete every checkpoint of `run` (a fresh start on request)."""
+    shutil.rmtree(Path(run) / "checkpoints", ignore_errors=True)
 
 
 def prune_checkpoints(run: Path, keep_last: int, keep_steps: tuple[int, ...]) -> None:
-    folder = run / "checkpoints"
-    steps = sorted((int(m.group(1)), p) for p in folder.iterdir() if (m := _STEP.fullmatch(p.name)))
-    for step, path in steps[:-keep_last]:
-        if step not in keep_steps:
+    found = checkpoints(run)
+    for path in found[:-keep_last]:
+        if int(_STEP.fullmatch(path.name).group(1)) not in keep_steps:
             shutil.rmtree(path)

@@ -4,9 +4,13 @@ Biases in offline or online mode. W&B is disabled by default and never needed: n
 from __future__ import annotations
 
 import json
+import logging
 import os
 import tempfile
 from pathlib import Path
+
+log = logging.getLogger(__name__)
+_TEMPORARY = ".metrics.*.json"  # MetricsLog.log writes here, then renames onto metrics.json
 
 
 class MetricsLog:
@@ -30,10 +34,28 @@ class MetricsLog:
             self._wandb.log(row, step=row["step"])
         self.path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=self.path.parent, prefix=".metrics.", suffix=".json")
-        with os.fdopen(fd, "w") as f:
-            json.dump(self.rows, f)
-        os.replace(tmp, self.path)
+        try:
+            with os.fdopen(fd, "w") as f:
+                json.dump(self.rows, f)
+            os.replace(tmp, self.path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
 
     def close(self) -> None:
         if self._wandb is not None:
             self._wandb.finish()
+
+
+def remove_temporary_files(run: Path) -> list[Path]:
+    """Delete the temporary files of metrics writes that a kill interrupted (call it before any run logs)."""
+    removed = sorted(p for p in Path(run).glob(_TEMPORARY) if p.is_file())
+    for path in removed:
+        path.unlink()
+        log.info("removed %s, left by an interrupted metrics write", path)
+    return removed
+
+
+def discard_metrics(run: Path) -> None:
+    """Delete the run's metrics.json (a fresh start on request)."""
+    (Path(run) / "metrics.json").unlink(missing_ok=True)

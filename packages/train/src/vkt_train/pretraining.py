@@ -40,8 +40,10 @@ def pretrain(
     run: str | Path,
     record: dict | None = None,
     stop_after: int | None = None,
+    fresh: bool = False,
 ) -> tuple[VisualKinematicsTransformer, TrainResult]:
-    """Build the network from `config` (seeded by the train config), train it, return it with the result."""
+    """Build the network from `config` (seeded by the train config), train it, return it with the result.
+    `fresh=True` starts again in a run folder that has checkpoints (see vkt_train.train)."""
     run = Path(run)
     env_ids = sorted(d.env_id for d in datasets)
     if env_ids != list(range(len(datasets))):
@@ -54,7 +56,6 @@ def pretrain(
                 f"VKTConfig.action_dims {config.action_dims} must match the datasets' action sizes {sizes}"
             )
         normalisation = ActionNormalisation.of(datasets)
-        normalisation.save(run)
     torch.manual_seed(train_config.seed)
     model = VisualKinematicsTransformer(config)
     result = train(
@@ -67,5 +68,8 @@ def pretrain(
         collate,
         record={"model": asdict(config), **(record or {})},
         stop_after=stop_after,
+        fresh=fresh,
     )
+    if normalisation is not None:  # after training: a refused resume leaves the run's own normalisation in place
+        normalisation.save(run)
     return model, result

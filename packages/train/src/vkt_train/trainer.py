@@ -4,11 +4,19 @@ AdamW with linear warmup and cosine decay, optional gradient clipping and accumu
 data parallel through torchrun/DDP, checkpoints every K steps and at the end, and resume: a restarted run
 continues from its last checkpoint by itself (weights, optimizer, scheduler, RNG states and the position in the
 data stream), so on the CPU a killed and resumed run ends with the same weights as an uninterrupted one.
+
+Resuming never mixes two runs: a checkpoint made with another config (the record: the TrainConfig and whatever
+the caller adds, such as the model config) is refused with a ResumeMismatch naming every field that differs,
+unless `fresh=True` asks to delete the run's checkpoints and metrics and start again; only the fields in
+config.RESUMABLE_CHANGES may change. A run resumes from the newest intact, finite checkpoint (see
+checkpoint.resume_point), after removing what killed writes left behind; a run whose weights turn non-finite
+stops without writing them (NonFiniteWeights), as one whose loss does (NonFiniteLoss).
 """
 
 from __future__ import annotations
 
 import contextlib
+import json
 import logging
 import math
 import time
@@ -22,10 +30,21 @@ from torch.utils.data import DataLoader, Dataset
 from tqdm import tqdm
 
 from vkt_data.mixing import mix
-from vkt_train.checkpoint import latest_checkpoint, load_checkpoint, prune_checkpoints, save_checkpoint
-from vkt_train.config import TrainConfig
+from vkt_train.checkpoint import (
+    Checkpoint,
+    discard_checkpoints,
+    latest_checkpoint,
+    non_finite,
+    prune_checkpoints,
+    read_checkpoint,
+    remove_leftovers,
+    restore,
+    resume_point,
+    save_checkpoint,
+)
+from vkt_train.config import RESUMABLE_CHANGES, TrainConfig
 from vkt_train.distributed import Context, barrier, init_distributed
-from vkt_train.metrics import MetricsLog
+from vkt_train.metrics import MetricsLog, discard_metrics, remove_temporary_files
 
 log = logging.getLogger(__name__)
 LossFn = Callable[[torch.nn.Module, object], tuple[torch.Tensor, dict[str, torch.Tensor]]]
@@ -33,6 +52,14 @@ LossFn = Callable[[torch.nn.Module, object], tuple[torch.Tensor, dict[str, torch
 
 class NonFiniteLoss(FloatingPointError):
     pass
+
+
+class NonFiniteWeights(FloatingPointError):
+    """The weights or optimizer state became NaN or infinite (with a finite loss); nothing was written."""
+
+
+class ResumeMismatch(ValueError):
+    """The run folder's checkpoint was made with another config than the one the run is started with."""
 
 
 @dataclass(frozen=True)
@@ -70,9 +97,12 @@ def train(
     collate_fn: Callable,
     record: dict | None = None,
     stop_after: int | None = None,
+    fresh: bool = False,
 ) -> TrainResult:
     """Train the parameters of `model` that require gradients; `record` (the run's config) goes into every
-    checkpoint. `stop_after` ends the loop early at that step, as a kill would (for tests and time limits)."""
+    checkpoint. `stop_after` ends the loop early at that step, as a kill would (for tests and time limits).
+    A run folder with checkpoints resumes from the newest intact one if it was made with the same config (a
+    ResumeMismatch otherwise); `fresh=True` deletes its checkpoints and metrics first and starts at step 0."""
     run = Path(run)
     context = init_distributed()
     model.to(context.device)
@@ -82,10 +112,12 @@ def train(
     optimizer = torch.optim.AdamW(parameters, lr=config.lr, weight_decay=config.weight_decay)
     scheduler = torch.optim.lr_scheduler.LambdaLR(optimizer, warmup_cosine(config))
     record = {"train": asdict(config), **(record or {})}
-    start = 0
-    if (checkpoint := latest_checkpoint(run)) is not None:
-        start = load_checkpoint(checkpoint, model, optimizer, scheduler)
+    start, checkpoint = 0, None
+    if (resumed := _resume_point(run, context, fresh)) is not None:
+        _check_unchanged(run, resumed, record)
+        start, checkpoint = restore(resumed, model, optimizer, scheduler), resumed.path
         log.info("resuming %s from step %d", run, start)
+        del resumed  # the weights are in the model now
     if start >= config.steps:
         return TrainResult(start, checkpoint, float("nan"), 0.0)
     network = DistributedDataParallel(model) if context.world_size > 1 else model
@@ -117,6 +149,63 @@ def train(
     progress.close()
     metrics.close()
     return TrainResult(step + 1, latest_checkpoint(run), loss_value, rate)
+
+
+def _resume_point(run: Path, context: Context, fresh: bool) -> Checkpoint | None:
+    """The checkpoint the run continues from, read, on every rank; the main rank alone changes the folder."""
+    found = None
+    if context.main:
+        if fresh:
+            discard_checkpoints(run)
+            discard_metrics(run)
+            log.info("%s: starting fresh (fresh=True): its checkpoints and metrics are deleted", run)
+        remove_leftovers(run)
+        remove_temporary_files(run)
+        found = resume_point(run)  # moves unusable checkpoints aside, so the others find the same one
+    barrier(context)
+    if not context.main and (path := latest_checkpoint(run)) is not None:
+        found = read_checkpoint(path)
+    return found
+
+
+_ABSENT = object()
+
+
+def _comparable(record: dict) -> dict[str, object]:
+    """The record as flat `name: value` pairs: TrainConfig fields by their names (less those a resume may
+    change), the rest by dotted paths (`model.dim`, `model.loss.backend`), values as JSON gives them back."""
+    flat: dict[str, object] = {}
+
+    def walk(name: str, value: object) -> None:
+        if isinstance(value, dict) and value:
+            for key, inner in value.items():
+                walk(f"{name}.{key}", inner)
+        else:
+            flat[name] = value
+
+    for key, value in json.loads(json.dumps(record)).items():
+        if key == "train" and isinstance(value, dict):
+            flat |= {name: v for name, v in value.items() if name not in RESUMABLE_CHANGES}
+        else:
+            walk(key, value)
+    return flat
+
+
+def _check_unchanged(run: Path, checkpoint: Checkpoint, record: dict) -> None:
+    old, new = _comparable(checkpoint.config), _comparable(record)
+    changed = [name for name in {**old, **new} if old.get(name, _ABSENT) != new.get(name, _ABSENT)]
+    if not changed:
+        return
+
+    def values(flat: dict) -> str:
+        shown = ("(absent)" if flat.get(n, _ABSENT) is _ABSENT else json.dumps(flat[n]) for n in changed)
+        return ", ".join(f"{name}={value}" for name, value in zip(changed, shown, strict=True))
+
+    raise ResumeMismatch(
+        f"{run}: cannot resume: the checkpoint at step {checkpoint.step} was trained with {values(old)}; "
+        f"the config now says {values(new)}. Put the old values back to resume, or delete the folder or pass "
+        "fresh=True to start again"
+    )
 
 
 def _loader(datasets, probabilities, config: TrainConfig, context: Context, collate_fn, start: int) -> DataLoader:
@@ -171,6 +260,15 @@ def _optimizer_step(network, loss_fn: LossFn, batches, optimizer, config: TrainC
 
 
 def _checkpoint(run, step, model, optimizer, scheduler, record, config: TrainConfig, context: Context) -> Path:
+    # on every rank (the same weights under DDP), so that all stop together rather than wait for the main one
+    if bad := non_finite(model.state_dict()) + non_finite(optimizer.state_dict()["state"], "optimizer"):
+        last = latest_checkpoint(run)
+        raise NonFiniteWeights(
+            f"{run}: the weights became non-finite by step {step} although the loss was finite "
+            f"({', '.join(bad[:3])}{' and more' if len(bad) > 3 else ''}); the run stops without writing them, "
+            f"so a rerun resumes from {last or 'step 0'}. Look at the learning rate, the gradient clipping and "
+            "the inputs."
+        )
     path = None
     if context.main:
         path = save_checkpoint(run, step, model, optimizer, scheduler, record)
