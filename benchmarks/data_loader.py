@@ -5,7 +5,12 @@ then times batches of 32 at the default profile's sample layout (64 px input, T 
 The loader must never be the bottleneck: at least 5x the model's training samples per second
 (benchmarks/model_step.py) on the default profile.
 
-    .venv/bin/python benchmarks/data_loader.py [--workers 0 2] [--batches 20]
+`--paper` times the paper profile's layout instead: 3 cameras of 224 px, T = 20, chains of 100 points rendered
+again from the joints (chain "full", as `vkt pretrain` samples them), and prints `paper_samples_per_second` with
+2 workers (2 cores), `paper_samples_per_second_per_core` (that over the 2 cores) and, measured,
+`paper_samples_per_second_one_worker`.
+
+    .venv/bin/python benchmarks/data_loader.py [--workers 0 2] [--batches 20] [--paper]
 """
 
 from __future__ import annotations
@@ -44,12 +49,30 @@ def samples_per_second(dataset, workers: int, batches: int, batch_size: int = 32
     return batches * batch_size / (time.perf_counter() - start)
 
 
+def paper(batches: int, episodes: int, cores: int = 2) -> None:
+    """The paper profile's samples (experiments/paper.yaml: 224 px renders, T=20, stride 1, N=100) on `cores` cores."""
+    with tempfile.TemporaryDirectory() as root:
+        for i in range(episodes):
+            write_episode(root, i, synthetic_episode(seed=i, steps=60, cameras=3, size=224, n_points=100))
+        config = SampleConfig(horizon=20, stride=1, image_size=224, n_points=100, chain="full")
+        dataset = ChainSamples(EpisodeStore(root), config, InstructionTokens())
+        print(f"paper_dataset_samples: {len(dataset)}")
+        rate = samples_per_second(dataset, cores, batches)
+        print(f"paper_samples_per_second: {rate:.1f}")
+        print(f"paper_samples_per_second_per_core: {rate / cores:.1f}")
+        print(f"paper_samples_per_second_one_worker: {samples_per_second(dataset, 1, batches):.1f}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--workers", type=int, nargs="+", default=[0, 2])
     parser.add_argument("--batches", type=int, default=20)
     parser.add_argument("--episodes", type=int, default=6)
+    parser.add_argument("--paper", action="store_true", help="the paper's layout: 224 px, 3 views, N=100, T=20")
     args = parser.parse_args()
+    if args.paper:
+        paper(args.batches, args.episodes)
+        return
     with tempfile.TemporaryDirectory() as root:
         for i in range(args.episodes):
             write_episode(root, i, synthetic_episode(seed=i, steps=60, cameras=3, size=128, n_points=100))

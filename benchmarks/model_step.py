@@ -4,7 +4,8 @@ For each configuration: training samples/s (forward + backward + AdamW step; tex
 frozen text tower allows), inference seconds per image, the loss's share of a training step (the configured backend,
 its forward and backward), FLOPs per sample (torch's FlopCounterMode: matmuls and convolutions) and achieved FLOP/s.
 The paper configuration runs a randomly initialised CLIP ViT-B/16 built from its config (no weights are fetched),
-batch 2. Then total and non-ViT parameter counts at the paper configuration against the paper's 114.8M and 32.5M.
+batch 2. Then total and non-ViT parameter counts at the paper configuration, and their ratios to the paper's 114.8M
+and 32.5M (`paper_total_params_ratio`, `paper_non_vit_params_ratio`: ours / the paper's).
 Prints one `name: value` line per figure.
 
     .venv/bin/python benchmarks/model_step.py [--batch 16] [--paper-batch 2] [--views 3] [--steps 5]
@@ -104,8 +105,9 @@ def paper_counts() -> None:
     counts = model.parameter_counts()
     for key, value in counts.items():
         show(f"paper_params_{key}", value)
-    show("paper_params_total_vs_paper", counts["total"] / PAPER_TOTAL - 1)
-    show("paper_params_non_vit_vs_paper", counts["non_vision"] / PAPER_NON_VIT - 1)
+    # ours / the paper's; vkt_model.config._paper's docstring sums the components
+    show("paper_total_params_ratio", counts["total"] / PAPER_TOTAL)
+    show("paper_non_vit_params_ratio", counts["non_vision"] / PAPER_NON_VIT)
     parts = {
         "dual_attention_blocks": model.blocks,
         "point_head": model.point_head,

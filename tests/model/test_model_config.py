@@ -55,3 +55,19 @@ def test_configs_are_frozen():
     with pytest.raises(AttributeError):
         config.dim = 3  # type: ignore[misc]
     assert replace(config, dim=256).dim == 256
+
+
+def test_the_paper_preset_lands_on_the_papers_parameter_counts():
+    """114.8M in total and 32.5M without the ViT-B vision encoder (the paper); within 5%, built without weights."""
+    import transformers
+
+    from vkt_model import VisualKinematicsTransformer
+
+    transformers.logging.set_verbosity_error()
+    paper = preset("paper")
+    config = paper.replace(vision=replace(paper.vision, pretrained=None), text=replace(paper.text, pretrained=None))
+    counts = VisualKinematicsTransformer(config).parameter_counts()
+    assert counts["vision_encoder"] > 85e6 and counts["vision_lora"] > 0  # the ViT-B/16 tower, LoRA on it
+    total, non_vit = counts["total"] / 114.8e6, counts["non_vision"] / 32.5e6
+    assert 0.95 <= total <= 1.05, f"total {counts['total']:,} is {total:.3f} of the paper's 114.8M"
+    assert 0.95 <= non_vit <= 1.05, f"non-ViT {counts['non_vision']:,} is {non_vit:.3f} of the paper's 32.5M"

@@ -2,8 +2,9 @@
 
 Presets (`preset(name)`):
 - "paper": the paper's Implementation Details: CLIP ViT-B/16 at 224 px with LoRA (base frozen), L=8 dual attention
-  blocks, T=20 kinematics tokens, N=100 points, D=512. Widths the paper leaves open (8 heads, MLP 2048, inner width
-  256 of the cross-attentions) follow the authors' release.
+  blocks, T=20 kinematics tokens, N=100 points, D=512. The widths the paper leaves open (8 heads, MLP 1536, inner
+  width 128 of the cross-attentions, point head 1024) are chosen to land on the paper's parameter counts; `_paper`
+  writes out the arithmetic. (The authors' release is larger: MLP 2048, inner width 256, an 8192-wide point head.)
 - "default": the CPU reproduction: tiny CLIP towers built from config and trained from scratch (no pretrained
   weights are reachable), 64 px images, D=128.
 - "smoke": smaller still, for CI and tests (seconds per hundred steps on 2 cores).
@@ -212,13 +213,43 @@ def _override(obj: Any, values: dict[str, Any], owner: str) -> Any:
 
 
 def _paper() -> VKTConfig:
+    """The paper's network, with the widths it leaves open chosen to land on its 114.8M / 32.5M parameters.
+
+    Fixed by the paper: CLIP ViT-B/16 at 224 px (LoRA, base frozen), L=8 blocks, T=20, N=100, D=512. Chosen here:
+    8 heads; block MLP 1536 (3D); cross-attention inner width 128 (D/4, head width 16, as in SAM's two-way
+    transformer); point head 512 -> 1024 -> 1024 -> 2N; the text and vision projections are one Linear + LayerNorm
+    to D (the text tower's 512-d per-token features are frozen and precomputed, so the text tower is not counted,
+    as in the release; `VisualKinematicsTransformer.parameter_counts`). Counts, weights + biases:
+
+        Linear(a, b) = ab + b;  LayerNorm(D) = 2D = 1,024
+        attention, inner width c: 3 Linear(512, c) + Linear(c, 512) = 2051c + 512
+            self-attention (c = D = 512)                                              1,050,624
+            cross-attention (c = 128)                                                   263,040
+        block MLP: Linear(512, 1536) + Linear(1536, 512)                              1,574,912
+        dual attention block: self + 4 cross (q->v, 2 cross-view, v->q) + MLP + 6 LN  3,683,840
+        8 blocks                                                                     29,470,720
+        final query -> vision cross-attention + LayerNorm                               264,064
+        point head: Linear(512, 1024) + Linear(1024, 1024) + Linear(1024, 200)        1,779,912
+        vision projection: Linear(768, 512) + LN                                        394,752
+        text projection: Linear(512, 512) + LN                                          263,680
+        kinematics tokens 20 x 512 + vision positional encoding 196 x 512               110,592
+        non-ViT                                                                      32,283,720   (paper 32.5M: 0.993)
+        CLIP ViT-B/16 vision tower (embeddings 741,888 + 12 layers x 7,087,872
+            + pre/post LayerNorms 3,072)                                             85,799,424
+        LoRA r=8 on q_proj, v_proj, out_proj: 36 x (768 x 8 + 8 x 768)                  442,368
+        total                                                                       118,525,512   (paper 114.8M: 1.032)
+
+    The paper's two figures imply an 82.3M ViT-B, below ViT-B/16's 85.8M, so no width choice makes both ratios 1;
+    non-ViT is matched closely and the total lands 3% high. (The release's MLP 2048 and inner width 256, with a
+    1024-wide point head, give 45.1M non-ViT and 131.4M total.) tests/model/test_model_config.py checks both ratios.
+    """
     clip = "openai/clip-vit-base-patch16"
     return VKTConfig(
         dim=512,
         depth=8,
         heads=8,
-        mlp_dim=2048,
-        cross_attention_dim=256,
+        mlp_dim=1536,
+        cross_attention_dim=128,
         horizon=20,
         n_points=100,
         point_head_hidden=1024,
