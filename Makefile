@@ -8,7 +8,8 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 # libosmesa6: MuJoCo software rendering (MUJOCO_GL=osmesa). PyBullet's ER_TINY_RENDERER needs nothing.
-APT_PACKAGES := libosmesa6 libgl1
+# texlive-latex-recommended: pdflatex and booktabs, with which a test compiles every generated table (40 s).
+APT_PACKAGES := libosmesa6 libgl1 texlive-latex-recommended
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 MEMBERS := packages/chain[sim] packages/data[calvin,aloha] packages/model packages/train packages/heads packages/envs packages/pipeline
 PROJECT_FILES := pyproject.toml constraints.txt $(wildcard packages/*/pyproject.toml)

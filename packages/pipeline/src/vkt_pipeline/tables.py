@@ -3,6 +3,8 @@
 Cells are mean +- standard deviation over evaluation runs; "--" where the profile did not run that policy. The
 paper's environments map to ours: RLBench -> Meta-World (17 tasks), Calvin -> the Calvin-protocol tabletop,
 ALOHA -> gym-aloha, the real Kuka -> the PyBullet Kuka. Baselines the paper only cites are marked as cited.
+Each table is a `table` float for `\\input` in a document that loads booktabs and graphicx: a tabular wider than the
+line is scaled down to it, and every name that comes from params or records is escaped (`escape`).
 """
 
 from __future__ import annotations
@@ -14,7 +16,11 @@ from pathlib import Path
 from vkt_pipeline.statistics import Summary, summarize
 
 PAPER_ENVS = {"calvin": "calvin", "rlbench": "metaworld", "aloha": "aloha"}
-TITLES = {"calvin": "Calvin (avg. length)", "rlbench": "RLBench (success \\%)", "aloha": "ALOHA (success \\%)"}
+TITLES = {
+    "calvin": "Calvin (avg. length)",
+    "rlbench": "Meta-World for RLBench (success \\%)",
+    "aloha": "ALOHA (success \\%)",
+}
 SCALE = {"calvin": 1.0, "rlbench": 100.0, "aloha": 100.0}  # our success rates are fractions
 
 
@@ -66,14 +72,25 @@ def cell(summary: Summary, scale: float) -> str:
     return summary.latex(digits=2 if scale == 1.0 else 1, scale=scale)
 
 
+LATEX_SPECIAL = {"\\": r"\textbackslash{}", "&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#", "_": r"\_",
+                 "{": r"\{", "}": r"\}", "~": r"\textasciitilde{}", "^": r"\textasciicircum{}"}  # fmt: skip
+
+
+def escape(text: str) -> str:
+    """A name from params or records (task, object, dataset, robot) as LaTeX text."""
+    return "".join(LATEX_SPECIAL.get(c, c) for c in str(text))
+
+
 def booktabs(caption: str, label: str, header: list[str], body: list[list[str]], align: str) -> str:
+    """A table float; LaTeX numbers it, so captions carry no number (the paper's own number is named in words)."""
     lines = [
         "\\begin{table}[t]\\centering",
         f"\\caption{{{caption}}}\\label{{{label}}}",
+        "\\resizebox{\\ifdim\\width>\\linewidth\\linewidth\\else\\width\\fi}{!}{%",  # only ever shrinks
         f"\\begin{{tabular}}{{{align}}}\\toprule",
         " & ".join(header) + " \\\\\\midrule",
         *(" & ".join(row) + " \\\\" for row in body),
-        "\\bottomrule\n\\end{tabular}\n\\end{table}\n",
+        "\\bottomrule\n\\end{tabular}}\n\\end{table}\n",
     ]
     return "\n".join(lines)
 
@@ -93,7 +110,8 @@ def table_1(results: Results, paper: dict) -> str:
     body.append(row)
     header = ["Agent", "Method", *(f"{TITLES[e]} & paper" for e in ("calvin", "rlbench", "aloha"))]
     caption = (
-        "Table 1: BCT vs VKT, specialized and general agents (ours, mean $\\pm$ std over runs; paper beside). "
+        "BCT vs VKT, specialized and general agents (the paper's Table 1; ours: mean $\\pm$ std over runs, the paper's "
+        "beside). "
         "The image-free reference sees no image: a policy no better than it has not shown that it used vision."
     )
     return booktabs(caption, "tab:main", header, body, "ll" + "rr" * 3)
@@ -111,7 +129,11 @@ def table_a1(results: Results, paper: dict) -> str:
         body.append(row)
     header = ["General agent", *(f"{TITLES[e]} & paper" for e in ("calvin", "rlbench", "aloha"))]
     return booktabs(
-        "Table A1: forecasting the full chain vs the end effector only.", "tab:abla-eef", header, body, "l" + "rr" * 3
+        "Forecasting the full chain vs the end effector only (the paper's Table A1).",
+        "tab:abla-eef",
+        header,
+        body,
+        "l" + "rr" * 3,
     )
 
 
@@ -124,7 +146,7 @@ def table_a2(results: Results, paper: dict) -> str:
         ["Multi view", cell(multi, 100), f"{paper['table_a2']['rlbench']['multi_view']}"],
     ]
     return booktabs(
-        "Table A2: multi-view vs single-view VKT on RLBench (Meta-World here).",
+        "Multi-view vs single-view VKT on RLBench, Meta-World here (the paper's Table A2).",
         "tab:abla-multiview",
         ["Configuration", "ours (\\%)", "paper (\\%)"],
         body,
@@ -137,9 +159,9 @@ def table_forecast_targets(results: Results, profile_targets: str) -> str:
     that overrides them (fixed stride vs keyframe to keyframe, the release's choice for RLBench)."""
     env = PAPER_ENVS["rlbench"]
     ablations = sorted({r["targets"] for r in results.rows if r["env"] == env and r["targets"]})
-    rows = [(f"{profile_targets} (samples.targets)", plain("vkt", "specialized"))]
+    rows = [(f"{escape(profile_targets)} (samples.targets)", plain("vkt", "specialized"))]
     for kind in ablations:
-        rows.append((f"{kind} (the run's targets)", lambda r, kind=kind: _targets_ablation(r, kind)))
+        rows.append((f"{escape(kind)} (the run's targets)", lambda r, kind=kind: _targets_ablation(r, kind)))
     body = [[title, cell(results.summary(on(env, select), "success_rate"), 100)] for title, select in rows]
     caption = (
         "Forecast targets (ours, not in the paper): specialized VKT on Meta-World, the T chains at a fixed stride "
@@ -162,7 +184,7 @@ def table_a3(results: Results, paper: dict) -> str:
         body.append([TITLES[env], cited, cell(general, SCALE[env]), cell(specialized, SCALE[env])])
     header = ["Environment", "environment-specific method", "VKT general", "VKT specialized"]
     return booktabs(
-        "Table A3: VKT against environment-specific methods; their numbers are cited from the paper, not rerun.",
+        "VKT against environment-specific methods, whose numbers are cited from the paper, not rerun (its Table A3).",
         "tab:baselines",
         header,
         body,
@@ -183,9 +205,9 @@ def table_a4(results: Results, paper: dict, tasks: list[str]) -> str:
     select = on(env, image_free)
     cells = [cell(results.summary(select, "success_rate", task), 100) for task in tasks]
     body.append(["reference", IMAGE_FREE_TITLE, cell(results.summary(select, "success_rate"), 100), *cells])
-    header = ["Agent", "Method", "Avg. (paper)", *(t.replace("-", " ") for t in tasks)]
+    header = ["Agent", "Method", "Avg. (paper)", *(escape(t.replace("-", " ")) for t in tasks)]
     caption = (
-        "Table A4: success per task (\\%); the columns are the Meta-World tasks standing in for the paper's "
+        "Success per task (\\%, the paper's Table A4); the columns are the Meta-World tasks standing in for its "
         "RLBench tasks, in its order."
     )
     return booktabs(caption, "tab:main-rlb", header, body, "llr" + "r" * len(tasks))
@@ -209,7 +231,7 @@ def table_a5(results: Results, paper: dict) -> str:
     body.append(["reference", IMAGE_FREE_TITLE, cell(results.summary(select, "average_length"), 1.0), *steps])
     header = ["Agent", "Method", "Avg. length (paper)", "1", "2", "3", "4", "5"]
     return booktabs(
-        "Table A5: Calvin-protocol chains: success (\\%) at each of the 5 steps and average length.",
+        "Calvin-protocol chains: success (\\%) at each of the 5 steps and average length (the paper's Table A5).",
         "tab:main-calvin",
         header,
         body,
@@ -225,7 +247,7 @@ def table_real_robot(results: Results, paper: dict, objects: list[str]) -> str:
         select = on("kuka", select)
         cells = [cell(results.summary(select, "success_rate", o), 100) for o in objects]
         body.append([title, f"{cell(results.summary(select, 'success_rate'), 100)} ({cited})", *cells])
-    header = ["Method", "Overall (paper)", *objects]
+    header = ["Method", "Overall (paper)", *map(escape, objects)]
     return booktabs(
         "Real-robot stand-in: Kuka iiwa pick-and-place success (\\%) per object.",
         "tab:real-robot",
@@ -246,7 +268,7 @@ def table_openx(records: list[dict]) -> str:
         videos = f"{r['videos']['train']} / {r['videos']['validation']}"
         body.append(
             [
-                f"{r['dataset']} ({r['robot']})",
+                f"{escape(r['dataset'])} ({escape(r['robot'])})",
                 videos,
                 interval["bct"],
                 interval["vkt"],
