@@ -4,6 +4,7 @@ data fraction (A3), and predicted chains on frames of every environment (Fig. 5;
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 from pathlib import Path
 
 import matplotlib
@@ -13,7 +14,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import torch
 
-from vkt_chain import PointSet, draw_point_sets, save_png
+from vkt_chain import PointSet
 from vkt_data import EpisodeStore, InstructionTokens
 from vkt_pipeline.params import Params
 from vkt_pipeline.policies import build_model
@@ -31,24 +32,28 @@ def _save(figure, path: Path) -> Path:
 
 
 def head_loss_curves(params: Params, out: Path) -> Path | None:
-    """Fig. A2: the head's behaviour-cloning loss while fitting, one curve per backbone pretraining step."""
-    curves = []
+    """Fig. A2: the head's behaviour-cloning loss against its backbone's pretraining step, one line per backbone
+    (named by its run; a line has a point per kept snapshot the profile fits a head on). The loss is the mean
+    over the last tenth of the head's fitting steps (single batches are noisy)."""
+    points: dict[tuple[str, str], list[tuple[int, float]]] = {}
     for name, policy in params.policies.items():
         metrics = policy_dir(name) / "metrics.json"
         if params.runs[policy.backbone].variant == "bct" or not metrics.is_file() or policy.data_fraction != 1.0:
             continue
-        rows = json.loads(metrics.read_text())
+        losses = [r["head_l1"] for r in json.loads(metrics.read_text())]
         step = policy.backbone_step or params.runs[policy.backbone].steps or params.pretrain_train.get("steps")
-        curves.append((policy.env, step, [r["step"] for r in rows], [r["head_l1"] for r in rows]))
-    envs = sorted({c[0] for c in curves if sum(1 for d in curves if d[0] == c[0]) > 1})
+        tail = losses[-max(1, len(losses) // 10) :]
+        points.setdefault((policy.env, policy.backbone), []).append((int(step), float(np.mean(tail))))
+    envs = sorted({env for (env, _), line in points.items() if len(line) > 1})  # where a backbone has snapshots
     if not envs:
-        return None
+        return None  # no backbone with two snapshots: nothing to plot against the pretraining step
     figure, axes = plt.subplots(1, len(envs), figsize=(4.5 * len(envs), 3.2), squeeze=False)
     for axis, env in zip(axes[0], envs, strict=True):
-        for _, step, x, y in sorted((c for c in curves if c[0] == env), key=lambda c: c[1]):
-            axis.plot(x, y, label=f"backbone at step {step}")
-        axis.set(title=f"head fitting on {env}", xlabel="head step", ylabel="behaviour-cloning L1")
-        axis.legend(fontsize=8)
+        for (_, backbone), line in sorted((k, v) for k, v in points.items() if k[0] == env):
+            steps, losses = zip(*sorted(line), strict=True)
+            axis.plot(steps, losses, marker="o", label=backbone)
+        axis.set(title=f"head fitting on {env}", xlabel="backbone pretraining step", ylabel="head L1 (last tenth)")
+        axis.legend(fontsize=7)
     return _save(figure, out / "head_loss_vs_pretraining_steps.png")
 
 
@@ -74,9 +79,19 @@ def length_vs_fraction(results: Results, out: Path) -> Path | None:
     return _save(figure, out / "average_length_vs_data_fraction.png")
 
 
-def chain_overlay(params: Params, name: str, tokens: InstructionTokens) -> np.ndarray | None:
-    """A policy's predicted chains (red: current, blue: next step) on a frame of its environment, all views
-    side by side; None for BCT, which predicts no chain."""
+@dataclass(frozen=True)
+class Overlay:
+    """A policy's forecast on one recorded frame of each view: what `draw_overlays` plots."""
+
+    title: str
+    frames: list[np.ndarray]  # per view (H, W, 3) uint8, as recorded
+    predicted: list[list[PointSet]]  # per view: the forecast chains at steps 0 and T-1
+    recorded: list[PointSet]  # per view: the chain recorded at the frame's step
+
+
+def chain_overlay(params: Params, name: str, tokens: InstructionTokens) -> Overlay | None:
+    """A policy's forecast chains on a frame of its environment (a third into its first demonstration), beside the
+    chain recorded there; None for BCT, which predicts no chain."""
     policy = params.policies[name]
     store = EpisodeStore(data_dir(policy.env))
     attrs = store.attributes(0)
@@ -88,24 +103,51 @@ def chain_overlay(params: Params, name: str, tokens: InstructionTokens) -> np.nd
     images = torch.nn.functional.interpolate(images, size=(size, size), mode="bilinear", antialias=True)
     text = tokens(attrs["instruction"])[None]
     views = torch.ones(1, len(frames), dtype=torch.bool)
-    _, output = model(images[None], views, text, torch.ones_like(text, dtype=torch.bool))
+    with torch.no_grad():
+        _, output = model(images[None], views, text, torch.ones_like(text, dtype=torch.bool))
     if output.chains is None:
         return None
-    tiles = []
+    chains = torch.from_numpy(store.array(0, "chains")[step]).float()  # (C, N, 2) pixels
+    seen = torch.from_numpy(store.array(0, "chain_visible")[step])
+    predicted, recorded = [], []
     for v, frame in enumerate(frames):
         height, width = frame.shape[:2]
-        sets = [PointSet.from_normalised(output.chains[0, v, t], width, height) for t in (0, 1)]
-        tiles.append(draw_point_sets(frame, sets))
-    return np.concatenate(tiles, axis=1)
+        last = output.chains.shape[2] - 1
+        predicted.append([PointSet.from_normalised(output.chains[0, v, t], width, height) for t in (0, last)])
+        recorded.append(PointSet(chains[v], seen[v], width, height))
+    return Overlay(name, frames, predicted, recorded)
+
+
+def draw_overlays(overlays: list[Overlay], path: Path) -> Path:
+    """One row per overlay, one panel per view, the frame scaled up for display (nearest pixels): the recorded
+    chain (green), the forecast of the current step (red) and of the last forecast step (blue), with a legend."""
+    views = max(len(o.frames) for o in overlays)
+    figure, axes = plt.subplots(len(overlays), views, figsize=(3.2 * views, 3.4 * len(overlays)), squeeze=False)
+    styles = [("recorded chain", "tab:green", 18), ("forecast, current step", "tab:red", 8),
+              ("forecast, last step", "tab:blue", 8)]  # fmt: skip
+    for row, overlay in zip(axes, overlays, strict=True):
+        for v, axis in enumerate(row):
+            axis.axis("off")
+            if v >= len(overlay.frames):
+                continue
+            axis.imshow(overlay.frames[v], interpolation="nearest")
+            sets = [overlay.recorded[v], *overlay.predicted[v]]
+            for point_set, (label, colour, area) in zip(sets, styles, strict=True):
+                xy = point_set.pixels.detach()[point_set.visible].numpy()
+                axis.scatter(xy[:, 0], xy[:, 1], s=area, c=colour, label=label, linewidths=0)
+            axis.set_title(f"{overlay.title}, view {v}", fontsize=8)
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    figure.legend(handles, labels, loc="lower center", ncol=3, fontsize=8, frameon=False)
+    return _save(figure, path)
 
 
 def predicted_chains(params: Params, out: Path, policies: list[str]) -> list[Path]:
-    """Fig. 5: each policy's predicted chains on a frame of its environment."""
+    """Fig. 5: each policy's forecast chains on a frame of its environment."""
     written, tokens = [], InstructionTokens()
     for name in policies:
         overlay = chain_overlay(params, name, tokens)
         if overlay is not None:
-            written.append(save_png(overlay, out / f"chains_{name}.png"))
+            written.append(draw_overlays([overlay], out / f"chains_{name}.png"))
     return written
 
 
@@ -124,8 +166,8 @@ def emd_vs_chamfer(params: Params, out: Path) -> Path | None:
             and p.data_fraction == 1.0 and p.backbone_step is None
         ]  # fmt: skip
         if twins:
-            top, bottom = chain_overlay(params, twins[0], tokens), chain_overlay(params, name, tokens)
-            return save_png(np.concatenate([top, bottom], axis=0), out / "emd_vs_chamfer.png")
+            overlays = [chain_overlay(params, twins[0], tokens), chain_overlay(params, name, tokens)]
+            return draw_overlays(overlays, out / "emd_vs_chamfer.png")
     return None
 
 
