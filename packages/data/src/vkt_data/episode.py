@@ -66,6 +66,31 @@ class Episode:
         for segment in self.segments:
             if not 0 <= segment.start < segment.end <= S:
                 raise ValueError(f"segment [{segment.start}, {segment.end}) lies outside the episode's {S} steps")
+        self._check_finite()
+
+    def _check_finite(self) -> None:
+        """Every number a consumer reads is finite: NaN or inf in actions, joints or cameras would reach the losses
+        and the action normalisation. Chains only where visible: an invisible point may hold anything (the losses
+        ignore it; a point behind the camera has no meaningful pixel), so only visible points are checked."""
+        where = f"episode of {self.env}/{self.task}"
+        for name in ("actions", "joint_positions", "intrinsics", "world_to_camera"):
+            finite = np.isfinite(np.asarray(getattr(self, name), dtype=np.float64))
+            bad = ~finite.reshape(len(finite), -1).all(-1)
+            if bad.any():
+                step = int(np.argmax(bad))
+                raise ValueError(
+                    f"{where}: field {name} is not finite at step {step} (of {len(bad)} steps, {int(bad.sum())} bad): "
+                    f"{np.asarray(getattr(self, name))[step].ravel().tolist()[:8]}"
+                )
+        chains = np.asarray(self.chains, dtype=np.float64)
+        bad = ~np.isfinite(chains).all(-1) & np.asarray(self.chain_visible, dtype=bool)  # (S, C, N)
+        if bad.any():
+            step, camera, point = (int(i) for i in np.argwhere(bad)[0])
+            raise ValueError(
+                f"{where}: field chains is not finite at step {step}, camera {self.camera_names[camera]!r}, point "
+                f"{point} ({chains[step, camera, point].tolist()}), which chain_visible marks visible "
+                f"({int(bad.any(axis=(1, 2)).sum())} of {len(bad)} steps hold such points)"
+            )
 
     @property
     def length(self) -> int:

@@ -7,7 +7,14 @@ file per dataset, as robomimic does, cannot survive a kill in the middle of a wr
 Per episode file: images per camera `(S, H, W, 3)` uint8, chunked one frame per chunk and compressed (random
 access to a step reads one chunk per view); `joint_positions`, `actions`, `intrinsics`, `world_to_camera`,
 `chains`, `chain_visible`; attributes `schema_version`, `env`, `robot`, `task`, `instruction`, `camera_names`,
-`segments` and `metadata` (JSON). Opening validates the schema and names the file and field that are wrong.
+`segments` and `metadata` (JSON). Every dataset but an empty one carries a Fletcher-32 checksum, so damaged
+bytes fail the read instead of returning wrong numbers.
+
+Opening validates every file's schema (attributes, fields, shapes that agree with each other, and one layout for
+the whole folder: cameras, image size, chain points, action size) and names the file and field that are wrong; a
+read that fails later (damaged bytes inside a field) names the file and field too. `check_episode_file` reads a
+file whole (`EpisodeStore.is_intact` says yes or no), so `prepare` can record a damaged episode again; and
+`write_episode` refuses an episode whose layout differs from the episodes already in its folder.
 """
 
 from __future__ import annotations
@@ -30,8 +37,21 @@ ATTRIBUTES = ("schema_version", "env", "robot", "task", "instruction", "camera_n
 _EPISODE = re.compile(r"episode_(\d{6})\.h5")
 
 
+# what h5py raises on damaged bytes: OSError (a chunk, a checksum, a header), KeyError (an object header it cannot
+# find), ValueError or RuntimeError (metadata it cannot decode)
+_READ_ERRORS = (OSError, KeyError, ValueError, RuntimeError)
+
+
+def _why(err: Exception) -> str:
+    return str(err.args[0]) if isinstance(err, KeyError) and err.args else str(err)  # a KeyError quotes its text
+
+
 class CorruptDataset(ValueError):
     """A dataset file that cannot be read, or misses a field the schema requires."""
+
+
+class InconsistentDataset(ValueError):
+    """An episode whose layout (cameras, image size, chain points, action size) differs from its folder's."""
 
 
 class EpisodeStore:
@@ -44,8 +64,13 @@ class EpisodeStore:
             raise FileNotFoundError(f"dataset folder not found: {self.root}")
         self.paths = sorted(p for p in self.root.iterdir() if _EPISODE.fullmatch(p.name))
         self._files: dict[int, h5py.File] = {}
+        first: tuple[Path, dict] | None = None
         for index in range(len(self.paths)):
-            self._validate(index)
+            layout = self._validate(index)
+            if first is None:
+                first = (self.paths[index], layout)
+            else:
+                _same_layout(self.paths[index], layout, *first)
 
     def __len__(self) -> int:
         return len(self.paths)
@@ -64,29 +89,27 @@ class EpisodeStore:
         return self._files[index]
 
     def attributes(self, index: int) -> dict:
-        f = self.file(index)
-        return {
-            "env": str(f.attrs["env"]),
-            "robot": str(f.attrs["robot"]),
-            "task": str(f.attrs["task"]),
-            "instruction": str(f.attrs["instruction"]),
-            "camera_names": tuple(json.loads(f.attrs["camera_names"])),
-            "segments": tuple(Segment(**s) for s in json.loads(f.attrs["segments"])),
-            "metadata": json.loads(f.attrs["metadata"]),
-        }
+        return _attributes(self.paths[index], self.file(index))
 
     def array(self, index: int, name: str) -> np.ndarray:
         """A whole per-step array (`actions`, `chains`, ...) of one episode."""
-        return self.file(index)[name][()]
+        return _read(self.paths[index], self.file(index), name, ())
 
     def images(self, index: int, camera: str, steps) -> np.ndarray:
         """Frames of one camera at `steps` (an int or an increasing index array)."""
-        return self.file(index)[f"images/{camera}"][steps]
+        return _read(self.paths[index], self.file(index), f"images/{camera}", steps)
 
     def episode(self, index: int) -> Episode:
-        attrs = self.attributes(index)
-        images = {c: self.file(index)[f"images/{c}"][()] for c in attrs["camera_names"]}
-        return Episode(images=images, **attrs, **{name: self.array(index, name) for name in ARRAYS})
+        return _episode(self.paths[index], self.file(index))
+
+    @staticmethod
+    def is_intact(path: str | Path) -> bool:
+        """Whether the episode file at `path` reads whole and valid (`check_episode_file`): what `prepare` keeps."""
+        try:
+            check_episode_file(path)
+        except CorruptDataset:
+            return False
+        return True
 
     def close(self) -> None:
         for f in self._files.values():
@@ -97,26 +120,143 @@ class EpisodeStore:
         return {"root": self.root, "paths": self.paths, "_files": {}}
 
     # --- validation ---------------------------------------------------------------------------------------
-    def _validate(self, index: int) -> None:
-        self._check_schema(self.paths[index], self.file(index))
-        self._files.pop(index).close()  # reopened on first use: a large dataset must not hold every file open
+    def _validate(self, index: int) -> dict:
+        try:
+            return _check_schema(self.paths[index], self.file(index))
+        finally:
+            f = self._files.pop(index, None)  # reopened on first use: a large dataset must not hold every file open
+            if f is not None:
+                f.close()
 
-    @staticmethod
-    def _check_schema(path: Path, f: h5py.File) -> None:
+
+def _attributes(path: Path, f: h5py.File) -> dict:
+    try:
+        return {
+            "env": str(f.attrs["env"]),
+            "robot": str(f.attrs["robot"]),
+            "task": str(f.attrs["task"]),
+            "instruction": str(f.attrs["instruction"]),
+            "camera_names": tuple(json.loads(f.attrs["camera_names"])),
+            "segments": tuple(Segment(**s) for s in json.loads(f.attrs["segments"])),
+            "metadata": json.loads(f.attrs["metadata"]),
+        }
+    except (*_READ_ERRORS, TypeError) as err:
+        raise CorruptDataset(f"corrupt episode file {path}: cannot read its attributes: {_why(err)}") from err
+
+
+def _read(path: Path, f: h5py.File, name: str, steps) -> np.ndarray:
+    try:
+        return f[name][steps]
+    except (OSError, KeyError, RuntimeError) as err:  # not ValueError: a bad selection is the caller's bug
+        if isinstance(err, KeyError) and name not in ARRAYS and not name.startswith("images/"):
+            raise  # no field of the schema: the caller's name, not the file, is wrong
+        raise CorruptDataset(f"corrupt episode file {path}: cannot read field {name!r}: {_why(err)}") from err
+
+
+def _episode(path: Path, f: h5py.File) -> Episode:
+    attrs = _attributes(path, f)
+    images = {c: _read(path, f, f"images/{c}", ()) for c in attrs["camera_names"]}
+    arrays = {name: _read(path, f, name, ()) for name in ARRAYS}
+    try:
+        return Episode(images=images, **attrs, **arrays)
+    except ValueError as err:
+        raise CorruptDataset(f"episode file {path}: {err}") from err
+
+
+def _check_schema(path: Path, f: h5py.File) -> dict:
+    """The file's attributes, fields and shapes (no data is read); returns its layout (`_layout`)."""
+    try:
         for name in ATTRIBUTES:
             if name not in f.attrs:
                 raise CorruptDataset(f"episode file {path}: missing attribute {name!r}")
         version = int(f.attrs["schema_version"])
         if version != SCHEMA_VERSION:
             raise CorruptDataset(f"episode file {path}: schema version {version}, this code reads {SCHEMA_VERSION}")
-        cameras = json.loads(f.attrs["camera_names"])
+        cameras = _attributes(path, f)["camera_names"]
         fields = list(ARRAYS) + [f"images/{c}" for c in cameras]
         for name in fields:
             if name not in f:
                 raise CorruptDataset(f"episode file {path}: missing field {name!r}")
-        steps = {name: f[name].shape[0] for name in fields}
-        if len(set(steps.values())) != 1:
-            raise CorruptDataset(f"episode file {path}: fields disagree on the number of steps: {steps}")
+    except CorruptDataset:
+        raise
+    except (*_READ_ERRORS, TypeError) as err:
+        raise CorruptDataset(f"corrupt episode file {path}: {_why(err)}") from err
+    shapes = {}
+    for name in fields:
+        try:
+            shapes[name] = tuple(f[name].shape)
+        except _READ_ERRORS as err:
+            raise CorruptDataset(f"corrupt episode file {path}: cannot open field {name!r}: {_why(err)}") from err
+    steps = {name: shape[0] if shape else None for name, shape in shapes.items()}
+    if len(set(steps.values())) != 1:
+        raise CorruptDataset(f"episode file {path}: fields disagree on the number of steps: {steps}")
+    S, C = steps["actions"], len(cameras)
+    N = shapes["chains"][2] if len(shapes["chains"]) == 4 else None
+    expected = {
+        "joint_positions": "(S, J)",
+        "actions": "(S, A)",
+        "intrinsics": (S, C, 3, 3),
+        "world_to_camera": (S, C, 4, 4),
+        "chains": (S, C, N, 2),
+        "chain_visible": (S, C, N),
+    }
+    for name, shape in expected.items():
+        ok = len(shapes[name]) == 2 if isinstance(shape, str) else shapes[name] == shape
+        if not ok:
+            raise CorruptDataset(f"episode file {path}: field {name!r} has shape {shapes[name]}, expected {shape}")
+    for camera in cameras:
+        shape = shapes[f"images/{camera}"]
+        if len(shape) != 4 or shape[-1] != 3:
+            expected = "(S, H, W, 3)"
+            raise CorruptDataset(f"episode file {path}: field 'images/{camera}' has shape {shape}, expected {expected}")
+    return _layout(cameras, shapes)
+
+
+def _layout(cameras: tuple[str, ...], shapes: dict) -> dict:
+    """What every episode of one folder shares: the samples, the model and the head are built for it."""
+    sizes = [f"{shapes[f'images/{c}'][2]}x{shapes[f'images/{c}'][1]}" for c in cameras]
+    return {
+        "cameras": tuple(cameras),
+        "image size (W x H)": sizes[0] if len(set(sizes)) == 1 else ", ".join(sizes) if sizes else None,
+        "chain points": shapes["chains"][2],
+        "action size": shapes["actions"][1],
+    }
+
+
+def _same_layout(path: Path, layout: dict, reference: Path, expected: dict) -> None:
+    for name, value in layout.items():
+        if name == "action size" and 0 in (value, expected[name]):
+            continue  # a video without actions (S, 0) sits beside annotated ones (importers.keypoints)
+        if value != expected[name]:
+            raise InconsistentDataset(
+                f"episode {path}: {name} {value!r} differs from the {expected[name]!r} of the episodes already in "
+                f"{path.parent} ({reference.name}); one folder holds one layout: record the changed settings into "
+                f"another folder, or delete {path.parent} to record it again"
+            )
+
+
+def check_episode_file(path: str | Path) -> None:
+    """Read the episode file at `path` whole (every field, every frame, their checksums) and validate it as an
+    `Episode` (shapes, finite numbers); raise a CorruptDataset naming the file and what is wrong."""
+    path = Path(path)
+    try:
+        f = h5py.File(path, "r")
+    except OSError as err:
+        raise CorruptDataset(f"corrupt episode file {path}: {err}") from err
+    with f:
+        _check_schema(path, f)
+        _episode(path, f)
+
+
+def _folder_layout(root: Path, skip: Path) -> tuple[Path, dict] | None:
+    """The layout of the first readable episode of `root` other than `skip` (None: there is none)."""
+    for path in sorted(p for p in root.iterdir() if _EPISODE.fullmatch(p.name) and p != skip):
+        try:
+            with h5py.File(path, "r") as f:
+                return path, _check_schema(path, f)
+        except (OSError, CorruptDataset):
+            continue  # a damaged episode says nothing about the folder (prepare records it again)
+    return None
 
 
 def write_episode(root: str | Path, index: int, episode: Episode, compression: int = 4) -> Path:
@@ -124,6 +264,11 @@ def write_episode(root: str | Path, index: int, episode: Episode, compression: i
     root = Path(root)
     root.mkdir(parents=True, exist_ok=True)
     path = root / f"episode_{index:06d}.h5"
+    folder = _folder_layout(root, path)
+    if folder is not None:
+        shapes = {f"images/{c}": episode.images[c].shape for c in episode.camera_names}
+        shapes |= {name: np.shape(getattr(episode, name)) for name in ("chains", "actions")}
+        _same_layout(path, _layout(episode.camera_names, shapes), *folder)
     fd, tmp = tempfile.mkstemp(dir=root, prefix=f".{path.stem}.", suffix=".h5.tmp")
     os.close(fd)
     try:
@@ -147,10 +292,12 @@ def write_episode(root: str | Path, index: int, episode: Episode, compression: i
                     compression="gzip",
                     compression_opts=compression,
                     shuffle=True,
+                    fletcher32=True,
                 )
             for name in ARRAYS:
                 data = np.asarray(getattr(episode, name))
-                f.create_dataset(name, data=data, chunks=data.shape if data.size else None)
+                chunked = data.size > 0  # an empty array cannot be chunked, and so carries no checksum
+                f.create_dataset(name, data=data, chunks=data.shape if chunked else None, fletcher32=chunked)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -158,13 +305,15 @@ def write_episode(root: str | Path, index: int, episode: Episode, compression: i
     return path
 
 
-def finished_episodes(root: str | Path) -> int:
-    """How many consecutive episodes (from index 0) a dataset folder already holds: where `prepare` resumes."""
+def finished_episodes(root: str | Path, verify: bool = False) -> int:
+    """How many consecutive episodes (from index 0) a dataset folder already holds: where `prepare` resumes.
+    With `verify`, an episode counts only when it reads whole (`EpisodeStore.is_intact`), so a resume records a
+    damaged episode, and those after it, again (each is written over atomically)."""
     root = Path(root)
     if not root.is_dir():
         return 0
     present = {int(m.group(1)) for p in root.iterdir() if (m := _EPISODE.fullmatch(p.name))}
     count = 0
-    while count in present:
+    while count in present and (not verify or EpisodeStore.is_intact(root / f"episode_{count:06d}.h5")):
         count += 1
     return count

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 import os
 import tempfile
 from collections.abc import Callable, Sequence
@@ -29,6 +30,23 @@ from vkt_envs.seeds import EVALUATION
 log = logging.getLogger(__name__)
 
 
+def _count(value, name: str, optional: bool) -> None:
+    if optional and value is None:
+        return
+    if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+        default = " or None (the default)" if optional else ""
+        raise ValueError(f"{name} must be an integer of at least 1{default}, got {value!r}")
+
+
+def check_limits(episodes=1, max_steps=None, workers=None) -> None:
+    """The counts of an evaluation: `episodes` >= 1 (per task or chain), `max_steps` >= 1 or None (the
+    environment's own limit), `workers` >= 1 or None (every core). An episode of no steps has no reward and a run
+    of no episodes no success rate: both would write a record of nothing (NaN, -Infinity), so both are refused."""
+    _count(episodes, "episodes", optional=False)
+    _count(max_steps, "max_steps", optional=True)
+    _count(workers, "workers", optional=True)
+
+
 @dataclass(frozen=True)
 class EvalConfig:
     episodes: int = 10
@@ -39,8 +57,10 @@ class EvalConfig:
     video_dir: str | None = None
 
     def __post_init__(self) -> None:
-        if self.episodes < 1:
-            raise ValueError(f"EvalConfig.episodes must be at least 1, got {self.episodes}")
+        try:
+            check_limits(self.episodes, self.max_steps, self.workers)
+        except ValueError as err:
+            raise ValueError(f"EvalConfig.{err}") from None
         if self.video_episodes and self.video_dir is None:
             raise ValueError("EvalConfig.video_dir is needed when video_episodes are given")
 
@@ -59,6 +79,7 @@ def rollout(
     env: Env, policy: Policy, seed: int, task: str | None, max_steps: int, video: Path | None = None
 ) -> EpisodeResult:
     """One episode of `policy` in `env`; with `video`, frames of the first camera with predicted chains drawn."""
+    check_limits(max_steps=max_steps)
     observation = env.reset(seed, task)
     policy.reset(observation.instruction)
     frames, steps, max_reward, success, done = [], 0, -np.inf, False, False
@@ -135,6 +156,9 @@ def run_in_workers(
     """`episode_fn(env, policy, *job)` for every job, over spawned worker processes that each build one
     environment and policy (inline when workers == 1); results in job order. Every protocol's evaluator
     (single episodes, Calvin's chains, Kuka's trials) runs through here. `episode_fn` must be importable."""
+    check_limits(workers=workers)
+    if not jobs:
+        raise ValueError(f"{description}: no episodes to run (episodes must be at least 1)")
     workers = min(workers or os.cpu_count() or 1, len(jobs))
     results: dict[int, object] = {}
     with tqdm(total=len(jobs), desc=description, unit="episode") as progress:
@@ -162,6 +186,7 @@ def run_in_workers(
 
 def rollout_job(env: Env, policy: Policy, seed: int, task, max_steps, video) -> EpisodeResult:
     """One `rollout` as a worker job (seed, task, step limit or None, video path or None)."""
+    check_limits(max_steps=max_steps)  # 0 or -3 is refused, not read as "the environment's limit"
     return rollout(env, policy, seed, task, max_steps or env.max_steps, Path(video) if video else None)
 
 
@@ -194,6 +219,9 @@ def evaluate_tasks(
 ) -> dict:
     """The RLBench-style protocol (also ALOHA's, with one task): `episodes` seeded episodes of every task;
     the success rate of each task and their mean."""
+    check_limits(episodes, max_steps, workers)
+    if not tasks:
+        raise ValueError(f"{description}: no tasks to run")
     jobs = [(start_seed + i, task, max_steps, None) for task in tasks for i in range(episodes)]
     results = run_in_workers(make_env, make_policy, rollout_job, jobs, workers, description)
     per_task = {t: float(np.mean([r.success for r in results if r.task == t])) for t in tasks}
@@ -208,15 +236,57 @@ def evaluate_tasks(
 def write_record(path: str | Path, results: Sequence[EpisodeResult], **fields) -> dict:
     """The run's JSON record: every episode's seed, success, steps and max reward, plus `fields` (env, policy,
     config hash, ...); written atomically."""
+    if not results:
+        raise ValueError(f"{path}: a record of no episodes has no success rate")
     record = {
         **fields,
         "episodes": [asdict(r) for r in results],
-        "success_rate": float(np.mean([r.success for r in results])) if results else 0.0,
+        "success_rate": float(np.mean([r.success for r in results])),
     }
+    write_json(path, record)
+    return record
+
+
+def non_finite(record, where: str = "") -> tuple[str, float] | None:
+    """The first NaN or infinite number of a JSON-like `record` and where it is (`episodes[3].max_reward`)."""
+    if isinstance(record, float):
+        return None if math.isfinite(record) else (where or "(the record)", record)
+    if isinstance(record, dict):
+        items = ((f"{where}.{k}" if where else str(k), v) for k, v in record.items())
+    elif isinstance(record, list | tuple):
+        items = ((f"{where}[{i}]", v) for i, v in enumerate(record))
+    else:
+        return None
+    return next((found for key, value in items if (found := non_finite(value, key)) is not None), None)
+
+
+def write_json(path: str | Path, record: dict) -> None:
+    """`record` as indented JSON at `path`, written to a temporary file and renamed. A NaN or an infinity is
+    refused, named: JSON has none (Python would write NaN or -Infinity, which JSON readers reject)."""
     path = Path(path)
+    bad = non_finite(record)
+    if bad is not None:
+        raise ValueError(f"{path}: {bad[0]} is {bad[1]}, not a finite number; a JSON record holds finite numbers only")
+    text = json.dumps(record, indent=2, allow_nan=False)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".json")
-    with os.fdopen(fd, "w") as f:
-        json.dump(record, f, indent=2)
-    os.replace(tmp, path)
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def read_record(path: str | Path) -> dict:
+    """The JSON record at `path`; one that is not valid JSON (a truncated or damaged file) or not a mapping is
+    refused naming the file."""
+    path = Path(path)
+    try:
+        record = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise ValueError(f"{path}: not a valid JSON record ({err}); delete it to have it written again") from err
+    if not isinstance(record, dict):
+        raise ValueError(f"{path}: expected a JSON object (a record), got {type(record).__name__}")
     return record

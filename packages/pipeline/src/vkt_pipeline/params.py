@@ -1,16 +1,38 @@
 """The pipeline's parameters (params.yaml and the profiles in experiments/), typed and validated.
 
 Every number that changes a result lives here and nowhere in code. Errors name the field by its path in the file
-(`pretrain.runs.vkt_general.envs`) and say what was expected. A profile is a complete parameter file;
-`vkt profile NAME` installs experiments/NAME.yaml as params.yaml (git restores the default).
+(`pretrain.runs.vkt_general.envs`) and say what was expected.
+
+Profiles, one home per value: experiments/NAME.yaml holds each profile. experiments/default.yaml is complete;
+another profile starts with `overrides: default` (or another profile's name) and holds only what differs from it,
+deep-merged onto it (`merge_profile`): a mapping merges key by key, null deletes the key (a run, a policy, a field
+whose default then applies), any other value (a list too) replaces. So a run or policy of every profile is added
+once, in experiments/default.yaml, and a profile's changes read as what it changes. `load_params(path)` and
+`read_profile(path)` resolve a profile; `Params.parse` takes complete parameters only.
+
+DVC reads params.yaml as it is, so params.yaml is always complete: `vkt profile NAME` (`install_profile`) writes
+the resolved profile there, under a header naming its source (experiments/default.yaml, which has no overrides, is
+copied verbatim, comments and all). The committed params.yaml is the installed default: `dvc repro` on a fresh
+clone runs it, `vkt profile default` (or `git checkout params.yaml`) restores it after another install, and
+tests/pipeline/test_profiles.py checks that it is exactly what `vkt profile default` writes. Edit the default in
+experiments/default.yaml, then run `vkt profile default`; an edit of params.yaml itself (as `dvc exp run
+--set-param` makes) lasts until the next install.
+
+Policy names that state a value (`...-step100`, `...-data25`) are checked against the policy's backbone_step and
+data_fraction (`_policy_names`), and a backbone_step must be a checkpoint its run keeps.
 """
 
 from __future__ import annotations
 
+import copy
 import difflib
+import math
 import os
+import re
 import tempfile
-from dataclasses import dataclass, field, fields
+import types
+import typing
+from dataclasses import dataclass, field, fields, is_dataclass
 from pathlib import Path
 from typing import Any
 
@@ -33,24 +55,167 @@ def _require(ok: bool, path: str, expected: str, value: Any) -> None:
         raise ParamsError(f"params {path}: expected {expected}, got {value!r}")
 
 
-def _positive_integers(values: dict, names: tuple[str, ...], path: str) -> None:
+def _positive_integers(values: dict, names: tuple[str, ...], path: str, optional: bool = False) -> None:
+    """Each of `names` in `values` is a positive integer (or, when `optional`, null: the default applies)."""
     for name in names:
-        if name in values:
-            ok = isinstance(values[name], int) and values[name] > 0
-            _require(ok, f"{path}.{name}", "a positive integer", values[name])
+        if name in values and not (optional and values[name] is None):
+            value = values[name]
+            ok = isinstance(value, int) and not isinstance(value, bool) and value > 0
+            _require(ok, f"{path}.{name}", "a positive integer" + (" or null" if optional else ""), value)
+
+
+def _unknown_keys(raw: dict, known: list[str], path: str) -> None:
+    for key in raw:
+        if key not in known:
+            close = difflib.get_close_matches(str(key), known, n=1) or [k for k in known if str(key) in k][:1]
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            raise ParamsError(f"params {path}.{key}: no such field{hint} (expected some of {known})")
 
 
 def _fields(cls, raw: Any, path: str, required: tuple[str, ...] = ()) -> dict:
     _require(isinstance(raw, dict), path, "a mapping", raw)
-    known = [f.name for f in fields(cls)]
-    for key in raw:
-        if key not in known:
-            close = difflib.get_close_matches(key, known, n=1) or [k for k in known if key in k][:1]
-            hint = f"; did you mean {close[0]!r}?" if close else ""
-            raise ParamsError(f"params {path}.{key}: no such field{hint} (expected some of {known})")
+    _unknown_keys(raw, [f.name for f in fields(cls)], path)
     for key in required:
         _require(key in raw, f"{path}.{key}", "a value (the field is required)", None)
+    _check_types(cls, raw, path)
     return raw
+
+
+# --- types: every value against the annotation of the dataclass field it sets -----------------------------------
+_NUMBER_STRING = re.compile(r"\s*([+-]?(?:\d+\.?\d*|\.\d+))([eE][+-]?\d+)?\s*")
+
+
+def _describe(annotation: Any) -> str:
+    """What a value of `annotation` looks like in YAML, for an error message."""
+    origin, args = typing.get_origin(annotation), typing.get_args(annotation)
+    if annotation is type(None):
+        return "null"
+    if origin in (typing.Union, types.UnionType):
+        return " or ".join(_describe(a) for a in args)
+    if origin is typing.Literal:
+        return f"one of {args}"
+    if origin is tuple:
+        if len(args) == 2 and args[1] is Ellipsis:
+            return f"a list of {_plural(args[0])}"
+        return f"a list of {len(args)} {_plural(args[0])}" if len(set(args)) == 1 else "a list"
+    if list in (origin, annotation):
+        return "a list"
+    if dict in (origin, annotation) or is_dataclass(annotation):
+        return "a mapping"
+    return {bool: "true or false", int: "an integer", float: "a number", str: "a string"}.get(annotation, "a value")
+
+
+def _plural(annotation: Any) -> str:
+    return {bool: "true or false values", int: "integers", float: "numbers", str: "strings"}.get(annotation, "values")
+
+
+def _conforms(value: Any, annotation: Any) -> bool:
+    origin, args = typing.get_origin(annotation), typing.get_args(annotation)
+    if annotation is Any:
+        return True
+    if annotation is type(None):
+        return value is None
+    if origin in (typing.Union, types.UnionType):
+        return any(_conforms(value, a) for a in args)
+    if origin is typing.Literal:
+        return value in args
+    if origin is tuple:
+        if not isinstance(value, list | tuple):
+            return False
+        if len(args) == 2 and args[1] is Ellipsis:
+            return all(_conforms(v, args[0]) for v in value)
+        return len(value) == len(args) and all(_conforms(v, a) for v, a in zip(value, args, strict=True))
+    if list in (origin, annotation):
+        return isinstance(value, list)
+    if dict in (origin, annotation) or is_dataclass(annotation):
+        return isinstance(value, dict)
+    if annotation is bool:
+        return isinstance(value, bool)
+    if annotation is int:
+        return isinstance(value, int) and not isinstance(value, bool)
+    if annotation is float:  # an integer is a number too; NaN and infinity are no setting
+        return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+    if annotation is str:
+        return isinstance(value, str)
+    return True  # an annotation this check does not know: the dataclass's own validation decides
+
+
+def _hint(value: Any) -> str:
+    """Why a value YAML read as a string may look like a number to its author."""
+    match = _NUMBER_STRING.fullmatch(value) if isinstance(value, str) else None
+    if match is None:
+        return ""
+    mantissa, exponent = match.groups()
+    if exponent and "." not in mantissa:
+        return f" (YAML reads {value.strip()} as a string: write {mantissa}.0{exponent})"
+    return " (a string: write the number without quotes)"
+
+
+def _check_value(value: Any, annotation: Any, path: str) -> None:
+    if not _conforms(value, annotation):
+        raise ParamsError(f"params {path}: expected {_describe(annotation)}, got {value!r}{_hint(value)}")
+
+
+def _check_types(cls, raw: dict, path: str) -> None:
+    """Each value of `raw` against the annotation of the field of `cls` it sets; nested dataclasses recursively."""
+    hints = typing.get_type_hints(cls)
+    for key, value in raw.items():
+        annotation = hints.get(key, Any)
+        if is_dataclass(annotation) and isinstance(value, dict):
+            _unknown_keys(value, [f.name for f in fields(annotation)], f"{path}.{key}")
+            _check_types(annotation, value, f"{path}.{key}")
+        else:
+            _check_value(value, annotation, f"{path}.{key}")
+
+
+def _named(err: Exception, owners: dict[str, str]) -> ParamsError:
+    """A config class's own error (`TrainConfig.lr must ...`) with its params path (`params pretrain.train.lr ...`)."""
+    message = str(err)
+    for owner, path in owners.items():
+        message = re.sub(rf"\b{owner}\b(?=[.:])", path, message)
+    if any(message.startswith(path) for path in owners.values()):
+        return ParamsError(f"params {message}")
+    return ParamsError(f"params {next(iter(owners.values()))}: {message}")
+
+
+def _config(cls, raw: Any, path: str, fixed: dict[str, tuple[Any, str]] | None = None) -> dict:
+    """Validate `raw`, fields of the config dataclass `cls` at params `path`: known names (the `fixed` ones,
+    name -> (value, what sets it), are the pipeline's to set and refused here), values of their annotated types,
+    then whatever `cls` checks itself, by building it. Returns the fields as a dict (the stages build `cls`)."""
+    fixed = fixed or {}
+    raw = {} if raw is None else raw
+    _require(isinstance(raw, dict), path, f"a mapping of {cls.__name__} fields", raw)
+    for key, (_, why) in fixed.items():
+        _require(key not in raw, f"{path}.{key}", f"no value ({why})", raw.get(key))
+    _unknown_keys(raw, [f.name for f in fields(cls) if f.name not in fixed], path)
+    _check_types(cls, raw, path)
+    try:
+        cls(**raw, **{key: value for key, (value, _) in fixed.items()})
+    except (ValueError, TypeError) as err:
+        raise _named(err, {cls.__name__: path}) from err
+    return dict(raw)
+
+
+def _config_classes() -> dict[str, type]:
+    """The config dataclasses the raw sections become (imported on use: vkt_train and vkt_heads import torch)."""
+    from vkt_data.augment import AugmentConfig
+    from vkt_data.samples import SampleConfig
+    from vkt_heads.image_free import ImageFreeConfig
+    from vkt_heads.policy import ExecutionConfig
+    from vkt_train.config import TrainConfig
+
+    return {
+        "augment": AugmentConfig,
+        "samples": SampleConfig,
+        "image_free": ImageFreeConfig,
+        "execution": ExecutionConfig,
+        "train": TrainConfig,
+    }
+
+
+def _train(raw: Any, path: str, seed: int) -> dict:
+    """A vkt_train.TrainConfig section (pretrain.train, heads.train, openx.pretrain, openx.finetune)."""
+    return _config(_config_classes()["train"], raw, path, {"seed": (seed, "the top-level seed sets it")})
 
 
 @dataclass(frozen=True)
@@ -76,6 +241,7 @@ class EnvironmentParams:
         raw = _fields(cls, raw, path, ("env",))
         values = dict(raw, tasks=tuple(raw.get("tasks", ())))
         _positive_integers(values, ("demos_per_task", "eval_runs", "eval_episodes"), path)
+        _positive_integers(values, ("eval_max_steps", "eval_workers"), path, optional=True)
         recordings = ("environment", "per_task")
         _require(values.get("recording", "environment") in recordings, f"{path}.recording", f"one of {recordings}", raw)
         start = values.get("eval_start_seed", EVALUATION.start)
@@ -99,6 +265,12 @@ class RunParams:
     def parse(cls, raw: Any, path: str, environments: dict) -> RunParams:
         raw = _fields(cls, raw, path, ("variant", "envs"))
         values = dict(raw, envs=tuple(raw["envs"]))
+        _positive_integers(values, ("steps",), path, optional=True)
+        from vkt_model.config import LossBackend
+
+        backends = typing.get_args(LossBackend)
+        loss = values.get("loss")
+        _require(loss is None or loss in backends, f"{path}.loss", f"null or one of {backends}", loss)
         targets = values.get("targets")
         _require(targets is None or targets in TARGETS, f"{path}.targets", f"one of {TARGETS}", targets)
         _require(values["variant"] in VARIANTS, f"{path}.variant", f"one of {VARIANTS}", values["variant"])
@@ -164,7 +336,7 @@ class OpenXParams:
     finetune: dict = field(default_factory=dict)  # vkt_train.TrainConfig fields, the same for VKT and BCT
 
     @classmethod
-    def parse(cls, raw: Any, path: str, environments: dict) -> OpenXParams:
+    def parse(cls, raw: Any, path: str, environments: dict, seed: int = 0) -> OpenXParams:
         raw = _fields(cls, raw, path, ("datasets",))
         datasets = raw["datasets"]
         _require(isinstance(datasets, dict) and datasets, f"{path}.datasets", "a mapping of datasets", datasets)
@@ -176,6 +348,8 @@ class OpenXParams:
         videos, held_out = values.get("videos", 20), values.get("validation_videos", 4)
         _require(held_out < videos, f"{path}.validation_videos", f"fewer than videos ({videos})", held_out)
         _require(values.get("annotation_noise", 0.0) >= 0, f"{path}.annotation_noise", "pixels >= 0", raw)
+        for section in ("pretrain", "finetune"):
+            values[section] = _train(values.get(section), f"{path}.{section}", seed)
         return cls(**values)
 
 
@@ -215,34 +389,88 @@ class Params:
     @classmethod
     def parse(cls, raw: Any, source: str = "params.yaml") -> Params:
         _require(isinstance(raw, dict), source, "a mapping", type(raw).__name__)
+        if OVERRIDES in raw:
+            raise ParamsError(
+                f"params {OVERRIDES}: {raw[OVERRIDES]!r} makes this a profile of changes to another one; "
+                "load_params(path) or read_profile(path) resolves it, Params.parse takes complete parameters"
+            )
         for key in ("profile", "seed", "environments", "samples", "model", "pretrain", "heads", "policies"):
             _require(key in raw, f"{key}", "a value (the section is required)", None)
+        seed = raw["seed"]
+        _require(isinstance(seed, int) and not isinstance(seed, bool), "seed", "an integer", seed)
+        _require(
+            isinstance(raw["environments"], dict), "environments", "a mapping of environments", raw["environments"]
+        )
         environments = {k: EnvironmentParams.parse(v, f"environments.{k}") for k, v in raw["environments"].items()}
         pretrain = raw["pretrain"]
         _require(isinstance(pretrain, dict) and "runs" in pretrain, "pretrain.runs", "a mapping of runs", pretrain)
         _fields(_PretrainSection, pretrain, "pretrain")
         runs = {k: RunParams.parse(v, f"pretrain.runs.{k}", environments) for k, v in pretrain["runs"].items()}
+        _require(isinstance(raw["policies"], dict), "policies", "a mapping of policies", raw["policies"])
         policies = {k: PolicyParams.parse(v, f"policies.{k}", runs, environments) for k, v in raw["policies"].items()}
         _require("augment" not in raw, "augment", "no section (it is per environment: pretrain.augment)", raw)
+        _require(isinstance(raw["samples"], dict), "samples", "a mapping of SampleConfig fields", raw["samples"])
         samples = dict(raw["samples"])
+        targets = _targets(samples.pop("targets", "stride"), environments)
+        samples = _config(_config_classes()["samples"], samples, "samples", {"chain": ("full", "each run sets it")})
+        heads = _fields(_HeadsSection, raw["heads"] or {}, "heads")
+        pretrain_train = _train(pretrain.get("train"), "pretrain.train", seed)
+        _policy_names(policies, runs, pretrain_train)
         return cls(
             profile=str(raw["profile"]),
-            seed=int(raw["seed"]),
+            seed=seed,
             environments=environments,
             samples=samples,
-            targets=_targets(samples.pop("targets", "stride"), environments),
+            targets=targets,
             augment=_augment(pretrain.get("augment") or {}, environments),
             mix_weights=_mix_weights(pretrain.get("mix_weights") or {}, environments),
-            model=dict(raw["model"]),
-            pretrain_train=dict(pretrain.get("train", {})),
+            model=_model(raw["model"], samples, runs),
+            pretrain_train=pretrain_train,
             runs=runs,
-            head_train=dict(raw["heads"].get("train", {})),
+            head_train=_train(heads.get("train"), "heads.train", seed),
             policies=policies,
-            execution=dict(raw.get("execution", {})),
-            openx=OpenXParams.parse(raw["openx"], "openx", environments) if raw.get("openx") else None,
-            image_free=_image_free(raw.get("image_free")),
+            execution=_config(_config_classes()["execution"], raw.get("execution"), "execution"),
+            openx=OpenXParams.parse(raw["openx"], "openx", environments, seed) if raw.get("openx") else None,
+            image_free=_image_free(raw.get("image_free"), samples, seed),
             raw=raw,
         )
+
+
+_NAMED_VALUE = re.compile(r"(step|data)(\d+)")  # a dash-separated part of a policy name that states a value
+
+
+def _policy_names(policies: dict[str, PolicyParams], runs: dict[str, RunParams], train: dict) -> None:
+    """A policy name's `-stepN` is its backbone_step, `-dataN` its data_fraction in percent; every backbone_step
+    is a checkpoint its run keeps (one of pretrain.train.keep_steps, or its last step)."""
+    defaults = {f.name: f.default for f in fields(_config_classes()["train"])}
+    keep = tuple(train.get("keep_steps", defaults["keep_steps"]))
+    for name, policy in policies.items():
+        path = f"policies.{name}"
+        for part in name.split("-")[1:]:
+            match = _NAMED_VALUE.fullmatch(part)
+            if match is None:
+                continue
+            kind, number = match.group(1), int(match.group(2))
+            if kind == "step" and policy.backbone_step != number:
+                raise ParamsError(
+                    f"params {path}.backbone_step: the name {name!r} says step {number}, "
+                    f"but backbone_step is {policy.backbone_step!r}"
+                )
+            if kind == "data" and not math.isclose(policy.data_fraction, number / 100):
+                raise ParamsError(
+                    f"params {path}.data_fraction: the name {name!r} says {number}% of the data "
+                    f"({number / 100:g}), but data_fraction is {policy.data_fraction!r}"
+                )
+        step = policy.backbone_step
+        if step is not None:
+            last = runs[policy.backbone].steps or train.get("steps", defaults["steps"])
+            _require(
+                step in keep or step == last,
+                f"{path}.backbone_step",
+                f"a step whose checkpoint run {policy.backbone!r} keeps: one of pretrain.train.keep_steps "
+                f"{list(keep)} or its last step ({last})",
+                step,
+            )
 
 
 def _targets(raw: Any, environments: dict) -> dict[str, str]:
@@ -264,6 +492,7 @@ def _augment(raw: Any, environments: dict) -> dict[str, dict]:
     for env, settings in raw.items():
         _require(env in environments, "pretrain.augment", f"environments of {sorted(environments)}", env)
         _require(isinstance(settings, dict), f"pretrain.augment.{env}", "vkt_data.AugmentConfig fields", settings)
+        _config(_config_classes()["augment"], settings, f"pretrain.augment.{env}")
     return dict(raw)
 
 
@@ -286,16 +515,63 @@ class _PretrainSection:
     mix_weights: dict = field(default_factory=dict)  # environment -> odds in a general run's batches (default 1)
 
 
-def _image_free(raw: Any) -> dict | None:
+def _image_free(raw: Any, samples: dict, seed: int) -> dict | None:
     if raw is None:
         return None
     raw = _fields(_ImageFreeSection, raw, "image_free")
-    train = dict(raw.get("train", {}))
-    for fixed in ("horizon", "seed"):
-        _require(
-            fixed not in train, f"image_free.train.{fixed}", "no value (samples and seed fix it)", train.get(fixed)
-        )
-    return {"train": train}
+    fixed = {
+        "horizon": (samples.get("horizon", 10), "samples and seed fix it"),
+        "seed": (seed, "samples and seed fix it"),
+    }
+    return {"train": _config(_config_classes()["image_free"], raw.get("train"), "image_free.train", fixed)}
+
+
+@dataclass(frozen=True)
+class _HeadsSection:
+    train: dict = field(default_factory=dict)  # vkt_train.TrainConfig fields for head fitting
+
+
+# model fields each run sets from its samples and its variant (pretrain.model_config): not the profile's to set
+_MODEL_FIXED = {
+    "variant": "each run's variant sets it",
+    "horizon": "samples.horizon sets it",
+    "n_points": "samples.n_points sets it",
+    "action_dims": "BCT's environments set it",
+}
+
+
+def _model(raw: Any, samples: dict, runs: dict[str, RunParams]) -> dict:
+    """model: a vkt_model preset and its nested overrides, validated by building the VKTConfig of every run as
+    `pretrain.model_config` will (the run's variant and loss, samples' horizon and points), so a wrong model
+    field fails at load naming its params path (`model.vision.width`)."""
+    from vkt_model.config import PRESETS, VKTConfig, preset
+
+    _require(isinstance(raw, dict), "model", "a mapping: a preset and its overrides", raw)
+    overrides = {k: v for k, v in raw.items() if k != "preset"}
+    name = raw.get("preset", "default")
+    _require(isinstance(name, str) and name in PRESETS, "model.preset", f"one of {sorted(PRESETS)}", name)
+    for key, why in _MODEL_FIXED.items():
+        _require(key not in overrides, f"model.{key}", f"no value ({why})", overrides.get(key))
+    _unknown_keys(overrides, [f.name for f in fields(VKTConfig) if f.name not in _MODEL_FIXED], "model")
+    _check_types(VKTConfig, overrides, "model")
+    owners = {name: f"model.{part}" for name, part in (("VisionConfig", "vision"), ("TextConfig", "text"))}
+    owners |= {"LossConfig": "model.loss", "VKTConfig": "model"}  # the error's owner -> its params path
+    defaults = _config_classes()["samples"]()
+    shape = {
+        "horizon": samples.get("horizon", defaults.horizon),
+        "n_points": samples.get("n_points", defaults.n_points),
+    }
+    for variant, loss in sorted({(run.variant, run.loss) for run in runs.values()}, key=str) or [("vkt", None)]:
+        changes = dict(overrides, variant=variant, **shape)
+        if variant == "bct":
+            changes["action_dims"] = (1,)
+        if loss is not None:
+            changes["loss"] = {**changes.get("loss", {}), "backend": loss}
+        try:
+            preset(name, **changes)
+        except (ValueError, TypeError) as err:
+            raise _named(err, owners) from err
+    return dict(raw)
 
 
 @dataclass(frozen=True)
@@ -306,28 +582,116 @@ class _ImageFreeSection:
 IMAGE_FREE = "image_free"  # policy names image_free-<environment>: the image-free baseline of each environment
 
 
-def load_params(path: str | Path = "params.yaml") -> Params:
-    path = Path(path)
+OVERRIDES = "overrides"  # a profile's first key: the profile of its folder (experiments/) it changes
+INSTALLED = "params.yaml"  # what DVC reads, always complete: `install_profile` writes it
+
+
+def _read_yaml(path: Path) -> Any:
     if not path.is_file():
         raise FileNotFoundError(f"parameter file not found: {path}")
     try:
-        raw = yaml.safe_load(path.read_text())
+        return yaml.safe_load(path.read_text())
     except yaml.YAMLError as err:
         raise ParamsError(f"{path}: not valid YAML: {err}") from err
-    return Params.parse(raw, str(path))
 
 
-def install_profile(name: str, root: str | Path = ".") -> Path:
-    """Validate experiments/<name>.yaml and write it over params.yaml (atomically)."""
+def merge_profile(base: Any, changes: Any, path: str = "") -> Any:
+    """`changes` deep-merged onto `base` (neither is modified): a mapping merges key by key, null deletes the key,
+    any other value (a list too) replaces. Deleting a key `base` does not have is an error (a misspelt run or
+    policy would otherwise be kept silently); a mapping that replaces another value merges onto an empty one."""
+    if not isinstance(changes, dict):
+        return copy.deepcopy(changes)
+    merged = copy.deepcopy(base) if isinstance(base, dict) else {}
+    for key, value in changes.items():
+        where = f"{path}.{key}" if path else str(key)
+        if value is None:
+            if key not in merged:
+                raise ParamsError(f"params {where}: null deletes a key, but the profile overridden has none here")
+            del merged[key]
+        else:
+            merged[key] = merge_profile(merged.get(key), value, where)
+    return merged
+
+
+def _sources(path: Path) -> list[tuple[Path, Any]]:
+    """The chain of files a parameter file resolves from, the file itself first: (path, raw) each."""
+    chain = [(path, _read_yaml(path))]
+    while isinstance(chain[-1][1], dict) and OVERRIDES in chain[-1][1]:
+        file, raw = chain[-1]
+        name = raw[OVERRIDES]
+        where = f"{file} {OVERRIDES}"
+        _require(isinstance(name, str) and name != "", where, "the name of a profile beside it", name)
+        if file.name == INSTALLED:
+            raise ParamsError(
+                f"{file}: DVC reads params.yaml as it is, so it cannot override a profile ({OVERRIDES}: {name}): "
+                f"`vkt profile NAME` installs a profile there complete"
+            )
+        _require("profile" in raw, f"{file} profile", "the profile's own name (else it is the overridden one's)", None)
+        base = file.parent / f"{name}.yaml"
+        if not base.is_file():
+            known = sorted(p.stem for p in file.parent.glob("*.yaml"))
+            raise FileNotFoundError(f"{file}: {OVERRIDES} {name!r}, but there is no {base} (profiles: {known})")
+        if any(base.resolve() == seen.resolve() for seen, _ in chain):
+            cycle = " -> ".join(str(p) for p, _ in chain)
+            raise ParamsError(f"{file}: {OVERRIDES} {name!r} makes a cycle ({cycle} -> {base})")
+        chain.append((base, _read_yaml(base)))
+    return chain
+
+
+def _resolve(chain: list[tuple[Path, Any]]) -> Any:
+    (_, raw), *bases = chain
+    if not bases:
+        return raw
+    changes = {k: v for k, v in raw.items() if k != OVERRIDES}
+    _require(isinstance(bases[0][1], dict), str(bases[0][0]), "a mapping", type(bases[0][1]).__name__)
+    try:
+        return merge_profile(_resolve(bases), changes)
+    except ParamsError as err:
+        raise ParamsError(f"{chain[0][0]}: {err}") from err
+
+
+def read_profile(path: str | Path) -> Any:
+    """The complete raw parameters of a parameter file: params.yaml or a complete profile as written; a profile
+    with `overrides: NAME`, its changes merged onto experiments/NAME.yaml (itself resolved the same way)."""
+    return _resolve(_sources(Path(path)))
+
+
+def load_params(path: str | Path = INSTALLED) -> Params:
+    """params.yaml, or a profile of experiments/ (resolved), validated."""
+    return Params.parse(read_profile(path), str(path))
+
+
+def render_profile(name: str, root: str | Path = ".") -> str:
+    """The params.yaml that installs experiments/<name>.yaml, validated: a header naming its source, then the
+    profile verbatim when it is complete (the default: its comments too), else its resolved parameters."""
     root = Path(root)
     source = root / "experiments" / f"{name}.yaml"
     if not source.is_file():
         known = sorted(p.stem for p in (root / "experiments").glob("*.yaml"))
         raise FileNotFoundError(f"no profile {name!r}: {source} does not exist (profiles: {known})")
-    load_params(source)
-    target = root / "params.yaml"
+    chain = _sources(source)
+    raw = _resolve(chain)
+    Params.parse(raw, str(source))
+    files = [str(p.relative_to(root)) for p, _ in chain]
+    how = f"{files[0]}, copied verbatim" if len(files) == 1 else f"{files[0]} merged onto {' onto '.join(files[1:])}"
+    header = (
+        f"# params.yaml as `vkt profile {name}` installs it: {how}.\n"
+        "# DVC reads this file; the profiles live in experiments/: edit them there, then install again (an edit\n"
+        "# here, such as `dvc exp run --set-param` makes, lasts until the next install). `vkt profile default`\n"
+        "# (or `git checkout params.yaml`) restores the default.\n\n"
+    )
+    if len(chain) == 1:
+        return header + source.read_text()
+    return header + yaml.safe_dump(raw, sort_keys=False, default_flow_style=None, width=120)
+
+
+def install_profile(name: str, root: str | Path = ".") -> Path:
+    """Validate experiments/<name>.yaml and write it over params.yaml, complete (atomically): `render_profile`."""
+    root = Path(root)
+    text = render_profile(name, root)
+    target = root / INSTALLED
     fd, tmp = tempfile.mkstemp(dir=root, prefix=".params.", suffix=".yaml")
     with os.fdopen(fd, "w") as f:
-        f.write(source.read_text())
+        f.write(text)
     os.replace(tmp, target)
     return target

@@ -20,6 +20,7 @@ import os
 import tempfile
 from pathlib import Path
 
+from vkt_envs.evaluation import read_record
 from vkt_pipeline.params import IMAGE_FREE, Params, PolicyParams
 from vkt_pipeline.workspace import RESULTS_CSV, eval_record, pretrain_dir
 
@@ -107,7 +108,11 @@ def aggregate(params: Params) -> int:
             path = eval_record(name, run)
             if not path.is_file():
                 raise FileNotFoundError(f"evaluation record missing: {path} (run `vkt evaluate {name}`)")
-            rows.extend(record_rows(json.loads(path.read_text()), columns))
+            record = read_record(path)
+            try:
+                rows.extend(record_rows(record, columns))
+            except (KeyError, TypeError, ValueError) as err:
+                raise ValueError(f"{path}: not an evaluation record ({type(err).__name__}: {err})") from err
     RESULTS_CSV.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=RESULTS_CSV.parent, prefix=".results.", suffix=".csv")
     with os.fdopen(fd, "w", newline="") as f:
