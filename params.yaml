@@ -1,7 +1,14 @@
-# The embedded default profile: what `make repro` runs on one 2-core CPU machine, end to end, with real numbers
-# at reduced scale (tiny CLIP towers trained from scratch, few demonstrations, few evaluation episodes).
-# experiments/smoke.yaml (CI) and experiments/paper.yaml (the paper's sizes) are complete alternatives:
-#   vkt profile paper        (installs it as params.yaml; `git checkout params.yaml` restores this one)
+# params.yaml as `vkt profile default` installs it: experiments/default.yaml, copied verbatim.
+# DVC reads this file; the profiles live in experiments/: edit them there, then install again (an edit
+# here, such as `dvc exp run --set-param` makes, lasts until the next install). `vkt profile default`
+# (or `git checkout params.yaml`) restores the default.
+
+# The default profile: what `make repro` runs on one 2-core CPU machine, end to end, with real numbers at reduced
+# scale (tiny CLIP towers trained from scratch, few demonstrations, few evaluation episodes). Its home is
+# experiments/default.yaml and params.yaml its installed copy: edit the former, then run `vkt profile default`.
+# experiments/smoke.yaml (CI) and experiments/paper.yaml (the paper's sizes) hold only what they change of it
+# (`overrides: default`), so a run or a policy added here is in every profile unless one deletes it (`name: null`):
+#   vkt profile paper        (installs it, resolved, as params.yaml; `vkt profile default` restores this one)
 profile: default
 seed: 0
 
@@ -76,7 +83,8 @@ pretrain:
 heads:
   train: {steps: 200, batch_size: 16, lr: 0.001, warmup_steps: 20, checkpoint_every: 100, log_every: 20}
 
-policies:  # backbone-environment; VKT policies fit a head, BCT policies use their own
+policies:  # backbone-environment; VKT policies fit a head, BCT policies use their own. A name's -stepN must be
+  # its backbone_step (one of keep_steps) and -dataN its data_fraction in percent: params check both
   vkt_general-aloha: {backbone: vkt_general, env: aloha}
   vkt_general-metaworld: {backbone: vkt_general, env: metaworld}
   vkt_general-calvin: {backbone: vkt_general, env: calvin}

@@ -9,14 +9,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-import yaml
 
 from vkt_chain import load_robot_spec, render_chain
 from vkt_chain.camera import Camera
 from vkt_data import ActionNormalisation
 from vkt_data.store import EpisodeStore, write_episode
 from vkt_heads import DeployedVKT, paper_head
-from vkt_pipeline.params import Params, ParamsError
+from vkt_pipeline.params import Params, ParamsError, read_profile
 from vkt_pipeline.policies import backbone_checkpoint, load_backbone
 from vkt_pipeline.stages.openx import openx_finetune, openx_prepare, openx_pretrain, robot_keypoints
 from vkt_train import load_weights
@@ -25,7 +24,7 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def smoke_params(**openx) -> Params:
-    raw = yaml.safe_load((ROOT / "experiments" / "smoke.yaml").read_text())
+    raw = read_profile(ROOT / "experiments" / "smoke.yaml")
     raw["openx"] = {
         "datasets": {"arm": {"source": "aloha", "camera": "cam1"}, "twin": {"source": "metaworld"}},
         "videos": 3,

@@ -15,7 +15,7 @@ import pytest
 import yaml
 
 from vkt_model.config import preset
-from vkt_pipeline.params import Params, ParamsError, install_profile, load_params
+from vkt_pipeline.params import Params, ParamsError, install_profile, load_params, read_profile
 from vkt_pipeline.stages.aggregate import aggregate, policy_columns, record_rows
 from vkt_pipeline.statistics import summarize
 from vkt_pipeline.workspace import RESULTS_CSV, eval_record, pretrain_dir
@@ -87,7 +87,7 @@ def test_a_general_run_draws_its_environments_by_their_mix_weights(tmp_path, mon
     from vkt_pipeline.stages import pretrain as stage
 
     monkeypatch.chdir(tmp_path)
-    raw = yaml.safe_load((ROOT / "experiments" / "smoke.yaml").read_text())
+    raw = read_profile(ROOT / "experiments" / "smoke.yaml")
     raw["pretrain"] |= {"mix_weights": {"aloha": 3.0}, "augment": {"calvin": {"degrees": 5.0}}}
     params = Params.parse(raw)
     for env in ("aloha", "metaworld", "calvin"):
@@ -122,13 +122,18 @@ def test_forecast_targets_table_sets_the_profiles_targets_against_the_runs_overr
     assert "keyframes (the run's targets) & 70.0 $\\pm$ 14.1" in table
 
 
-def test_install_profile_copies_a_validated_profile(tmp_path):
+def test_install_profile_installs_a_validated_profile(tmp_path):
     (tmp_path / "experiments").mkdir()
-    (tmp_path / "experiments" / "smoke.yaml").write_text((ROOT / "experiments" / "smoke.yaml").read_text())
+    for name in ("default", "smoke"):  # smoke overrides the default
+        (tmp_path / "experiments" / f"{name}.yaml").write_text((ROOT / "experiments" / f"{name}.yaml").read_text())
     install_profile("smoke", tmp_path)
     assert load_params(tmp_path / "params.yaml").profile == "smoke"
-    with pytest.raises(FileNotFoundError, match=r"no profile 'papr'.*profiles: \['smoke'\]"):
+    with pytest.raises(FileNotFoundError, match=r"no profile 'papr'.*profiles: \['default', 'smoke'\]"):
         install_profile("papr", tmp_path)
+    (tmp_path / "experiments" / "bad.yaml").write_text("overrides: default\nprofile: bad\nseed: '1'\n")
+    with pytest.raises(ParamsError, match=r"params seed: expected an integer, got '1'"):
+        install_profile("bad", tmp_path)  # refused, and params.yaml kept
+    assert load_params(tmp_path / "params.yaml").profile == "smoke"
 
 
 def test_bootstrap_interval_brackets_the_mean():

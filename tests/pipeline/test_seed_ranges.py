@@ -19,7 +19,7 @@ from vkt_envs.metaworld.env import MetaWorldSuite
 from vkt_envs.protocols import Observation, StepResult
 from vkt_envs.recording import ATTEMPTS, task_seed
 from vkt_envs.seeds import DEMONSTRATION, EVALUATION, demonstration_seed, evaluation_seed
-from vkt_pipeline.params import Params, ParamsError, load_params
+from vkt_pipeline.params import Params, ParamsError, load_params, read_profile
 from vkt_pipeline.policies import POLICY_FILE
 from vkt_pipeline.stages import evaluate as evaluate_stage
 from vkt_pipeline.workspace import policy_dir
@@ -114,7 +114,7 @@ def test_a_seed_outside_its_range_is_refused():
         demo_seed(EVALUATION.start - 1, 0, 1)
     with pytest.raises(ValueError, match=r"evaluation seed 1000 is outside \[1073741824, 2147483648\)"):
         evaluation_seed(1000)
-    raw = yaml.safe_load((ROOT / "experiments" / "paper.yaml").read_text())
+    raw = read_profile(ROOT / "experiments" / "paper.yaml")
     raw["environments"]["kuka"]["eval_start_seed"] = 1000  # the old default: the layout of a demonstration
     with pytest.raises(ParamsError, match=r"environments\.kuka\.eval_start_seed: expected an evaluation seed"):
         Params.parse(raw)

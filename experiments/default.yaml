@@ -1,0 +1,122 @@
+# The default profile: what `make repro` runs on one 2-core CPU machine, end to end, with real numbers at reduced
+# scale (tiny CLIP towers trained from scratch, few demonstrations, few evaluation episodes). Its home is
+# experiments/default.yaml and params.yaml its installed copy: edit the former, then run `vkt profile default`.
+# experiments/smoke.yaml (CI) and experiments/paper.yaml (the paper's sizes) hold only what they change of it
+# (`overrides: default`), so a run or a policy added here is in every profile unless one deletes it (`name: null`):
+#   vkt profile paper        (installs it, resolved, as params.yaml; `vkt profile default` restores this one)
+profile: default
+seed: 0
+
+environments:  # each: how `prepare` records it and how `evaluate` runs it (vkt_envs registry names)
+  aloha:
+    env: aloha
+    options: {cameras: [top], width: 64, height: 48}
+    demos_per_task: 8
+    eval_runs: 3          # the paper: 3 runs x 100 episodes
+    eval_episodes: 4
+  metaworld:  # RLBench's stand-in; the paper profile runs all 17 tasks
+    env: metaworld
+    options: {cameras: [front, left, right], width: 64, height: 64}
+    tasks: [button-press, drawer-open, faucet-open, door-close, push]
+    demos_per_task: 4
+    eval_runs: 3          # the paper: 5 runs x 25 episodes per task
+    eval_episodes: 1
+    eval_max_steps: 150   # these five experts finish in 53-89 steps; the environment's own limit is 300
+  calvin:  # Calvin D's stand-in: play data, 5-task chains
+    env: calvin
+    options: {width: 64, height: 64}
+    demos_per_task: 12    # play episodes of 5 subtasks
+    eval_runs: 3          # the paper: 3 runs x 1000 chains
+    eval_episodes: 4
+  kuka:  # the real Kuka's stand-in
+    env: kuka
+    options: {width: 64, height: 64}
+    record_options: {record_frames: true}
+    tasks: [cup_into_blue_box, ball_into_red_box, orange_into_blue_box]
+    demos_per_task: 3     # the paper: 5 per pair, 18 pairs
+    eval_runs: 1
+    eval_episodes: 6      # the paper: 65 trials
+
+samples:  # vkt_data.SampleConfig
+  horizon: 8              # T
+  stride: 2
+  image_size: 48
+  n_points: 32            # N
+  targets: stride         # the forecast chains: "stride", "keyframes", "subtask", or per env ({metaworld: keyframes})
+
+model:  # a vkt_model preset and its overrides (the run sets variant, horizon, n_points, action sizes)
+  preset: default
+  dim: 64
+  depth: 2
+  mlp_dim: 128
+  cross_attention_dim: 32
+  point_head_hidden: 128
+  vision: {image_size: 48, patch_size: 8, width: 64, layers: 2, heads: 2, mlp_dim: 128}
+  text: {width: 64, layers: 1, heads: 2, mlp_dim: 128}
+  loss: {backend: exact}
+
+pretrain:
+  train: {steps: 300, batch_size: 16, lr: 0.0005, warmup_steps: 30, checkpoint_every: 100, keep_steps: [100], log_every: 20}
+  augment: {}      # environment -> vkt_data.AugmentConfig fields: 2D augmentation of its samples (none here)
+  mix_weights: {aloha: 1.0, metaworld: 1.0, calvin: 1.0}  # odds of each environment in a general run
+  runs:
+    vkt_general: {variant: vkt, envs: [aloha, metaworld, calvin]}
+    bct_general: {variant: bct, envs: [aloha, metaworld, calvin]}
+    vkt_specialized_aloha: {variant: vkt, envs: [aloha]}
+    bct_specialized_aloha: {variant: bct, envs: [aloha]}
+    vkt_specialized_metaworld: {variant: vkt, envs: [metaworld]}
+    bct_specialized_metaworld: {variant: bct, envs: [metaworld]}
+    vkt_specialized_calvin: {variant: vkt, envs: [calvin]}
+    bct_specialized_calvin: {variant: bct, envs: [calvin]}
+    vkt_specialized_kuka: {variant: vkt, envs: [kuka]}
+    bct_specialized_kuka: {variant: bct, envs: [kuka]}
+    vkt_general_end_effector: {variant: vkt, envs: [aloha, metaworld, calvin], chain: end_effector}
+    vkt_single_view_metaworld: {variant: single_view, envs: [metaworld]}
+    vkt_general_chamfer: {variant: vkt, envs: [aloha, metaworld, calvin], loss: chamfer}  # EMD vs Chamfer
+    vkt_specialized_metaworld_targets: {variant: vkt, envs: [metaworld], targets: keyframes}  # vs samples.targets
+
+heads:
+  train: {steps: 200, batch_size: 16, lr: 0.001, warmup_steps: 20, checkpoint_every: 100, log_every: 20}
+
+policies:  # backbone-environment; VKT policies fit a head, BCT policies use their own. A name's -stepN must be
+  # its backbone_step (one of keep_steps) and -dataN its data_fraction in percent: params check both
+  vkt_general-aloha: {backbone: vkt_general, env: aloha}
+  vkt_general-metaworld: {backbone: vkt_general, env: metaworld}
+  vkt_general-calvin: {backbone: vkt_general, env: calvin}
+  bct_general-aloha: {backbone: bct_general, env: aloha}
+  bct_general-metaworld: {backbone: bct_general, env: metaworld}
+  bct_general-calvin: {backbone: bct_general, env: calvin}
+  vkt_specialized-aloha: {backbone: vkt_specialized_aloha, env: aloha}
+  bct_specialized-aloha: {backbone: bct_specialized_aloha, env: aloha}
+  vkt_specialized-metaworld: {backbone: vkt_specialized_metaworld, env: metaworld}
+  bct_specialized-metaworld: {backbone: bct_specialized_metaworld, env: metaworld}
+  vkt_specialized-calvin: {backbone: vkt_specialized_calvin, env: calvin}
+  bct_specialized-calvin: {backbone: bct_specialized_calvin, env: calvin}
+  vkt_specialized-kuka: {backbone: vkt_specialized_kuka, env: kuka}
+  bct_specialized-kuka: {backbone: bct_specialized_kuka, env: kuka}
+  vkt_end_effector-aloha: {backbone: vkt_general_end_effector, env: aloha}
+  vkt_end_effector-metaworld: {backbone: vkt_general_end_effector, env: metaworld}
+  vkt_end_effector-calvin: {backbone: vkt_general_end_effector, env: calvin}
+  vkt_single_view-metaworld: {backbone: vkt_single_view_metaworld, env: metaworld}
+  vkt_chamfer-metaworld: {backbone: vkt_general_chamfer, env: metaworld}
+  vkt_targets-metaworld: {backbone: vkt_specialized_metaworld_targets, env: metaworld}
+  vkt_specialized-calvin-data25: {backbone: vkt_specialized_calvin, env: calvin, data_fraction: 0.25}
+  vkt_specialized-calvin-step100: {backbone: vkt_specialized_calvin, env: calvin, backbone_step: 100}
+
+execution: {execute: 4}  # vkt_heads.ExecutionConfig: actions executed per prediction (or ensemble: true)
+
+image_free:  # per environment, the image-free baseline (joints + instruction -> actions) shown beside every result
+  train: {hidden: 128, layers: 2, steps: 1500, batch_size: 256, lr: 0.001}  # vkt_heads.ImageFreeConfig
+
+openx:  # the Open-X stand-in (paper Sec. 4.4): keypoint-annotated videos of four robots, no robot model in training
+  datasets:  # name: the recorded environment annotated, in one view (Open-X keeps one canonical view)
+    aloha: {source: aloha, camera: top}
+    metaworld: {source: metaworld, camera: front}
+    calvin: {source: calvin, camera: static}
+    kuka: {source: kuka, camera: front}
+  videos: 8               # per dataset (the paper: 80 videos over four datasets)
+  validation_videos: 2    # the last ones: held out for the action L1
+  frame_stride: 1         # annotate every k-th frame
+  annotation_noise: 1.0   # pixels: the annotators' clicking error (std)
+  pretrain: {steps: 200, batch_size: 16, lr: 0.0005, warmup_steps: 20, checkpoint_every: 100, log_every: 20}
+  finetune: {steps: 100, batch_size: 16, lr: 0.0005, warmup_steps: 10, checkpoint_every: 50, log_every: 10}

@@ -1,0 +1,195 @@
+"""Profiles: one home per value. experiments/default.yaml is the default, params.yaml its installed copy; the other
+profiles hold only what they change of it; policy names agree with the values they state; `dvc exp` works on the
+installed default."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+from vkt_pipeline.params import (
+    OVERRIDES,
+    Params,
+    ParamsError,
+    install_profile,
+    load_params,
+    merge_profile,
+    read_profile,
+    render_profile,
+)
+
+ROOT = Path(__file__).resolve().parents[2]
+EXPERIMENTS = ROOT / "experiments"
+OVERRIDING = sorted(p for p in EXPERIMENTS.glob("*.yaml") if OVERRIDES in yaml.safe_load(p.read_text()))
+
+
+def experiments_copy(root: Path) -> Path:
+    shutil.copytree(EXPERIMENTS, root / "experiments")
+    return root
+
+
+def test_params_yaml_is_the_installed_default():
+    assert (ROOT / "params.yaml").read_text() == render_profile("default", ROOT), (
+        "params.yaml is not what `vkt profile default` writes: edit the default in experiments/default.yaml, "
+        "then run `vkt profile default`"
+    )
+    assert OVERRIDES not in yaml.safe_load((EXPERIMENTS / "default.yaml").read_text())  # the one complete profile
+
+
+@pytest.mark.parametrize("path", OVERRIDING, ids=lambda p: p.stem)
+def test_a_profile_holds_only_what_it_changes_of_the_default(path):
+    changes = yaml.safe_load(path.read_text())
+    assert changes[OVERRIDES] == "default" and changes["profile"] == path.stem
+    default = yaml.safe_load((EXPERIMENTS / "default.yaml").read_text())
+
+    def repeated(change, base, where):
+        if isinstance(change, dict) and isinstance(base, dict):
+            return [r for k, v in change.items() if k in base for r in repeated(v, base[k], f"{where}.{k}")]
+        return [where] if change == base and type(change) is type(base) else []
+
+    copies = [r for k, v in changes.items() if k in default for r in repeated(v, default[k], k)]
+    assert not copies, f"{path.name} repeats the default's values at {copies}: leave them out"
+    params = load_params(path)
+    assert params.profile == path.stem and params.raw == read_profile(path) and OVERRIDES not in params.raw
+
+
+def test_a_run_and_a_policy_added_to_the_default_are_in_every_profile(tmp_path):
+    root = experiments_copy(tmp_path)
+    default = yaml.safe_load((root / "experiments" / "default.yaml").read_text())
+    default["pretrain"]["runs"]["vkt_new"] = {"variant": "vkt", "envs": ["calvin"]}
+    default["policies"]["vkt_new-calvin"] = {"backbone": "vkt_new", "env": "calvin"}
+    (root / "experiments" / "default.yaml").write_text(yaml.safe_dump(default, sort_keys=False))
+    for name in ("default", *(p.stem for p in OVERRIDING)):
+        params = load_params(root / "experiments" / f"{name}.yaml")
+        assert params.runs["vkt_new"].envs == ("calvin",) and params.policies["vkt_new-calvin"].backbone == "vkt_new"
+
+
+def test_merging_merges_mappings_replaces_other_values_and_deletes_with_null():
+    base = {"a": {"x": 1, "y": [1, 2], "z": {"deep": 1}}, "b": "keep", "c": {"gone": 1}}
+    changes = {"a": {"y": [3], "z": {"more": 2}, "x": None}, "c": None, "d": {"new": True}, "b": {"now": "a map"}}
+    merged = merge_profile(base, changes)
+    assert merged == {"a": {"y": [3], "z": {"deep": 1, "more": 2}}, "b": {"now": "a map"}, "d": {"new": True}}
+    assert base["a"]["x"] == 1 and "c" in base  # neither input is changed
+    with pytest.raises(ParamsError, match=r"params policies\.vkt_typo: null deletes a key, but the profile"):
+        merge_profile({"policies": {"vkt_general-aloha": {}}}, {"policies": {"vkt_typo": None}})
+
+
+def test_resolving_a_profile_refuses_what_it_cannot_resolve(tmp_path):
+    root = experiments_copy(tmp_path)
+    write = lambda name, raw: (root / "experiments" / f"{name}.yaml").write_text(yaml.safe_dump(raw))  # noqa: E731
+    write("loop_a", {OVERRIDES: "loop_b", "profile": "loop_a"})
+    write("loop_b", {OVERRIDES: "loop_a", "profile": "loop_b"})
+    cycle = r"loop_b\.yaml: overrides 'loop_a' makes a cycle \(.*loop_a\.yaml -> .*loop_b\.yaml -> .*loop_a\.yaml\)"
+    with pytest.raises(ParamsError, match=cycle):
+        load_params(root / "experiments" / "loop_a.yaml")
+    write("nameless", {OVERRIDES: "default", "seed": 1})
+    with pytest.raises(ParamsError, match=r"nameless\.yaml profile: expected the profile's own name"):
+        load_params(root / "experiments" / "nameless.yaml")
+    write("orphan", {OVERRIDES: "defualt", "profile": "orphan"})
+    with pytest.raises(FileNotFoundError, match=r"overrides 'defualt', but there is no .*defualt\.yaml"):
+        load_params(root / "experiments" / "orphan.yaml")
+    write("typo", {OVERRIDES: "default", "profile": "typo", "policies": {"vkt_typo-aloha": None}})
+    with pytest.raises(ParamsError, match=r"typo\.yaml: params policies\.vkt_typo-aloha: null deletes a key"):
+        load_params(root / "experiments" / "typo.yaml")
+    (root / "params.yaml").write_text((EXPERIMENTS / "smoke.yaml").read_text())  # a profile's changes, uninstalled
+    with pytest.raises(ParamsError, match=r"DVC reads params\.yaml as it is, so it cannot override a profile"):
+        load_params(root / "params.yaml")
+    with pytest.raises(ParamsError, match=r"params overrides: 'default' makes this a profile of changes"):
+        Params.parse(yaml.safe_load((EXPERIMENTS / "smoke.yaml").read_text()))
+
+
+def test_installing_writes_the_resolved_profile_and_the_default_restores_it(tmp_path):
+    root = experiments_copy(tmp_path)
+    for path in OVERRIDING:
+        install_profile(path.stem, root)
+        installed = yaml.safe_load((root / "params.yaml").read_text())
+        assert installed == read_profile(path) and OVERRIDES not in installed  # complete: what DVC reads
+        header = (root / "params.yaml").read_text().splitlines()[0]
+        assert f"`vkt profile {path.stem}`" in header and f"{path.name} merged onto experiments/default.yaml" in header
+    install_profile("default", root)
+    assert (root / "params.yaml").read_text() == (ROOT / "params.yaml").read_text()
+    with pytest.raises(FileNotFoundError, match=r"no profile 'papr'.*profiles: \['default', 'paper', 'smoke'\]"):
+        install_profile("papr", root)
+
+
+def test_policy_names_agree_with_the_values_they_state():
+    default = read_profile(EXPERIMENTS / "default.yaml")
+    policy = default["policies"]["vkt_specialized-calvin-step100"]
+    for step in (200, None):  # None: the key deleted, the last step
+        raw = merge_profile(default, {"policies": {"vkt_specialized-calvin-step100": {"backbone_step": step}}})
+        message = r"policies\.vkt_specialized-calvin-step100\.backbone_step: the name .* says step 100, but "
+        with pytest.raises(ParamsError, match=message + rf"backbone_step is {step}$"):
+            Params.parse(raw)
+    raw = merge_profile(default, {"policies": {"vkt_specialized-calvin-data25": {"data_fraction": 0.5}}})
+    message = r"calvin-data25\.data_fraction: the name .* says 25% of the data \(0\.25\), but data_fraction is 0\.5"
+    with pytest.raises(ParamsError, match=message):
+        Params.parse(raw)
+    raw = merge_profile(default, {"pretrain": {"train": {"keep_steps": [200]}}})  # step 100 is no longer kept
+    with pytest.raises(ParamsError, match=r"step100\.backbone_step: expected a step whose checkpoint run .* keeps"):
+        Params.parse(raw)
+    last = dict(policy, backbone_step=300)  # the last step is always kept, whatever the name
+    assert Params.parse(merge_profile(default, {"policies": {"vkt_calvin-last": last}})).policies["vkt_calvin-last"]
+
+
+def _repository_copy(folder: Path) -> Path:
+    """The working tree's versions of the repository's files that git tracks or would (not the ignored ones)."""
+    listed = subprocess.run(
+        ["git", "-C", str(ROOT), "ls-files", "-z", "--cached", "--others", "--exclude-standard"],
+        capture_output=True,
+        text=True,
+    )
+    if listed.returncode != 0:
+        pytest.skip(f"not a git checkout: {listed.stderr.strip()}")
+    for name in filter(None, listed.stdout.split("\0")):
+        source = ROOT / name
+        if source.is_file():  # a tracked file deleted in the working tree is not copied
+            (folder / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(source, folder / name)
+    return folder
+
+
+@pytest.mark.slow
+@pytest.mark.sim
+def test_dvc_exp_runs_an_experiment_of_the_default_profile_and_shows_it(tmp_path):
+    """`dvc exp run --set-param` on the installed default (a stage's params of it, one cheap stage) and `dvc exp
+    show`, in a committed git copy of the repository."""
+    repo = _repository_copy(tmp_path / "repo")
+    env = {k: v for k, v in os.environ.items() if not k.startswith("DVC_")}
+    env |= {
+        "PATH": f"{Path(sys.executable).parent}:{env['PATH']}",
+        "PYTHONPATH": os.pathsep.join(sorted(str(p) for p in (repo / "packages").glob("*/src"))),
+        "OMP_NUM_THREADS": "1",
+        "DVC_NO_ANALYTICS": "1",
+        "DVC_SITE_CACHE_DIR": str(tmp_path / "dvc-site"),
+        **{f"GIT_{who}_{what}": value for who in ("AUTHOR", "COMMITTER") for what, value in
+           (("NAME", "vkt test"), ("EMAIL", "vkt@example.invalid"))},
+    }  # fmt: skip
+
+    def run(*command: str) -> str:
+        done = subprocess.run(command, cwd=repo, env=env, capture_output=True, text=True)
+        assert done.returncode == 0, f"{' '.join(command)} failed:\n{(done.stdout + done.stderr)[-6000:]}"
+        return done.stdout
+
+    run("git", "init", "-q")
+    run("git", "add", "-A")
+    run("git", "commit", "-q", "-m", "the repository")
+    baseline = run("git", "rev-parse", "HEAD").strip()
+    changes = ["seed=3", "environments.kuka.demos_per_task=1", "environments.kuka.tasks=[cup_into_blue_box]"]
+    run("dvc", "exp", "run", *(f"--set-param={c}" for c in changes), "prepare@kuka")
+    assert (repo / "data" / "kuka" / "prepare.json").is_file()  # the stage ran, and its outputs are applied
+    shown = json.loads(run("dvc", "exp", "show", "--json"))
+    (base,) = [entry for entry in shown if entry["rev"] == baseline]
+    assert base["data"]["params"]["params.yaml"]["data"]["seed"] == 0
+    experiments = [rev for exp in base.get("experiments") or [] for rev in exp["revs"]]
+    assert len(experiments) == 1, experiments
+    params = experiments[0]["data"]["params"]["params.yaml"]["data"]
+    assert params["seed"] == 3 and params["profile"] == "default"
+    assert params["environments"]["kuka"]["demos_per_task"] == 1
+    assert params["environments"]["kuka"]["tasks"] == ["cup_into_blue_box"]
