@@ -21,7 +21,8 @@ stages:
         - samples.n_points
         - environments.${key}
       outs:
-        - data/${key}
+        - data/${key}:
+            persist: true  # DVC keeps it when it reruns the stage: the stage resumes or starts again (cli.py)
 
   pretrain:
     foreach: ${pretrain.runs}
@@ -53,7 +54,8 @@ stages:
         - pretrain.mix_weights
         - pretrain.runs.${key}
       outs:
-        - runs/pretrain/${key}
+        - runs/pretrain/${key}:
+            persist: true  # as prepare's: a killed run resumes from its checkpoints
 
   fit_head:
     foreach: ${policies}
@@ -85,7 +87,8 @@ stages:
         - pretrain.runs.${item.backbone}  # its forecast targets and chain
         - policies.${key}
       outs:
-        - runs/policies/${key}
+        - runs/policies/${key}:
+            persist: true  # as prepare's
 
   evaluate:
     foreach: ${policies}
@@ -110,7 +113,8 @@ stages:
         - execution
         - environments.${item.env}
       outs:
-        - results/eval/${key}
+        - results/eval/${key}:
+            persist: true  # as prepare's: a killed evaluation keeps its finished runs
 
   fit_image_free:  # the no-vision reference: joints + instruction -> actions, per environment
     foreach: ${environments}
@@ -163,7 +167,8 @@ stages:
         - execution
         - environments.${key}
       outs:
-        - results/eval/image_free-${key}
+        - results/eval/image_free-${key}:
+            persist: true  # as prepare's
 
   openx_prepare:  # the Open-X stand-ins: recorded videos annotated with 2D keypoints, read back by the importer
     foreach: ${openx.datasets}
@@ -270,6 +275,8 @@ stages:
       - packages/model/src/vkt_model
       - packages/train/src/vkt_train
       - packages/envs/src/vkt_envs/__init__.py
+      - packages/envs/src/vkt_envs/evaluation.py  # read_record
+      - packages/envs/src/vkt_envs/protocols.py
       - packages/envs/src/vkt_envs/seeds.py
       - packages/pipeline/src/vkt_pipeline/__init__.py
       - packages/pipeline/src/vkt_pipeline/cli.py

@@ -32,6 +32,7 @@ import yaml
 ROOT = Path(__file__).resolve().parents[2]
 PACKAGES = ROOT / "packages"
 CLI_MODULE = "vkt_pipeline.cli"
+VALIDATION_ONLY = "# validates params only"  # the comment that marks a function as checking params alone
 RESOURCE = re.compile(r"^(vkt_\w+):([\w./-]+)$")  # `vkt_envs:kuka/assets/iiwa_wsg50.yaml`, as load_robot_spec reads
 
 
@@ -91,7 +92,8 @@ class ImportGraph:
         pending = list(self.tree(module).body if nodes is None else nodes)
         while pending:
             node = pending.pop()
-            if not deferred and isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+            function = isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef)
+            if function and (not deferred or self.validates_params_only(module, node)):
                 continue
             if isinstance(node, ast.Import):
                 for alias in node.names:
@@ -106,6 +108,13 @@ class ImportGraph:
             for constant in self.strings(module):
                 found.update(self.executed(constant) if constant in self.modules else [])
         return found
+
+    def validates_params_only(self, module: str, node: ast.FunctionDef | ast.AsyncFunctionDef) -> bool:
+        """A function marked by the comment line above it as checking params alone (params.py builds other
+        packages' config classes to validate a file): its imports decide no stage's output, so they are no
+        stage's dependency. The mark is the one exception to following every import."""
+        above = self.modules[module].read_text().splitlines()[node.lineno - 2 - len(node.decorator_list)]
+        return above.strip().startswith(VALIDATION_ONLY)
 
     def strings(self, module: str) -> set[str]:
         return {

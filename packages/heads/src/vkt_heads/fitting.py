@@ -66,12 +66,14 @@ def fit_head(
     run: str | Path,
     data_fraction: float = 1.0,
     record: dict | None = None,
+    fresh: bool = False,
 ) -> TrainResult:
-    """Train `model`'s head on the datasets' samples; its action normalisation is saved beside the checkpoints."""
-    model.normalisation.save(Path(run))
+    """Train `model`'s head on the datasets' samples; its action normalisation is saved beside the checkpoints
+    once training is done (so a resume the trainer refuses, ResumeMismatch, leaves the run's own in place).
+    A run folder with checkpoints resumes from them; `fresh=True` deletes them first (see vkt_train.train)."""
     subsets = [episode_fraction(d, data_fraction) for d in datasets]
     weights = [len(s) for s in subsets]  # one environment at a time in the paper; several mix by size
-    return train(
+    result = train(
         model,
         head_loss,
         subsets,
@@ -80,4 +82,7 @@ def fit_head(
         run,
         collate,
         record={"data_fraction": data_fraction, **(record or {})},
+        fresh=fresh,
     )
+    model.normalisation.save(Path(run))
+    return result

@@ -18,14 +18,26 @@
 
 Heavy libraries (torch, simulators, transformers) are imported by the subcommand that needs them, so
 `vkt --help` is instant.
+
+Resuming: prepare, pretrain, fit-head and evaluate continue from what a killed run of theirs left (finished
+episodes, the last checkpoint, finished evaluation runs) when it was made with the same settings, and refuse work
+made with other settings, naming what changed; `--fresh` deletes it and starts again. Under `dvc repro` (DVC sets
+DVC_STAGE for the commands it runs; their outputs are persistent, so DVC no longer empties them) such work is
+started again instead of refused, and so is a finished stage's, since DVC reruns one only when its code, inputs or
+parameters changed: only an interrupted run with the same settings is resumed. A command that DVC runs also ends
+when DVC does (Linux: the parent-death signal), so a killed `dvc repro` leaves no stage running.
 """
 
 from __future__ import annotations
 
 import argparse
 import logging
+import os
+import signal
 import sys
 from pathlib import Path
+
+RESUMABLE = ("prepare", "pretrain", "fit-head", "evaluate")  # the subcommands with --fresh
 
 
 def _params(args):
@@ -34,22 +46,32 @@ def _params(args):
     return load_params(args.params)
 
 
+def under_dvc() -> bool:
+    """Whether DVC runs this command (`dvc repro` sets DVC_STAGE to the stage's name for every command it runs)."""
+    return bool(os.environ.get("DVC_STAGE"))
+
+
+def _resuming(args) -> dict:
+    """The resume options of a stage: --fresh, and under DVC, start again rather than refuse (see above)."""
+    return {"fresh": args.fresh, "restart_if_changed": under_dvc()}
+
+
 def _prepare(args) -> None:
     from vkt_pipeline.stages.prepare import prepare
 
-    prepare(_params(args), args.env)
+    prepare(_params(args), args.env, **_resuming(args))
 
 
 def _pretrain(args) -> None:
     from vkt_pipeline.stages.pretrain import pretrain
 
-    pretrain(_params(args), args.run)
+    pretrain(_params(args), args.run, **_resuming(args))
 
 
 def _fit_head(args) -> None:
     from vkt_pipeline.stages.fit_head import fit_head
 
-    fit_head(_params(args), args.policy)
+    fit_head(_params(args), args.policy, **_resuming(args))
 
 
 def _image_free(args) -> None:
@@ -61,7 +83,7 @@ def _image_free(args) -> None:
 def _evaluate(args) -> None:
     from vkt_pipeline.stages.evaluate import evaluate
 
-    evaluate(_params(args), args.policy, workers=args.workers)
+    evaluate(_params(args), args.policy, workers=args.workers, **_resuming(args))
 
 
 def _openx_prepare(args) -> None:
@@ -158,9 +180,12 @@ def parser() -> argparse.ArgumentParser:
         command = commands.add_parser(name, help=text)
         command.add_argument(argument)
         command.set_defaults(function=function)
+        if name in RESUMABLE:
+            _fresh_option(command)
     evaluate = commands.add_parser("evaluate", help="evaluate a policy under its environment's protocol")
     evaluate.add_argument("policy")
     evaluate.add_argument("--workers", type=int, default=None, help="worker processes (default: every core)")
+    _fresh_option(evaluate)
     evaluate.set_defaults(function=_evaluate)
     openx = commands.add_parser("openx-pretrain", help="pretrain one VKT on every Open-X stand-in")
     openx.set_defaults(function=_openx_pretrain)
@@ -197,13 +222,47 @@ def parser() -> argparse.ArgumentParser:
     return main
 
 
+def _fresh_option(command: argparse.ArgumentParser) -> None:
+    command.add_argument(
+        "--fresh",
+        action="store_true",
+        help="delete what an earlier run of this stage left (finished or not) and start again; without it, work "
+        "made with the same settings is resumed and work made with other settings refused",
+    )
+
+
+def end_with_parent() -> None:
+    """Linux: have the kernel send this process SIGTERM when its parent ends (PR_SET_PDEATHSIG), so a stage
+    command does not outlive a killed `dvc repro`, and end now if the parent is already gone. DVC's shell execs
+    the command, so the parent is DVC itself. Only under DVC: elsewhere the parent may rightly end first (a
+    shell that started `nohup vkt ... &` and logged out)."""
+    if not sys.platform.startswith("linux"):
+        return
+    import ctypes
+
+    parent = os.getppid()
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.prctl(1, signal.SIGTERM, 0, 0, 0) != 0:  # 1: PR_SET_PDEATHSIG
+            return
+    except (OSError, AttributeError):
+        return
+    if os.getppid() != parent:  # the parent ended before the signal was asked for: none will come
+        os.kill(os.getpid(), signal.SIGTERM)
+
+
 def main(argv: list[str] | None = None) -> None:
+    if under_dvc():
+        end_with_parent()
     args = parser().parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s", datefmt="%H:%M:%S")
     try:
         args.function(args)
-    except (ValueError, FileNotFoundError) as err:  # the user's mistake: one clear line, no traceback
-        logging.getLogger("vkt").error("%s", err)
+    # the user's mistake (settings, names, files: ParamsError, CorruptDataset, JSON records are ValueErrors) or what
+    # the run met (a missing, unreadable or full file: OSError; a diverged training: FloatingPointError): one line
+    # naming the command, no traceback. Anything else (KeyError, TypeError, ...) is a bug: its traceback shows.
+    except (ValueError, OSError, FloatingPointError) as err:
+        logging.getLogger("vkt").error("vkt %s: %s", args.command, " ".join(str(err).split()) or type(err).__name__)
         sys.exit(2)
 
 

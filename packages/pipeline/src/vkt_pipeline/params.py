@@ -196,6 +196,14 @@ def _config(cls, raw: Any, path: str, fixed: dict[str, tuple[Any, str]] | None =
     return dict(raw)
 
 
+# validates params only: no stage's output depends on the imports below (tests/pipeline/test_dvc_contract.py)
+def _loss_backends() -> tuple[str, ...]:
+    from vkt_model.config import LossBackend
+
+    return typing.get_args(LossBackend)
+
+
+# validates params only: no stage's output depends on the imports below (tests/pipeline/test_dvc_contract.py)
 def _config_classes() -> dict[str, type]:
     """The config dataclasses the raw sections become (imported on use: vkt_train and vkt_heads import torch)."""
     from vkt_data.augment import AugmentConfig
@@ -266,9 +274,7 @@ class RunParams:
         raw = _fields(cls, raw, path, ("variant", "envs"))
         values = dict(raw, envs=tuple(raw["envs"]))
         _positive_integers(values, ("steps",), path, optional=True)
-        from vkt_model.config import LossBackend
-
-        backends = typing.get_args(LossBackend)
+        backends = _loss_backends()
         loss = values.get("loss")
         _require(loss is None or loss in backends, f"{path}.loss", f"null or one of {backends}", loss)
         targets = values.get("targets")
@@ -540,6 +546,7 @@ _MODEL_FIXED = {
 }
 
 
+# validates params only: no stage's output depends on the imports below (tests/pipeline/test_dvc_contract.py)
 def _model(raw: Any, samples: dict, runs: dict[str, RunParams]) -> dict:
     """model: a vkt_model preset and its nested overrides, validated by building the VKTConfig of every run as
     `pretrain.model_config` will (the run's variant and loss, samples' horizon and points), so a wrong model

@@ -1,18 +1,26 @@
 """Stage `evaluate`: a deployed policy in its environment under that environment's protocol, one JSON record
 per run (seeds eval_start_seed + 100000 x run + i, every one an evaluation seed of `vkt_envs.seeds`, which no
-demonstration uses). Records already written are kept (a killed stage resumes). `vkt eval` runs the same
-protocol ad hoc: any policy folder, any seeds, tasks and episode count, outside DVC."""
+demonstration uses). `vkt eval` runs the same protocol ad hoc: any policy folder, any seeds, tasks and episode
+count, outside DVC.
+
+Resumable: results/eval/<policy>/evaluate.json records the settings the runs are made with (params.execution, the
+environment's entry, a digest of the policy's files) and whether all runs finished. A start with the same settings
+keeps the finished runs (a killed stage resumes); runs made with other settings are refused, naming what changed,
+unless `fresh` (evaluate again from nothing) or `restart_if_changed`: what `dvc repro` runs (its output is
+persistent, so DVC no longer empties the folder), which starts fresh instead, and also when every run had
+finished, since DVC reruns a finished stage only when its code, inputs or parameters changed."""
 
 from __future__ import annotations
 
+import hashlib
 import json
 import logging
-import os
+import shutil
 import subprocess
-import tempfile
+from dataclasses import asdict
 from pathlib import Path
 
-from vkt_envs.evaluation import evaluate_tasks
+from vkt_envs.evaluation import check_limits, evaluate_tasks, read_record, write_json
 from vkt_envs.registry import environment_module
 from vkt_envs.seeds import EVALUATION, evaluation_seed
 from vkt_pipeline.params import Params
@@ -21,6 +29,7 @@ from vkt_pipeline.workspace import eval_record, policy_dir
 
 log = logging.getLogger(__name__)
 ADHOC_START_SEED = EVALUATION.start + 5_000_000  # `vkt eval`'s default: far from the evaluate stage's
+RECORD = "evaluate.json"  # beside the runs: {"settings": evaluation_settings(...), "finished": bool}
 
 
 def git_revision() -> str:
@@ -30,14 +39,27 @@ def git_revision() -> str:
         return "unknown"
 
 
-def evaluate(params: Params, policy_name: str, workers: int | None = None) -> list[dict]:
+def evaluate(
+    params: Params,
+    policy_name: str,
+    workers: int | None = None,
+    fresh: bool = False,
+    restart_if_changed: bool = False,
+) -> list[dict]:
     env = params.policy_env(policy_name)
     settings = params.environments[env]
+    if not (policy_dir(policy_name) / POLICY_FILE).is_file():
+        raise FileNotFoundError(
+            f"{policy_dir(policy_name) / POLICY_FILE} not found: not a policy folder (run its fit stage first)"
+        )
+    folder = eval_record(policy_name, 0).parent
+    wanted = evaluation_settings(params, policy_name)
+    _start(policy_name, folder, wanted, settings.eval_runs, fresh, restart_if_changed)
     records = []
     for run in range(settings.eval_runs):
         path = eval_record(policy_name, run)
         if path.is_file():
-            records.append(json.loads(path.read_text()))
+            records.append(read_record(path))
             continue
         start = evaluation_seed(settings.eval_start_seed + 100_000 * run)
         evaluation_seed(start + settings.eval_episodes - 1)  # and the run's last seed
@@ -46,7 +68,116 @@ def evaluate(params: Params, policy_name: str, workers: int | None = None) -> li
         write_json(path, record)
         records.append(record)
         log.info("evaluate %s run %d: %s = %.3f", policy_name, run, result["metric"], result["value"])
+    _write_record(folder, wanted, finished=True)
     return records
+
+
+def evaluation_settings(params: Params, policy_name: str) -> dict:
+    """What the runs of results/eval/<policy_name> are made from, as JSON gives it back."""
+    settings = {
+        "execution": params.execution,
+        "environment": asdict(params.environments[params.policy_env(policy_name)]),
+        "policy": policy_digest(policy_dir(policy_name)),
+    }
+    return json.loads(json.dumps(settings))
+
+
+def policy_digest(folder: Path) -> str:
+    """SHA-256 (its first 16 hex digits) of the policy's files (names and bytes; not the training log
+    metrics.json, whose timings differ from run to run) and of the weights of the backbone checkpoint its
+    policy.json names (a BCT policy's weights live there): another fit, or another backbone, another digest."""
+    digest = hashlib.sha256()
+    files = sorted(p for p in folder.rglob("*") if p.is_file() and p.name != "metrics.json")
+    description = json.loads((folder / POLICY_FILE).read_text())
+    backbone = description.get("backbone_checkpoint") if isinstance(description, dict) else None
+    if backbone is not None and (Path(backbone) / "model.safetensors").is_file():
+        files.append(Path(backbone) / "model.safetensors")
+    for path in files:
+        digest.update(f"{path.relative_to(folder) if path.is_relative_to(folder) else path}\n".encode())
+        with path.open("rb") as f:
+            digest.update(hashlib.file_digest(f, "sha256").digest())
+    return digest.hexdigest()[:16]
+
+
+def _start(policy_name: str, folder: Path, wanted: dict, runs: int, fresh: bool, restart_if_changed: bool) -> None:
+    """Decide which finished runs of `folder` to keep, delete the rest and mark the evaluation as under way."""
+    record = _read_record(folder)
+    done = sum((folder / f"run_{run}.json").is_file() for run in range(runs))
+    reason = None
+    if fresh:
+        reason = "asked to (fresh)"
+    elif record is None:
+        if done and restart_if_changed:
+            reason = f"its {done} runs have no {RECORD} to say what settings they were made with"
+        elif done:
+            log.warning(
+                "evaluate %s: %s holds %d runs but no %s, so their settings cannot be checked; keeping them "
+                "(--fresh evaluates again)",
+                policy_name,
+                folder,
+                done,
+                RECORD,
+            )
+    elif changes := _changes(record["settings"], wanted):
+        if not restart_if_changed:
+            raise ValueError(
+                f"{folder} holds runs made with other settings ({changes}); put the old values back to resume, or "
+                "pass --fresh (fresh=True) to evaluate again"
+            )
+        reason = f"its runs were made with other settings ({changes})"
+    elif record.get("finished") and restart_if_changed:
+        reason = "it was complete, and DVC reruns a complete stage only when its code, inputs or parameters changed"
+    if reason is not None:
+        log.info("evaluate %s: evaluating %s again from the start: %s", policy_name, folder, reason)
+        keep = {RECORD}
+    else:
+        keep = {RECORD, *(f"run_{run}.json" for run in range(runs))}
+        if done:
+            log.info("evaluate %s: resuming %s, keeping its %d finished runs", policy_name, folder, done)
+    _clear(folder, keep)
+    _write_record(folder, wanted, finished=False)
+
+
+def _changes(old: dict, new: dict) -> str:
+    """The settings that differ, as `name: old -> new` (dotted names), or '' when none does."""
+    before, after = _flat(old), _flat(new)
+    shown = {name: (json.dumps(before[name]) if name in before else "(absent)") for name in {**before, **after}}
+    now = {name: (json.dumps(after[name]) if name in after else "(absent)") for name in shown}
+    return ", ".join(f"{name}: {shown[name]} -> {now[name]}" for name in shown if shown[name] != now[name])
+
+
+def _flat(values: dict, prefix: str = "") -> dict:
+    flat = {}
+    for key, value in values.items():
+        name = f"{prefix}{key}"
+        flat |= _flat(value, f"{name}.") if isinstance(value, dict) and value else {name: value}
+    return flat
+
+
+def _read_record(folder: Path) -> dict | None:
+    try:
+        record = json.loads((folder / RECORD).read_text())
+    except (OSError, ValueError):
+        return None
+    return record if isinstance(record, dict) and isinstance(record.get("settings"), dict) else None
+
+
+def _write_record(folder: Path, settings: dict, finished: bool) -> None:
+    write_json(folder / RECORD, {"finished": finished, "settings": settings})
+
+
+def _clear(folder: Path, keep: set[str]) -> None:
+    """Delete everything in `folder` but the names in `keep`: runs of other settings or beyond eval_runs, and the
+    temporary files of writes a kill interrupted (DVC does not empty a persistent output; the stage must)."""
+    if not folder.is_dir():
+        return
+    for path in sorted(folder.iterdir()):
+        if path.name in keep:
+            continue
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path)
+        else:
+            path.unlink()
 
 
 def run_protocol(
@@ -60,6 +191,7 @@ def run_protocol(
     max_steps: int | None = None,
 ) -> dict:
     """The policy in `folder` under environment `env`'s protocol: `episodes` per task from `start_seed` on."""
+    check_limits(episodes, max_steps, workers)
     settings = params.environments[env]
     if not (folder / POLICY_FILE).is_file():
         raise FileNotFoundError(f"{folder / POLICY_FILE} not found: not a policy folder (run its fit stage first)")
@@ -121,12 +253,3 @@ class EnvFactory:
 
     def __call__(self):
         return environment_module(self.env).make_env(**self.options)
-
-
-def write_json(path: Path, record: dict) -> None:
-    """`record` as indented JSON at `path`, written to a temporary file and renamed."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".json")
-    with os.fdopen(fd, "w") as f:
-        json.dump(record, f, indent=2)
-    os.replace(tmp, path)

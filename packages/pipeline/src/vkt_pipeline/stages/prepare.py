@@ -1,11 +1,23 @@
 """Stage `prepare`: record an environment's demonstrations with its scripted experts into the episode store.
 
-Resumable: episodes already in data/<env>/ are kept, and recording continues with the next index.
+Resumable: data/<env>/prepare.json records the settings the episodes are recorded with (the seed, the chain's
+points, the environment's entry of params.yaml but its evaluation fields) and whether the recording finished. A
+start with the same settings keeps the finished episodes and records the next ones (deleting what a kill left
+half-written). Episodes recorded with other settings are refused, naming what changed, unless `fresh` (record again
+from nothing) or `restart_if_changed`: what `dvc repro` runs (its output is persistent, so DVC no longer empties
+the folder), which starts fresh instead, and also when the recording had finished, since DVC reruns a finished
+stage only when its code, inputs or parameters changed.
 """
 
 from __future__ import annotations
 
+import json
 import logging
+import os
+import shutil
+import tempfile
+from dataclasses import asdict
+from pathlib import Path
 
 from vkt_data.store import finished_episodes, write_episode
 from vkt_envs.recording import record_tasks
@@ -14,19 +26,30 @@ from vkt_pipeline.params import Params
 from vkt_pipeline.workspace import data_dir
 
 log = logging.getLogger(__name__)
+RECORD = "prepare.json"  # beside the episodes: {"settings": recording_settings(...), "finished": bool}
 
 
-def prepare(params: Params, env_name: str) -> int:
+def recording_settings(params: Params, env_name: str) -> dict:
+    """What the episodes of data/<env_name> are made from, as JSON gives it back: the seed, the chain's points and
+    the environment's entry but its eval_* fields. (A changed evaluation setting then records the same episodes
+    and the same record, so DVC sees data/<env> unchanged and trains nothing again.)"""
+    environment = {k: v for k, v in asdict(params.environments[env_name]).items() if not k.startswith("eval_")}
+    settings = {"seed": params.seed, "n_points": params.samples.get("n_points", 50), "environment": environment}
+    return json.loads(json.dumps(settings))
+
+
+def prepare(params: Params, env_name: str, fresh: bool = False, restart_if_changed: bool = False) -> int:
     """Record data/<env_name>/; returns the number of episodes it holds."""
     if env_name not in params.environments:
         raise ValueError(f"unknown environment {env_name!r}; params.yaml has {sorted(params.environments)}")
     settings = params.environments[env_name]
+    out = data_dir(env_name)
+    wanted = recording_settings(params, env_name)
+    done = _start(env_name, out, wanted, fresh, restart_if_changed)
     module = environment_module(settings.env)
     env = module.make_env(**{**settings.options, **settings.record_options})
-    out = data_dir(env_name)
-    done = finished_episodes(out)
     tasks = settings.tasks or env.tasks
-    n_points = params.samples.get("n_points", 50)
+    n_points = wanted["n_points"]
     try:
         if hasattr(module, "record_dataset") and settings.recording == "environment":  # play, macro actions
             episodes = module.record_dataset(env, tasks, settings.demos_per_task, params.seed, n_points, skip=done)
@@ -38,6 +61,94 @@ def prepare(params: Params, env_name: str) -> int:
             write_episode(out, index, episode)
     finally:
         env.close()
+    _write_record(out, wanted, finished=True)
     total = finished_episodes(out)
     log.info("prepare %s: %d episodes in %s (%d were already there)", env_name, total, out, done)
     return total
+
+
+def _start(env_name: str, out: Path, wanted: dict, fresh: bool, restart_if_changed: bool) -> int:
+    """Decide what of `out` to keep, delete the rest and mark the recording as under way; returns the number of
+    finished episodes kept (where recording resumes)."""
+    record = _read_record(out)
+    done = finished_episodes(out, verify=True)  # a corrupt episode and those after it are recorded again
+    reason = None
+    if fresh:
+        reason = "asked to (fresh)"
+    elif record is None:
+        if done and restart_if_changed:
+            reason = f"its {done} episodes have no {RECORD} to say what settings they were recorded with"
+        elif done:
+            log.warning(
+                "prepare %s: %s holds %d episodes but no %s, so their settings cannot be checked; keeping them "
+                "(--fresh records them again)",
+                env_name,
+                out,
+                done,
+                RECORD,
+            )
+    elif changes := _changes(record["settings"], wanted):
+        if not restart_if_changed:
+            raise ValueError(
+                f"{out} was recorded with other settings ({changes}); put the old values back to resume, or pass "
+                f"--fresh (fresh=True) to record it again"
+            )
+        reason = f"it was recorded with other settings ({changes})"
+    elif record.get("finished") and restart_if_changed:
+        reason = "it was complete, and DVC reruns a complete stage only when its code, inputs or parameters changed"
+    if reason is not None:
+        log.info("prepare %s: recording %s again from the start: %s", env_name, out, reason)
+        done = 0
+    elif done:
+        log.info("prepare %s: resuming %s after its %d finished episodes", env_name, out, done)
+    _clear(out, keep={RECORD, *(f"episode_{i:06d}.h5" for i in range(done))})
+    _write_record(out, wanted, finished=False)
+    return done
+
+
+def _changes(old: dict, new: dict) -> str:
+    """The settings that differ, as `name: old -> new` (dotted names), or '' when none does."""
+    before, after = _flat(old), _flat(new)
+    shown = {name: (json.dumps(before[name]) if name in before else "(absent)") for name in {**before, **after}}
+    now = {name: (json.dumps(after[name]) if name in after else "(absent)") for name in shown}
+    return ", ".join(f"{name}: {shown[name]} -> {now[name]}" for name in shown if shown[name] != now[name])
+
+
+def _flat(values: dict, prefix: str = "") -> dict:
+    flat = {}
+    for key, value in values.items():
+        name = f"{prefix}{key}"
+        flat |= _flat(value, f"{name}.") if isinstance(value, dict) and value else {name: value}
+    return flat
+
+
+def _read_record(out: Path) -> dict | None:
+    try:
+        record = json.loads((out / RECORD).read_text())
+    except (OSError, ValueError):
+        return None
+    return record if isinstance(record, dict) and isinstance(record.get("settings"), dict) else None
+
+
+def _write_record(out: Path, settings: dict, finished: bool) -> None:
+    """The record, written to a temporary file and renamed (a kill leaves the old one or the new one)."""
+    out.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=out, prefix=f".{RECORD}.", suffix=".tmp")
+    with os.fdopen(fd, "w") as f:
+        json.dump({"finished": finished, "settings": settings}, f, indent=2, sort_keys=True)
+        f.write("\n")
+    os.replace(tmp, out / RECORD)
+
+
+def _clear(out: Path, keep: set[str]) -> None:
+    """Delete everything in `out` but the names in `keep`: episodes of other settings, those after a gap, and the
+    temporary files of writes a kill interrupted (DVC does not empty a persistent output; the stage must)."""
+    if not out.is_dir():
+        return
+    for path in sorted(out.iterdir()):
+        if path.name in keep:
+            continue
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path)
+        else:
+            path.unlink()

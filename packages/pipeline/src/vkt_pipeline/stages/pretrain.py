@@ -1,15 +1,30 @@
-"""Stage `pretrain`: one backbone (VKT, single-view VKT or BCT; general or specialized; ablations) per run."""
+"""Stage `pretrain`: one backbone (VKT, single-view VKT or BCT; general or specialized; ablations) per run.
+
+Resumable, as every training stage (`resumable_training`): a restarted run continues from its last checkpoint
+(vkt_train), and the trainer refuses a checkpoint made with other settings (ResumeMismatch). The settings it
+compares are the run's config and the recording settings of its data (data/<env>/prepare.json), so data
+recorded again with other settings is not trained on from a checkpoint of the old.
+"""
 
 from __future__ import annotations
 
+import json
+import logging
+from collections.abc import Callable
 from dataclasses import asdict, fields
+from pathlib import Path
+from typing import TypeVar
 
 from vkt_data import AugmentConfig, ChainAugmentation, ChainSamples, EpisodeStore, InstructionTokens, SampleConfig
 from vkt_model import VKTConfig, preset
 from vkt_pipeline.params import Params, RunParams
 from vkt_pipeline.workspace import data_dir, pretrain_dir
-from vkt_train import TrainConfig
+from vkt_train import ResumeMismatch, TrainConfig, latest_checkpoint
 from vkt_train.pretraining import pretrain as pretrain_backbone
+
+log = logging.getLogger(__name__)
+T = TypeVar("T")
+PREPARE_RECORD = "prepare.json"  # stages.prepare.RECORD (not imported: this stage does not run prepare's code)
 
 
 def sample_config(params: Params, env: str, chain: str = "full", targets: str | None = None) -> SampleConfig:
@@ -66,23 +81,71 @@ def train_config(values: dict, seed: int, **changes) -> TrainConfig:
     return TrainConfig(**values)
 
 
-def pretrain(params: Params, run_name: str) -> None:
+def data_settings(envs: tuple[str, ...]) -> dict:
+    """{"data": {env: the settings data/<env> was recorded with (its prepare.json), or None without one}}: part
+    of a training run's record, so the trainer resumes only on the data its checkpoints were trained on."""
+    found = {}
+    for env in envs:
+        try:
+            found[env] = json.loads((data_dir(env) / PREPARE_RECORD).read_text())["settings"]
+        except (OSError, ValueError, KeyError, TypeError):
+            found[env] = None
+    return {"data": found}
+
+
+def trained_steps(run: Path) -> int:
+    """The step of the run's newest checkpoint (0 without one)."""
+    checkpoint = latest_checkpoint(run)
+    return 0 if checkpoint is None else int(checkpoint.name.removeprefix("step_"))
+
+
+def resumable_training(
+    stage: str, train: Callable[[bool], T], fresh: bool, restart_if_changed: bool, finished: bool
+) -> T:
+    """`train(fresh)`: a vkt_train run, which resumes from its checkpoints by itself; `fresh` starts it again.
+    With `restart_if_changed` (what `dvc repro` runs: the output is persistent, so DVC no longer empties the run
+    folder), a run whose resume the trainer refuses (ResumeMismatch: its checkpoint was made with other settings)
+    and a `finished` one (DVC reruns a finished stage only when its code, inputs or parameters changed) start
+    again, each with one log line saying why; without it a refused resume is the trainer's error, naming what
+    changed."""
+    if restart_if_changed and finished and not fresh:
+        log.info(
+            "%s: it had finished, and DVC reruns a finished stage only when its code, inputs or parameters "
+            "changed: training again from the start",
+            stage,
+        )
+        fresh = True
+    try:
+        return train(fresh)
+    except ResumeMismatch as err:
+        if fresh or not restart_if_changed:
+            raise
+        what = str(err).partition(": cannot resume: ")[2].partition(". Put the old values back")[0] or str(err)
+        log.info("%s: its settings changed (%s): training again from the start", stage, what)
+    return train(True)
+
+
+def pretrain(params: Params, run_name: str, fresh: bool = False, restart_if_changed: bool = False) -> None:
+    """runs/pretrain/<run_name>/; resumes from its checkpoints (see `resumable_training` for the options)."""
     if run_name not in params.runs:
         raise ValueError(f"unknown pretrain run {run_name!r}; params.yaml has {sorted(params.runs)}")
     run = params.runs[run_name]
     samples = datasets(params, run.envs, chain=run.chain, targets=run.targets)
     config = model_config(params, run, samples)
     probabilities = [params.mix_weights[env] for env in run.envs]  # every environment in each batch
-    pretrain_backbone(
-        config,
-        samples,
-        probabilities,
-        train_config(params.pretrain_train, params.seed, steps=run.steps),
-        pretrain_dir(run_name),
-        record={
-            "run": run_name,
-            "envs": list(run.envs),
-            "chain": run.chain,
-            "samples": [asdict(d.config) for d in samples],
-        },
+    folder = pretrain_dir(run_name)
+    training = train_config(params.pretrain_train, params.seed, steps=run.steps)
+    record = {
+        "run": run_name,
+        "envs": list(run.envs),
+        "chain": run.chain,
+        "samples": [asdict(d.config) for d in samples],
+        **data_settings(run.envs),
+    }
+    resumable_training(
+        f"pretrain {run_name}",
+        lambda fresh: pretrain_backbone(config, samples, probabilities, training, folder, record=record, fresh=fresh),
+        fresh,
+        restart_if_changed,
+        finished=trained_steps(folder) >= training.steps,
     )
