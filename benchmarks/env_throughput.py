@@ -75,7 +75,7 @@ def demonstrations(name: str, episodes: int, seed: int, barrier=None) -> tuple[i
 
     env = registry.make_env(name)
     task = BENCHMARKS.get(name, {}).get("task")
-    make_expert = registry.environment_module(name).make_expert
+    make_expert = registry.environment(name).make_expert
     env.reset(seed, task)  # the first render makes the GL context: not part of recording
     if barrier is not None:
         barrier.wait()
@@ -103,7 +103,7 @@ def main() -> None:
     logging.basicConfig(level=logging.WARNING)
 
     for name in args.envs.split(","):
-        registry.environment_module(name)  # an unknown name fails here, with the known ones
+        registry.environment(name)  # an unknown name fails here, with the known ones
         sizes = args.sizes.split(",") if args.sizes else BENCHMARKS.get(name, {}).get("sizes", DEFAULT_SIZES)
         probe = registry.make_env(name)
         cameras = ",".join(probe.camera_names)

@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from vkt_chain import load_robot_spec
-from vkt_envs.calvin import CalvinConfig, MakeCalvin, evaluate_protocol, layout, make_env, make_expert, throughput_cases
+from vkt_envs.calvin import CalvinConfig, evaluate_protocol, layout, make_env, make_expert
 from vkt_envs.calvin.chain_eval import ChainResult, evaluate_chains, summarize, write_chain_record
 from vkt_envs.calvin.chains import Chain, check_chain, sample_chains
 from vkt_envs.calvin.expert import plan
@@ -18,6 +18,7 @@ from vkt_envs.calvin.symbolic import feasible_start, from_initial, infeasible
 from vkt_envs.calvin.tasks import TASK_NAMES, TASKS
 from vkt_envs.protocols import Env
 from vkt_envs.recording import record
+from vkt_envs.registry import EnvFactory
 from vkt_heads.image_free import _words  # the image-free baseline's words, by which it matches unseen phrasings
 
 
@@ -133,7 +134,8 @@ def test_infeasible_chains_and_bad_names_are_refused_clearly():
     with pytest.raises(ValueError, match=r"task 2 'stack_block' cannot be done because the hand holds no block"):
         check_chain(Chain(3, ("turn_on_led" if not start.led else "turn_off_led", "stack_block")))
     with pytest.raises(ValueError, match=r"is infeasible: task 1 'stack_block' cannot be done"):
-        evaluate_chains(MakeCalvin(), make_expert, [Chain(3, ("stack_block",))], workers=1)  # before any env is built
+        # refused before any environment is built
+        evaluate_chains(EnvFactory("calvin"), make_expert, [Chain(3, ("stack_block",))], workers=1)
     with pytest.raises(ValueError, match=r"unknown tasks \['fly'\]"):
         Chain(0, ("open_drawer", "fly"))
     with pytest.raises(ValueError, match=r"number of chains must be at least 1"):
@@ -254,10 +256,10 @@ def test_play_episodes_hold_annotated_consecutive_subtasks():
 @pytest.mark.sim
 def test_chain_evaluator_runs_the_expert_and_stops_a_failing_policy():
     chains = sample_chains(2, seed=0)
-    results = evaluate_chains(MakeCalvin({"render": False}), make_expert, chains, workers=1)
+    results = evaluate_chains(EnvFactory("calvin", {"render": False}), make_expert, chains, workers=1)
     assert [r.seed for r in results] == [c.seed for c in chains] and all(r.length == 5 for r in results)
     assert summarize(results)["average_length"] == 5.0
-    still = evaluate_chains(MakeCalvin({"render": False}), HoldStill, chains[:1], workers=1, max_steps=20)
+    still = evaluate_chains(EnvFactory("calvin", {"render": False}), HoldStill, chains[:1], workers=1, max_steps=20)
     assert still[0].successes == (False,) and still[0].steps == (20,)
 
 
@@ -266,7 +268,7 @@ def test_evaluation_rollouts_are_instructed_with_held_out_phrasings_only(env):
     training = {a for task in TASKS.values() for a in task.annotations}
     heard: list[tuple[str, str]] = []
     summary = evaluate_protocol(
-        MakeCalvin({"render": False}), lambda e: Listening(e, heard), TASK_NAMES, 2, start_seed=0, workers=1
+        EnvFactory("calvin", {"render": False}), lambda e: Listening(e, heard), TASK_NAMES, 2, start_seed=0, workers=1
     )
     assert summary["average_length"] == 5.0  # the expert does not read its instruction; held-out phrasings do not hurt
     assert {task for task, _ in heard} == set(summary["per_task"]) and len(heard) >= 2 * 5 * 2  # reset + act
@@ -274,7 +276,7 @@ def test_evaluation_rollouts_are_instructed_with_held_out_phrasings_only(env):
         assert instruction not in training, f"{task} was evaluated with the training phrasing {instruction!r}"
         assert instruction in TASKS[task].held_out
     (result,) = evaluate_chains(
-        MakeCalvin({"render": False}), HoldStill, sample_chains(1, seed=3), workers=1, max_steps=3
+        EnvFactory("calvin", {"render": False}), HoldStill, sample_chains(1, seed=3), workers=1, max_steps=3
     )
     assert result.instructions == (TASKS[result.tasks[0]].held_out[0],)
     # the environment's own default (a generic evaluator's reset) is held-out too; training phrasings on request
@@ -297,5 +299,3 @@ def test_bad_task_action_and_annotation_are_named(env):
     with pytest.raises(ValueError, match=r"is not an annotation of open_drawer"):
         env.begin("open_drawer", "open sesame")
     assert env.infeasible("open_drawer") is None and "already closed" in env.infeasible("close_drawer")
-    names = [name for name, options in throughput_cases()]
-    assert names and all(name.startswith("calvin/") for name in names)

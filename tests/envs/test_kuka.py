@@ -10,13 +10,14 @@ import torch
 from test_calvin import chain_on_robot
 
 from vkt_chain import load_robot_spec
-from vkt_envs.kuka import KukaConfig, MakeKuka, evaluate_protocol, make_env, make_expert, throughput_cases
+from vkt_envs.kuka import KukaConfig, evaluate_protocol, make_env, make_expert, record_dataset
 from vkt_envs.kuka.demos import PER_PAIR, record_demos
 from vkt_envs.kuka.objects import CONTAINERS, OBJECTS, TASKS, instruction, parse_task, task_name
 from vkt_envs.kuka.robot import URDF, arm_urdf_text, compose_urdf
 from vkt_envs.kuka.scene import REACH, draw_layout
 from vkt_envs.kuka.trials import PAIRS, TRIALS, evaluate_trials, summarize_trials, trial_tasks
 from vkt_envs.protocols import Env, Observation, StepResult
+from vkt_envs.registry import EnvFactory
 from vkt_envs.seeds import EVALUATION
 
 
@@ -232,12 +233,26 @@ def test_demonstrations_carry_the_motion_and_the_pick_and_place_action():
 
 
 @pytest.mark.sim
+def test_recorded_dataset_is_indexed_and_a_resumed_one_leaves_out_the_first():
+    env = make_env(render=False, record_frames=True, frame_every=20)
+    try:
+        pairs = ("cup_into_blue_box", "ball_into_red_box")
+        full = [(i, e.task, e.metadata["seed"]) for i, e in record_dataset(env, pairs, demos_per_task=1, seed=3)]
+        assert [(i, task) for i, task, _ in full] == [(0, pairs[0]), (1, pairs[1])]
+        resumed = [(i, e.task, e.metadata["seed"]) for i, e in record_dataset(env, pairs, 1, seed=3, skip=1)]
+        assert resumed == full[1:]
+    finally:
+        env.close()
+
+
+@pytest.mark.sim
 def test_trial_evaluator_counts_per_object():
-    results = evaluate_trials(MakeKuka({"render": False}), make_expert, trials=3, start_seed=50, workers=1)
+    make_env = EnvFactory("kuka", {"render": False})
+    results = evaluate_trials(make_env, make_expert, trials=3, start_seed=50, workers=1)
     assert [r.seed for r in results] == [50, 51, 52] and [r.task for r in results] == trial_tasks(3)
     summary = summarize_trials(results)
     assert summary["overall"] == "3/3" and summary["per_object"] == {"crackers box": "1/1", "cup": "1/1", "ball": "1/1"}
-    wrong = evaluate_trials(MakeKuka({"render": False}), PickTheWrongThing, trials=2, start_seed=50, workers=1)
+    wrong = evaluate_trials(make_env, PickTheWrongThing, trials=2, start_seed=50, workers=1)
     assert summarize_trials(wrong)["overall"] == "0/2"
 
 
@@ -248,4 +263,3 @@ def test_bad_task_and_action_are_named(env):
     env.reset(0, "cup_into_blue_box")
     with pytest.raises(ValueError, match=r"kuka: action must have shape \(8,\)"):
         env.step(np.zeros(7))
-    assert [name for name, _ in throughput_cases()] == ["kuka/front-200-frames"]

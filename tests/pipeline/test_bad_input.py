@@ -110,7 +110,7 @@ def toy(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     spec = str(write_robot(tmp_path / "robot"))
     module = types.ModuleType("toy_registry")
-    module.make_env = lambda **options: MakeToy(spec)()
+    module.ENVIRONMENT = registry.Environment("toy", make_env=lambda **options: MakeToy(spec)(), make_expert=GoalExpert)
     monkeypatch.setitem(sys.modules, "toy_registry", module)
     monkeypatch.setitem(registry.ENVIRONMENTS, "toy", "toy_registry")
     raw = {

@@ -30,7 +30,7 @@ def toy_workspace(tmp_path, monkeypatch):
     spec = str(write_robot(tmp_path / "robot"))
     module = types.ModuleType("toy_registry")
     module.make_env = lambda **options: MakeToy(spec)()
-    module.make_expert = GoalExpert
+    module.ENVIRONMENT = registry.Environment("toy", make_env=module.make_env, make_expert=GoalExpert)
     monkeypatch.setitem(sys.modules, "toy_registry", module)
     monkeypatch.setitem(registry.ENVIRONMENTS, "toy", "toy_registry")
     env = module.make_env()

@@ -33,6 +33,16 @@ def open_scene(spec: RobotSpec) -> RobotScene:
     return PybulletScene(spec)
 
 
+def close_renderer(renderer) -> None:
+    """`renderer.close()` (a `mujoco.Renderer`) in its own GL context. `Renderer.close` frees its GL objects in
+    whichever context is current; with several renderers that may be another one's, whose framebuffer and textures
+    it would then delete (that renderer's next image is black)."""
+    context = getattr(renderer, "_gl_context", None)
+    if context is not None:
+        context.make_current()
+    renderer.close()
+
+
 class MujocoScene:
     def __init__(self, spec: RobotSpec):
         import mujoco
@@ -78,9 +88,17 @@ class MujocoScene:
         return image, Camera.from_mujoco(self.model, self.data, view.camera, view.width, view.height)
 
     def close(self) -> None:
+        """Frees every renderer's GL context, each in its own (a second close does nothing)."""
         for renderer in self._renderers.values():
-            renderer.close()
+            close_renderer(renderer)
         self._renderers.clear()
+
+    def __del__(self) -> None:  # before the Renderers' own __del__, so that they too free in their own contexts
+        # not contextlib.suppress: at interpreter shutdown this module's globals may be gone already, so may GL
+        try:  # noqa: SIM105
+            self.close()
+        except Exception:
+            pass
 
 
 class PybulletScene:

@@ -1,6 +1,7 @@
 """vkt_envs: simulated environments, scripted experts, recorders and evaluators, behind one set of protocols.
 
 protocols   Env, Policy, Observation, ActionSpace, StepResult: what every environment and policy follows
+registry    the environments by name, each with its typed entry (`Environment`), and `EnvFactory`
 recording   record(env, make_expert, episodes, seed): demonstrations as vkt_data Episodes with chain labels
 evaluation  evaluate(make_env, make_policy, EvalConfig): seeded episodes in worker processes, JSON records
 """

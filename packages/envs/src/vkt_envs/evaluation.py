@@ -24,7 +24,7 @@ import torch
 from tqdm import tqdm
 
 from vkt_chain import draw_point_sets
-from vkt_envs.protocols import Env, Policy
+from vkt_envs.protocols import ChainForecaster, Env, Policy
 from vkt_envs.seeds import EVALUATION
 
 log = logging.getLogger(__name__)
@@ -86,7 +86,7 @@ def rollout(
     camera = env.camera_names[0]
     while not done and steps < max_steps:
         chunk = np.atleast_2d(policy.act(observation))
-        chains = policy.predicted_chains().get(camera, []) if hasattr(policy, "predicted_chains") else []
+        chains = policy.predicted_chains().get(camera, []) if isinstance(policy, ChainForecaster) else []
         for action in chunk:
             if video is not None:
                 frames.append(

@@ -23,6 +23,7 @@ import mujoco
 import numpy as np
 
 from vkt_chain import Camera
+from vkt_chain.scenes import close_renderer
 
 
 class CameraRenderer:
@@ -87,13 +88,8 @@ class CameraRenderer:
             renderer.disable_depth_rendering()
 
     def close(self) -> None:
-        if self._renderer is not None:
-            # Renderer.close frees its GL objects in whichever context is current; with several renderers (one per
-            # Meta-World task) that may be another one's, whose textures it would then delete. Make ours current.
-            context = getattr(self._renderer, "_gl_context", None)
-            if context is not None:
-                context.make_current()
-            self._renderer.close()
+        if self._renderer is not None:  # in its own GL context: there is one renderer per Meta-World task
+            close_renderer(self._renderer)
             self._renderer = None
 
     def __del__(self) -> None:  # before the Renderer's own __del__, so that it too frees in its own context

@@ -76,8 +76,10 @@ class Policy(Protocol):
         ...
 
 
+@runtime_checkable
 class ChainForecaster(Protocol):
-    """A policy that also exposes the chains it predicted at its last `act` (for overlays on rollouts)."""
+    """A policy that also exposes the chains it predicted at its last `act` (for overlays on rollouts): an evaluator
+    draws them when `isinstance(policy, ChainForecaster)` (vkt_heads' `DeployedPolicy` is one; an expert is not)."""
 
     def predicted_chains(self) -> dict[str, list[PointSet]]:  # camera -> [current, forecast 1, ...]
         ...

@@ -1,14 +1,25 @@
-"""Environments by name. Each environment package exposes `make_env(**options) -> Env` and
-`make_expert(env) -> Policy`; they are imported only when asked for, so naming one never loads the others'
-simulators."""
+"""Environments by name, each with its typed entry. An environment package registers one `Environment` as its
+`ENVIRONMENT`: how to make the environment and its expert, and the protocol and recorder of its own where it has
+them. Packages are imported only when asked for, so naming one never loads the others' simulators.
+
+    from vkt_envs.registry import EnvFactory, environment
+    entry = environment("calvin")                      # the Environment of vkt_envs.calvin
+    results = entry.protocol(EnvFactory("calvin", {"render": False}), entry.make_expert, tasks, 10, start_seed)
+"""
 
 from __future__ import annotations
 
 import difflib
 import importlib
-from typing import Any
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from types import ModuleType
+from typing import TYPE_CHECKING, Any, Protocol
 
-from vkt_envs.protocols import Env, Policy
+from vkt_envs.protocols import Env, ExpertFactory, Policy
+
+if TYPE_CHECKING:
+    from vkt_data import Episode
 
 ENVIRONMENTS = {
     "aloha": "vkt_envs.aloha",  # gym-aloha cube transfer (MuJoCo), the paper's own environment
@@ -18,17 +29,101 @@ ENVIRONMENTS = {
 }
 
 
-def environment_module(name: str):
+class EvaluateProtocol(Protocol):
+    """An evaluation protocol: `episodes` seeded from `start_seed` over `tasks`, in `workers` processes that each
+    build an environment with `make_env()` and a policy with `make_policy(env)`; a JSON-ready record with at
+    least "metric", "value" (the headline number) and "episodes"."""
+
+    def __call__(
+        self,
+        make_env: Callable[[], Env],
+        make_policy: Callable[[Env], Policy],
+        tasks: Sequence[str],
+        episodes: int,
+        start_seed: int,
+        workers: int | None = None,
+        max_steps: int | None = None,
+    ) -> dict: ...
+
+
+class RecordDataset(Protocol):
+    """An environment's own demonstrations (play data, macro actions): (index, episode) pairs, the first `skip`
+    left out (a resumed recording)."""
+
+    def __call__(
+        self,
+        env: Env,
+        tasks: Sequence[str] = (),
+        demos_per_task: int = ...,
+        seed: int = 0,
+        n_points: int = 100,
+        skip: int = 0,
+    ) -> Iterator[tuple[int, Episode]]: ...
+
+
+@dataclass(frozen=True)
+class Environment:
+    """What an environment package provides, its `ENVIRONMENT`."""
+
+    name: str  # its name in ENVIRONMENTS, and its environments' `Env.name`
+    make_env: Callable[..., Env]  # options (the fields of the package's config) -> an environment
+    make_expert: ExpertFactory  # an environment -> its scripted expert
+    evaluate_protocol: EvaluateProtocol | None = None  # None: `vkt_envs.evaluation.evaluate_tasks` (per task)
+    record_dataset: RecordDataset | None = None  # None: demonstrations of the expert, `recording.record_tasks`
+
+    @property
+    def protocol(self) -> EvaluateProtocol:
+        """The environment's evaluation protocol: its own, else the per-task one (RLBench's, also ALOHA's)."""
+        if self.evaluate_protocol is not None:
+            return self.evaluate_protocol
+        from vkt_envs.evaluation import evaluate_tasks
+
+        return evaluate_tasks
+
+
+def _check_name(name: str) -> None:
     if name not in ENVIRONMENTS:
         close = difflib.get_close_matches(name, list(ENVIRONMENTS), n=2)
         hint = f"; did you mean {', '.join(map(repr, close))}?" if close else ""
         raise ValueError(f"unknown environment {name!r}{hint} (known: {', '.join(ENVIRONMENTS)})")
+
+
+def environment_module(name: str) -> ModuleType:
+    _check_name(name)
     return importlib.import_module(ENVIRONMENTS[name])
 
 
+def environment(name: str) -> Environment:
+    """The entry of environment `name`; a module registered without one is refused, named."""
+    module = environment_module(name)
+    entry = vars(module).get("ENVIRONMENT")
+    if not isinstance(entry, Environment):
+        raise TypeError(f"{module.__name__} (environment {name!r}) has no ENVIRONMENT = vkt_envs.registry.Environment")
+    if entry.name != name:
+        raise ValueError(f"{module.__name__}: its Environment is named {entry.name!r}, registered as {name!r}")
+    return entry
+
+
 def make_env(name: str, **options: Any) -> Env:
-    return environment_module(name).make_env(**options)
+    return environment(name).make_env(**options)
 
 
 def make_expert(name: str, env: Env) -> Policy:
-    return environment_module(name).make_expert(env)
+    return environment(name).make_expert(env)
+
+
+@dataclass(frozen=True)
+class EnvFactory:
+    """A picklable environment factory: `EnvFactory("calvin", {"render": False})()` is `make_env("calvin",
+    render=False)`, made where it is called (so in the evaluators' worker processes only the name and the options
+    travel). An unknown name is refused here, before any worker starts."""
+
+    name: str
+    options: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        _check_name(self.name)
+        object.__setattr__(self, "options", dict(self.options))
+
+    def __call__(self) -> Env:
+        return make_env(self.name, **self.options)

@@ -121,9 +121,9 @@ def run_control(
 ) -> dict:
     """The control of `env` in `folder` (default controls/<env>); returns and writes its record."""
     from vkt_envs.evaluation import evaluate_tasks
-    from vkt_envs.registry import environment_module
+    from vkt_envs.registry import EnvFactory, environment
     from vkt_pipeline.policies import LoadPolicy
-    from vkt_pipeline.stages.evaluate import EnvFactory, write_json
+    from vkt_pipeline.stages.evaluate import write_json
     from vkt_pipeline.stages.fit_head import fit_head
     from vkt_pipeline.stages.image_free import image_free
     from vkt_pipeline.stages.prepare import prepare
@@ -148,22 +148,19 @@ def run_control(
         started = time.perf_counter()
         image_free(params, env)
         minutes["train_image_free"] = (time.perf_counter() - started) / 60
-        module = environment_module(settings.env)
+        entry = environment(settings.env)
         start = settings.eval_start_seed
         tasks = [control.task]
 
         def protocol(make_policy) -> dict:
-            if control.protocol == "environment":
-                run = getattr(module, "evaluate_protocol", evaluate_tasks)
-            else:
-                run = evaluate_tasks
+            run = entry.protocol if control.protocol == "environment" else evaluate_tasks
             make_env = EnvFactory(settings.env, settings.options)
             return run(make_env, make_policy, tasks, control.episodes, start, settings.eval_workers, control.max_steps)
 
         results, started = {}, time.perf_counter()
         for method, name in policies.items():
             results[method] = protocol(LoadPolicy(str(policy_dir(name)), params.execution))
-        results["expert"] = protocol(module.make_expert)
+        results["expert"] = protocol(entry.make_expert)
         minutes["evaluate"] = (time.perf_counter() - started) / 60
         fit = {m: training_l1(params, env, policy_dir(policies[m])) for m in METHODS}
         best = max(METHODS, key=lambda m: results[m]["value"])
@@ -210,8 +207,8 @@ def film(params: Params, env: str, folder: Path, control: ControlParams, seed: i
     """One evaluation episode of the policy in `folder`, filmed with its predicted chain drawn (an MP4 beside
     the strip), and a strip of 8 of its frames; returns the strip's path."""
     from vkt_envs.evaluation import rollout
+    from vkt_envs.registry import EnvFactory
     from vkt_pipeline.policies import LoadPolicy
-    from vkt_pipeline.stages.evaluate import EnvFactory
 
     settings = params.environments[env]
     environment = EnvFactory(settings.env, settings.options)()

@@ -15,8 +15,17 @@ from __future__ import annotations
 from vkt_envs.aloha.env import CAMERAS, AlohaConfig, AlohaTransferCube
 from vkt_envs.aloha.expert import ScriptedTransferExpert
 from vkt_envs.protocols import config_from_options
+from vkt_envs.registry import Environment
 
-__all__ = ["CAMERAS", "AlohaConfig", "AlohaTransferCube", "ScriptedTransferExpert", "make_env", "make_expert"]
+__all__ = [
+    "CAMERAS",
+    "ENVIRONMENT",
+    "AlohaConfig",
+    "AlohaTransferCube",
+    "ScriptedTransferExpert",
+    "make_env",
+    "make_expert",
+]
 
 
 def make_env(**options) -> AlohaTransferCube:
@@ -26,3 +35,6 @@ def make_env(**options) -> AlohaTransferCube:
 
 def make_expert(env: AlohaTransferCube) -> ScriptedTransferExpert:
     return ScriptedTransferExpert(env)
+
+
+ENVIRONMENT = Environment("aloha", make_env, make_expert)  # evaluated per task (evaluate_tasks)

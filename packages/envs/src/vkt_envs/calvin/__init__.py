@@ -7,13 +7,14 @@ held-out phrasing that only evaluation uses; a task oracle that compares the sta
 the current one; scripted IK experts for every task from any feasible state; play-like demonstrations; Calvin's
 5-task chains and their evaluator.
 
-    from vkt_envs.calvin import MakeCalvin, make_env, make_expert
+    from vkt_envs.calvin import make_env, make_expert
     from vkt_envs.calvin.chains import sample_chains
     from vkt_envs.calvin.chain_eval import evaluate_chains, summarize
+    from vkt_envs.registry import EnvFactory
     env = make_env(width=200, height=200)            # CalvinConfig fields
     observation = env.reset(seed=0, task="open_drawer")
     chains = sample_chains(1000, seed=0)              # deterministic, feasible from their initial states
-    results = evaluate_chains(MakeCalvin(), make_expert, chains)   # summarize(results)["average_length"]
+    results = evaluate_chains(EnvFactory("calvin"), make_expert, chains)   # summarize(results)["average_length"]
 
 modules: layout (the desk as data and URDF), scene (the PyBullet world), tasks (names, annotations), oracle
 (start vs current state), symbolic (preconditions and effects), env (the Env), expert (scripted IK experts),
@@ -28,11 +29,14 @@ about 63 steps/s (the "visual" Panda meshes are 8x slower to render).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from itertools import islice
 from typing import Any
 
 from vkt_envs.calvin.config import CalvinConfig
 from vkt_envs.protocols import config_from_options
+from vkt_envs.registry import Environment
+
+__all__ = ["ENVIRONMENT", "CalvinConfig", "evaluate_protocol", "make_env", "make_expert", "record_dataset"]
 
 
 def make_env(**options: Any):
@@ -49,32 +53,12 @@ def make_expert(env):
     return CalvinExpert(env)
 
 
-@dataclass(frozen=True)
-class MakeCalvin:
-    """A picklable environment factory, as the evaluators' worker processes need."""
-
-    options: dict = field(default_factory=dict)
-
-    def __call__(self):
-        return make_env(**self.options)
-
-
-def throughput_cases() -> list[tuple[str, dict]]:
-    """(name, make_env options) pairs for the shared throughput benchmark: steps per second with rendering."""
-    return [("calvin/static-200", {"width": 200, "height": 200}), ("calvin/static-128", {"width": 128, "height": 128})]
-
-
-__all__ = ["CalvinConfig", "MakeCalvin", "make_env", "make_expert", "throughput_cases"]
-
-
 def record_dataset(env, tasks=(), demos_per_task: int = 10, seed: int = 0, n_points: int = 100, skip: int = 0):
     """(index, episode) for `demos_per_task` play episodes (Calvin's data is play, not per-task demos; `tasks`
     is unused). The episodes come from one seeded stream, so the first `skip` are simulated but not returned."""
     from vkt_envs.calvin.play import record_play
 
-    for index, episode in enumerate(record_play(env, episodes=demos_per_task, seed=seed, n_points=n_points)):
-        if index >= skip:
-            yield index, episode
+    yield from islice(enumerate(record_play(env, episodes=demos_per_task, seed=seed, n_points=n_points)), skip, None)
 
 
 def evaluate_protocol(make_env, make_policy, tasks, episodes: int, start_seed: int, workers=None, max_steps=None):
@@ -87,3 +71,6 @@ def evaluate_protocol(make_env, make_policy, tasks, episodes: int, start_seed: i
     summary = summarize(results)
     per_task = {task: entry["rate"] for task, entry in summary["per_task"].items()}
     return {"metric": "average_length", "value": summary["average_length"], **summary, "per_task": per_task}
+
+
+ENVIRONMENT = Environment("calvin", make_env, make_expert, evaluate_protocol, record_dataset)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from vkt_envs.pybullet_scene import check_scene_config
+
 
 @dataclass(frozen=True)
 class CalvinConfig:
@@ -24,12 +26,7 @@ class CalvinConfig:
     task: str | None = None  # the subtask a reset starts with; None: the first of TASKS
 
     def __post_init__(self) -> None:
-        for name in ("width", "height", "physics_hz", "substeps", "max_steps", "ik_iterations"):
-            value = getattr(self, name)
-            if not isinstance(value, int) or value < 1:
-                raise ValueError(f"CalvinConfig.{name} must be a positive integer, got {value!r}")
-        if not 1.0 <= self.camera_fovy <= 170.0:
-            raise ValueError(f"CalvinConfig.camera_fovy must be in [1, 170] degrees, got {self.camera_fovy}")
+        check_scene_config(self, ("width", "height", "physics_hz", "substeps", "max_steps", "ik_iterations"))
         if not 0.0 < self.position_gain <= 1.0:
             raise ValueError(f"CalvinConfig.position_gain must be in (0, 1], got {self.position_gain}")
         if self.robot_meshes not in ("collision", "visual"):
@@ -38,8 +35,3 @@ class CalvinConfig:
             raise ValueError(f"CalvinConfig.instructions must be 'held_out' or 'training', got {self.instructions!r}")
         if self.annotation not in ("first", "seeded"):
             raise ValueError(f"CalvinConfig.annotation must be 'first' or 'seeded', got {self.annotation!r}")
-        for name in ("camera_eye", "camera_target"):
-            if len(getattr(self, name)) != 3:
-                raise ValueError(f"CalvinConfig.{name} must be three numbers (x, y, z), got {getattr(self, name)!r}")
-        if tuple(self.camera_eye) == tuple(self.camera_target):
-            raise ValueError("CalvinConfig.camera_eye and camera_target must differ")

@@ -36,7 +36,7 @@ class CalvinEnv:
     name = "calvin"
     robot = "panda"  # pybullet_data's panda.urdf, loaded at the origin: the chain's frame is the world's
     tasks = TASK_NAMES
-    camera_names = ("static",)
+    camera_names = (CalvinScene.camera_name,)
 
     def __init__(self, config: CalvinConfig | None = None):
         self.config = config or CalvinConfig()
@@ -47,7 +47,6 @@ class CalvinEnv:
         self.instruction = self._phrasings(self.task)[0]
         self.steps = 0
         self.start: SceneState | None = None
-        self._black = np.zeros((self.config.height, self.config.width, 3), dtype=np.uint8)
 
     def reset(self, seed: int, task: str | None = None, instruction: str | None = None) -> Observation:
         """The seeded start (`layout.initial_state(seed)`), adjusted when `task` is infeasible from it: the
@@ -103,10 +102,7 @@ class CalvinEnv:
         return StepResult(self._observe(), float(success), done, success, {"task": self.task.name})
 
     def _observe(self) -> Observation:
-        image = self.scene.render()[0] if self.config.render else self._black
-        return Observation(
-            {"static": image}, {"static": self.scene.camera}, self.scene.joint_positions(), self.instruction, self.steps
-        )
+        return self.scene.observe(self.instruction, self.steps)
 
     def close(self) -> None:
         self.scene.close()

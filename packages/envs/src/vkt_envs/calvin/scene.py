@@ -2,23 +2,22 @@
 
 The scene knows physics and pixels, not tasks: it resets to a seeded layout, moves the hand to an end-effector
 pose by inverse kinematics, toggles the LED on each press of the button, reports a `SceneState` snapshot (what
-the task oracle compares) and renders the static camera.
+the task oracle compares) and renders the static camera (the arm, the camera and rendering: `PybulletScene`).
 """
 
 from __future__ import annotations
 
 import logging
 import re
-import tempfile
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from vkt_chain import Camera
 from vkt_envs.calvin import layout
 from vkt_envs.calvin.config import CalvinConfig
-from vkt_envs.pybullet_ik import solve_arm_ik
+from vkt_envs.pybullet_scene import PybulletScene
 
 log = logging.getLogger(__name__)
 
@@ -73,22 +72,18 @@ class SceneState:
         return held[0] if held else None
 
 
-class CalvinScene:
+class CalvinScene(PybulletScene):
+    camera_name = "static"
+    finger_open, finger_force = 0.04, 40.0
+    home_pose = np.array([*HOME_TCP, *TOP_DOWN])
+    arm_joints, finger_joints, tcp_link = ARM_JOINTS, FINGER_JOINTS, TCP_LINK
+    lower, upper, rest = LOWER, UPPER, REST
+
     def __init__(self, config: CalvinConfig):
-        import pybullet
         import pybullet_data
 
-        self.config = config
-        self.pb = pb = pybullet
-        self.client = pb.connect(pb.DIRECT)
-        self._files = tempfile.TemporaryDirectory(prefix="vkt_calvin_")
-        folder = Path(self._files.name)
-        kw = {"physicsClientId": self.client}
-        pb.setAdditionalSearchPath(pybullet_data.getDataPath(), **kw)
-        pb.setGravity(0, 0, -9.81, **kw)
-        pb.setTimeStep(1.0 / config.physics_hz, **kw)
-        floor = pb.createVisualShape(pb.GEOM_BOX, halfExtents=[2, 2, 0.01], rgbaColor=[0.55, 0.56, 0.6, 1], **kw)
-        pb.createMultiBody(0, -1, floor, [0, 0, -0.75], **kw)
+        super().__init__(config, prefix="vkt_calvin_")
+        pb, kw, folder = self.pb, self.kw, self.folder
         panda = folder / "panda.urdf"
         panda.write_text(panda_urdf(pybullet_data.getDataPath(), config.robot_meshes))
         self.robot = pb.loadURDF(str(panda), [0, 0, 0], useFixedBase=True, **kw)
@@ -113,19 +108,14 @@ class CalvinScene:
                 self.desk, self.links[name], pb.VELOCITY_CONTROL, targetVelocity=0, force=4.0, **kw
             )
         pb.setJointMotorControl2(self.desk, self.links["button"], pb.POSITION_CONTROL, 0.0, force=6.0, **kw)
-        self.home = self._solve_home()
-        self._initial = pb.saveState(**kw)
+        self._finish()
         self.led = False
         self._pressed = False
-        self._camera = self._make_camera()
 
     # --- reset ----------------------------------------------------------------------------------------------
-    def reset(self, start: layout.InitialState) -> None:
-        """The layout `start` (see `layout.initial_state`), settled by a few physics steps with the hand at home."""
-        pb, kw = self.pb, {"physicsClientId": self.client}
-        pb.restoreState(self._initial, **kw)
-        for joint, value in zip((*ARM_JOINTS, *FINGER_JOINTS), self.home, strict=True):
-            pb.resetJointState(self.robot, joint, value, **kw)
+    def _place(self, start: layout.InitialState) -> None:
+        """The layout `start` (see `layout.initial_state`): fixtures, blocks and the LED."""
+        pb, kw = self.pb, self.kw
         for name, value in (("drawer", start.drawer), ("slider", start.slider), ("switch", start.switch)):
             pb.resetJointState(self.desk, self.links[name], value, **kw)
         pb.resetJointState(self.desk, self.links["button"], 0.0, **kw)
@@ -135,42 +125,27 @@ class CalvinScene:
                 self.blocks[color], [x, y, z], pb.getQuaternionFromEuler([0, 0, yaw]), **kw
             )
         self.led, self._pressed = start.led, False
-        self.command(np.array([*HOME_TCP, *TOP_DOWN]), gripper_open=True, substeps=24)
-
-    def _solve_home(self) -> tuple[float, ...]:
-        pb, kw = self.pb, {"physicsClientId": self.client}
-        for joint, value in zip((*ARM_JOINTS, *FINGER_JOINTS), REST, strict=True):
-            pb.resetJointState(self.robot, joint, value, **kw)
-        q = self.inverse_kinematics(np.array([*HOME_TCP, *TOP_DOWN]), iterations=4)
-        return (*q, 0.04, 0.04)
 
     # --- control --------------------------------------------------------------------------------------------
-    def inverse_kinematics(self, pose: np.ndarray, iterations: int = 1) -> np.ndarray:
-        """Arm joint positions (7,) that put the hand at pose = (x, y, z, roll, pitch, yaw), from the current ones."""
-        orientation = self.pb.getQuaternionFromEuler(pose[3:6])
-        return solve_arm_ik(
-            self.pb, self.client, self.robot, TCP_LINK, ARM_JOINTS, pose[:3], orientation, LOWER, UPPER, REST,
-            self.config.ik_iterations, iterations,
-        )  # fmt: skip
+    def orientation(self, pose: np.ndarray) -> Sequence[float]:
+        """pose = (x, y, z, roll, pitch, yaw): the hand's Euler angles, PyBullet's convention."""
+        return self.pb.getQuaternionFromEuler(pose[3:6])
 
-    def command(self, pose: np.ndarray, gripper_open: bool, substeps: int | None = None) -> None:
-        """Drive the arm towards the joint solution of `pose` and the fingers open or closed, then simulate."""
-        pb, kw = self.pb, {"physicsClientId": self.client}
-        q = self.inverse_kinematics(pose)
-        pb.setJointMotorControlArray(
+    def _drive_arm(self, q: np.ndarray) -> None:
+        self.pb.setJointMotorControlArray(
             self.robot,
             ARM_JOINTS,
-            pb.POSITION_CONTROL,
+            self.pb.POSITION_CONTROL,
             targetPositions=q,
             forces=ARM_FORCES,
             positionGains=[self.config.position_gain] * 7,
-            **kw,
+            **self.kw,
         )
-        width = 0.04 if gripper_open else 0.0
-        pb.setJointMotorControlArray(
-            self.robot, FINGER_JOINTS, pb.POSITION_CONTROL, targetPositions=[width, width], forces=[40.0, 40.0], **kw
-        )
-        for _ in range(substeps or self.config.substeps):
+
+    def _simulate(self, substeps: int) -> None:
+        """The physics steps, toggling the LED on each press of the button, then the lights' colours."""
+        pb, kw = self.pb, self.kw
+        for _ in range(substeps):
             pb.stepSimulation(**kw)
             pressed = pb.getJointState(self.desk, self.links["button"], **kw)[0] < layout.BUTTON_PRESSED
             if pressed and not self._pressed:
@@ -179,7 +154,7 @@ class CalvinScene:
         self._update_lights()
 
     def _update_lights(self) -> None:
-        pb, kw = self.pb, {"physicsClientId": self.client}
+        pb, kw = self.pb, self.kw
         bulb = pb.getJointState(self.desk, self.links["switch"], **kw)[0] > 0
         pb.changeVisualShape(
             self.desk, self.links["led"], rgbaColor=layout.LED_ON if self.led else layout.LED_OFF, **kw
@@ -187,18 +162,8 @@ class CalvinScene:
         pb.changeVisualShape(self.desk, self.links["bulb"], rgbaColor=layout.BULB_ON if bulb else layout.BULB_OFF, **kw)
 
     # --- state ----------------------------------------------------------------------------------------------
-    def joint_positions(self) -> np.ndarray:
-        """(9,) in vkt_chain's panda order: panda_joint1..7, panda_finger_joint1, panda_finger_joint2."""
-        pb, kw = self.pb, {"physicsClientId": self.client}
-        return np.array([s[0] for s in pb.getJointStates(self.robot, [*ARM_JOINTS, *FINGER_JOINTS], **kw)])
-
-    def tcp_pose(self) -> tuple[np.ndarray, np.ndarray]:
-        pb, kw = self.pb, {"physicsClientId": self.client}
-        state = pb.getLinkState(self.robot, TCP_LINK, computeForwardKinematics=True, **kw)
-        return np.array(state[4]), np.array(state[5])
-
     def snapshot(self) -> SceneState:
-        pb, kw = self.pb, {"physicsClientId": self.client}
+        pb, kw = self.pb, self.kw
         joint = {
             n: pb.getJointState(self.desk, self.links[n], **kw)[0] for n in ("drawer", "slider", "switch", "button")
         }
@@ -235,46 +200,3 @@ class CalvinScene:
             tcp,
             float(fingers.sum()),
         )
-
-    # --- camera ---------------------------------------------------------------------------------------------
-    def _make_camera(self) -> tuple[list[float], list[float], Camera]:
-        pb, c = self.pb, self.config
-        view = pb.computeViewMatrix(c.camera_eye, c.camera_target, [0, 0, 1], physicsClientId=self.client)
-        projection = pb.computeProjectionMatrixFOV(
-            c.camera_fovy, c.width / c.height, 0.05, 4.0, physicsClientId=self.client
-        )
-        camera = Camera.from_pybullet(view, projection, c.width, c.height, name="static", tiny_renderer=True)
-        return view, projection, camera
-
-    @property
-    def camera(self) -> Camera:
-        return self._camera[2]
-
-    def render(self, segmentation: bool = False) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
-        """RGB (H, W, 3) uint8 and, with `segmentation`, the body-id mask and the depth buffer (metres)."""
-        pb, c = self.pb, self.config
-        view, projection, _ = self._camera
-        flags = 0 if segmentation else pb.ER_NO_SEGMENTATION_MASK
-        _, _, rgb, depth, seg = pb.getCameraImage(
-            c.width,
-            c.height,
-            view,
-            projection,
-            shadow=0,
-            renderer=pb.ER_TINY_RENDERER,
-            flags=flags,
-            physicsClientId=self.client,
-        )
-        image = np.asarray(rgb, dtype=np.uint8).reshape(c.height, c.width, 4)[..., :3].copy()
-        if not segmentation:
-            return image, None, None
-        near, far = 0.05, 4.0
-        z = np.asarray(depth, dtype=np.float64).reshape(c.height, c.width)
-        metres = far * near / (far - (far - near) * z)
-        return image, np.asarray(seg).reshape(c.height, c.width), metres
-
-    def close(self) -> None:
-        if self.client is not None:
-            self.pb.disconnect(physicsClientId=self.client)
-            self.client = None
-            self._files.cleanup()

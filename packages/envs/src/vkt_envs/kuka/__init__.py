@@ -6,12 +6,13 @@ before a table with two containers (a blue box and a red box) and objects named 
 seed. Instructions read "put the cup into the blue box"; one of 18 tasks ("cup_into_blue_box"). The learner's
 action is the pick pose and the place pose; the motion between is planned by IK (`env.motion`).
 
-    from vkt_envs.kuka import MakeKuka, make_env, make_expert
+    from vkt_envs.kuka import make_env, make_expert
     from vkt_envs.kuka.demos import record_demos
     from vkt_envs.kuka.trials import evaluate_trials, summarize_trials
+    from vkt_envs.registry import EnvFactory
     env = make_env(record_frames=True)                    # KukaConfig fields
     demos = list(record_demos(env))                       # the paper's 90: 5 per object-container pair
-    results = evaluate_trials(MakeKuka(), make_policy)     # 65 trials; summarize_trials(results)["per_object"]
+    results = evaluate_trials(EnvFactory("kuka"), make_policy)   # 65 trials; summarize_trials(results)["per_object"]
 
 Measured with the scripted expert (2-core shared CPU): 65/65 trials (every object 7/7 or 8/8); the 90
 demonstrations took 90 seeds (no failure to skip), about 82 frames each at frame_every=3, 2 s per demonstration
@@ -20,11 +21,14 @@ with 200 x 200 rendering; a pick and place is about 250 motion steps (0.6 s with
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from itertools import islice
 from typing import Any
 
 from vkt_envs.kuka.config import KukaConfig
 from vkt_envs.protocols import config_from_options
+from vkt_envs.registry import Environment
+
+__all__ = ["ENVIRONMENT", "KukaConfig", "evaluate_protocol", "make_env", "make_expert", "record_dataset"]
 
 
 def make_env(**options: Any):
@@ -41,25 +45,6 @@ def make_expert(env):
     return KukaExpert(env)
 
 
-@dataclass(frozen=True)
-class MakeKuka:
-    """A picklable environment factory, as the evaluators' worker processes need."""
-
-    options: dict = field(default_factory=dict)
-
-    def __call__(self):
-        return make_env(**self.options)
-
-
-def throughput_cases() -> list[tuple[str, dict]]:
-    """(name, make_env options) pairs for the shared throughput benchmark. A Kuka step is a whole pick and
-    place; with record_frames every third motion step is rendered, which is what steps per second counts."""
-    return [("kuka/front-200-frames", {"width": 200, "height": 200, "record_frames": True})]
-
-
-__all__ = ["KukaConfig", "MakeKuka", "make_env", "make_expert", "throughput_cases"]
-
-
 def record_dataset(env, tasks=(), demos_per_task: int = 5, seed: int = 0, n_points: int = 100, skip: int = 0):
     """(index, episode): `demos_per_task` successful demonstrations of each object-container pair (the
     paper: 5 per pair, 90 in all). The environment must record frames (`record_frames=True`)."""
@@ -67,9 +52,7 @@ def record_dataset(env, tasks=(), demos_per_task: int = 5, seed: int = 0, n_poin
     from vkt_envs.kuka.objects import TASKS
 
     pairs = tuple(tasks) or TASKS
-    for index, episode in enumerate(record_demos(env, demos_per_task, seed, n_points, pairs)):
-        if index >= skip:
-            yield index, episode
+    yield from islice(enumerate(record_demos(env, demos_per_task, seed, n_points, pairs)), skip, None)
 
 
 def evaluate_protocol(make_env, make_policy, tasks, episodes: int, start_seed: int, workers=None, max_steps=None):
@@ -87,3 +70,6 @@ def evaluate_protocol(make_env, make_policy, tasks, episodes: int, start_seed: i
         **summary,
         "episodes": [asdict(r) for r in results],
     }
+
+
+ENVIRONMENT = Environment("kuka", make_env, make_expert, evaluate_protocol, record_dataset)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from vkt_envs.pybullet_scene import check_scene_config
+
 
 @dataclass(frozen=True)
 class KukaConfig:
@@ -22,16 +24,6 @@ class KukaConfig:
     task: str | None = None  # the task a reset starts with when none is given; None: the first of TASKS
 
     def __post_init__(self) -> None:
-        for name in ("width", "height", "physics_hz", "substeps", "ik_iterations", "frame_every"):
-            value = getattr(self, name)
-            if not isinstance(value, int) or value < 1:
-                raise ValueError(f"KukaConfig.{name} must be a positive integer, got {value!r}")
+        check_scene_config(self, ("width", "height", "physics_hz", "substeps", "ik_iterations", "frame_every"))
         if not isinstance(self.distractors, int) or not 0 <= self.distractors <= 8:
             raise ValueError(f"KukaConfig.distractors must be an integer in [0, 8], got {self.distractors!r}")
-        if not 1.0 <= self.camera_fovy <= 170.0:
-            raise ValueError(f"KukaConfig.camera_fovy must be in [1, 170] degrees, got {self.camera_fovy}")
-        for name in ("camera_eye", "camera_target"):
-            if len(getattr(self, name)) != 3:
-                raise ValueError(f"KukaConfig.{name} must be three numbers (x, y, z), got {getattr(self, name)!r}")
-        if tuple(self.camera_eye) == tuple(self.camera_target):
-            raise ValueError("KukaConfig.camera_eye and camera_target must differ")

@@ -59,7 +59,7 @@ def motion(start: np.ndarray, action: np.ndarray) -> list[tuple[np.ndarray, bool
 class KukaEnv:
     name = "kuka"
     tasks = kuka_objects.TASKS
-    camera_names = ("front",)
+    camera_names = (KukaScene.camera_name,)
     max_steps = 1  # one pick-and-place action per episode
 
     def __init__(self, config: KukaConfig | None = None):
@@ -71,7 +71,6 @@ class KukaEnv:
         self.object, self.container = kuka_objects.parse_task(self.task)
         self.instruction = kuka_objects.instruction(self.object, self.container)
         self.layout = None
-        self._black = np.zeros((self.config.height, self.config.width, 3), dtype=np.uint8)
 
     def reset(self, seed: int, task: str | None = None) -> Observation:
         """A random layout for `seed` (both containers, the task's object and `distractors` others)."""
@@ -99,10 +98,7 @@ class KukaEnv:
         return StepResult(self._observe(), float(success), True, success, info)
 
     def _observe(self) -> Observation:
-        image = self.scene.render()[0] if self.config.render else self._black
-        return Observation(
-            {"front": image}, {"front": self.scene.camera}, self.scene.joint_positions(), self.instruction, self.steps
-        )
+        return self.scene.observe(self.instruction, self.steps)
 
     def close(self) -> None:
         self.scene.close()

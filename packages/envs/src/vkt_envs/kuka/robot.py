@@ -25,7 +25,26 @@ STROKE = 0.055  # each finger: 0 (closed) .. 0.055 (open)
 ARM_JOINTS = tuple(f"lbr_iiwa_joint_{i}" for i in range(1, 8))
 FINGER_JOINTS = ("wsg50_finger_left_joint", "wsg50_finger_right_joint")
 
-_GRIPPER = f"""
+
+def _finger(side: str, sign: int) -> str:
+    """The URDF of one WSG50 finger: a prismatic joint at the body's bottom, 6 mm off its centre and opening along
+    y (`sign` 1, the left finger) or -y (-1, the right one), and its link."""
+    y = f"{0.006 * sign:g}"
+    return f"""  <joint name="wsg50_finger_{side}_joint" type="prismatic">
+    <parent link="wsg50_base"/><child link="wsg50_finger_{side}"/><origin xyz="0 {y} {BODY}" rpy="0 0 0"/>
+    <axis xyz="0 {sign} 0"/><limit lower="0" upper="{STROKE}" effort="60" velocity="0.4"/>
+  </joint>
+  <link name="wsg50_finger_{side}">
+    <inertial><mass value="0.05"/><inertia ixx="0.0001" ixy="0" ixz="0" iyy="0.0001" iyz="0" izz="0.0001"/></inertial>
+    <visual><origin xyz="0 {y} {FINGER / 2}"/><geometry><box size="0.025 0.012 {FINGER}"/></geometry>
+      <material name="WSG finger"><color rgba="0.75 0.75 0.78 1"/></material></visual>
+    <collision><origin xyz="0 {y} {FINGER / 2}"/><geometry><box size="0.025 0.012 {FINGER}"/></geometry></collision>
+  </link>
+"""
+
+
+_GRIPPER = (
+    f"""
   <joint name="wsg50_mount" type="fixed">
     <parent link="lbr_iiwa_link_7"/><child link="wsg50_base"/><origin xyz="0 0 {FLANGE}" rpy="0 0 3.141592653589793"/>
   </joint>
@@ -35,33 +54,17 @@ _GRIPPER = f"""
       <material name="WSG grey"><color rgba="0.3 0.3 0.32 1"/></material></visual>
     <collision><origin xyz="0 0 {BODY / 2}"/><geometry><box size="0.05 0.146 {BODY}"/></geometry></collision>
   </link>
-  <joint name="wsg50_finger_left_joint" type="prismatic">
-    <parent link="wsg50_base"/><child link="wsg50_finger_left"/><origin xyz="0 0.006 {BODY}" rpy="0 0 0"/>
-    <axis xyz="0 1 0"/><limit lower="0" upper="{STROKE}" effort="60" velocity="0.4"/>
-  </joint>
-  <link name="wsg50_finger_left">
-    <inertial><mass value="0.05"/><inertia ixx="0.0001" ixy="0" ixz="0" iyy="0.0001" iyz="0" izz="0.0001"/></inertial>
-    <visual><origin xyz="0 0.006 {FINGER / 2}"/><geometry><box size="0.025 0.012 {FINGER}"/></geometry>
-      <material name="WSG finger"><color rgba="0.75 0.75 0.78 1"/></material></visual>
-    <collision><origin xyz="0 0.006 {FINGER / 2}"/><geometry><box size="0.025 0.012 {FINGER}"/></geometry></collision>
-  </link>
-  <joint name="wsg50_finger_right_joint" type="prismatic">
-    <parent link="wsg50_base"/><child link="wsg50_finger_right"/><origin xyz="0 -0.006 {BODY}" rpy="0 0 0"/>
-    <axis xyz="0 -1 0"/><limit lower="0" upper="{STROKE}" effort="60" velocity="0.4"/>
-  </joint>
-  <link name="wsg50_finger_right">
-    <inertial><mass value="0.05"/><inertia ixx="0.0001" ixy="0" ixz="0" iyy="0.0001" iyz="0" izz="0.0001"/></inertial>
-    <visual><origin xyz="0 -0.006 {FINGER / 2}"/><geometry><box size="0.025 0.012 {FINGER}"/></geometry>
-      <material name="WSG finger"><color rgba="0.75 0.75 0.78 1"/></material></visual>
-    <collision><origin xyz="0 -0.006 {FINGER / 2}"/><geometry><box size="0.025 0.012 {FINGER}"/></geometry></collision>
-  </link>
-  <joint name="wsg50_tcp_joint" type="fixed">
+"""
+    + _finger("left", 1)
+    + _finger("right", -1)
+    + f"""  <joint name="wsg50_tcp_joint" type="fixed">
     <parent link="wsg50_base"/><child link="wsg50_tcp"/><origin xyz="0 0 {TCP}" rpy="0 0 0"/>
   </joint>
   <link name="wsg50_tcp">
     <inertial><mass value="0.001"/><inertia ixx="1e-6" ixy="0" ixz="0" iyy="1e-6" iyz="0" izz="1e-6"/></inertial>
   </link>
 """
+)
 
 
 def compose_urdf(arm_urdf: str, meshes: str = PACKAGE_MESHES) -> str:

@@ -7,17 +7,16 @@ kinematics, opens and closes the gripper, and renders the one camera.
 
 from __future__ import annotations
 
-import tempfile
+from collections.abc import Sequence
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
-from vkt_chain import Camera, load_robot_spec
+from vkt_chain import load_robot_spec
 from vkt_envs.kuka import robot as kuka_robot
 from vkt_envs.kuka.config import KukaConfig
 from vkt_envs.kuka.objects import CONTAINERS, OBJECTS
-from vkt_envs.pybullet_ik import solve_arm_ik
+from vkt_envs.pybullet_scene import PybulletScene
 
 TABLE_X, TABLE_Y, TABLE_THICKNESS = (0.25, 0.95), (-0.6, 0.6), 0.04
 PLACE_X, PLACE_Y, REACH = (0.38, 0.76), (-0.46, 0.46), 0.72  # where things are put: x, y range and radius
@@ -59,21 +58,15 @@ def draw_layout(seed: int, target: str, distractors: int) -> Layout:
     raise RuntimeError(f"kuka: no free layout found for seed {seed}")
 
 
-class KukaScene:
-    def __init__(self, config: KukaConfig):
-        import pybullet
-        import pybullet_data
+class KukaScene(PybulletScene):
+    camera_name = "front"
+    finger_open, finger_force = kuka_robot.STROKE * 0.9, 60.0
+    home_pose = np.array([*HOME, 0.0])
+    rest = REST
 
-        self.config, self.pb = config, pybullet
-        pb = pybullet
-        self.client = pb.connect(pb.DIRECT)
-        self.kw = kw = {"physicsClientId": self.client}
-        self._files = tempfile.TemporaryDirectory(prefix="vkt_kuka_")
-        pb.setAdditionalSearchPath(pybullet_data.getDataPath(), **kw)
-        pb.setGravity(0, 0, -9.81, **kw)
-        pb.setTimeStep(1.0 / config.physics_hz, **kw)
-        floor = pb.createVisualShape(pb.GEOM_BOX, halfExtents=[2, 2, 0.01], rgbaColor=[0.55, 0.56, 0.6, 1], **kw)
-        pb.createMultiBody(0, -1, floor, [0, 0, -0.75], **kw)
+    def __init__(self, config: KukaConfig):
+        super().__init__(config, prefix="vkt_kuka_")
+        pb, kw = self.pb, self.kw
         half = [(TABLE_X[1] - TABLE_X[0]) / 2, (TABLE_Y[1] - TABLE_Y[0]) / 2, TABLE_THICKNESS / 2]
         table = [sum(TABLE_X) / 2, sum(TABLE_Y) / 2, -TABLE_THICKNESS / 2]
         self.table = pb.createMultiBody(
@@ -83,12 +76,12 @@ class KukaScene:
             table,
             **kw,
         )
-        urdf = kuka_robot.simulator_urdf(Path(self._files.name))
+        urdf = kuka_robot.simulator_urdf(self.folder)
         self.robot = pb.loadURDF(str(urdf), [0, 0, 0], useFixedBase=True, **kw)
         joints = {pb.getJointInfo(self.robot, i, **kw)[1].decode(): i for i in range(pb.getNumJoints(self.robot, **kw))}
         links = {pb.getJointInfo(self.robot, i, **kw)[12].decode(): i for i in range(pb.getNumJoints(self.robot, **kw))}
-        self.arm = [joints[j] for j in kuka_robot.ARM_JOINTS]
-        self.fingers = [joints[j] for j in kuka_robot.FINGER_JOINTS]
+        self.arm_joints = [joints[j] for j in kuka_robot.ARM_JOINTS]
+        self.finger_joints = [joints[j] for j in kuka_robot.FINGER_JOINTS]
         self.finger_links = {links["wsg50_finger_left"], links["wsg50_finger_right"]}
         self.tcp_link = links["wsg50_tcp"]
         movable = [
@@ -96,7 +89,7 @@ class KukaScene:
             for i in range(pb.getNumJoints(self.robot, **kw))
             if pb.getJointInfo(self.robot, i, **kw)[2] != pb.JOINT_FIXED
         ]
-        if movable != [*self.arm, *self.fingers]:
+        if movable != self.joints:
             raise RuntimeError(f"kuka: unexpected joint order in {urdf}: {movable}")
         limits = [pb.getJointInfo(self.robot, i, **kw)[8:10] for i in movable]
         self.lower, self.upper = [lo for lo, _ in limits], [hi for _, hi in limits]
@@ -104,9 +97,7 @@ class KukaScene:
             pb.changeDynamics(self.robot, link, lateralFriction=2.0, spinningFriction=0.02, **kw)
         self.containers = {key: self._make_container(c) for key, c in CONTAINERS.items()}
         self.objects = {key: self._make_object(o) for key, o in OBJECTS.items()}
-        self.home = self._solve_home()
-        self._initial = pb.saveState(**kw)
-        self._camera = self._make_camera()
+        self._finish()
 
     # --- bodies ---------------------------------------------------------------------------------------------
     def _make_container(self, c) -> int:
@@ -175,11 +166,9 @@ class KukaScene:
         return body
 
     # --- reset and control ----------------------------------------------------------------------------------
-    def reset(self, layout: Layout) -> None:
+    def _place(self, layout: Layout) -> None:
+        """Both containers and the layout's objects where it says; every other object off the table."""
         pb, kw = self.pb, self.kw
-        pb.restoreState(self._initial, **kw)
-        for joint, value in zip([*self.arm, *self.fingers], self.home, strict=True):
-            pb.resetJointState(self.robot, joint, value, **kw)
         for key, body in self.containers.items():
             x, y = layout.containers.get(key, (0.0, 3.0))
             pb.resetBasePositionAndOrientation(body, [x, y, 0.0], [0, 0, 0, 1], **kw)
@@ -190,46 +179,24 @@ class KukaScene:
             else:  # off the table, out of sight
                 x, y, z, yaw = -2.0, 3.0 + 0.3 * i, 0.1, 0.0
             pb.resetBasePositionAndOrientation(body, [x, y, z], pb.getQuaternionFromEuler([0, 0, yaw]), **kw)
-        self.command(np.array([*HOME, 0.0]), gripper_open=True, substeps=24)
 
-    def _solve_home(self) -> tuple[float, ...]:
-        for joint, value in zip([*self.arm, *self.fingers], REST, strict=True):
-            self.pb.resetJointState(self.robot, joint, value, **self.kw)
-        q = self.inverse_kinematics(np.array([*HOME, 0.0]), iterations=4)
-        return (*q, kuka_robot.STROKE * 0.9, kuka_robot.STROKE * 0.9)
+    def orientation(self, pose: np.ndarray) -> Sequence[float]:
+        """pose = (x, y, z, yaw): a top-down tool turned by yaw."""
+        return self.pb.getQuaternionFromEuler([np.pi, 0.0, pose[3]])
 
-    def inverse_kinematics(self, pose: np.ndarray, iterations: int = 1) -> np.ndarray:
-        """Arm joint positions (7,) for a top-down tool at pose = (x, y, z, yaw)."""
-        orientation = self.pb.getQuaternionFromEuler([np.pi, 0.0, pose[3]])
-        return solve_arm_ik(
-            self.pb, self.client, self.robot, self.tcp_link, self.arm, pose[:3], orientation,
-            self.lower, self.upper, REST, self.config.ik_iterations, iterations,
-        )  # fmt: skip
-
-    def command(self, pose: np.ndarray, gripper_open: bool, substeps: int | None = None) -> None:
+    def _drive_arm(self, q: np.ndarray) -> None:
         pb, kw = self.pb, self.kw
-        q = self.inverse_kinematics(pose)
-        for joint, target in zip(self.arm, q, strict=True):  # speed-limited, so that a far target is no blow
+        for joint, target in zip(self.arm_joints, q, strict=True):  # speed-limited, so that a far target is no blow
             pb.setJointMotorControl2(
                 self.robot, joint, pb.POSITION_CONTROL, target, force=300.0, positionGain=0.3, maxVelocity=2.0, **kw
             )
-        width = kuka_robot.STROKE * 0.9 if gripper_open else 0.0
-        pb.setJointMotorControlArray(
-            self.robot, self.fingers, pb.POSITION_CONTROL, targetPositions=[width, width], forces=[60.0, 60.0], **kw
-        )
-        for _ in range(substeps or self.config.substeps):
-            pb.stepSimulation(**kw)
 
     # --- state ----------------------------------------------------------------------------------------------
-    def joint_positions(self) -> np.ndarray:
-        """(9,) in the robot spec's order: lbr_iiwa_joint_1..7, then the left and right fingers."""
-        return np.array([s[0] for s in self.pb.getJointStates(self.robot, [*self.arm, *self.fingers], **self.kw)])
-
     def tcp(self) -> np.ndarray:
-        return np.array(self.pb.getLinkState(self.robot, self.tcp_link, computeForwardKinematics=True, **self.kw)[4])
+        return self.tcp_pose()[0]
 
     def tcp_yaw(self) -> float:
-        x, y, z, w = self.pb.getLinkState(self.robot, self.tcp_link, computeForwardKinematics=True, **self.kw)[5]
+        x, y, z, w = self.tcp_pose()[1]
         return float(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
 
     def object_pose(self, key: str) -> tuple[np.ndarray, float]:
@@ -250,48 +217,6 @@ class KukaScene:
         within = np.all(np.abs(position[:2] - centre[:2]) < shape.inner / 2)
         touching = self.pb.getContactPoints(self.objects[key], self.robot, **self.kw)
         return bool(within and position[2] < shape.height + OBJECTS[key].size[2] / 2 and not touching)
-
-    # --- camera ---------------------------------------------------------------------------------------------
-    def _make_camera(self):
-        pb, c = self.pb, self.config
-        view = pb.computeViewMatrix(c.camera_eye, c.camera_target, [0, 0, 1], **self.kw)
-        projection = pb.computeProjectionMatrixFOV(c.camera_fovy, c.width / c.height, 0.05, 4.0, **self.kw)
-        return (
-            view,
-            projection,
-            Camera.from_pybullet(view, projection, c.width, c.height, name="front", tiny_renderer=True),
-        )
-
-    @property
-    def camera(self) -> Camera:
-        return self._camera[2]
-
-    def render(self, segmentation: bool = False):
-        """RGB (H, W, 3) uint8 and, with `segmentation`, the body-id mask and the depth buffer (metres)."""
-        pb, c = self.pb, self.config
-        view, projection, _ = self._camera
-        _, _, rgb, depth, seg = pb.getCameraImage(
-            c.width,
-            c.height,
-            view,
-            projection,
-            shadow=0,
-            renderer=pb.ER_TINY_RENDERER,
-            flags=0 if segmentation else pb.ER_NO_SEGMENTATION_MASK,
-            **self.kw,
-        )
-        image = np.asarray(rgb, dtype=np.uint8).reshape(c.height, c.width, 4)[..., :3].copy()
-        if not segmentation:
-            return image, None, None
-        near, far = 0.05, 4.0
-        z = np.asarray(depth, dtype=np.float64).reshape(c.height, c.width)
-        return image, np.asarray(seg).reshape(c.height, c.width), far * near / (far - (far - near) * z)
-
-    def close(self) -> None:
-        if self.client is not None:
-            self.pb.disconnect(**self.kw)
-            self.client = None
-            self._files.cleanup()
 
 
 ROBOT_SPEC = "vkt_envs:kuka/assets/iiwa_wsg50.yaml"  # portable: stored in episodes, resolved where installed

@@ -16,9 +16,11 @@ from vkt_envs.metaworld.env import CAMERAS, RIG, MetaWorldConfig, MetaWorldSuite
 from vkt_envs.metaworld.expert import MetaWorldExpert
 from vkt_envs.metaworld.tasks import SUITE, TASKS, SuiteTask
 from vkt_envs.protocols import config_from_options
+from vkt_envs.registry import Environment
 
 __all__ = [
     "CAMERAS",
+    "ENVIRONMENT",
     "RIG",
     "SUITE",
     "TASKS",
@@ -38,3 +40,6 @@ def make_env(**options) -> MetaWorldSuite:
 
 def make_expert(env: MetaWorldSuite) -> MetaWorldExpert:
     return MetaWorldExpert(env)
+
+
+ENVIRONMENT = Environment("metaworld", make_env, make_expert)  # evaluated per task (evaluate_tasks)

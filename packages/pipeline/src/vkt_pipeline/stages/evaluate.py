@@ -20,8 +20,8 @@ import subprocess
 from dataclasses import asdict
 from pathlib import Path
 
-from vkt_envs.evaluation import check_limits, evaluate_tasks, read_record, write_json
-from vkt_envs.registry import environment_module
+from vkt_envs.evaluation import check_limits, read_record, write_json
+from vkt_envs.registry import EnvFactory, environment
 from vkt_envs.seeds import EVALUATION, evaluation_seed
 from vkt_pipeline.params import Params
 from vkt_pipeline.policies import POLICY_FILE, LoadPolicy
@@ -195,7 +195,7 @@ def run_protocol(
     settings = params.environments[env]
     if not (folder / POLICY_FILE).is_file():
         raise FileNotFoundError(f"{folder / POLICY_FILE} not found: not a policy folder (run its fit stage first)")
-    module = environment_module(settings.env)
+    entry = environment(settings.env)
     make_env = EnvFactory(settings.env, settings.options)
     probe = make_env()
     known = list(settings.tasks or probe.tasks)
@@ -203,8 +203,7 @@ def run_protocol(
     unknown = sorted(set(tasks or ()) - set(probe.tasks))
     if unknown:
         raise ValueError(f"{env}: unknown tasks {unknown}; expected some of {list(probe.tasks)}")
-    protocol = getattr(module, "evaluate_protocol", evaluate_tasks)
-    return protocol(
+    return entry.protocol(
         make_env,
         LoadPolicy(str(folder), params.execution),
         list(tasks or known),
@@ -243,13 +242,3 @@ def evaluate_adhoc(
     if out is not None:
         write_json(Path(out), record)
     return record
-
-
-class EnvFactory:
-    """Picklable: builds the environment inside each worker process."""
-
-    def __init__(self, env: str, options: dict):
-        self.env, self.options = env, dict(options)
-
-    def __call__(self):
-        return environment_module(self.env).make_env(**self.options)

@@ -21,7 +21,7 @@ from pathlib import Path
 
 from vkt_data.store import finished_episodes, write_episode
 from vkt_envs.recording import record_tasks
-from vkt_envs.registry import environment_module
+from vkt_envs.registry import environment
 from vkt_pipeline.params import Params
 from vkt_pipeline.workspace import data_dir
 
@@ -46,16 +46,16 @@ def prepare(params: Params, env_name: str, fresh: bool = False, restart_if_chang
     out = data_dir(env_name)
     wanted = recording_settings(params, env_name)
     done = _start(env_name, out, wanted, fresh, restart_if_changed)
-    module = environment_module(settings.env)
-    env = module.make_env(**{**settings.options, **settings.record_options})
+    entry = environment(settings.env)
+    env = entry.make_env(**{**settings.options, **settings.record_options})
     tasks = settings.tasks or env.tasks
     n_points = wanted["n_points"]
     try:
-        if hasattr(module, "record_dataset") and settings.recording == "environment":  # play, macro actions
-            episodes = module.record_dataset(env, tasks, settings.demos_per_task, params.seed, n_points, skip=done)
+        if entry.record_dataset is not None and settings.recording == "environment":  # play, macro actions
+            episodes = entry.record_dataset(env, tasks, settings.demos_per_task, params.seed, n_points, skip=done)
         else:
             episodes = record_tasks(
-                env, module.make_expert, tasks, settings.demos_per_task, params.seed, n_points, skip=done
+                env, entry.make_expert, tasks, settings.demos_per_task, params.seed, n_points, skip=done
             )
         for index, episode in episodes:
             write_episode(out, index, episode)
