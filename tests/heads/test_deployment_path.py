@@ -22,7 +22,7 @@ from vkt_chain import load_robot_spec
 from vkt_data import ActionNormalisation, ChainSamples, EpisodeStore, InstructionTokens, SampleConfig, write_episode
 from vkt_envs.evaluation import rollout
 from vkt_envs.recording import rollout_expert
-from vkt_heads import ChainPolicy, DeployedBCT, DeployedVKT, ExecutionConfig, fit_head, paper_head
+from vkt_heads import DeployedBCT, DeployedPolicy, DeployedVKT, ExecutionConfig, fit_head, paper_head
 from vkt_heads.policy import ActionExecution
 from vkt_model import preset
 from vkt_train import TrainConfig
@@ -118,7 +118,7 @@ def test_a_policy_fitted_on_an_episode_reproduces_its_actions_through_the_evalua
     env, store, _ = recorded
     demonstrated = store.array(0, "actions").astype(np.float64)
     logged = SentActions(env)
-    policy = ChainPolicy(fitted[method], env.camera_names, config=execution)
+    policy = DeployedPolicy(fitted[method], env.camera_names, config=execution)
     result = rollout(logged, policy, SEED, TASK, len(demonstrated))
     sent = np.stack(logged.sent)
     error = np.abs(sent - demonstrated[: len(sent)]).mean()

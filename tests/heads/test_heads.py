@@ -20,7 +20,7 @@ from vkt_data import (
     write_episode,
 )
 from vkt_envs.evaluation import rollout
-from vkt_heads import ChainPolicy, DeployedVKT, ExecutionConfig, episode_fraction, paper_head
+from vkt_heads import DeployedPolicy, DeployedVKT, ExecutionConfig, episode_fraction, paper_head
 from vkt_heads.fitting import head_loss
 from vkt_model import ConvActionHead, VisualKinematicsTransformer, preset
 from vkt_train import TrainConfig, train
@@ -49,7 +49,7 @@ class TeacherActions(Dataset):
         for i in range(len(samples)):
             batch = collate([samples[i]])
             with torch.no_grad():
-                actions, _ = teacher(batch.images, batch.view_mask, batch.text_tokens, batch.text_mask)
+                actions, _ = teacher(batch.images, batch.view_mask, batch.text_mask, batch.text_tokens)
             self.targets.append(actions[0])
 
     def __len__(self) -> int:
@@ -93,7 +93,7 @@ def test_a_fitted_policy_acts_in_an_environment(tmp_path):
     env = ToyReach(str(write_robot(tmp_path / "robot")))
     backbone = VisualKinematicsTransformer(preset("smoke"))
     model = DeployedVKT(backbone, paper_head(64, 2, horizon=4), ActionNormalisation(((0.0, 0.0),), ((1.0, 1.0),)))
-    policy = ChainPolicy(model, cameras=["top"], config=ExecutionConfig(execute=2))
+    policy = DeployedPolicy(model, cameras=["top"], config=ExecutionConfig(execute=2))
     result = rollout(env, policy, seed=0, task="reach", max_steps=6)
     assert result.steps == 6
     chains = policy.predicted_chains()["top"]
@@ -101,7 +101,7 @@ def test_a_fitted_policy_acts_in_an_environment(tmp_path):
     observation = env.reset(1)
     policy.reset(observation.instruction)
     assert policy.act(observation).shape == (2, 2)
-    ensembled = ChainPolicy(model, cameras=["top"], config=ExecutionConfig(ensemble=True, ensemble_decay=0.5))
+    ensembled = DeployedPolicy(model, cameras=["top"], config=ExecutionConfig(ensemble=True, ensemble_decay=0.5))
     ensembled.reset(observation.instruction)
     first = ensembled.act(observation)
     second = ensembled.act(observation)  # the same frame again: step 1 of the first and step 0 of the second
@@ -118,7 +118,7 @@ def test_deployed_bct_uses_its_own_head_and_undoes_the_normalisation():
     deployed = DeployedBCT(backbone, env_id=1, normalisation=normalisation)
     images, view_mask = torch.rand(1, 1, 3, 32, 32), torch.ones(1, 1, dtype=torch.bool)
     tokens = InstructionTokens()("push the button")[None]
-    actions, out = deployed(images, view_mask, tokens, torch.ones_like(tokens, dtype=torch.bool))
+    actions, out = deployed(images, view_mask, torch.ones_like(tokens, dtype=torch.bool), tokens)
     assert actions.shape == (1, 4, 2)
     torch.testing.assert_close(actions, out.actions[..., :2] * torch.tensor([2.0, 4.0]) + torch.tensor([10.0, -5.0]))
     with pytest.raises(ValueError, match="DeployedBCT needs a BCT network"):

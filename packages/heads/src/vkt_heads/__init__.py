@@ -3,7 +3,7 @@ and the `Policy` the evaluators run.
 
     model = DeployedVKT(backbone, paper_head(config.dim, action_dim=14, horizon=config.horizon))
     fit_head(model, [samples], TrainConfig(steps=2000), "runs/heads/aloha", data_fraction=0.05)
-    policy = ChainPolicy(model, cameras=["top"], config=ExecutionConfig(execute=10))
+    policy = DeployedPolicy(model, cameras=["top"], config=ExecutionConfig(execute=10))
 
     baseline = fit_image_free([store], ImageFreeConfig(horizon=10), "runs/image_free/aloha")  # joints + language
     policy = ImageFreePolicy(load_image_free("runs/image_free/aloha"), ExecutionConfig(execute=10))
@@ -20,11 +20,11 @@ from vkt_heads.image_free import (
     image_free_metadata,
     load_image_free,
 )
-from vkt_heads.policy import ChainPolicy, ExecutionConfig
+from vkt_heads.policy import DeployedPolicy, ExecutionConfig
 
 __all__ = [
-    "ChainPolicy",
     "DeployedBCT",
+    "DeployedPolicy",
     "DeployedVKT",
     "ExecutionConfig",
     "ImageFreeConfig",

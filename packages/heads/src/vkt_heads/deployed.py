@@ -54,7 +54,7 @@ class DeployedVKT(nn.Module):
             self.backbone.eval()  # dropout and the like stay off in the frozen backbone
         return self
 
-    def forward(self, images, view_mask, text_tokens, text_mask) -> tuple[torch.Tensor, VKTOutput]:
+    def forward(self, images, view_mask, text_mask, text_tokens) -> tuple[torch.Tensor, VKTOutput]:
         """Actions (B, T, A) in the environment's units and the backbone's output (its chains, for overlays)."""
         with torch.set_grad_enabled(torch.is_grad_enabled() and not self.freeze):
             out = self.backbone(images, view_mask, text_mask, text_tokens=text_tokens)
@@ -74,7 +74,7 @@ class DeployedBCT(nn.Module):
         self.backbone, self.env_id, self.normalisation = backbone.eval(), env_id, normalisation
         self.action_dim = backbone.config.action_dims[env_id]
 
-    def forward(self, images, view_mask, text_tokens, text_mask) -> tuple[torch.Tensor, VKTOutput]:
+    def forward(self, images, view_mask, text_mask, text_tokens) -> tuple[torch.Tensor, VKTOutput]:
         env = torch.full((images.shape[0],), self.env_id, dtype=torch.int64, device=images.device)
         with torch.no_grad():
             out = self.backbone(images, view_mask, text_mask, text_tokens=text_tokens, env_id=env)

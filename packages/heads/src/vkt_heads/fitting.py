@@ -25,7 +25,7 @@ from vkt_train import TrainConfig, TrainResult, train
 
 def head_loss(model: DeployedVKT, batch: Batch):
     """L1 in the environment's z units: the predicted and the demonstrated actions normalised alike."""
-    actions, _ = model(batch.images, batch.view_mask, batch.text_tokens, batch.text_mask)
+    actions, _ = model(batch.images, batch.view_mask, batch.text_mask, batch.text_tokens)
     normalisation = getattr(model, "module", model).normalisation  # unwrapped from DistributedDataParallel
     width = actions.shape[-1]
     batch = replace(batch, actions=batch.actions[..., :width], action_mask=batch.action_mask[:, :width])
@@ -41,7 +41,7 @@ def validation_l1(model: DeployedVKT, dataset: Dataset, batch_size: int = 32) ->
     model.eval()
     errors = []
     for batch in DataLoader(dataset, batch_size=batch_size, collate_fn=collate):
-        actions, _ = model(batch.images, batch.view_mask, batch.text_tokens, batch.text_mask)
+        actions, _ = model(batch.images, batch.view_mask, batch.text_mask, batch.text_tokens)
         width = actions.shape[-1]
         mask = batch.action_mask[:, None, :width].to(actions.dtype)
         error = ((actions - batch.actions[..., :width]).abs() * mask).sum((1, 2))

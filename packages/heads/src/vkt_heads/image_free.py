@@ -309,7 +309,7 @@ def image_free_metadata(run_folder: str | Path) -> dict:
 
 class ImageFreePolicy:
     """The baseline as a `Policy`: chunks of `execute` of the T actions (all by default), or ACT's temporal
-    ensembling, as `ChainPolicy` executes. Reads the observation's joint positions only, never its images."""
+    ensembling, as `DeployedPolicy` executes. Reads the observation's joint positions only, never its images."""
 
     def __init__(self, model: ImageFreeModel, config: ExecutionConfig | None = None):
         config = config or ExecutionConfig()

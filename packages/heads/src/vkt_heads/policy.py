@@ -18,7 +18,7 @@ import torch.nn.functional as F
 from vkt_chain import PointSet
 from vkt_data import InstructionTokens
 from vkt_envs.protocols import Observation
-from vkt_heads.deployed import DeployedVKT
+from vkt_heads.deployed import DeployedBCT, DeployedVKT
 
 
 @dataclass(frozen=True)
@@ -60,10 +60,14 @@ class ActionExecution:
         return (weights[:, None] * candidates).sum(0, keepdims=True) / weights.sum()
 
 
-class ChainPolicy:
+class DeployedPolicy:
+    """A deployed network (VKT with its head, `DeployedVKT`, or BCT, `DeployedBCT`) as an environment's policy:
+    it reads the cameras it was trained on, predicts T actions and executes them in chunks or ensembles them
+    (`ExecutionConfig`), and keeps the chains VKT forecast for overlays."""
+
     def __init__(
         self,
-        model: DeployedVKT,
+        model: DeployedVKT | DeployedBCT,
         cameras: Sequence[str],
         tokens: InstructionTokens | None = None,
         config: ExecutionConfig = ExecutionConfig(),
@@ -87,7 +91,7 @@ class ChainPolicy:
         images = F.interpolate(torch.stack(frames), size=(self.image_size,) * 2, mode="bilinear", antialias=True)
         view_mask = torch.ones(1, len(self.cameras), dtype=torch.bool, device=self.device)
         text_mask = torch.ones_like(self._text, dtype=torch.bool)
-        actions, out = self.model(images[None].to(self.device), view_mask, self._text, text_mask)
+        actions, out = self.model(images[None].to(self.device), view_mask, text_mask, self._text)
         if out.chains is not None:
             for v, camera in enumerate(self.cameras):
                 height, width = observation.images[camera].shape[:2]

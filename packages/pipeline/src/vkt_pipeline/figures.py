@@ -104,7 +104,7 @@ def chain_overlay(params: Params, name: str, tokens: InstructionTokens) -> Overl
     text = tokens(attrs["instruction"])[None]
     views = torch.ones(1, len(frames), dtype=torch.bool)
     with torch.no_grad():
-        _, output = model(images[None], views, text, torch.ones_like(text, dtype=torch.bool))
+        _, output = model(images[None], views, torch.ones_like(text, dtype=torch.bool), text)
     if output.chains is None:
         return None
     chains = torch.from_numpy(store.array(0, "chains")[step]).float()  # (C, N, 2) pixels

@@ -13,8 +13,8 @@ from pathlib import Path
 
 from vkt_data import ActionNormalisation
 from vkt_heads import (
-    ChainPolicy,
     DeployedBCT,
+    DeployedPolicy,
     DeployedVKT,
     ExecutionConfig,
     ImageFreePolicy,
@@ -72,10 +72,10 @@ class LoadPolicy:
     folder: str
     execution: dict
 
-    def __call__(self, env) -> ChainPolicy | ImageFreePolicy:
+    def __call__(self, env) -> DeployedPolicy | ImageFreePolicy:
         known = {f.name for f in fields(ExecutionConfig)}
         config = ExecutionConfig(**{k: v for k, v in self.execution.items() if k in known})
         folder = Path(self.folder)
         if json.loads((folder / POLICY_FILE).read_text())["method"] == IMAGE_FREE:
             return ImageFreePolicy(load_image_free(folder), config)
-        return ChainPolicy(build_model(folder), env.camera_names, config=config)
+        return DeployedPolicy(build_model(folder), env.camera_names, config=config)
