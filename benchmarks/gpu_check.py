@@ -150,7 +150,10 @@ def bench(args: argparse.Namespace) -> None:
     # the loss on the device: the configured backend, then each EMD backend; where each one computes
     show("loss_backend", config.loss.backend)
     show("loss_pairs", chains.shape[0] * chains.shape[1] * chains.shape[2])
-    where = {"sinkhorn": f"{device.type} (geomloss, tensorized)", "exact": "cpu (scipy assignment; gather on device)"}
+    where = {
+        "sinkhorn": f"{device.type} (geomloss, tensorized)",
+        "exact": "cpu (vkt_model.assignment, numba; gather on device)",
+    }
     timings = {}
     for backend in ("sinkhorn", "exact"):
         loss_config = LossConfig(**{**config.loss.__dict__, "backend": backend})

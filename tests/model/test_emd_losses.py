@@ -1,4 +1,5 @@
-"""EMD backends against POT's exact solver, their invariances, masks, resampling, Chamfer and the NaN guard."""
+"""EMD backends against POT's exact solver, their invariances, masks, resampling, Chamfer and the NaN guard; the
+exact backend's assignment solver against scipy's linear_sum_assignment (values, ties, sizes, gradients)."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ import numpy as np
 import ot
 import pytest
 import torch
+from scipy.optimize import linear_sum_assignment
 
 from vkt_model import (
     LossConfig,
@@ -20,6 +22,8 @@ from vkt_model import (
     point_set_distance,
     resample_targets,
 )
+from vkt_model.assignment import assign_costs, assign_points
+from vkt_model.losses import optimal_assignment
 
 
 def random_sets(k: int, n: int, m: int | None = None, seed: int = 0) -> tuple[torch.Tensor, torch.Tensor]:
@@ -204,3 +208,160 @@ def test_action_loss_ignores_padded_dimensions():
     actions = torch.tensor([[[0.0, 0.0, 0.0]]])
     mask = torch.tensor([[True, True, False]])
     assert action_loss(pred, actions, mask).item() == pytest.approx(1.5)
+
+
+# --- the exact solver (vkt_model.assignment) against scipy's linear_sum_assignment ---------------------------------
+
+
+def chain_sets(k: int, n: int, noise: float = 0.1, seed: int = 0) -> tuple[torch.Tensor, torch.Tensor]:
+    """Predictions = targets + noise, the targets evenly spaced along random 3-segment polylines (as the benchmark)."""
+    g = torch.Generator().manual_seed(seed)
+    corners = torch.rand(k, 4, 2, generator=g) * 1.6 - 0.8
+    s = torch.linspace(0, 3, n)
+    segment = s.floor().clamp(max=2).long()
+    t = (s - segment).unsqueeze(-1)
+    target = corners[:, segment] * (1 - t) + corners[:, segment + 1] * t
+    return (target + noise * torch.randn(target.shape, generator=g)).clamp(-1, 1), target
+
+
+def distances(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """Pairwise Euclidean distances, computed directly (cdist's matmul shortcut loses digits)."""
+    return torch.cdist(a, b, compute_mode="donot_use_mm_for_euclid_dist")
+
+
+def scipy_emd(pred: torch.Tensor, target: torch.Tensor, p: int) -> np.ndarray:
+    """The mean matched cost of scipy's optimal assignment on the float64 cdist costs: the reference values."""
+    cost = (distances(pred.double(), target.double()) ** p).numpy()
+    return np.array([c[np.arange(len(c)), linear_sum_assignment(c)[1]].mean() for c in cost])
+
+
+def assert_permutations(match: np.ndarray) -> None:
+    assert match.dtype == np.int64
+    assert (np.sort(match, axis=-1) == np.arange(match.shape[-1])).all()
+
+
+def assert_equals_scipy(pred: torch.Tensor, target: torch.Tensor, p: int) -> None:
+    """The solver's assignment is a permutation of the same cost as scipy's (float64), and emd_exact agrees."""
+    match = assign_points(pred.double().numpy(), target.double().numpy(), p)
+    assert_permutations(match)
+    cost = (distances(pred.double(), target.double()) ** p).numpy()
+    ours = np.take_along_axis(cost, match[..., None], -1)[..., 0].mean(-1)
+    reference = scipy_emd(pred, target, p)
+    np.testing.assert_allclose(ours, reference, rtol=0, atol=1e-9 * max(1.0, float(np.abs(reference).max())))
+    np.testing.assert_allclose(emd_exact(pred.double(), target.double(), p=p).numpy(), reference, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(emd_exact(pred, target, p=p).numpy(), reference, rtol=1e-6, atol=1e-6)  # float32
+
+
+@pytest.mark.parametrize("p", [1, 2, 3])
+@pytest.mark.parametrize("n", [1, 2, 3, 5, 16, 50, 100])
+def test_exact_solver_equals_scipy_on_uniform_sets(n, p):
+    pred, target = random_sets(12, n, seed=n)
+    assert_equals_scipy(pred, target, p)
+
+
+@pytest.mark.parametrize("p", [1, 2])
+def test_exact_solver_equals_scipy_on_chain_like_sets(p):
+    pred, target = chain_sets(48, 100, seed=p)
+    assert_equals_scipy(pred, target, p)
+    assert_equals_scipy(*chain_sets(16, 100, noise=0.01, seed=3), p)  # near-identity matchings
+    assert_equals_scipy(*chain_sets(16, 100, noise=0.5, seed=4), p)
+
+
+def test_exact_solver_equals_scipy_on_large_sets():
+    pred, target = random_sets(2, 300, seed=11)
+    assert_equals_scipy(pred, target, 1)
+    assert_equals_scipy(*chain_sets(2, 300, seed=12), 1)
+
+
+@pytest.mark.parametrize("p", [1, 2])
+def test_exact_solver_with_ties(p):
+    g = torch.Generator().manual_seed(13)
+    base = torch.rand(6, 10, 2, generator=g)
+    doubled = base.repeat_interleave(2, dim=1)  # every point twice, in both sets
+    assert_equals_scipy(doubled, doubled[:, torch.randperm(20, generator=g)], p)
+    assert_equals_scipy(torch.rand(6, 20, 2, generator=g), doubled, p)  # duplicates on one side only
+    grid = torch.randint(0, 3, (6, 30, 2), generator=g).float()  # integer points: many equal costs
+    assert_equals_scipy(grid, torch.randint(0, 3, (6, 30, 2), generator=g).float(), p)
+    same = torch.full((3, 25, 2), 0.25)  # all points equal: every assignment is optimal
+    assert_equals_scipy(same, same.clone(), p)
+    assert_equals_scipy(same, torch.rand(3, 25, 2, generator=g), p)
+    assert emd_exact(same, same.clone(), p=p).abs().max().item() == 0
+
+
+def test_exact_solver_sizes_one_two_and_no_pairs():
+    a, b = torch.tensor([[[0.0, 0.0]]]), torch.tensor([[[3.0, 4.0]]])
+    assert emd_exact(a, b).tolist() == [5.0]
+    assert emd_exact(a, b, p=2).tolist() == [25.0]
+    pred = torch.tensor([[[0.0, 0.0], [1.0, 0.0]], [[0.0, 0.0], [1.0, 0.0]]])
+    target = torch.tensor([[[1.1, 0.0], [0.1, 0.0]], [[0.0, 1.0], [1.0, 1.0]]])
+    torch.testing.assert_close(emd_exact(pred, target), torch.tensor([0.1, 1.0]))
+    assert assign_points(pred.numpy(), target.numpy()).tolist() == [[1, 0], [0, 1]]
+    empty = torch.zeros(0, 7, 2, requires_grad=True)
+    value = emd_exact(empty, torch.zeros(0, 7, 2))
+    assert value.shape == (0,)
+    value.sum().backward()
+    assert assign_costs(np.zeros((0, 4, 4))).shape == (0, 4)
+    assert optimal_assignment(np.zeros((3, 0, 0))).shape == (3, 0)
+
+
+@pytest.mark.parametrize("p", [1, 2])
+def test_exact_gradient_equals_the_scipy_matched_gradient(p):
+    """Continuous random sets have a unique optimum: the same matching, so the same gradient."""
+    for pred, target in [random_sets(10, 40, seed=14), chain_sets(10, 60, seed=15)]:
+        cost = (distances(pred.double(), target.double()) ** p).numpy()
+        match = torch.from_numpy(np.stack([linear_sum_assignment(c)[1] for c in cost]))
+        a, b = pred.clone().requires_grad_(), pred.clone().requires_grad_()
+        emd_exact(a, target, p=p).sum().backward()
+        matched = target.gather(1, match.unsqueeze(-1).expand_as(target))
+        (b - matched).norm(dim=-1).pow(p).mean(-1).sum().backward()
+        torch.testing.assert_close(a.grad, b.grad, rtol=1e-5, atol=1e-7)
+
+
+def test_exact_solver_on_cost_matrices_equals_scipy():
+    """optimal_assignment on any real costs: negative ones, integer ties, rectangular-free (K, N, N)."""
+    rng = np.random.default_rng(16)
+    for cost in [rng.normal(size=(20, 30, 30)), rng.integers(-3, 4, size=(20, 30, 30)).astype(float)]:
+        match = optimal_assignment(cost)
+        assert_permutations(match)
+        ours = np.take_along_axis(cost, match[..., None], -1)[..., 0].sum(-1)
+        reference = [c[np.arange(30), linear_sum_assignment(c)[1]].sum() for c in cost]
+        np.testing.assert_allclose(ours, reference, rtol=0, atol=1e-9)
+    huge = rng.random((4, 12, 12)) * 1e305  # prices of costs this large would overflow: they are scaled first
+    match = assign_costs(huge)
+    ours = np.take_along_axis(huge, match[..., None], -1)[..., 0].sum(-1)
+    reference = [c[np.arange(12), linear_sum_assignment(c)[1]].sum() for c in huge]
+    np.testing.assert_allclose(ours, reference, rtol=1e-12)
+    with pytest.raises(ValueError, match="must be"):
+        assign_costs(np.zeros((2, 3, 4)))
+
+
+def test_exact_solver_threads_give_the_same_assignment():
+    pred, target = chain_sets(64, 60, seed=17)  # large enough for the thread pool
+    points = pred.double().numpy(), target.double().numpy()
+    single = assign_points(*points, 1, threads=1)
+    assert (assign_points(*points, 1, threads=2) == single).all()
+    assert (assign_points(*points, 1, threads=0) == single).all()
+    cost = (distances(pred.double(), target.double())).numpy()
+    assert (assign_costs(cost, threads=3) == assign_costs(cost, threads=1)).all()
+
+
+def test_exact_solver_non_finite_pairs_get_a_value_of_nan_and_leave_the_others_exact():
+    pred, target = random_sets(4, 9, seed=18)
+    pred[1, 3, 0] = float("nan")
+    pred[2, 0, 1] = float("inf")
+    values = emd_exact(pred, target)
+    assert torch.isnan(values[1]) and not torch.isfinite(values[2])
+    keep = [0, 3]
+    np.testing.assert_allclose(values[keep].numpy(), scipy_emd(pred[keep], target[keep], 1), atol=1e-6)
+    match = assign_points(pred.double().numpy(), target.double().numpy())
+    assert_permutations(match)
+    assert (match[1] == np.arange(9)).all() and (match[2] == np.arange(9)).all()  # any assignment: the identity
+    cost = distances(pred.double(), target.double()).numpy()
+    assert (optimal_assignment(cost)[1] == np.arange(9)).all()
+    far = torch.full((1, 9, 2), 1e200, dtype=torch.float64)  # finite points whose squared distances overflow
+    assert_permutations(assign_points(far.numpy(), -far.numpy(), 2))
+    wide = pred[[0, 3]].double() * 1e140  # costs near 1e280: scaled down inside, the same optimum
+    match = assign_points(wide.numpy(), target[[0, 3]].double().numpy() * 1e140, 2)
+    cost = (distances(wide, target[[0, 3]].double() * 1e140) ** 2).numpy()
+    ours = np.take_along_axis(cost, match[..., None], -1)[..., 0].sum(-1)
+    np.testing.assert_allclose(ours, [c[np.arange(9), linear_sum_assignment(c)[1]].sum() for c in cost], rtol=1e-12)

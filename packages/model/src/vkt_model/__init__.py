@@ -8,7 +8,8 @@
     out.kinematics_tokens   # (B, V, T, D): what the action heads (vkt_heads) read
     loss, logs = training_loss(out, batch, config)   # EMD by config.loss.backend; BCT: L1 on actions
 
-transformers, peft, geomloss, POT and scipy are imported only when a tower is built or a backend is used.
+transformers, peft, geomloss, POT and numba (the exact solver) are imported only when a tower is built or a backend is
+used.
 """
 
 from vkt_model.action_head import ConvActionHead

@@ -104,7 +104,7 @@ class TextConfig:
 class LossConfig:
     """The point-set loss between predicted and rendered chains, EMD(P, Q) = min over plans of sum gamma_ij C_ij."""
 
-    backend: LossBackend = "exact"  # "exact": scipy assignment (CPU default); "sinkhorn": geomloss (the paper's)
+    backend: LossBackend = "exact"  # "exact": optimal assignment (CPU default); "sinkhorn": geomloss (the paper's)
     p: int = 1  # cost C_ij = ||p_i - q_j||^p; the paper writes p=1, the release's geomloss call uses p=2
     sinkhorn_blur: float = 0.05  # geomloss defaults, as in the release
     sinkhorn_scaling: float = 0.5

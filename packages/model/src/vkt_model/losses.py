@@ -3,8 +3,10 @@
 EMD(P, Q) = sum_ij gamma*_ij C_ij with C_ij = ||p_i - q_j||^p and gamma* the optimal transport plan (paper, Eq. 1).
 Every backend returns the same quantity, the optimal plan's *mean* cost per point (uniform weights 1/N), so numbers
 are comparable across backends and across N (the paper's sum is N times this):
-- "exact": the optimal one-to-one assignment (scipy's linear_sum_assignment on the detached costs, the pairs split
-  over a thread pool); the gradient flows through the matched pairs. Exact for equal-size sets; the CPU default.
+- "exact": the optimal one-to-one assignment, by vkt_model.assignment's solver (Jonker-Volgenant shortest augmenting
+  paths, compiled with numba, the costs computed pair by pair inside it, the pairs split over a thread pool; the
+  same optimum as scipy's linear_sum_assignment, several times faster); the gradient flows through the matched
+  pairs. Exact for equal-size sets; the CPU default.
 - "sinkhorn": geomloss's Sinkhorn divergence (the paper's and the release's solver; blur, scaling, debias from config).
 - "pot": POT's exact network-simplex `emd2`, one pair at a time; for validation metrics and tests.
 - "chamfer": the ablation: mean distance from each predicted point to its nearest visible target point plus the
@@ -15,10 +17,7 @@ equal-size sets); a (sample, view, step) whose target has no visible point is le
 
 from __future__ import annotations
 
-import functools
 import math
-import os
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -48,33 +47,28 @@ def resample_targets(points: torch.Tensor, visible: torch.Tensor, n: int) -> tor
     return points.gather(1, index.unsqueeze(-1).expand(-1, -1, points.shape[-1]))
 
 
-@functools.lru_cache(maxsize=8)
-def _thread_pool(threads: int) -> ThreadPoolExecutor:
-    return ThreadPoolExecutor(max_workers=threads, thread_name_prefix="vkt-emd")
-
-
 def optimal_assignment(cost: np.ndarray, threads: int = 0) -> np.ndarray:
-    """cost (K, N, N) -> for each pair, the column matched to each row (K, N), by scipy's exact solver."""
-    from scipy.optimize import linear_sum_assignment
+    """cost (K, N, N) -> for each pair, the column matched to each row (K, N), an optimal assignment.
 
-    def solve(chunk: np.ndarray) -> np.ndarray:
-        return np.stack([linear_sum_assignment(c)[1] for c in chunk]) if len(chunk) else np.zeros((0, cost.shape[2]))
+    The exact solver of vkt_model.assignment, the pairs split over `threads` workers (0: one per CPU core); a pair
+    with a non-finite cost gets the identity.
+    """
+    from vkt_model.assignment import assign_costs
 
-    threads = threads or os.cpu_count() or 1
-    if threads == 1 or len(cost) < 2 * threads:
-        return solve(cost).astype(np.int64)
-    chunks = np.array_split(cost, threads)
-    return np.concatenate(list(_thread_pool(threads).map(solve, chunks))).astype(np.int64)
+    return assign_costs(cost, threads)
 
 
 def emd_exact(pred: torch.Tensor, target: torch.Tensor, p: int = 1, threads: int = 0) -> torch.Tensor:
     """EMD of equal-size sets by the optimal assignment: (K, N, 2), (K, N, 2) -> (K,), differentiable in both."""
-    cost = torch.cdist(pred.detach().double(), target.detach().double(), compute_mode="donot_use_mm_for_euclid_dist")
-    cost = (cost**p).cpu().numpy()  # (K, N, N)
-    cost[~np.isfinite(cost).all((1, 2))] = 0  # NaN predictions: any assignment; the loss stays NaN for check_finite
-    match = torch.from_numpy(optimal_assignment(cost, threads)).to(pred.device)  # (K, N)
+    from vkt_model.assignment import assign_points
+
+    points = [x.detach().cpu().numpy() for x in (pred, target)]  # to float64 inside, by numpy
+    # the costs ||q_i - t_j||^p are computed inside the solver; a pair with a NaN prediction gets any assignment
+    # (the identity) and its loss stays NaN for check_finite
+    match = torch.from_numpy(assign_points(*points, p, threads)).to(pred.device)  # (K, N)
     matched = target.gather(1, match.unsqueeze(-1).expand_as(target))  # (K, N, 2): the target matched to each point
-    return (pred - matched).norm(dim=-1).pow(p).mean(-1)
+    distance = (pred - matched).norm(dim=-1)
+    return (distance if p == 1 else distance.pow(p)).mean(-1)
 
 
 def emd_sinkhorn(
