@@ -22,7 +22,7 @@ export PYOPENGL_PLATFORM ?= osmesa
 # their own share.
 export OMP_NUM_THREADS ?= 1
 
-.PHONY: setup test repro bench controls gallery lint
+.PHONY: setup test repro bench controls gallery lint test-slurm
 
 setup: $(STAMP)
 
@@ -46,6 +46,11 @@ $(STAMP): $(PROJECT_FILES)
 
 test: setup
 	$(PY) -m pytest
+
+# opt-in, not part of `make test`: a one-node Slurm from Debian's packages (needs root or sudo), the smoke sweep
+# through it, a time-limited and a cancelled task (slurm/README.md)
+test-slurm: setup
+	VENV=$(abspath $(VENV)) bash slurm/test-slurm.sh
 
 repro: setup
 	$(VENV)/bin/dvc repro

@@ -1,12 +1,16 @@
 """`vkt sweep`: the sbatch scripts it submits (to a fake sbatch), a real task through submitit's local executor,
-cluster profile errors, the requeue path, and its expansion of dvc.yaml against DVC's own."""
+cluster profile errors, the requeue path, a task's end at SIGTERM, and its expansion of dvc.yaml against DVC's
+own. slurm/test-slurm.sh runs the sweep on a real one-node Slurm (opt-in: make test-slurm)."""
 
 from __future__ import annotations
 
+import argparse
 import json
 import logging
+import os
 import re
 import shutil
+import signal
 import sys
 from pathlib import Path
 
@@ -15,7 +19,7 @@ import yaml
 from submitit.helpers import DelayedSubmission
 
 from vkt_pipeline.cli import main
-from vkt_pipeline.params import load_params
+from vkt_pipeline.params import load_params, read_profile
 from vkt_pipeline.sweep import ClusterError, StageTask, dvc_stages, expand_pipeline, load_cluster, plan, submit, sweep
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -34,7 +38,7 @@ def root(tmp_path):
     root = tmp_path / "repo"
     (root / "slurm").mkdir(parents=True)
     shutil.copy(ROOT / "dvc.yaml", root / "dvc.yaml")
-    shutil.copy(SMOKE, root / "params.yaml")
+    (root / "params.yaml").write_text(yaml.safe_dump(read_profile(SMOKE), sort_keys=False))  # installed: complete
     return root
 
 
@@ -93,7 +97,7 @@ def test_every_stage_is_one_array_after_the_arrays_it_reads(root, fake_slurm, tm
     lines = sweep(cluster, root=root)
     stages, scripts = pipeline(root), captured(fake_slurm)
     assert len(scripts) == len(stages) and len(lines) == len(stages) + 1
-    raw = yaml.safe_load(SMOKE.read_text())  # the matrices, straight from the parameter file
+    raw = read_profile(SMOKE)  # the matrices, straight from the parameter file
     sizes = {stage.name: len(stage.keys) for stage in stages}
     assert sizes["prepare"] == len(raw["environments"]) and sizes["pretrain"] == len(raw["pretrain"]["runs"])
     assert sizes["fit_head"] == sizes["evaluate"] == len(raw["policies"]) and sizes["aggregate"] == 1
@@ -130,7 +134,7 @@ def test_every_stage_is_one_array_after_the_arrays_it_reads(root, fake_slurm, tm
 
 def test_dry_run_and_a_subset_of_stages(root, fake_slurm):
     cluster = write_profile(root, "test", {"partition": "gpu", "array_parallelism": CAP})
-    runs = len(yaml.safe_load(SMOKE.read_text())["pretrain"]["runs"])
+    runs = len(read_profile(SMOKE)["pretrain"]["runs"])
     lines = sweep(cluster, stages=["pretrain", "fit-head"], dry_run=True, root=root)
     assert not list(fake_slurm.iterdir())  # nothing submitted
     assert re.match(rf"pretrain +{runs} tasks, at most {CAP} at once: 1 GPU", lines[1]) and "after" not in lines[1]
@@ -148,7 +152,7 @@ def small_profile(root: Path, policies: int = 3) -> int:
     """root/params.yaml: the smoke profile with its first policies only and without the image-free baselines
     (whose records aggregate would want too), and an evaluation record for each of their runs; returns the rows
     aggregate makes of them."""
-    raw = yaml.safe_load(SMOKE.read_text())
+    raw = read_profile(SMOKE)
     raw["policies"] = dict(list(raw["policies"].items())[:policies])
     raw.pop("image_free", None)
     (root / "params.yaml").write_text(yaml.safe_dump(raw))
@@ -192,6 +196,51 @@ def test_checkpoint_requeues_the_same_stage_and_key(root, tmp_path, monkeypatch)
     StageTask("aggregate", "vkt aggregate", root / "params.yaml", root, cpus=1).checkpoint().dump(tmp_path / "a.pkl")
     DelayedSubmission.load(tmp_path / "a.pkl").result()  # the requeued task runs its stage
     assert (root / "results" / "results.csv").is_file()
+
+
+@pytest.fixture
+def sigterm():
+    """SIGTERM's handler as submitit's job process has it (logged and ignored: SignalHandler.bypass), restored
+    afterwards."""
+    from submitit.core.job_environment import SignalHandler
+
+    before = signal.signal(signal.SIGTERM, SignalHandler(None, None, None).bypass)
+    yield
+    signal.signal(signal.SIGTERM, before)
+
+
+def test_sigterm_ends_a_task_at_once(root, tmp_path, monkeypatch, sigterm, caplog):
+    """`scancel` sends SIGTERM, then SIGKILL after KillWait: the task ends at the first, not the second."""
+    from vkt_pipeline import cli
+
+    monkeypatch.chdir(tmp_path)
+    done: list[str] = []
+
+    def stage(args) -> None:
+        done.append("started")
+        try:
+            os.kill(os.getpid(), signal.SIGTERM)  # what scancel does to the job's processes
+            done.append("went on after SIGTERM")
+        except BaseException:
+            done.append("cleaned up")  # the stages' `except BaseException: remove the temporary file; raise`
+            raise
+
+    parser = type("Parser", (), {"parse_args": lambda self, argv: argparse.Namespace(function=stage)})
+    monkeypatch.setattr(cli, "parser", parser)
+    signal.raise_signal(signal.SIGTERM)  # ignored as submitit has it, until the task runs
+    task = StageTask("pretrain", "vkt pretrain vkt_general", root / "params.yaml", root, cpus=1)
+    with caplog.at_level(logging.WARNING, logger="vkt"), pytest.raises(SystemExit) as ended:
+        task()
+    assert ended.value.code == 128 + signal.SIGTERM and done == ["started", "cleaned up"]
+    assert "SIGTERM (scancel or preemption): the task ends now" in caplog.text
+    # once the command is over, submitit's handler is back: the SIGTERM of a requeue, which comes while the job
+    # is already leaving (submitit's own exit at USR2), is not a second SystemExit in the interpreter's exit
+    assert signal.getsignal(signal.SIGTERM).__name__ == "bypass"
+    done.clear()
+    returns = argparse.Namespace(function=lambda args: done.append(signal.getsignal(signal.SIGTERM).__name__))
+    monkeypatch.setattr(cli, "parser", type("Parser", (), {"parse_args": lambda self, argv: returns}))
+    task()  # a command that returns
+    assert done == ["_end_at_sigterm"] and signal.getsignal(signal.SIGTERM).__name__ == "bypass"
 
 
 def test_bad_cluster_profiles_name_the_file_and_field(root, monkeypatch, caplog):

@@ -11,7 +11,7 @@ Each task runs its entry's command (`vkt pretrain vkt_general`) in the repositor
 process, with `--params` set to the sweep's parameter file. A task that is preempted or reaches its time limit
 is requeued (submitit's Checkpointable): nothing in memory needs saving, because every stage resumes on its
 own from what it left on disk (finished episodes and annotations, the trainer's last checkpoint, finished
-evaluation runs).
+evaluation runs). For the same reason a task ends at SIGTERM (`scancel`), which submitit's jobs ignore.
 
 The cluster profile (slurm/<name>.yaml) says where and with what: partition, GPUs, CPUs, memory and time limit
 per stage, the array parallelism cap, the shared log folder. `cluster: local` runs the same tasks on this
@@ -21,12 +21,16 @@ The sweep does not write dvc.lock: `dvc commit -f` records its outputs afterward
 
 from __future__ import annotations
 
+import contextlib
 import difflib
 import logging
 import os
 import re
 import shlex
 import shutil
+import signal
+import threading
+from collections.abc import Iterator
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path, PurePosixPath
 from typing import Any
@@ -350,7 +354,8 @@ class StageTask(submitit.helpers.Checkpointable):
             submitit.helpers.TorchDistributedEnvironment().export(set_cuda_visible_devices=False)
         log.info("sweep task: vkt %s", shlex.join(self.argv()))
         args = parser().parse_args(self.argv())
-        args.function(args)  # errors propagate: submitit records the trace and the job fails
+        with _ending_at_sigterm():
+            args.function(args)  # errors propagate: submitit records the trace and the job fails
 
     def checkpoint(self, *args: Any, **kwargs: Any) -> submitit.helpers.DelayedSubmission:
         """submitit calls this on preemption or time-out, before it requeues the task: the stage keeps its state on
@@ -360,6 +365,31 @@ class StageTask(submitit.helpers.Checkpointable):
 
     def __repr__(self) -> str:
         return f"StageTask({self.command!r})"
+
+
+@contextlib.contextmanager
+def _ending_at_sigterm() -> Iterator[None]:
+    """SIGTERM ends the stage's command while it runs; afterwards submitit's handler is back (a requeue sends
+    SIGTERM too, when the job is already leaving). Signal handlers belong to the main thread: elsewhere, as is."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _end_at_sigterm)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _end_at_sigterm(signum: int, frame: Any) -> None:
+    """SIGTERM ends the task at once. submitit's jobs log SIGTERM and go on (a job is meant to save its state at
+    the USR2 that follows a preemption's SIGTERM), so a `scancel`led task went on writing its stage's outputs
+    until Slurm's KillWait (30 s by default) ran out and SIGKILL came: on Slurm 22.05 (slurm/test-slurm.sh) a
+    pretraining task cancelled at step 20 trained on to its last step, 300, and a task submitted again in its
+    place could have written the same run meanwhile. A stage has nothing in memory to save; SystemExit lets its
+    cleanup (the temporary files of unfinished writes) run."""
+    log.warning("SIGTERM (scancel or preemption): the task ends now; the stage resumes from what it left on disk")
+    raise SystemExit(128 + signum)
 
 
 @dataclass(frozen=True)
