@@ -15,6 +15,7 @@ stages:
         - packages/pipeline/src/vkt_pipeline/params.py
         - packages/pipeline/src/vkt_pipeline/workspace.py
         - packages/pipeline/src/vkt_pipeline/stages/__init__.py
+        - packages/pipeline/src/vkt_pipeline/persistence.py
         - packages/pipeline/src/vkt_pipeline/stages/prepare.py
       params:
         - seed
@@ -108,6 +109,7 @@ stages:
         - packages/pipeline/src/vkt_pipeline/workspace.py
         - packages/pipeline/src/vkt_pipeline/stages/__init__.py
         - packages/pipeline/src/vkt_pipeline/policies.py
+        - packages/pipeline/src/vkt_pipeline/persistence.py
         - packages/pipeline/src/vkt_pipeline/stages/evaluate.py
       params:
         - execution
@@ -162,6 +164,7 @@ stages:
         - packages/pipeline/src/vkt_pipeline/workspace.py
         - packages/pipeline/src/vkt_pipeline/stages/__init__.py
         - packages/pipeline/src/vkt_pipeline/policies.py
+        - packages/pipeline/src/vkt_pipeline/persistence.py
         - packages/pipeline/src/vkt_pipeline/stages/evaluate.py
       params:
         - execution

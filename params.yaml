@@ -49,14 +49,14 @@ samples:  # vkt_data.SampleConfig
   n_points: 32            # N
   targets: stride         # the forecast chains: "stride", "keyframes", "subtask", or per env ({metaworld: keyframes})
 
-model:  # a vkt_model preset and its overrides (the run sets variant, horizon, n_points, action sizes)
+model:  # a vkt_model preset and its overrides (the run sets variant, horizon, n_points, image size, action sizes)
   preset: default
   dim: 64
   depth: 2
   mlp_dim: 128
   cross_attention_dim: 32
   point_head_hidden: 128
-  vision: {image_size: 48, patch_size: 8, width: 64, layers: 2, heads: 2, mlp_dim: 128}
+  vision: {patch_size: 8, width: 64, layers: 2, heads: 2, mlp_dim: 128}  # input size: samples.image_size
   text: {width: 64, layers: 1, heads: 2, mlp_dim: 128}
   loss: {backend: exact}
 

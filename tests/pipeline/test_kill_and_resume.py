@@ -195,7 +195,7 @@ def test_a_killed_prepare_resumes_under_dvc_repro_and_a_changed_one_starts_again
     params.write_text(yaml.safe_dump(raw, sort_keys=False))
     log = run(killed, "dvc", "repro", PREPARE)
     assert (
-        f"prepare kuka: recording {KUKA} again from the start: it was recorded with other settings "
+        f"prepare kuka: recording {KUKA} again from the start: its episodes were recorded with other settings "
         "(environment.demos_per_task: 4 -> 3)"
     ) in log, log[-3000:]
     episodes = [f"episode_{i:06d}.h5" for i in range(3)]

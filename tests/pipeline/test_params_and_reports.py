@@ -207,3 +207,21 @@ def test_vkt_help_is_instant():
         capture_output=True, text=True, check=True,
     )  # fmt: skip
     assert modules.stdout.strip() == "False"  # heavy imports wait for the subcommand that needs them
+
+
+def test_the_vision_towers_input_size_has_one_home_samples_image_size():
+    """The images are resized to samples.image_size before the tower: the tower's size follows it and cannot be
+    set a second time (a mismatch used to surface only as a shape error in training)."""
+    from vkt_pipeline.stages.pretrain import model_config
+
+    raw = yaml.safe_load((ROOT / "params.yaml").read_text())
+    raw["samples"]["image_size"] = 64
+    params = Params.parse(raw)
+
+    class Samples:  # what model_config reads of the datasets
+        config = type("C", (), {"horizon": 8, "n_points": 32, "image_size": 64})()
+
+    assert model_config(params, params.runs["vkt_general"], [Samples()]).vision.image_size == 64
+    raw["model"]["vision"]["image_size"] = 48
+    with pytest.raises(ParamsError, match=r"model\.vision\.image_size: expected no value \(samples\.image_size"):
+        Params.parse(raw)

@@ -38,7 +38,7 @@ from typing import Any
 
 import yaml
 
-from vkt_data.samples import TARGETS
+from vkt_data.samples import TARGETS, SampleConfig
 from vkt_envs.seeds import EVALUATION
 
 METHODS = ("vkt", "bct")
@@ -383,6 +383,11 @@ class Params:
         """Policy name -> environment of the image-free baselines (none without an image_free section)."""
         return {f"{IMAGE_FREE}-{env}": env for env in self.environments} if self.image_free is not None else {}
 
+    def sample_setting(self, name: str) -> Any:
+        """A samples field as a stage uses it: the profile's value, else vkt_data.SampleConfig's default (its one
+        home, never retyped in stage code)."""
+        return self.samples.get(name, getattr(SampleConfig, name))
+
     def policy_env(self, name: str) -> str:
         """The environment of a policy of params.policies or of an image-free baseline."""
         if name in self.policies:
@@ -526,7 +531,7 @@ def _image_free(raw: Any, samples: dict, seed: int) -> dict | None:
         return None
     raw = _fields(_ImageFreeSection, raw, "image_free")
     fixed = {
-        "horizon": (samples.get("horizon", 10), "samples and seed fix it"),
+        "horizon": (samples.get("horizon", SampleConfig.horizon), "samples and seed fix it"),
         "seed": (seed, "samples and seed fix it"),
     }
     return {"train": _config(_config_classes()["image_free"], raw.get("train"), "image_free.train", fixed)}
@@ -560,6 +565,10 @@ def _model(raw: Any, samples: dict, runs: dict[str, RunParams]) -> dict:
     for key, why in _MODEL_FIXED.items():
         _require(key not in overrides, f"model.{key}", f"no value ({why})", overrides.get(key))
     _unknown_keys(overrides, [f.name for f in fields(VKTConfig) if f.name not in _MODEL_FIXED], "model")
+    vision = overrides.get("vision")
+    if isinstance(vision, dict):
+        why = "no value (samples.image_size sets it: the images are resized to it before the tower)"
+        _require("image_size" not in vision, "model.vision.image_size", why, vision.get("image_size"))
     _check_types(VKTConfig, overrides, "model")
     owners = {name: f"model.{part}" for name, part in (("VisionConfig", "vision"), ("TextConfig", "text"))}
     owners |= {"LossConfig": "model.loss", "VKTConfig": "model"}  # the error's owner -> its params path
@@ -568,8 +577,10 @@ def _model(raw: Any, samples: dict, runs: dict[str, RunParams]) -> dict:
         "horizon": samples.get("horizon", defaults.horizon),
         "n_points": samples.get("n_points", defaults.n_points),
     }
+    image_size = samples.get("image_size", defaults.image_size)
     for variant, loss in sorted({(run.variant, run.loss) for run in runs.values()}, key=str) or [("vkt", None)]:
         changes = dict(overrides, variant=variant, **shape)
+        changes["vision"] = {**changes.get("vision", {}), "image_size": image_size}
         if variant == "bct":
             changes["action_dims"] = (1,)
         if loss is not None:

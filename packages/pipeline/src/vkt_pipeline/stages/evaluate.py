@@ -15,7 +15,6 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
-import shutil
 import subprocess
 from dataclasses import asdict
 from pathlib import Path
@@ -24,6 +23,7 @@ from vkt_envs.evaluation import check_limits, read_record, write_json
 from vkt_envs.registry import EnvFactory, environment
 from vkt_envs.seeds import EVALUATION, evaluation_seed
 from vkt_pipeline.params import Params
+from vkt_pipeline.persistence import PersistentOutput
 from vkt_pipeline.policies import POLICY_FILE, LoadPolicy
 from vkt_pipeline.workspace import eval_record, policy_dir
 
@@ -68,7 +68,7 @@ def evaluate(
         write_json(path, record)
         records.append(record)
         log.info("evaluate %s run %d: %s = %.3f", policy_name, run, result["metric"], result["value"])
-    _write_record(folder, wanted, finished=True)
+    _output(policy_name, folder).write(wanted, finished=True)
     return records
 
 
@@ -101,83 +101,20 @@ def policy_digest(folder: Path) -> str:
 
 def _start(policy_name: str, folder: Path, wanted: dict, runs: int, fresh: bool, restart_if_changed: bool) -> None:
     """Decide which finished runs of `folder` to keep, delete the rest and mark the evaluation as under way."""
-    record = _read_record(folder)
+    output = _output(policy_name, folder)
     done = sum((folder / f"run_{run}.json").is_file() for run in range(runs))
-    reason = None
-    if fresh:
-        reason = "asked to (fresh)"
-    elif record is None:
-        if done and restart_if_changed:
-            reason = f"its {done} runs have no {RECORD} to say what settings they were made with"
-        elif done:
-            log.warning(
-                "evaluate %s: %s holds %d runs but no %s, so their settings cannot be checked; keeping them "
-                "(--fresh evaluates again)",
-                policy_name,
-                folder,
-                done,
-                RECORD,
-            )
-    elif changes := _changes(record["settings"], wanted):
-        if not restart_if_changed:
-            raise ValueError(
-                f"{folder} holds runs made with other settings ({changes}); put the old values back to resume, or "
-                "pass --fresh (fresh=True) to evaluate again"
-            )
-        reason = f"its runs were made with other settings ({changes})"
-    elif record.get("finished") and restart_if_changed:
-        reason = "it was complete, and DVC reruns a complete stage only when its code, inputs or parameters changed"
-    if reason is not None:
+    if (reason := output.restart_reason(wanted, done, fresh, restart_if_changed)) is not None:
         log.info("evaluate %s: evaluating %s again from the start: %s", policy_name, folder, reason)
-        keep = {RECORD}
+        keep = set()
     else:
-        keep = {RECORD, *(f"run_{run}.json" for run in range(runs))}
+        keep = {f"run_{run}.json" for run in range(runs)}
         if done:
             log.info("evaluate %s: resuming %s, keeping its %d finished runs", policy_name, folder, done)
-    _clear(folder, keep)
-    _write_record(folder, wanted, finished=False)
+    output.begin(wanted, keep)
 
 
-def _changes(old: dict, new: dict) -> str:
-    """The settings that differ, as `name: old -> new` (dotted names), or '' when none does."""
-    before, after = _flat(old), _flat(new)
-    shown = {name: (json.dumps(before[name]) if name in before else "(absent)") for name in {**before, **after}}
-    now = {name: (json.dumps(after[name]) if name in after else "(absent)") for name in shown}
-    return ", ".join(f"{name}: {shown[name]} -> {now[name]}" for name in shown if shown[name] != now[name])
-
-
-def _flat(values: dict, prefix: str = "") -> dict:
-    flat = {}
-    for key, value in values.items():
-        name = f"{prefix}{key}"
-        flat |= _flat(value, f"{name}.") if isinstance(value, dict) and value else {name: value}
-    return flat
-
-
-def _read_record(folder: Path) -> dict | None:
-    try:
-        record = json.loads((folder / RECORD).read_text())
-    except (OSError, ValueError):
-        return None
-    return record if isinstance(record, dict) and isinstance(record.get("settings"), dict) else None
-
-
-def _write_record(folder: Path, settings: dict, finished: bool) -> None:
-    write_json(folder / RECORD, {"finished": finished, "settings": settings})
-
-
-def _clear(folder: Path, keep: set[str]) -> None:
-    """Delete everything in `folder` but the names in `keep`: runs of other settings or beyond eval_runs, and the
-    temporary files of writes a kill interrupted (DVC does not empty a persistent output; the stage must)."""
-    if not folder.is_dir():
-        return
-    for path in sorted(folder.iterdir()):
-        if path.name in keep:
-            continue
-        if path.is_dir() and not path.is_symlink():
-            shutil.rmtree(path)
-        else:
-            path.unlink()
+def _output(policy_name: str, folder: Path) -> PersistentOutput:
+    return PersistentOutput(folder, RECORD, f"evaluate {policy_name}", "runs", "made")
 
 
 def run_protocol(

@@ -21,7 +21,7 @@ def image_free(params: Params, env: str) -> None:
         raise ValueError(f"unknown environment {env!r}; params.yaml has {sorted(params.environments)}")
     name = f"{IMAGE_FREE}-{env}"
     config = ImageFreeConfig(
-        horizon=params.samples.get("horizon", 10),
+        horizon=params.sample_setting("horizon"),
         seed=params.seed,
         **params.image_free["train"],
     )

@@ -13,9 +13,6 @@ from __future__ import annotations
 
 import json
 import logging
-import os
-import shutil
-import tempfile
 from dataclasses import asdict
 from pathlib import Path
 
@@ -23,6 +20,7 @@ from vkt_data.store import finished_episodes, write_episode
 from vkt_envs.recording import record_tasks
 from vkt_envs.registry import environment
 from vkt_pipeline.params import Params
+from vkt_pipeline.persistence import PersistentOutput
 from vkt_pipeline.workspace import data_dir
 
 log = logging.getLogger(__name__)
@@ -34,7 +32,7 @@ def recording_settings(params: Params, env_name: str) -> dict:
     the environment's entry but its eval_* fields. (A changed evaluation setting then records the same episodes
     and the same record, so DVC sees data/<env> unchanged and trains nothing again.)"""
     environment = {k: v for k, v in asdict(params.environments[env_name]).items() if not k.startswith("eval_")}
-    settings = {"seed": params.seed, "n_points": params.samples.get("n_points", 50), "environment": environment}
+    settings = {"seed": params.seed, "n_points": params.sample_setting("n_points"), "environment": environment}
     return json.loads(json.dumps(settings))
 
 
@@ -61,7 +59,7 @@ def prepare(params: Params, env_name: str, fresh: bool = False, restart_if_chang
             write_episode(out, index, episode)
     finally:
         env.close()
-    _write_record(out, wanted, finished=True)
+    _output(env_name, out).write(wanted, finished=True)
     total = finished_episodes(out)
     log.info("prepare %s: %d episodes in %s (%d were already there)", env_name, total, out, done)
     return total
@@ -70,85 +68,16 @@ def prepare(params: Params, env_name: str, fresh: bool = False, restart_if_chang
 def _start(env_name: str, out: Path, wanted: dict, fresh: bool, restart_if_changed: bool) -> int:
     """Decide what of `out` to keep, delete the rest and mark the recording as under way; returns the number of
     finished episodes kept (where recording resumes)."""
-    record = _read_record(out)
+    output = _output(env_name, out)
     done = finished_episodes(out, verify=True)  # a corrupt episode and those after it are recorded again
-    reason = None
-    if fresh:
-        reason = "asked to (fresh)"
-    elif record is None:
-        if done and restart_if_changed:
-            reason = f"its {done} episodes have no {RECORD} to say what settings they were recorded with"
-        elif done:
-            log.warning(
-                "prepare %s: %s holds %d episodes but no %s, so their settings cannot be checked; keeping them "
-                "(--fresh records them again)",
-                env_name,
-                out,
-                done,
-                RECORD,
-            )
-    elif changes := _changes(record["settings"], wanted):
-        if not restart_if_changed:
-            raise ValueError(
-                f"{out} was recorded with other settings ({changes}); put the old values back to resume, or pass "
-                f"--fresh (fresh=True) to record it again"
-            )
-        reason = f"it was recorded with other settings ({changes})"
-    elif record.get("finished") and restart_if_changed:
-        reason = "it was complete, and DVC reruns a complete stage only when its code, inputs or parameters changed"
-    if reason is not None:
+    if (reason := output.restart_reason(wanted, done, fresh, restart_if_changed)) is not None:
         log.info("prepare %s: recording %s again from the start: %s", env_name, out, reason)
         done = 0
     elif done:
         log.info("prepare %s: resuming %s after its %d finished episodes", env_name, out, done)
-    _clear(out, keep={RECORD, *(f"episode_{i:06d}.h5" for i in range(done))})
-    _write_record(out, wanted, finished=False)
+    output.begin(wanted, keep={f"episode_{i:06d}.h5" for i in range(done)})
     return done
 
 
-def _changes(old: dict, new: dict) -> str:
-    """The settings that differ, as `name: old -> new` (dotted names), or '' when none does."""
-    before, after = _flat(old), _flat(new)
-    shown = {name: (json.dumps(before[name]) if name in before else "(absent)") for name in {**before, **after}}
-    now = {name: (json.dumps(after[name]) if name in after else "(absent)") for name in shown}
-    return ", ".join(f"{name}: {shown[name]} -> {now[name]}" for name in shown if shown[name] != now[name])
-
-
-def _flat(values: dict, prefix: str = "") -> dict:
-    flat = {}
-    for key, value in values.items():
-        name = f"{prefix}{key}"
-        flat |= _flat(value, f"{name}.") if isinstance(value, dict) and value else {name: value}
-    return flat
-
-
-def _read_record(out: Path) -> dict | None:
-    try:
-        record = json.loads((out / RECORD).read_text())
-    except (OSError, ValueError):
-        return None
-    return record if isinstance(record, dict) and isinstance(record.get("settings"), dict) else None
-
-
-def _write_record(out: Path, settings: dict, finished: bool) -> None:
-    """The record, written to a temporary file and renamed (a kill leaves the old one or the new one)."""
-    out.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=out, prefix=f".{RECORD}.", suffix=".tmp")
-    with os.fdopen(fd, "w") as f:
-        json.dump({"finished": finished, "settings": settings}, f, indent=2, sort_keys=True)
-        f.write("\n")
-    os.replace(tmp, out / RECORD)
-
-
-def _clear(out: Path, keep: set[str]) -> None:
-    """Delete everything in `out` but the names in `keep`: episodes of other settings, those after a gap, and the
-    temporary files of writes a kill interrupted (DVC does not empty a persistent output; the stage must)."""
-    if not out.is_dir():
-        return
-    for path in sorted(out.iterdir()):
-        if path.name in keep:
-            continue
-        if path.is_dir() and not path.is_symlink():
-            shutil.rmtree(path)
-        else:
-            path.unlink()
+def _output(env_name: str, out: Path) -> PersistentOutput:
+    return PersistentOutput(out, RECORD, f"prepare {env_name}", "episodes", "recorded")

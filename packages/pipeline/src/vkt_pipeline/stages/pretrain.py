@@ -64,9 +64,11 @@ def datasets(
 
 def model_config(params: Params, run: RunParams, samples: list[ChainSamples]) -> VKTConfig:
     """params.model (a preset and its overrides) with what the run and the data fix: the variant, the horizon,
-    the points per chain, BCT's action sizes and the loss backend of the ablation."""
+    the points per chain, the vision tower's input size (samples.image_size), BCT's action sizes and the loss
+    backend of the ablation."""
     overrides = {k: v for k, v in params.model.items() if k != "preset"}
     overrides |= {"variant": run.variant, "horizon": samples[0].config.horizon, "n_points": samples[0].config.n_points}
+    overrides["vision"] = {**overrides.get("vision", {}), "image_size": samples[0].config.image_size}
     if run.variant == "bct":
         overrides["action_dims"] = tuple(int(d.actions_per_episode[0].shape[-1]) for d in samples)
     if run.loss is not None:
