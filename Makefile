@@ -44,8 +44,8 @@ $(STAMP): $(PROJECT_FILES)
 	$(PY) -m pip install -q --no-deps open_clip_torch==3.3.0
 	@touch $(STAMP)
 
-test: setup
-	$(PY) -m pytest
+test: setup  # the test files spread over two worker processes, one file per worker at a time (fixtures stay shared)
+	$(PY) -m pytest -n 2 --dist loadfile
 
 # opt-in, not part of `make test`: a one-node Slurm from Debian's packages (needs root or sudo), the smoke sweep
 # through it, a time-limited and a cancelled task (slurm/README.md)
