@@ -7,45 +7,15 @@ from __future__ import annotations
 import json
 import logging
 import re
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 import pytest
 import torch
 from safetensors.torch import save_file
-from torch.utils.data import Dataset
+from test_trainer import Regression, collate, mse  # the trainer tests' toy regression
 
 from vkt_train import TrainConfig, latest_checkpoint, train
 from vkt_train.checkpoint import save_checkpoint
-
-
-@dataclass
-class Pairs:
-    x: torch.Tensor
-    y: torch.Tensor
-
-    def to(self, device):
-        return Pairs(self.x.to(device), self.y.to(device))
-
-
-class Regression(Dataset):
-    def __init__(self, n: int = 256, seed: int = 0):
-        g = torch.Generator().manual_seed(seed)
-        self.x = torch.randn(n, 8, generator=g)
-        self.y = self.x @ torch.randn(8, 2, generator=g) + 0.01 * torch.randn(n, 2, generator=g)
-
-    def __len__(self) -> int:
-        return len(self.x)
-
-    def __getitem__(self, i):
-        return self.x[i], self.y[i]
-
-
-def collate(items) -> Pairs:
-    return Pairs(torch.stack([x for x, _ in items]), torch.stack([y for _, y in items]))
-
-
-def mse(model, batch: Pairs):
-    return torch.nn.functional.mse_loss(model(batch.x), batch.y), {}
 
 
 def network(seed: int = 0) -> torch.nn.Module:
