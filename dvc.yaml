@@ -1,11 +1,13 @@
 # The stage graph: prepare -> pretrain -> fit_head -> evaluate -> aggregate -> report, one `vkt` command each.
+# Each command is `exec vkt ...`: DVC runs it through $SHELL -c (/bin/sh when SHELL is unset), and dash does not
+# exec a lone command by itself; exec makes `vkt` DVC's own child, so it ends with a killed `dvc repro`.
 # Matrix stages run once per entry of params.yaml (environments, pretrain.runs, policies); every stage lists only
 # the params it reads. `dvc repro` runs what is out of date; `dvc metrics show` and `dvc plots show` read the results.
 stages:
   prepare:
     foreach: ${environments}
     do:
-      cmd: vkt prepare ${key}
+      cmd: exec vkt prepare ${key}
       deps:
         - packages/chain/src/vkt_chain
         - packages/data/src/vkt_data
@@ -28,7 +30,7 @@ stages:
   pretrain:
     foreach: ${pretrain.runs}
     do:
-      cmd: vkt pretrain ${key}
+      cmd: exec vkt pretrain ${key}
       deps:  # every environment's data: a run reads those its params.yaml entry names
         - data/aloha
         - data/metaworld
@@ -61,7 +63,7 @@ stages:
   fit_head:
     foreach: ${policies}
     do:
-      cmd: vkt fit-head ${key}
+      cmd: exec vkt fit-head ${key}
       deps:
         - runs/pretrain/${item.backbone}
         - data/${item.env}
@@ -94,7 +96,7 @@ stages:
   evaluate:
     foreach: ${policies}
     do:
-      cmd: vkt evaluate ${key}
+      cmd: exec vkt evaluate ${key}
       deps:
         - runs/policies/${key}
         - packages/chain/src/vkt_chain
@@ -121,7 +123,7 @@ stages:
   fit_image_free:  # the no-vision reference: joints + instruction -> actions, per environment
     foreach: ${environments}
     do:
-      cmd: vkt fit-image-free ${key}
+      cmd: exec vkt fit-image-free ${key}
       deps:
         - data/${key}
         - packages/chain/src/vkt_chain
@@ -149,7 +151,7 @@ stages:
   evaluate_image_free:
     foreach: ${environments}
     do:
-      cmd: vkt evaluate image_free-${key}
+      cmd: exec vkt evaluate image_free-${key}
       deps:
         - runs/policies/image_free-${key}
         - packages/chain/src/vkt_chain
@@ -176,7 +178,7 @@ stages:
   openx_prepare:  # the Open-X stand-ins: recorded videos annotated with 2D keypoints, read back by the importer
     foreach: ${openx.datasets}
     do:
-      cmd: vkt openx-prepare ${key}
+      cmd: exec vkt openx-prepare ${key}
       deps:
         - data/${item.source}
         - packages/chain/src/vkt_chain
@@ -207,7 +209,7 @@ stages:
         - data/openx/${key}
 
   openx_pretrain:  # one VKT on every stand-in's keypoint chains
-    cmd: vkt openx-pretrain
+    cmd: exec vkt openx-pretrain
     deps:
       - data/openx
       - packages/chain/src/vkt_chain
@@ -239,7 +241,7 @@ stages:
   openx_finetune:  # per stand-in: the whole network on actions, from VKT's weights and from scratch (BCT)
     foreach: ${openx.datasets}
     do:
-      cmd: vkt openx-finetune ${key}
+      cmd: exec vkt openx-finetune ${key}
       deps:
         - runs/openx/vkt
         - data/openx/${key}
@@ -269,7 +271,7 @@ stages:
         - results/openx/${key}.json
 
   aggregate:
-    cmd: vkt aggregate
+    cmd: exec vkt aggregate
     deps:
       - results/eval
       - runs/pretrain  # the loss column: each backbone's checkpoint.json
@@ -298,7 +300,7 @@ stages:
           cache: false
 
   report:
-    cmd: vkt report
+    cmd: exec vkt report
     deps:
       - results/results.csv
       - results/openx

@@ -198,11 +198,12 @@ def stage_bodies(dvc_yaml: Path) -> dict[str, dict]:
 
 
 def cli_function(cmd) -> str:
-    """The name of the cli.py function that a stage's `vkt ...` command runs, found by the cli's own parser."""
+    """The name of the cli.py function that a stage's `exec vkt ...` command runs, found by the cli's own parser."""
     from vkt_pipeline.cli import parser
+    from vkt_pipeline.sweep import vkt_arguments
 
-    assert isinstance(cmd, str) and cmd.split()[0] == "vkt", f"{cmd!r}: not a `vkt` command; extend this test"
-    return parser().parse_args(cmd.split()[1:]).function.__name__
+    assert isinstance(cmd, str), f"{cmd!r}: not one `exec vkt` command; extend this test"
+    return parser().parse_args(vkt_arguments(cmd, "test")).function.__name__
 
 
 def covered(path: Path, deps: list[str]) -> bool:

@@ -69,6 +69,7 @@ def environment(folder: Path) -> dict:
         "OMP_NUM_THREADS": "1",
         "DVC_NO_ANALYTICS": "1",
         "DVC_SITE_CACHE_DIR": str(folder.parent / f"{folder.name}-dvc-site"),
+        "SHELL": "/bin/sh",  # what DVC runs stages with where SHELL is unset (CI); Debian's is dash, which never execs
     }
 
 
@@ -118,7 +119,7 @@ def wait_for(condition, what: str, timeout: float = 120.0, process: subprocess.P
 
 
 def vkt_children(process: subprocess.Popen) -> list[psutil.Process]:
-    """The `vkt` processes below `process` (DVC runs the stage's command through $SHELL -c, which execs it)."""
+    """The `vkt` processes below `process` (DVC runs the stage's command, `exec vkt ...`, through $SHELL -c)."""
     found = []
     for child in psutil.Process(process.pid).children(recursive=True):
         try:
@@ -129,6 +130,14 @@ def vkt_children(process: subprocess.Popen) -> list[psutil.Process]:
     return found
 
 
+def ended(process: psutil.Process) -> bool:
+    """Gone, or a zombie: a killed DVC's child goes to PID 1, and in a container that may never reap it."""
+    try:
+        return process.status() == psutil.STATUS_ZOMBIE
+    except psutil.NoSuchProcess:
+        return True
+
+
 def kill_dvc(process: subprocess.Popen, how: signal.Signals, output: Path) -> None:
     """Kill DVC alone (not its process group: `kill PID`, not Ctrl-C) and check that its `vkt` child ended with it
     and wrote nothing into `output` afterwards."""
@@ -137,7 +146,10 @@ def kill_dvc(process: subprocess.Popen, how: signal.Signals, output: Path) -> No
     process.send_signal(how)
     process.wait(timeout=30)
     killed = time.time_ns() + 500_000_000  # a write the signal met mid-call may end a moment later
-    _, alive = psutil.wait_procs(children, timeout=5)
+    deadline = time.monotonic() + 5
+    while any(not ended(child) for child in children) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    alive = [child for child in children if not ended(child)]
     for child in alive:  # do not leave it running (and writing into the copy) whatever happens next
         with contextlib.suppress(psutil.Error):
             child.kill()

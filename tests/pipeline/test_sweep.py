@@ -125,8 +125,8 @@ def test_every_stage_is_one_array_after_the_arrays_it_reads(root, fake_slurm, tm
         assert [t.command for t in tasks] == list(stage.commands)
         assert all(t.root == root and t.params == root / "params.yaml" for t in tasks)
         if stage.name == "pretrain":
-            assert [t.command for t in tasks] == [f"vkt pretrain {run}" for run in raw["pretrain"]["runs"]]
-    assert [t.command for t in tasks] == ["vkt report"]
+            assert [t.command for t in tasks] == [f"exec vkt pretrain {run}" for run in raw["pretrain"]["runs"]]
+    assert [t.command for t in tasks] == ["exec vkt report"]
     assert deps["prepare"] is None and deps["pretrain"] == f"afterok:{ids['prepare']}"
     assert deps["evaluate"] == f"afterok:{ids['fit_head']}" and ids["evaluate"] in deps["aggregate"]
     assert f"job {ids['report']}" in lines[-1]
@@ -184,16 +184,17 @@ def test_the_local_executor_runs_a_real_stage(root, tmp_path, monkeypatch):
 def test_checkpoint_requeues_the_same_stage_and_key(root, tmp_path, monkeypatch):
     small_profile(root)
     monkeypatch.chdir(tmp_path)
-    task = StageTask("pretrain", "vkt pretrain vkt_general", root / "params.yaml", root, cpus=4, distributed=True)
+    task = StageTask("pretrain", "exec vkt pretrain vkt_general", root / "params.yaml", root, cpus=4, distributed=True)
     delayed = task.checkpoint()
     assert isinstance(delayed, DelayedSubmission) and delayed.function is task and not delayed.args
     delayed.dump(tmp_path / "requeued.pkl")  # what submitit writes over the job's pickle before it requeues it
     again = DelayedSubmission.load(tmp_path / "requeued.pkl").function
-    assert (again.stage, again.command, again.distributed) == ("pretrain", "vkt pretrain vkt_general", True)
+    assert (again.stage, again.command, again.distributed) == ("pretrain", "exec vkt pretrain vkt_general", True)
     assert again.argv() == ["--params", str(root / "params.yaml"), "pretrain", "vkt_general"]
-    evaluate = StageTask("evaluate", "vkt evaluate image_free-aloha", root / "params.yaml", root, cpus=4)
+    evaluate = StageTask("evaluate", "exec vkt evaluate image_free-aloha", root / "params.yaml", root, cpus=4)
     assert evaluate.checkpoint().function.argv()[-3:] == ["image_free-aloha", "--workers", "4"]
-    StageTask("aggregate", "vkt aggregate", root / "params.yaml", root, cpus=1).checkpoint().dump(tmp_path / "a.pkl")
+    aggregate = StageTask("aggregate", "exec vkt aggregate", root / "params.yaml", root, cpus=1)
+    aggregate.checkpoint().dump(tmp_path / "a.pkl")
     DelayedSubmission.load(tmp_path / "a.pkl").result()  # the requeued task runs its stage
     assert (root / "results" / "results.csv").is_file()
 
@@ -228,7 +229,7 @@ def test_sigterm_ends_a_task_at_once(root, tmp_path, monkeypatch, sigterm, caplo
     parser = type("Parser", (), {"parse_args": lambda self, argv: argparse.Namespace(function=stage)})
     monkeypatch.setattr(cli, "parser", parser)
     signal.raise_signal(signal.SIGTERM)  # ignored as submitit has it, until the task runs
-    task = StageTask("pretrain", "vkt pretrain vkt_general", root / "params.yaml", root, cpus=1)
+    task = StageTask("pretrain", "exec vkt pretrain vkt_general", root / "params.yaml", root, cpus=1)
     with caplog.at_level(logging.WARNING, logger="vkt"), pytest.raises(SystemExit) as ended:
         task()
     assert ended.value.code == 128 + signal.SIGTERM and done == ["started", "cleaned up"]

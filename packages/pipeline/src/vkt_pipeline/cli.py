@@ -233,9 +233,9 @@ def _fresh_option(command: argparse.ArgumentParser) -> None:
 
 def end_with_parent() -> None:
     """Linux: have the kernel send this process SIGTERM when its parent ends (PR_SET_PDEATHSIG), so a stage
-    command does not outlive a killed `dvc repro`, and end now if the parent is already gone. DVC's shell execs
-    the command, so the parent is DVC itself. Only under DVC: elsewhere the parent may rightly end first (a
-    shell that started `nohup vkt ... &` and logged out)."""
+    command does not outlive a killed `dvc repro`, and end now if the parent is already gone. dvc.yaml's commands
+    are `exec vkt ...`, so the parent is DVC itself, not the shell it starts. Only under DVC: elsewhere the parent
+    may rightly end first (a shell that started `nohup vkt ... &` and logged out)."""
     if not sys.platform.startswith("linux"):
         return
     import ctypes

@@ -7,8 +7,8 @@ without one is a single task), then submits one job array per stage, each array 
 arrays whose outputs it reads (a dependency is an output path, or a path inside or around one, as in DVC's own
 graph). So the whole pipeline is queued at once, and the scheduler starts a stage when those have succeeded.
 
-Each task runs its entry's command (`vkt pretrain vkt_general`) in the repository root, in the job's own
-process, with `--params` set to the sweep's parameter file. A task that is preempted or reaches its time limit
+Each task runs its entry's command (`exec vkt pretrain vkt_general`, less the exec) in the repository root, in the
+job's own process, with `--params` set to the sweep's parameter file. A task that is preempted or reaches its time limit
 is requeued (submitit's Checkpointable): nothing in memory needs saving, because every stage resumes on its
 own from what it left on disk (finished episodes and annotations, the trainer's last checkpoint, finished
 evaluation runs). For the same reason a task ends at SIGTERM (`scancel`), which submitit's jobs ignore.
@@ -127,8 +127,7 @@ def expand_pipeline(definitions: dict[str, dict], raw: dict) -> list[Stage]:
         keys = tuple(key for key, _ in scopes)
         commands = tuple(_fill(body["cmd"], scope, where) for _, scope in scopes)
         for command in commands:
-            if shlex.split(command)[:1] != ["vkt"]:
-                raise ValueError(f"dvc.yaml {where}: the sweep runs `vkt` commands, not {command!r}")
+            vkt_arguments(command, where)
         produced = [*body.get("outs", []), *body.get("metrics", [])]
         deps = tuple(path for _, scope in scopes for path in _paths(body.get("deps"), scope, where))
         outs = tuple(path for _, scope in scopes for path in _paths(produced, scope, where))
@@ -142,6 +141,15 @@ def expand_pipeline(definitions: dict[str, dict], raw: dict) -> list[Stage]:
             raise ValueError(f"dvc.yaml: the stages {sorted({d.name for d in stages} - placed)} read each other")
         ordered.append(ready[0])
     return ordered
+
+
+def vkt_arguments(command: str, where: str) -> list[str]:
+    """The `vkt` arguments of a dvc.yaml command, `exec vkt <subcommand> ...` (the exec is for DVC's shell; the
+    sweep runs the command in its own process)."""
+    words = shlex.split(command)
+    if words[:2] != ["exec", "vkt"] or len(words) < 3:
+        raise ValueError(f"dvc.yaml {where}: the sweep runs `exec vkt <subcommand> ...` commands, not {command!r}")
+    return words[2:]
 
 
 @dataclass(frozen=True)
@@ -329,11 +337,11 @@ def plan(cluster: ClusterProfile, pipeline: list[Stage], chosen: list[Stage]) ->
 
 
 class StageTask(submitit.helpers.Checkpointable):
-    """One array task: a dvc.yaml command (`vkt <subcommand> <key>`) in the repository root, in the job's own
+    """One array task: a dvc.yaml command (`exec vkt <subcommand> <key>`) in the repository root, in the job's own
     process, reading the sweep's parameter file."""
 
     def __init__(self, stage: str, command: str, params: Path, root: Path, cpus: int, distributed: bool = False):
-        self.stage, self.command = stage, command  # command: dvc.yaml's cmd of the entry, `vkt ...`
+        self.stage, self.command = stage, command  # command: dvc.yaml's cmd of the entry, `exec vkt ...`
         self.params, self.root = Path(params), Path(root)
         self.cpus = cpus
         self.distributed = distributed
@@ -341,7 +349,7 @@ class StageTask(submitit.helpers.Checkpointable):
     def argv(self) -> list[str]:
         """`vkt` arguments: the command's own, after --params; evaluate gets --workers (os.cpu_count() on a node
         counts every core, not the task's)."""
-        words = shlex.split(self.command)[1:]
+        words = vkt_arguments(self.command, f"stage {self.stage}")
         workers = ["--workers", str(self.cpus)] if words[0] == "evaluate" else []
         return ["--params", str(self.params), *words, *workers]
 
