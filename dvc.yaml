@@ -15,6 +15,7 @@ stages:
         - packages/pipeline/src/vkt_pipeline/__init__.py
         - packages/pipeline/src/vkt_pipeline/cli.py
         - packages/pipeline/src/vkt_pipeline/params.py
+        - packages/pipeline/src/vkt_pipeline/profiles.py
         - packages/pipeline/src/vkt_pipeline/workspace.py
         - packages/pipeline/src/vkt_pipeline/stages/__init__.py
         - packages/pipeline/src/vkt_pipeline/persistence.py
@@ -45,6 +46,7 @@ stages:
         - packages/pipeline/src/vkt_pipeline/__init__.py
         - packages/pipeline/src/vkt_pipeline/cli.py
         - packages/pipeline/src/vkt_pipeline/params.py
+        - packages/pipeline/src/vkt_pipeline/profiles.py
         - packages/pipeline/src/vkt_pipeline/workspace.py
         - packages/pipeline/src/vkt_pipeline/stages/__init__.py
         - packages/pipeline/src/vkt_pipeline/stages/pretrain.py
@@ -78,6 +80,7 @@ stages:
         - packages/pipeline/src/vkt_pipeline/__init__.py
         - packages/pipeline/src/vkt_pipeline/cli.py
         - packages/pipeline/src/vkt_pipeline/params.py
+        - packages/pipeline/src/vkt_pipeline/profiles.py
         - packages/pipeline/src/vkt_pipeline/workspace.py
         - packages/pipeline/src/vkt_pipeline/stages/__init__.py
         - packages/pipeline/src/vkt_pipeline/policies.py
@@ -108,6 +111,7 @@ stages:
         - packages/pipeline/src/vkt_pipeline/__init__.py
         - packages/pipeline/src/vkt_pipeline/cli.py
         - packages/pipeline/src/vkt_pipeline/params.py
+        - packages/pipeline/src/vkt_pipeline/profiles.py
         - packages/pipeline/src/vkt_pipeline/workspace.py
         - packages/pipeline/src/vkt_pipeline/stages/__init__.py
         - packages/pipeline/src/vkt_pipeline/policies.py
@@ -137,6 +141,7 @@ stages:
         - packages/pipeline/src/vkt_pipeline/__init__.py
         - packages/pipeline/src/vkt_pipeline/cli.py
         - packages/pipeline/src/vkt_pipeline/params.py
+        - packages/pipeline/src/vkt_pipeline/profiles.py
         - packages/pipeline/src/vkt_pipeline/workspace.py
         - packages/pipeline/src/vkt_pipeline/stages/__init__.py
         - packages/pipeline/src/vkt_pipeline/policies.py
@@ -163,6 +168,7 @@ stages:
         - packages/pipeline/src/vkt_pipeline/__init__.py
         - packages/pipeline/src/vkt_pipeline/cli.py
         - packages/pipeline/src/vkt_pipeline/params.py
+        - packages/pipeline/src/vkt_pipeline/profiles.py
         - packages/pipeline/src/vkt_pipeline/workspace.py
         - packages/pipeline/src/vkt_pipeline/stages/__init__.py
         - packages/pipeline/src/vkt_pipeline/policies.py
@@ -192,6 +198,7 @@ stages:
         - packages/pipeline/src/vkt_pipeline/__init__.py
         - packages/pipeline/src/vkt_pipeline/cli.py
         - packages/pipeline/src/vkt_pipeline/params.py
+        - packages/pipeline/src/vkt_pipeline/profiles.py
         - packages/pipeline/src/vkt_pipeline/workspace.py
         - packages/pipeline/src/vkt_pipeline/stages/__init__.py
         - packages/pipeline/src/vkt_pipeline/policies.py
@@ -223,6 +230,7 @@ stages:
       - packages/pipeline/src/vkt_pipeline/__init__.py
       - packages/pipeline/src/vkt_pipeline/cli.py
       - packages/pipeline/src/vkt_pipeline/params.py
+      - packages/pipeline/src/vkt_pipeline/profiles.py
       - packages/pipeline/src/vkt_pipeline/workspace.py
       - packages/pipeline/src/vkt_pipeline/stages/__init__.py
       - packages/pipeline/src/vkt_pipeline/policies.py
@@ -256,6 +264,7 @@ stages:
         - packages/pipeline/src/vkt_pipeline/__init__.py
         - packages/pipeline/src/vkt_pipeline/cli.py
         - packages/pipeline/src/vkt_pipeline/params.py
+        - packages/pipeline/src/vkt_pipeline/profiles.py
         - packages/pipeline/src/vkt_pipeline/workspace.py
         - packages/pipeline/src/vkt_pipeline/stages/__init__.py
         - packages/pipeline/src/vkt_pipeline/policies.py
@@ -286,6 +295,7 @@ stages:
       - packages/pipeline/src/vkt_pipeline/__init__.py
       - packages/pipeline/src/vkt_pipeline/cli.py
       - packages/pipeline/src/vkt_pipeline/params.py
+      - packages/pipeline/src/vkt_pipeline/profiles.py
       - packages/pipeline/src/vkt_pipeline/workspace.py
       - packages/pipeline/src/vkt_pipeline/stages/__init__.py
       - packages/pipeline/src/vkt_pipeline/stages/aggregate.py
@@ -316,6 +326,7 @@ stages:
       - packages/pipeline/src/vkt_pipeline/__init__.py
       - packages/pipeline/src/vkt_pipeline/cli.py
       - packages/pipeline/src/vkt_pipeline/params.py
+      - packages/pipeline/src/vkt_pipeline/profiles.py
       - packages/pipeline/src/vkt_pipeline/workspace.py
       - packages/pipeline/src/vkt_pipeline/stages/__init__.py
       - packages/pipeline/src/vkt_pipeline/figures.py

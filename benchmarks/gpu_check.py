@@ -241,7 +241,7 @@ def ddp(args: argparse.Namespace) -> None:
         backend = "gloo (ranks share one GPU)"
     os.chdir(args.workspace)
     import vkt_pipeline.stages.pretrain as stage
-    from vkt_pipeline.params import load_params
+    from vkt_pipeline.profiles import load_params
     from vkt_train.distributed import init_distributed
 
     context = init_distributed()  # torchrun's RANK and WORLD_SIZE; the group above when it is already up

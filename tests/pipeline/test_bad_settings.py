@@ -19,7 +19,8 @@ import yaml
 from vkt_envs import registry
 from vkt_envs.evaluation import EpisodeResult, evaluate_tasks, write_record
 from vkt_pipeline.cli import main
-from vkt_pipeline.params import Params, ParamsError, load_params
+from vkt_pipeline.params import Params, ParamsError
+from vkt_pipeline.profiles import load_params
 from vkt_pipeline.stages.aggregate import aggregate
 from vkt_pipeline.workspace import eval_record
 

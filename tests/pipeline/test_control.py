@@ -9,7 +9,8 @@ import pytest
 
 from vkt_envs.seeds import EVALUATION
 from vkt_pipeline.control import control_params, load_control, summary_lines
-from vkt_pipeline.params import ParamsError, load_params
+from vkt_pipeline.params import ParamsError
+from vkt_pipeline.profiles import load_params
 
 ROOT = Path(__file__).parents[2]
 

@@ -36,7 +36,7 @@ PREPARE, PRETRAIN = "prepare@kuka", "pretrain@bct_specialized_kuka"
 
 def smoke() -> dict:
     """The smoke profile's parameters, complete (as `vkt profile smoke` installs them)."""
-    from vkt_pipeline.params import load_params
+    from vkt_pipeline.profiles import load_params
 
     return copy.deepcopy(load_params(ROOT / "experiments" / "smoke.yaml").raw)
 

@@ -15,8 +15,9 @@ from vkt_chain.camera import Camera
 from vkt_data import ActionNormalisation
 from vkt_data.store import EpisodeStore, write_episode
 from vkt_heads import DeployedVKT, paper_head
-from vkt_pipeline.params import Params, ParamsError, read_profile
+from vkt_pipeline.params import Params, ParamsError
 from vkt_pipeline.policies import backbone_checkpoint, load_backbone
+from vkt_pipeline.profiles import read_profile
 from vkt_pipeline.stages.openx import openx_finetune, openx_prepare, openx_pretrain, robot_keypoints
 from vkt_train import load_weights
 

@@ -15,7 +15,8 @@ import pytest
 import yaml
 
 from vkt_model.config import preset
-from vkt_pipeline.params import Params, ParamsError, install_profile, load_params, read_profile
+from vkt_pipeline.params import Params, ParamsError
+from vkt_pipeline.profiles import install_profile, load_params, read_profile
 from vkt_pipeline.stages.aggregate import aggregate, policy_columns, record_rows
 from vkt_pipeline.statistics import summarize
 from vkt_pipeline.workspace import RESULTS_CSV, eval_record, pretrain_dir

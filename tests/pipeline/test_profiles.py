@@ -14,16 +14,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from vkt_pipeline.params import (
-    OVERRIDES,
-    Params,
-    ParamsError,
-    install_profile,
-    load_params,
-    merge_profile,
-    read_profile,
-    render_profile,
-)
+from vkt_pipeline.params import OVERRIDES, Params, ParamsError
+from vkt_pipeline.profiles import install_profile, load_params, merge_profile, read_profile, render_profile
 
 ROOT = Path(__file__).resolve().parents[2]
 EXPERIMENTS = ROOT / "experiments"

@@ -19,8 +19,9 @@ from vkt_envs.metaworld.env import MetaWorldSuite
 from vkt_envs.protocols import Observation, StepResult
 from vkt_envs.recording import ATTEMPTS, task_seed
 from vkt_envs.seeds import DEMONSTRATION, EVALUATION, demonstration_seed, evaluation_seed
-from vkt_pipeline.params import Params, ParamsError, load_params, read_profile
+from vkt_pipeline.params import Params, ParamsError
 from vkt_pipeline.policies import POLICY_FILE
+from vkt_pipeline.profiles import load_params, read_profile
 from vkt_pipeline.stages import evaluate as evaluate_stage
 from vkt_pipeline.workspace import policy_dir
 

@@ -19,7 +19,7 @@ import yaml
 from submitit.helpers import DelayedSubmission
 
 from vkt_pipeline.cli import main
-from vkt_pipeline.params import load_params, read_profile
+from vkt_pipeline.profiles import load_params, read_profile
 from vkt_pipeline.sweep import ClusterError, StageTask, dvc_stages, expand_pipeline, load_cluster, plan, submit, sweep
 
 ROOT = Path(__file__).resolve().parents[2]

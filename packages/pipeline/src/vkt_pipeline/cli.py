@@ -41,7 +41,7 @@ RESUMABLE = ("prepare", "pretrain", "fit-head", "evaluate")  # the subcommands w
 
 
 def _params(args):
-    from vkt_pipeline.params import load_params
+    from vkt_pipeline.profiles import load_params
 
     return load_params(args.params)
 
@@ -137,7 +137,7 @@ def _report(args) -> None:
 
 
 def _profile(args) -> None:
-    from vkt_pipeline.params import install_profile
+    from vkt_pipeline.profiles import install_profile
 
     logging.getLogger("vkt").info("installed %s", install_profile(args.name, Path(args.params).parent))
 

@@ -27,7 +27,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from vkt_pipeline.params import Params, ParamsError, load_params
+from vkt_pipeline.params import Params, ParamsError
+from vkt_pipeline.profiles import load_params
 
 log = logging.getLogger(__name__)
 

@@ -3,20 +3,8 @@
 Every number that changes a result lives here and nowhere in code. Errors name the field by its path in the file
 (`pretrain.runs.vkt_general.envs`) and say what was expected.
 
-Profiles, one home per value: experiments/NAME.yaml holds each profile. experiments/default.yaml is complete;
-another profile starts with `overrides: default` (or another profile's name) and holds only what differs from it,
-deep-merged onto it (`merge_profile`): a mapping merges key by key, null deletes the key (a run, a policy, a field
-whose default then applies), any other value (a list too) replaces. So a run or policy of every profile is added
-once, in experiments/default.yaml, and a profile's changes read as what it changes. `load_params(path)` and
-`read_profile(path)` resolve a profile; `Params.parse` takes complete parameters only.
-
-DVC reads params.yaml as it is, so params.yaml is always complete: `vkt profile NAME` (`install_profile`) writes
-the resolved profile there, under a header naming its source (experiments/default.yaml, which has no overrides, is
-copied verbatim, comments and all). The committed params.yaml is the installed default: `dvc repro` on a fresh
-clone runs it, `vkt profile default` (or `git checkout params.yaml`) restores it after another install, and
-tests/pipeline/test_profiles.py checks that it is exactly what `vkt profile default` writes. Edit the default in
-experiments/default.yaml, then run `vkt profile default`; an edit of params.yaml itself (as `dvc exp run
---set-param` makes) lasts until the next install.
+Profiles (experiments/NAME.yaml, resolved into complete parameters) are vkt_pipeline.profiles' job;
+`Params.parse` takes complete parameters only.
 
 Policy names that state a value (`...-step100`, `...-data25`) are checked against the policy's backbone_step and
 data_fraction (`_policy_names`), and a backbone_step must be a checkpoint its run keeps.
@@ -24,19 +12,13 @@ data_fraction (`_policy_names`), and a backbone_step must be a checkpoint its ru
 
 from __future__ import annotations
 
-import copy
 import difflib
 import math
-import os
 import re
-import tempfile
 import types
 import typing
 from dataclasses import dataclass, field, fields, is_dataclass
-from pathlib import Path
 from typing import Any
-
-import yaml
 
 from vkt_data.samples import TARGETS, SampleConfig
 from vkt_envs.seeds import EVALUATION
@@ -44,6 +26,9 @@ from vkt_envs.seeds import EVALUATION
 METHODS = ("vkt", "bct")
 VARIANTS = ("vkt", "single_view", "bct")
 CHAINS = ("full", "end_effector")
+
+
+OVERRIDES = "overrides"  # a profile's first key: the profile of its folder (experiments/) it changes
 
 
 class ParamsError(ValueError):
@@ -598,118 +583,3 @@ class _ImageFreeSection:
 
 
 IMAGE_FREE = "image_free"  # policy names image_free-<environment>: the image-free baseline of each environment
-
-
-OVERRIDES = "overrides"  # a profile's first key: the profile of its folder (experiments/) it changes
-INSTALLED = "params.yaml"  # what DVC reads, always complete: `install_profile` writes it
-
-
-def _read_yaml(path: Path) -> Any:
-    if not path.is_file():
-        raise FileNotFoundError(f"parameter file not found: {path}")
-    try:
-        return yaml.safe_load(path.read_text())
-    except yaml.YAMLError as err:
-        raise ParamsError(f"{path}: not valid YAML: {err}") from err
-
-
-def merge_profile(base: Any, changes: Any, path: str = "") -> Any:
-    """`changes` deep-merged onto `base` (neither is modified): a mapping merges key by key, null deletes the key,
-    any other value (a list too) replaces. Deleting a key `base` does not have is an error (a misspelt run or
-    policy would otherwise be kept silently); a mapping that replaces another value merges onto an empty one."""
-    if not isinstance(changes, dict):
-        return copy.deepcopy(changes)
-    merged = copy.deepcopy(base) if isinstance(base, dict) else {}
-    for key, value in changes.items():
-        where = f"{path}.{key}" if path else str(key)
-        if value is None:
-            if key not in merged:
-                raise ParamsError(f"params {where}: null deletes a key, but the profile overridden has none here")
-            del merged[key]
-        else:
-            merged[key] = merge_profile(merged.get(key), value, where)
-    return merged
-
-
-def _sources(path: Path) -> list[tuple[Path, Any]]:
-    """The chain of files a parameter file resolves from, the file itself first: (path, raw) each."""
-    chain = [(path, _read_yaml(path))]
-    while isinstance(chain[-1][1], dict) and OVERRIDES in chain[-1][1]:
-        file, raw = chain[-1]
-        name = raw[OVERRIDES]
-        where = f"{file} {OVERRIDES}"
-        _require(isinstance(name, str) and name != "", where, "the name of a profile beside it", name)
-        if file.name == INSTALLED:
-            raise ParamsError(
-                f"{file}: DVC reads params.yaml as it is, so it cannot override a profile ({OVERRIDES}: {name}): "
-                f"`vkt profile NAME` installs a profile there complete"
-            )
-        _require("profile" in raw, f"{file} profile", "the profile's own name (else it is the overridden one's)", None)
-        base = file.parent / f"{name}.yaml"
-        if not base.is_file():
-            known = sorted(p.stem for p in file.parent.glob("*.yaml"))
-            raise FileNotFoundError(f"{file}: {OVERRIDES} {name!r}, but there is no {base} (profiles: {known})")
-        if any(base.resolve() == seen.resolve() for seen, _ in chain):
-            cycle = " -> ".join(str(p) for p, _ in chain)
-            raise ParamsError(f"{file}: {OVERRIDES} {name!r} makes a cycle ({cycle} -> {base})")
-        chain.append((base, _read_yaml(base)))
-    return chain
-
-
-def _resolve(chain: list[tuple[Path, Any]]) -> Any:
-    (_, raw), *bases = chain
-    if not bases:
-        return raw
-    changes = {k: v for k, v in raw.items() if k != OVERRIDES}
-    _require(isinstance(bases[0][1], dict), str(bases[0][0]), "a mapping", type(bases[0][1]).__name__)
-    try:
-        return merge_profile(_resolve(bases), changes)
-    except ParamsError as err:
-        raise ParamsError(f"{chain[0][0]}: {err}") from err
-
-
-def read_profile(path: str | Path) -> Any:
-    """The complete raw parameters of a parameter file: params.yaml or a complete profile as written; a profile
-    with `overrides: NAME`, its changes merged onto experiments/NAME.yaml (itself resolved the same way)."""
-    return _resolve(_sources(Path(path)))
-
-
-def load_params(path: str | Path = INSTALLED) -> Params:
-    """params.yaml, or a profile of experiments/ (resolved), validated."""
-    return Params.parse(read_profile(path), str(path))
-
-
-def render_profile(name: str, root: str | Path = ".") -> str:
-    """The params.yaml that installs experiments/<name>.yaml, validated: a header naming its source, then the
-    profile verbatim when it is complete (the default: its comments too), else its resolved parameters."""
-    root = Path(root)
-    source = root / "experiments" / f"{name}.yaml"
-    if not source.is_file():
-        known = sorted(p.stem for p in (root / "experiments").glob("*.yaml"))
-        raise FileNotFoundError(f"no profile {name!r}: {source} does not exist (profiles: {known})")
-    chain = _sources(source)
-    raw = _resolve(chain)
-    Params.parse(raw, str(source))
-    files = [str(p.relative_to(root)) for p, _ in chain]
-    how = f"{files[0]}, copied verbatim" if len(files) == 1 else f"{files[0]} merged onto {' onto '.join(files[1:])}"
-    header = (
-        f"# params.yaml as `vkt profile {name}` installs it: {how}.\n"
-        "# DVC reads this file; the profiles live in experiments/: edit them there, then install again (an edit\n"
-        "# here, such as `dvc exp run --set-param` makes, lasts until the next install). `vkt profile default`\n"
-        "# (or `git checkout params.yaml`) restores the default.\n\n"
-    )
-    if len(chain) == 1:
-        return header + source.read_text()
-    return header + yaml.safe_dump(raw, sort_keys=False, default_flow_style=None, width=120)
-
-
-def install_profile(name: str, root: str | Path = ".") -> Path:
-    """Validate experiments/<name>.yaml and write it over params.yaml, complete (atomically): `render_profile`."""
-    root = Path(root)
-    text = render_profile(name, root)
-    target = root / INSTALLED
-    fd, tmp = tempfile.mkstemp(dir=root, prefix=".params.", suffix=".yaml")
-    with os.fdopen(fd, "w") as f:
-        f.write(text)
-    os.replace(tmp, target)
-    return target

@@ -39,7 +39,7 @@ import submitit
 import yaml
 from submitit.core.utils import FailedJobError
 
-from vkt_pipeline.params import load_params
+from vkt_pipeline.profiles import load_params
 
 log = logging.getLogger("vkt")
 
