@@ -18,7 +18,7 @@ def test_draws_follow_the_mixing_probabilities():
     assert indices.max() < 1110 and len(set(indices[(indices >= 100) & (indices < 110)])) == 10
 
 
-def test_same_seed_and_epoch_same_stream_and_ranks_split_it():
+def test_same_seed_same_stream_and_ranks_split_it():
     full = list(EnvironmentMixture([5, 7], [1, 1], 40, seed=3))
     assert full == list(EnvironmentMixture([5, 7], [1, 1], 40, seed=3))
     halves = [list(EnvironmentMixture([5, 7], [1, 1], 40, seed=3, rank=r, world_size=2)) for r in (0, 1)]
@@ -26,9 +26,7 @@ def test_same_seed_and_epoch_same_stream_and_ranks_split_it():
     resumed = EnvironmentMixture([5, 7], [1, 1], 40, seed=3, rank=1, world_size=2)
     resumed.start = 10  # 10 draws of the common stream were consumed before the restart
     assert list(resumed) == full[11::2] and len(resumed) == 15
-    epoch_one = EnvironmentMixture([5, 7], [1, 1], 40, seed=3)
-    epoch_one.set_epoch(1)
-    assert list(epoch_one) != full
+    assert list(EnvironmentMixture([5, 7], [1, 1], 40, seed=4)) != full
 
 
 def test_bad_mixtures_are_refused():

@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 import pytest
-import torch
 
-from vkt_data.tokenizer import InstructionTokens, TextFeatureCache, find_bpe_file
+from vkt_data.tokenizer import InstructionTokens, find_bpe_file
 
 
 def test_known_clip_token_ids():
@@ -29,20 +28,6 @@ def test_known_clip_token_ids():
 def test_truncation_keeps_start_and_end_tokens():
     ids = InstructionTokens(max_length=5)("pick up the red block and put it in the drawer")
     assert len(ids) == 5 and ids[0] == 49406 and ids[-1] == 49407
-
-
-def test_text_features_are_computed_once_per_instruction():
-    calls = []
-
-    def encode(instructions):
-        calls.append(list(instructions))
-        return [torch.full((len(i), 4), float(len(i))) for i in instructions]
-
-    cache = TextFeatureCache(encode)
-    first = cache(["open the drawer", "push the button", "open the drawer"])
-    second = cache(["push the button"])
-    assert calls == [["open the drawer", "push the button"]]
-    assert torch.equal(first[1], second[0]) and len(cache) == 2
 
 
 def test_missing_vocabulary_file_is_named(tmp_path):

@@ -15,8 +15,9 @@ from torch.utils.data import ConcatDataset, Dataset, Sampler
 class EnvironmentMixture(Sampler[int]):
     """Indices into `ConcatDataset(datasets)`: dataset d with probability p_d, then a uniform sample of it.
 
-    Deterministic given (seed, epoch); with `world_size` > 1 each rank takes every world_size-th draw, so the
-    ranks of a data-parallel run see disjoint samples of one common stream. `start` skips the first draws of the
+    One stream for the whole run (num_samples: every draw of training), deterministic given the seed; with
+    `world_size` > 1 each rank takes every world_size-th draw, so the ranks of a data-parallel run see disjoint
+    samples of one common stream. `start` skips the first draws of the
     stream (without loading them), so a resumed run continues where the killed one stopped."""
 
     def __init__(
@@ -40,16 +41,13 @@ class EnvironmentMixture(Sampler[int]):
         self.sizes, self.probabilities = list(sizes), p / p.sum()
         self.offsets = np.concatenate([[0], np.cumsum(sizes)[:-1]])
         self.num_samples, self.seed, self.rank, self.world_size = num_samples, seed, rank, world_size
-        self.epoch, self.start = 0, 0
-
-    def set_epoch(self, epoch: int) -> None:
-        self.epoch = epoch
+        self.start = 0
 
     def __len__(self) -> int:
         return len(range(self.start + self.rank, self.num_samples, self.world_size))
 
     def __iter__(self) -> Iterator[int]:
-        rng = np.random.default_rng((self.seed, self.epoch))
+        rng = np.random.default_rng(self.seed)
         datasets = rng.choice(len(self.sizes), size=self.num_samples, p=self.probabilities)
         within = np.floor(rng.random(self.num_samples) * np.asarray(self.sizes)[datasets]).astype(np.int64)
         indices = self.offsets[datasets] + within

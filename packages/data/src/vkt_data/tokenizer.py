@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import gzip
 import importlib.util
-from collections.abc import Callable, Sequence
 from functools import cache
 from pathlib import Path
 
@@ -96,22 +95,3 @@ class InstructionTokens:
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
         self._tokenizer = clip_tokenizer()
-
-
-class TextFeatureCache:
-    """Frozen text-encoder features per instruction: the encoder runs once per distinct instruction."""
-
-    def __init__(self, encode: Callable[[Sequence[str]], torch.Tensor]):
-        self._encode = encode
-        self._features: dict[str, torch.Tensor] = {}
-
-    def __call__(self, instructions: Sequence[str]) -> list[torch.Tensor]:
-        missing = sorted({i for i in instructions if i not in self._features})
-        if missing:
-            with torch.no_grad():
-                for instruction, features in zip(missing, self._encode(missing), strict=True):
-                    self._features[instruction] = features.detach()
-        return [self._features[i] for i in instructions]
-
-    def __len__(self) -> int:
-        return len(self._features)
