@@ -167,7 +167,7 @@ def test_loading_refuses_a_missing_or_mismatched_save(fitted, tmp_path):
     (copy / "image_free.json").write_text(json.dumps(dict(meta, weights_sha256="0" * 64)))
     with pytest.raises(ValueError, match="does not match"):
         load_image_free(copy)
-    assert not list(run.glob(".*.tmp"))  # no temporary file left behind
+    assert not list(run.glob(".*"))  # no temporary file left behind
 
 
 class NoImages(dict):

@@ -11,8 +11,6 @@ binary grippers would weigh arbitrarily in one L1 loss.
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
@@ -20,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from vkt_chain.atomic_files import atomic_write
 from vkt_data.batch import Batch
 
 NORMALISATION_FILE = "action_normalisation.json"
@@ -85,10 +84,8 @@ class ActionNormalisation:
     def save(self, folder: Path) -> None:
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=folder, prefix=".normalisation.", suffix=".json")
-        with os.fdopen(fd, "w") as f:
+        with atomic_write(folder / NORMALISATION_FILE) as f:
             json.dump(asdict(self), f)
-        os.replace(tmp, folder / NORMALISATION_FILE)
 
     @classmethod
     def load(cls, folder: Path) -> ActionNormalisation:

@@ -20,15 +20,14 @@ file whole (`EpisodeStore.is_intact` says yes or no), so `prepare` can record a 
 from __future__ import annotations
 
 import json
-import os
 import re
-import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
 import h5py
 import numpy as np
 
+from vkt_chain.atomic_files import atomic_path
 from vkt_data.episode import Episode, Segment
 
 SCHEMA_VERSION = 1
@@ -269,39 +268,32 @@ def write_episode(root: str | Path, index: int, episode: Episode, compression: i
         shapes = {f"images/{c}": episode.images[c].shape for c in episode.camera_names}
         shapes |= {name: np.shape(getattr(episode, name)) for name in ("chains", "actions")}
         _same_layout(path, _layout(episode.camera_names, shapes), *folder)
-    fd, tmp = tempfile.mkstemp(dir=root, prefix=f".{path.stem}.", suffix=".h5.tmp")
-    os.close(fd)
-    try:
-        with h5py.File(tmp, "w") as f:
-            f.attrs.update(
-                schema_version=SCHEMA_VERSION,
-                env=episode.env,
-                robot=episode.robot,
-                task=episode.task,
-                instruction=episode.instruction,
-                camera_names=json.dumps(list(episode.camera_names)),
-                segments=json.dumps([vars(s) for s in episode.segments]),
-                metadata=json.dumps(episode.metadata),
+    with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
+        f.attrs.update(
+            schema_version=SCHEMA_VERSION,
+            env=episode.env,
+            robot=episode.robot,
+            task=episode.task,
+            instruction=episode.instruction,
+            camera_names=json.dumps(list(episode.camera_names)),
+            segments=json.dumps([vars(s) for s in episode.segments]),
+            metadata=json.dumps(episode.metadata),
+        )
+        for camera in episode.camera_names:
+            frames = episode.images[camera]
+            f.create_dataset(
+                f"images/{camera}",
+                data=frames,
+                chunks=(1, *frames.shape[1:]),
+                compression="gzip",
+                compression_opts=compression,
+                shuffle=True,
+                fletcher32=True,
             )
-            for camera in episode.camera_names:
-                frames = episode.images[camera]
-                f.create_dataset(
-                    f"images/{camera}",
-                    data=frames,
-                    chunks=(1, *frames.shape[1:]),
-                    compression="gzip",
-                    compression_opts=compression,
-                    shuffle=True,
-                    fletcher32=True,
-                )
-            for name in ARRAYS:
-                data = np.asarray(getattr(episode, name))
-                chunked = data.size > 0  # an empty array cannot be chunked, and so carries no checksum
-                f.create_dataset(name, data=data, chunks=data.shape if chunked else None, fletcher32=chunked)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+        for name in ARRAYS:
+            data = np.asarray(getattr(episode, name))
+            chunked = data.size > 0  # an empty array cannot be chunked, and so carries no checksum
+            f.create_dataset(name, data=data, chunks=data.shape if chunked else None, fletcher32=chunked)
     return path
 
 

@@ -12,7 +12,6 @@ import json
 import logging
 import math
 import os
-import tempfile
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass
@@ -24,6 +23,7 @@ import torch
 from tqdm import tqdm
 
 from vkt_chain import draw_point_sets
+from vkt_chain.atomic_files import atomic_path, atomic_write
 from vkt_envs.protocols import ChainForecaster, Env, Policy
 from vkt_envs.seeds import EVALUATION
 
@@ -109,17 +109,11 @@ def write_video(frames: Sequence[np.ndarray], path: Path, fps: int = 25) -> None
     import imageio.v2 as imageio
 
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
-    os.close(fd)
-    try:
+    with atomic_path(path) as tmp:
         if path.suffix == ".gif":
             imageio.mimsave(tmp, list(frames), duration=1 / fps, loop=0)
         else:
             imageio.mimsave(tmp, list(frames), fps=fps, macro_block_size=1)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 class _Worker:
@@ -269,14 +263,8 @@ def write_json(path: str | Path, record: dict) -> None:
         raise ValueError(f"{path}: {bad[0]} is {bad[1]}, not a finite number; a JSON record holds finite numbers only")
     text = json.dumps(record, indent=2, allow_nan=False)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".json")
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_write(path) as f:
+        f.write(text)
 
 
 def read_record(path: str | Path) -> dict:

@@ -27,9 +27,7 @@ import hashlib
 import json
 import logging
 import math
-import os
 import re
-import tempfile
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -41,6 +39,7 @@ from safetensors.torch import save_file
 from torch import nn
 from tqdm import tqdm
 
+from vkt_chain.atomic_files import atomic_path, atomic_write
 from vkt_data.episode import instruction_at
 from vkt_data.normalisation import action_statistics
 from vkt_data.samples import action_steps
@@ -274,7 +273,8 @@ def save_image_free(model: ImageFreeModel, run_folder: str | Path, metadata: dic
     folder = Path(run_folder)
     folder.mkdir(parents=True, exist_ok=True)
     weights = {k: v.detach().contiguous().cpu() for k, v in model.state_dict().items()}
-    _atomic(folder / WEIGHTS, lambda path: save_file(weights, path))
+    with atomic_path(folder / WEIGHTS) as tmp:
+        save_file(weights, tmp)
     metadata = dict(
         metadata or {},
         config=asdict(model.config),
@@ -283,7 +283,8 @@ def save_image_free(model: ImageFreeModel, run_folder: str | Path, metadata: dic
         joint_count=model.joint_count,
         weights_sha256=_sha256(folder / WEIGHTS),
     )
-    _atomic(folder / METADATA, lambda path: Path(path).write_text(json.dumps(metadata, indent=2)))
+    with atomic_write(folder / METADATA) as f:
+        f.write(json.dumps(metadata, indent=2))
     return folder
 
 
@@ -343,17 +344,6 @@ class ImageFreePolicy:
 
 def _words(text: str) -> set[str]:
     return set(re.findall(r"[a-z0-9]+", text.lower()))
-
-
-def _atomic(path: Path, write) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def _sha256(path: Path) -> str:

@@ -15,6 +15,7 @@ import numpy as np
 import torch
 
 from vkt_chain import PointSet
+from vkt_chain.atomic_files import atomic_path
 from vkt_data import EpisodeStore, InstructionTokens
 from vkt_pipeline.params import Params
 from vkt_pipeline.policies import build_model
@@ -24,10 +25,9 @@ from vkt_pipeline.workspace import data_dir, policy_dir
 
 def _save(figure, path: Path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}")
-    figure.savefig(tmp, format="png", dpi=120, bbox_inches="tight")
+    with atomic_path(path) as tmp:
+        figure.savefig(tmp, format="png", dpi=120, bbox_inches="tight")
     plt.close(figure)
-    tmp.replace(path)
     return path
 
 

@@ -11,6 +11,7 @@ import json
 from dataclasses import dataclass, fields
 from pathlib import Path
 
+from vkt_chain.atomic_files import atomic_write
 from vkt_data import ActionNormalisation
 from vkt_heads import (
     DeployedBCT,
@@ -46,9 +47,8 @@ def load_backbone(checkpoint: Path) -> VisualKinematicsTransformer:
 def write_policy(folder: Path, description: dict) -> Path:
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / POLICY_FILE
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(description, indent=2))
-    tmp.replace(path)
+    with atomic_write(path) as f:
+        f.write(json.dumps(description, indent=2))
     return path
 
 

@@ -19,13 +19,12 @@ experiments/default.yaml, then run `vkt profile default`; an edit of params.yaml
 from __future__ import annotations
 
 import copy
-import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import yaml
 
+from vkt_chain.atomic_files import atomic_write
 from vkt_pipeline.params import OVERRIDES, Params, ParamsError
 
 INSTALLED = "params.yaml"  # what DVC reads, always complete: `install_profile` writes it
@@ -140,8 +139,6 @@ def install_profile(name: str, root: str | Path = ".") -> Path:
     root = Path(root)
     text = render_profile(name, root)
     target = root / INSTALLED
-    fd, tmp = tempfile.mkstemp(dir=root, prefix=".params.", suffix=".yaml")
-    with os.fdopen(fd, "w") as f:
+    with atomic_write(target) as f:
         f.write(text)
-    os.replace(tmp, target)
     return target

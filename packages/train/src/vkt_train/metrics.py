@@ -5,12 +5,12 @@ from __future__ import annotations
 
 import json
 import logging
-import os
-import tempfile
 from pathlib import Path
 
+from vkt_chain.atomic_files import atomic_write
+
 log = logging.getLogger(__name__)
-_TEMPORARY = ".metrics.*.json"  # MetricsLog.log writes here, then renames onto metrics.json
+_TEMPORARY = ".metrics.*.json"  # atomic_write's temporary files of metrics.json (MetricsLog.log)
 
 
 class MetricsLog:
@@ -33,14 +33,8 @@ class MetricsLog:
         if self._wandb is not None:
             self._wandb.log(row, step=row["step"])
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=self.path.parent, prefix=".metrics.", suffix=".json")
-        try:
-            with os.fdopen(fd, "w") as f:
-                json.dump(self.rows, f)
-            os.replace(tmp, self.path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        with atomic_write(self.path) as f:
+            json.dump(self.rows, f)
 
     def close(self) -> None:
         if self._wandb is not None:

@@ -16,14 +16,13 @@ from __future__ import annotations
 
 import json
 import logging
-import os
-import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
+from vkt_chain.atomic_files import atomic_write
 from vkt_envs.calvin.chains import CHAIN_LENGTH, Chain, check_chain
 from vkt_envs.calvin.tasks import evaluation_instruction
 from vkt_envs.evaluation import run_in_workers
@@ -123,8 +122,6 @@ def write_chain_record(path: str | Path, results: Sequence[ChainResult], **field
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     text = json.dumps(record, indent=2)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".json")
-    with os.fdopen(fd, "w") as f:
+    with atomic_write(path) as f:
         f.write(text)
-    os.replace(tmp, path)
     return json.loads(text)

@@ -16,10 +16,9 @@ from __future__ import annotations
 
 import csv
 import json
-import os
-import tempfile
 from pathlib import Path
 
+from vkt_chain.atomic_files import atomic_write
 from vkt_envs.evaluation import read_record
 from vkt_pipeline.params import IMAGE_FREE, Params, PolicyParams
 from vkt_pipeline.workspace import RESULTS_CSV, eval_record, pretrain_dir
@@ -114,19 +113,15 @@ def aggregate(params: Params) -> int:
             except (KeyError, TypeError, ValueError) as err:
                 raise ValueError(f"{path}: not an evaluation record ({type(err).__name__}: {err})") from err
     RESULTS_CSV.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=RESULTS_CSV.parent, prefix=".results.", suffix=".csv")
-    with os.fdopen(fd, "w", newline="") as f:
+    with atomic_write(RESULTS_CSV, newline="") as f:
         writer = csv.DictWriter(f, fieldnames=COLUMNS)
         writer.writeheader()
         writer.writerows(rows)
-    os.replace(tmp, RESULTS_CSV)
     headline = {}
     for row in rows:
         if row["task"] == "" and not row["metric"].startswith("success_step"):
             headline.setdefault(row["policy"], []).append(float(row["value"]))
     metrics = {policy: {"mean": sum(v) / len(v), "runs": len(v)} for policy, v in headline.items()}
-    fd, tmp = tempfile.mkstemp(dir=RESULTS_CSV.parent, prefix=".metrics.", suffix=".json")
-    with os.fdopen(fd, "w") as f:
+    with atomic_write(RESULTS_CSV.parent / "metrics.json") as f:
         json.dump(metrics, f, indent=2)
-    os.replace(tmp, RESULTS_CSV.parent / "metrics.json")
     return len(rows)

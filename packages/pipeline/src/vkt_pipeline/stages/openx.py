@@ -22,6 +22,7 @@ import numpy as np
 import torch
 
 from vkt_chain import Camera, load_robot_spec, project_points
+from vkt_chain.atomic_files import atomic_write
 from vkt_data import ActionNormalisation, ChainSamples, EpisodeStore, InstructionTokens
 from vkt_data.episode import Episode
 from vkt_data.importers import import_keypoints, write_annotation
@@ -210,6 +211,5 @@ def openx_finetune(params: Params, name: str) -> dict:
 
 def _write_json(path: Path, value: dict) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(value, indent=1))
-    tmp.replace(path)
+    with atomic_write(path) as f:
+        f.write(json.dumps(value, indent=1))

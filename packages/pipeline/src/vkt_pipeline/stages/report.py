@@ -8,6 +8,7 @@ from pathlib import Path
 
 import yaml
 
+from vkt_chain.atomic_files import atomic_write
 from vkt_pipeline import figures, tables
 from vkt_pipeline.params import Params
 from vkt_pipeline.summary import summary_markdown
@@ -31,9 +32,8 @@ def openx_records(params: Params) -> list[dict]:
 
 def _write(path: Path, text: str) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}")
-    tmp.write_text(text)
-    tmp.replace(path)
+    with atomic_write(path) as f:
+        f.write(text)
     return path
 
 
