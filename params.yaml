@@ -27,11 +27,11 @@ environments:  # each: how `prepare` records it and how `evaluate` runs it (vkt_
     eval_runs: 3          # the paper: 5 runs x 25 episodes per task
     eval_episodes: 1
     eval_max_steps: 150   # these five experts finish in 53-89 steps; the environment's own limit is 300
-  calvin:  # Calvin D's stand-in: play data, 5-task chains
+  calvin:  # Calvin D's stand-in: play data, 5-task evaluation sequences
     env: calvin
     options: {width: 64, height: 64}
     demos_per_task: 12    # play episodes of 5 subtasks
-    eval_runs: 3          # the paper: 3 runs x 1000 chains
+    eval_runs: 3          # the paper: 3 runs x 1000 evaluation sequences
     eval_episodes: 4
   kuka:  # the real Kuka's stand-in
     env: kuka

@@ -21,7 +21,7 @@ environments:
   calvin:
     options: {width: 200, height: 200}
     demos_per_task: 1000
-    eval_episodes: 1000   # 3 runs x 1000 chains
+    eval_episodes: 1000   # 3 runs x 1000 evaluation sequences
   kuka:
     options: {width: 224, height: 224}
     tasks: null           # the environment's own list: all 18 pairs

@@ -1,4 +1,4 @@
-"""The Calvin-protocol tabletop: oracle, experts, chains, evaluator, play data, labels and bad input."""
+"""The Calvin-protocol tabletop: oracle, experts, evaluation sequences, evaluator, play data, labels and bad input."""
 
 from __future__ import annotations
 
@@ -10,10 +10,10 @@ import torch
 
 from vkt_chain import load_robot_spec
 from vkt_envs.calvin import CalvinConfig, evaluate_protocol, layout, make_env, make_expert
-from vkt_envs.calvin.chain_eval import ChainResult, evaluate_chains, summarize, write_chain_record
-from vkt_envs.calvin.chains import Chain, check_chain, sample_chains
 from vkt_envs.calvin.expert import plan
 from vkt_envs.calvin.play import record_play
+from vkt_envs.calvin.sequence_eval import SequenceResult, evaluate_sequences, summarize, write_sequence_record
+from vkt_envs.calvin.sequences import EvaluationSequence, check_sequence, sample_sequences
 from vkt_envs.calvin.symbolic import feasible_start, from_initial, infeasible
 from vkt_envs.calvin.tasks import TASK_NAMES, TASKS
 from vkt_envs.protocols import Env
@@ -114,32 +114,32 @@ def test_evaluation_phrasings_are_held_out_and_nearest_to_their_own_tasks_traini
         CalvinConfig(instructions="validation")
 
 
-def test_every_sampled_chain_is_feasible_and_sampling_is_deterministic():
-    chains = sample_chains(300, seed=0)
-    assert chains == sample_chains(300, seed=0) and chains != sample_chains(300, seed=1)
-    assert all(len(c.tasks) == 5 for c in chains)
-    for chain in chains:
-        states = check_chain(chain)  # raises on the first infeasible task
-        for state, task in zip(states, chain.tasks, strict=False):
+def test_every_sampled_sequence_is_feasible_and_sampling_is_deterministic():
+    sequences = sample_sequences(300, seed=0)
+    assert sequences == sample_sequences(300, seed=0) and sequences != sample_sequences(300, seed=1)
+    assert all(len(c.tasks) == 5 for c in sequences)
+    for sequence in sequences:
+        states = check_sequence(sequence)  # raises on the first infeasible task
+        for state, task in zip(states, sequence.tasks, strict=False):
             assert infeasible(TASKS[task], state) is None
-    used = {task for chain in chains for task in chain.tasks}
-    assert len(used) == len(TASK_NAMES)  # every task shows up in 300 chains
+    used = {task for sequence in sequences for task in sequence.tasks}
+    assert len(used) == len(TASK_NAMES)  # every task shows up in 300 sequences
 
 
-def test_infeasible_chains_and_bad_names_are_refused_clearly():
+def test_infeasible_sequences_and_bad_names_are_refused_clearly():
     start = layout.initial_state(3)
     closing = "open_drawer" if start.drawer > layout.DRAWER_IS_OPEN else "close_drawer"
     with pytest.raises(ValueError, match=rf"task 1 '{closing}' cannot be done because the drawer is already"):
-        check_chain(Chain(3, (closing,)))
+        check_sequence(EvaluationSequence(3, (closing,)))
     with pytest.raises(ValueError, match=r"task 2 'stack_block' cannot be done because the hand holds no block"):
-        check_chain(Chain(3, ("turn_on_led" if not start.led else "turn_off_led", "stack_block")))
+        check_sequence(EvaluationSequence(3, ("turn_on_led" if not start.led else "turn_off_led", "stack_block")))
     with pytest.raises(ValueError, match=r"is infeasible: task 1 'stack_block' cannot be done"):
         # refused before any environment is built
-        evaluate_chains(EnvFactory("calvin"), make_expert, [Chain(3, ("stack_block",))], workers=1)
+        evaluate_sequences(EnvFactory("calvin"), make_expert, [EvaluationSequence(3, ("stack_block",))], workers=1)
     with pytest.raises(ValueError, match=r"unknown tasks \['fly'\]"):
-        Chain(0, ("open_drawer", "fly"))
-    with pytest.raises(ValueError, match=r"number of chains must be at least 1"):
-        sample_chains(0)
+        EvaluationSequence(0, ("open_drawer", "fly"))
+    with pytest.raises(ValueError, match=r"number of sequences must be at least 1"):
+        sample_sequences(0)
     with pytest.raises(ValueError, match=r"CalvinConfig.width must be a positive integer"):
         CalvinConfig(width=0)
     with pytest.raises(ValueError, match=r"CalvinConfig.robot_meshes must be 'collision' or 'visual'"):
@@ -150,17 +150,17 @@ def test_infeasible_chains_and_bad_names_are_refused_clearly():
 def test_summary_follows_calvins_definitions(tmp_path):
     tasks = ("open_drawer", "turn_on_led", "lift_red_block_table", "stack_block", "close_drawer")
     results = [
-        ChainResult(0, 1, tasks, (True, True, False), (90, 60, 360)),
-        ChainResult(1, 2, tasks, (True,) * 5, (90, 60, 70, 40, 100)),
-        ChainResult(2, 3, tasks, (False,), (360,)),
+        SequenceResult(0, 1, tasks, (True, True, False), (90, 60, 360)),
+        SequenceResult(1, 2, tasks, (True,) * 5, (90, 60, 70, 40, 100)),
+        SequenceResult(2, 3, tasks, (False,), (360,)),
     ]
     summary = summarize(results)
     assert summary["success_rates"] == pytest.approx([2 / 3, 2 / 3, 1 / 3, 1 / 3, 1 / 3])
     assert summary["average_length"] == pytest.approx(sum(summary["success_rates"])) == pytest.approx(7 / 3)
     assert summary["per_task"]["open_drawer"] == {"successes": 2, "attempts": 3, "rate": 2 / 3}
     assert summary["per_task"]["lift_red_block_table"]["rate"] == 0.5
-    record = write_chain_record(tmp_path / "chains.json", results, policy="test")
-    assert json.loads((tmp_path / "chains.json").read_text()) == record and record["results"][2]["seed"] == 3
+    record = write_sequence_record(tmp_path / "sequences.json", results, policy="test")
+    assert json.loads((tmp_path / "sequences.json").read_text()) == record and record["results"][2]["seed"] == 3
 
 
 # --- in the simulator ----------------------------------------------------------------------------------------
@@ -254,12 +254,14 @@ def test_play_episodes_hold_annotated_consecutive_subtasks():
 
 
 @pytest.mark.sim
-def test_chain_evaluator_runs_the_expert_and_stops_a_failing_policy():
-    chains = sample_chains(2, seed=0)
-    results = evaluate_chains(EnvFactory("calvin", {"render": False}), make_expert, chains, workers=1)
-    assert [r.seed for r in results] == [c.seed for c in chains] and all(r.length == 5 for r in results)
+def test_sequence_evaluator_runs_the_expert_and_stops_a_failing_policy():
+    sequences = sample_sequences(2, seed=0)
+    results = evaluate_sequences(EnvFactory("calvin", {"render": False}), make_expert, sequences, workers=1)
+    assert [r.seed for r in results] == [c.seed for c in sequences] and all(r.length == 5 for r in results)
     assert summarize(results)["average_length"] == 5.0
-    still = evaluate_chains(EnvFactory("calvin", {"render": False}), HoldStill, chains[:1], workers=1, max_steps=20)
+    still = evaluate_sequences(
+        EnvFactory("calvin", {"render": False}), HoldStill, sequences[:1], workers=1, max_steps=20
+    )
     assert still[0].successes == (False,) and still[0].steps == (20,)
 
 
@@ -275,8 +277,8 @@ def test_evaluation_rollouts_are_instructed_with_held_out_phrasings_only(env):
     for task, instruction in heard:
         assert instruction not in training, f"{task} was evaluated with the training phrasing {instruction!r}"
         assert instruction in TASKS[task].held_out
-    (result,) = evaluate_chains(
-        EnvFactory("calvin", {"render": False}), HoldStill, sample_chains(1, seed=3), workers=1, max_steps=3
+    (result,) = evaluate_sequences(
+        EnvFactory("calvin", {"render": False}), HoldStill, sample_sequences(1, seed=3), workers=1, max_steps=3
     )
     assert result.instructions == (TASKS[result.tasks[0]].held_out[0],)
     # the environment's own default (a generic evaluator's reset) is held-out too; training phrasings on request

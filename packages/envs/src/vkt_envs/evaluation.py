@@ -149,7 +149,8 @@ def run_in_workers(
 ) -> list:
     """`episode_fn(env, policy, *job)` for every job, over spawned worker processes that each build one
     environment and policy (inline when workers == 1); results in job order. Every protocol's evaluator
-    (single episodes, Calvin's chains, Kuka's trials) runs through here. `episode_fn` must be importable."""
+    (single episodes, Calvin's evaluation sequences, Kuka's trials) runs through here. `episode_fn` must be
+    importable."""
     check_limits(workers=workers)
     if not jobs:
         raise ValueError(f"{description}: no episodes to run (episodes must be at least 1)")

@@ -4,9 +4,9 @@ layout it was shown.
 Demonstrations reset only with seeds in DEMONSTRATION: every recorder (`recording.record` and `record_tasks`,
 Kuka's `record_demos`) passes each seed it derives from its `seed` through `demonstration_seed`, and Calvin's play
 draws its scene seeds from the range. Evaluations use seeds in EVALUATION: the pipeline's `evaluate` stage passes
-every run's through `evaluation_seed` (and params refuse an `eval_start_seed` outside it), Calvin's chains draw
-their scene seeds from it, and the default start seed of every evaluator and of `vkt eval` lies in it. A checked
-seed outside its range is a ValueError, so no profile value can make the two meet.
+every run's through `evaluation_seed` (and params refuse an `eval_start_seed` outside it), Calvin's evaluation
+sequences draw their scene seeds from it, and the default start seed of every evaluator and of `vkt eval` lies in
+it. A checked seed outside its range is a ValueError, so no profile value can make the two meet.
 """
 
 from __future__ import annotations

@@ -223,7 +223,7 @@ class EnvironmentParams:
     recording: str = "environment"
     tasks: tuple[str, ...] = ()  # tasks recorded and evaluated; () = the environment's own list
     demos_per_task: int = 5
-    eval_runs: int = 3  # the paper: ALOHA 3 x 100 episodes, RLBench 5 x 25 per task, Calvin 3 x 1000 chains
+    eval_runs: int = 3  # the paper: ALOHA 3 x 100 episodes, RLBench 5 x 25 per task, Calvin 3 x 1000 sequences
     eval_episodes: int = 10  # per run (and per task)
     eval_start_seed: int = EVALUATION.start  # an evaluation seed (vkt_envs.seeds): never a demonstration's
     eval_max_steps: int | None = None

@@ -12,7 +12,7 @@ from vkt_pipeline.tables import PAPER_ENVS, SCALE, Results, headline, image_free
 
 STAND_INS = """| paper | here |
 | --- | --- |
-| Calvin D (PyBullet, Panda) | the Calvin-protocol PyBullet tabletop (`vkt_envs.calvin`), 5-task chains |
+| Calvin D (PyBullet, Panda) | the Calvin-protocol PyBullet tabletop (`vkt_envs.calvin`), 5-task evaluation sequences |
 | RLBench, 17 tasks, 3 views | Meta-World v3, 17 tasks mirroring the paper's (`vkt_envs.metaworld`), 3 cameras |
 | ALOHA sim cube transfer | gym-aloha `AlohaTransferCube-v0` (`vkt_envs.aloha`) |
 | real Kuka iiwa pick-and-place | PyBullet Kuka iiwa + WSG50, 9 objects, 2 boxes (`vkt_envs.kuka`) |
@@ -160,7 +160,8 @@ def table_a5(results: Results, paper: dict) -> list[str]:
         for k in range(1, 6):
             s = results.summary(on(ours, select), f"success_step_{k}")
             rows.append([title, f"success at step {k}", *_cells(s, 100), str(entry["steps"][k - 1]) if entry else "--"])
-    return ["## Table A5: Calvin-protocol chains", "", *_table(["method", "metric", *MEASURED, "paper"], rows)]
+    title = "## Table A5: Calvin-protocol evaluation sequences"
+    return [title, "", *_table(["method", "metric", *MEASURED, "paper"], rows)]
 
 
 def table_real_robot(results: Results, paper: dict, objects: list[str]) -> list[str]:
@@ -195,8 +196,12 @@ def openx(records: list[dict]) -> list[str]:
         "",
         "Validation action L1, mean and 95% bootstrap CI over validation samples (one training seed); relative",
         "precision |L_vkt - L_bct| / L_vkt as the paper defines it (the paper shows it as a figure, no numbers).",
+        "BCT here is the paper's Open-X BCT: the VKT network and action head, fine-tuned the same way from a random",
+        "initialisation (not Table 1's BCT network, `variant: bct`).",
         "",
-        *_table(["dataset (robot)", "videos train / val", "BCT L1", "VKT L1", "relative precision"], rows),
+        *_table(
+            ["dataset (robot)", "videos train / val", "BCT (random init) L1", "VKT L1", "relative precision"], rows
+        ),
     ]
 
 

@@ -231,7 +231,8 @@ def table_a5(results: Results, paper: dict) -> str:
     body.append(["reference", IMAGE_FREE_TITLE, cell(results.summary(select, "average_length"), 1.0), *steps])
     header = ["Agent", "Method", "Avg. length (paper)", "1", "2", "3", "4", "5"]
     return booktabs(
-        "Calvin-protocol chains: success (\\%) at each of the 5 steps and average length (the paper's Table A5).",
+        "Calvin-protocol evaluation sequences: success (\\%) at each of the 5 steps and average length (the paper's "
+        "Table A5).",
         "tab:main-calvin",
         header,
         body,
@@ -277,7 +278,9 @@ def table_openx(records: list[dict]) -> str:
         )
     caption = (
         "Open-X stand-ins: validation action L1 (mean [95\\% bootstrap CI over validation samples]) after full "
-        "fine-tuning from VKT weights vs BCT from scratch; relative precision $|L_{vkt} - L_{bct}| / L_{vkt}$."
+        "fine-tuning from VKT weights vs BCT from scratch; relative precision $|L_{vkt} - L_{bct}| / L_{vkt}$. "
+        "BCT here is the paper's Open-X BCT: the VKT network and action head, fine-tuned the same way from a random "
+        "initialisation (not Table 1's BCT network, \\texttt{variant: bct})."
     )
-    header = ["Dataset (robot)", "videos train / val", "BCT L1", "VKT L1", "relative precision"]
+    header = ["Dataset (robot)", "videos train / val", "BCT (random init) L1", "VKT L1", "relative precision"]
     return booktabs(caption, "tab:openx", header, body, "lcrrr")

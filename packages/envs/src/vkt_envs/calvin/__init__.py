@@ -5,26 +5,26 @@ toggles a green LED, a lever switch that lights a bulb, and three blocks (red, b
 200 x 200 by default. 27 tasks over Calvin's families (see `tasks`), each with three training annotations and a
 held-out phrasing that only evaluation uses; a task oracle that compares the state at the start of a subtask with
 the current one; scripted IK experts for every task from any feasible state; play-like demonstrations; Calvin's
-5-task chains and their evaluator.
+5-task sequences and their evaluator.
 
     from vkt_envs.calvin import make_env, make_expert
-    from vkt_envs.calvin.chains import sample_chains
-    from vkt_envs.calvin.chain_eval import evaluate_chains, summarize
+    from vkt_envs.calvin.sequences import sample_sequences
+    from vkt_envs.calvin.sequence_eval import evaluate_sequences, summarize
     from vkt_envs.registry import EnvFactory
     env = make_env(width=200, height=200)            # CalvinConfig fields
     observation = env.reset(seed=0, task="open_drawer")
-    chains = sample_chains(1000, seed=0)              # deterministic, feasible from their initial states
-    results = evaluate_chains(EnvFactory("calvin"), make_expert, chains)   # summarize(results)["average_length"]
+    sequences = sample_sequences(1000, seed=0)        # deterministic, feasible from their initial states
+    results = evaluate_sequences(EnvFactory("calvin"), make_expert, sequences)  # summarize(results)["average_length"]
 
 modules: layout (the desk as data and URDF), scene (the PyBullet world), tasks (names, annotations), oracle
 (start vs current state), symbolic (preconditions and effects), env (the Env), expert (scripted IK experts),
-chains (the deterministic sampler), chain_eval (Calvin's evaluator), play (play data).
+sequences (the deterministic sampler), sequence_eval (Calvin's evaluator), play (play data).
 
 Measured with the scripted expert (2-core shared CPU; render=False, which changes nothing but the images):
-every task 20/20 from seeds 100-119 (540/540; 44-164 steps, mean 83, of the 360 allowed); 100 chains sampled
-with seed 0 (scene seeds drawn from the evaluation range): success 1, 1, 1, 0.99, 0.99 at the five chain steps,
-average length 4.98 (chain 8's rotate_blue_block_left times out after a push). With 200 x 200 rendering one worker runs
-about 63 steps/s (the "visual" Panda meshes are 8x slower to render).
+every task 20/20 from seeds 100-119 (540/540; 44-164 steps, mean 83, of the 360 allowed); 100 sequences sampled
+with seed 0 (scene seeds drawn from the evaluation range): success 1, 1, 1, 0.99, 0.99 at the five sequence steps,
+average length 4.98 (sequence 8's rotate_blue_block_left times out after a push). With 200 x 200 rendering one
+worker runs about 63 steps/s (the "visual" Panda meshes are 8x slower to render).
 """
 
 from __future__ import annotations
@@ -62,12 +62,12 @@ def record_dataset(env, tasks=(), demos_per_task: int = 10, seed: int = 0, n_poi
 
 
 def evaluate_protocol(make_env, make_policy, tasks, episodes: int, start_seed: int, workers=None, max_steps=None):
-    """Calvin's protocol: `episodes` 5-task chains sampled with seed `start_seed`, a chain stops at its first
-    failure; success rate at each chain step, average length, per-task success."""
-    from vkt_envs.calvin.chain_eval import evaluate_chains, summarize
-    from vkt_envs.calvin.chains import sample_chains
+    """Calvin's protocol: `episodes` 5-task sequences sampled with seed `start_seed`, a sequence stops at its first
+    failure; success rate at each sequence step, average length, per-task success."""
+    from vkt_envs.calvin.sequence_eval import evaluate_sequences, summarize
+    from vkt_envs.calvin.sequences import sample_sequences
 
-    results = evaluate_chains(make_env, make_policy, sample_chains(episodes, seed=start_seed), workers, max_steps)
+    results = evaluate_sequences(make_env, make_policy, sample_sequences(episodes, seed=start_seed), workers, max_steps)
     summary = summarize(results)
     per_task = {task: entry["rate"] for task, entry in summary["per_task"].items()}
     return {"metric": "average_length", "value": summary["average_length"], **summary, "per_task": per_task}

@@ -1,7 +1,7 @@
 """Play-like demonstrations: long episodes of consecutive subtasks, each segment annotated with its instruction.
 
 Calvin's training data is teleoperated play with language annotations on windows of it. Here the scripted
-expert plays a random feasible chain from a seeded initial state, subtask after subtask without resets, and each
+expert plays a random feasible sequence from a seeded initial state, subtask after subtask without resets, and each
 subtask becomes a `vkt_data.Segment` (its steps, a randomly drawn training annotation of its task, never a
 held-out evaluation phrasing, and the task's name). A subtask whose oracle does not fire at the end of its plan
 ends the episode; the segments before it are kept.
@@ -20,10 +20,10 @@ from vkt_chain import load_robot_spec
 from vkt_data import Episode
 from vkt_data.episode import Segment
 from vkt_envs.calvin import layout
-from vkt_envs.calvin.chains import sample_chain
 from vkt_envs.calvin.env import CalvinEnv
 from vkt_envs.calvin.expert import CalvinExpert
 from vkt_envs.calvin.oracle import succeeded
+from vkt_envs.calvin.sequences import sample_sequence
 from vkt_envs.calvin.symbolic import from_initial, from_scene, infeasible
 from vkt_envs.calvin.tasks import TASKS, training_instruction
 from vkt_envs.protocols import Observation
@@ -42,7 +42,7 @@ def record_play(
     max_attempts: int | None = None,
 ) -> Iterator[Episode]:
     """`episodes` play episodes of up to `subtasks` segments each; episode e's scene seed (a demonstration seed,
-    `vkt_envs.seeds`) and chain come from one generator seeded with `seed`, so the same call gives the same
+    `vkt_envs.seeds`) and sequence come from one generator seeded with `seed`, so the same call gives the same
     episodes."""
     if episodes < 1 or subtasks < 1:
         raise ValueError(f"calvin: record_play needs episodes >= 1 and subtasks >= 1, got {episodes}, {subtasks}")
@@ -54,10 +54,10 @@ def record_play(
             if kept == episodes:
                 return
             scene_seed = draw(rng, DEMONSTRATION)
-            tasks = sample_chain(rng, from_initial(layout.initial_state(scene_seed)), subtasks)
+            tasks = sample_sequence(rng, from_initial(layout.initial_state(scene_seed)), subtasks)
             if tasks is None:
                 continue
-            episode = play_chain(env, scene_seed, tasks, rng, chain_model, n_points)
+            episode = play_sequence(env, scene_seed, tasks, rng, chain_model, n_points)
             if episode is not None:
                 kept += 1
                 progress.update()
@@ -66,7 +66,7 @@ def record_play(
         raise RuntimeError(f"calvin: only {kept} of {episodes} play episodes succeeded in their first subtask")
 
 
-def play_chain(env: CalvinEnv, scene_seed: int, tasks, rng, chain_model, n_points: int) -> Episode | None:
+def play_sequence(env: CalvinEnv, scene_seed: int, tasks, rng, chain_model, n_points: int) -> Episode | None:
     """The expert plays `tasks` in a row; None when even the first subtask fails."""
     steps: list[Observation] = []
     actions: list[np.ndarray] = []

@@ -1,11 +1,11 @@
-"""Calvin's long-horizon evaluation: each chain of 5 subtasks runs from its initial state without resets, 360
+"""Calvin's long-horizon evaluation: each sequence of 5 subtasks runs from its initial state without resets, 360
 steps per subtask at most, and stops at its first failure.
 
-Reported, as Calvin does: the success rate at each chain step k (the share of chains whose first k subtasks all
+Reported, as Calvin does: the success rate at each sequence step k (the share of sequences whose first k subtasks all
 succeeded), the average length (mean number of consecutive successes = the sum of those 5 rates) and the
-success of each task over the times it was attempted. The paper's protocol is 3 runs x 1000 chains.
+success of each task over the times it was attempted. The paper's protocol is 3 runs x 1000 sequences.
 
-Chains run in spawned worker processes that build their environment and policy once (the machinery of
+Sequences run in spawned worker processes that build their environment and policy once (the machinery of
 `vkt_envs.evaluation`); the policy factory receives the environment, so the scripted expert evaluates like any
 learned policy. Before each subtask the policy is reset with that subtask's instruction: always a held-out
 phrasing (`tasks.evaluation_instruction`), never one of the training annotations play data is labelled with,
@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from vkt_chain.atomic_files import atomic_write
-from vkt_envs.calvin.chains import CHAIN_LENGTH, Chain, check_chain
+from vkt_envs.calvin.sequences import SEQUENCE_LENGTH, EvaluationSequence, check_sequence
 from vkt_envs.calvin.tasks import evaluation_instruction
 from vkt_envs.evaluation import run_in_workers
 from vkt_envs.protocols import Env, Policy
@@ -32,11 +32,11 @@ log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
-class ChainResult:
+class SequenceResult:
     index: int
     seed: int
     tasks: tuple[str, ...]
-    successes: tuple[bool, ...]  # one per subtask attempted; a chain stops after its first False
+    successes: tuple[bool, ...]  # one per subtask attempted; a sequence stops after its first False
     steps: tuple[int, ...]
     instructions: tuple[str, ...] = ()  # the held-out phrasing each attempted subtask was given
 
@@ -51,13 +51,15 @@ class ChainResult:
         return count
 
 
-def run_chain(env, policy: Policy, chain: Chain, index: int = 0, max_steps: int | None = None) -> ChainResult:
-    """One chain: reset to its initial state, then each subtask until success, its step limit, or failure."""
+def run_sequence(
+    env, policy: Policy, sequence: EvaluationSequence, index: int = 0, max_steps: int | None = None
+) -> SequenceResult:
+    """One sequence: reset to its initial state, then each subtask until success, its step limit, or failure."""
     limit = max_steps or env.max_steps
     successes, steps, instructions = [], [], []
-    for k, task in enumerate(chain.tasks):
-        instruction = evaluation_instruction(task, chain.seed + k)
-        observation = env.reset(chain.seed, task, instruction) if k == 0 else env.begin(task, instruction)
+    for k, task in enumerate(sequence.tasks):
+        instruction = evaluation_instruction(task, sequence.seed + k)
+        observation = env.reset(sequence.seed, task, instruction) if k == 0 else env.begin(task, instruction)
         instructions.append(observation.instruction)
         policy.reset(observation.instruction)
         success, count, done = False, 0, False
@@ -72,31 +74,31 @@ def run_chain(env, policy: Policy, chain: Chain, index: int = 0, max_steps: int 
         steps.append(count)
         if not success:
             break
-    return ChainResult(index, chain.seed, chain.tasks, tuple(successes), tuple(steps), tuple(instructions))
+    return SequenceResult(index, sequence.seed, sequence.tasks, tuple(successes), tuple(steps), tuple(instructions))
 
 
-def evaluate_chains(
+def evaluate_sequences(
     make_env: Callable[[], Env],
     make_policy: Callable[[Env], Policy],
-    chains: Sequence[Chain],
+    sequences: Sequence[EvaluationSequence],
     workers: int | None = None,
     max_steps: int | None = None,
-    description: str = "calvin chains",
-) -> list[ChainResult]:
-    """Every chain, over worker processes (default: every core); results in chain order. Each chain is checked
+    description: str = "calvin sequences",
+) -> list[SequenceResult]:
+    """Every sequence, over worker processes (default: every core); results in sequence order. Each sequence is checked
     first: an infeasible one raises a ValueError naming its first infeasible task before anything runs."""
-    if not chains:
-        raise ValueError("calvin: evaluate_chains needs at least one chain")
-    for chain in chains:
-        check_chain(chain)
-    jobs = [(chain, i, max_steps) for i, chain in enumerate(chains)]
-    return run_in_workers(make_env, make_policy, run_chain, jobs, workers, description)
+    if not sequences:
+        raise ValueError("calvin: evaluate_sequences needs at least one sequence")
+    for sequence in sequences:
+        check_sequence(sequence)
+    jobs = [(sequence, i, max_steps) for i, sequence in enumerate(sequences)]
+    return run_in_workers(make_env, make_policy, run_sequence, jobs, workers, description)
 
 
-def summarize(results: Sequence[ChainResult], length: int = CHAIN_LENGTH) -> dict:
-    """Success rate at each chain step, average length, and per-task successes / attempts."""
+def summarize(results: Sequence[SequenceResult], length: int = SEQUENCE_LENGTH) -> dict:
+    """Success rate at each sequence step, average length, and per-task successes / attempts."""
     if not results:
-        raise ValueError("calvin: no chain results to summarize")
+        raise ValueError("calvin: no sequence results to summarize")
     lengths = np.array([r.length for r in results])
     rates = [float(np.mean(lengths >= k)) for k in range(1, length + 1)]
     per_task: dict[str, dict[str, float]] = {}
@@ -108,15 +110,15 @@ def summarize(results: Sequence[ChainResult], length: int = CHAIN_LENGTH) -> dic
     for entry in per_task.values():
         entry["rate"] = entry["successes"] / entry["attempts"]
     return {
-        "chains": len(results),
+        "sequences": len(results),
         "success_rates": rates,
         "average_length": float(lengths.mean()),
         "per_task": dict(sorted(per_task.items())),
     }
 
 
-def write_chain_record(path: str | Path, results: Sequence[ChainResult], **fields) -> dict:
-    """The run's JSON record: every chain (scene seed, tasks, successes, steps), the summary and `fields`;
+def write_sequence_record(path: str | Path, results: Sequence[SequenceResult], **fields) -> dict:
+    """The run's JSON record: every sequence (scene seed, tasks, successes, steps), the summary and `fields`;
     written atomically."""
     record = {**fields, **summarize(results), "results": [asdict(r) for r in results]}
     path = Path(path)
