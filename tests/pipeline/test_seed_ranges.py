@@ -43,7 +43,7 @@ def demonstration_seeds(params: Params, name: str, monkeypatch) -> set[int]:
         return {demo_seed(params.seed, p, a) for p in range(len(tasks)) for a in range(MAX_ATTEMPTS * demos)}
     if settings.env == "calvin":  # every play episode fails: record_play draws all the scene seeds it may draw
         drawn = []
-        monkeypatch.setattr(play, "play_chain", lambda env, scene_seed, *rest: drawn.append(scene_seed))
+        monkeypatch.setattr(play, "play_sequence", lambda env, scene_seed, *rest: drawn.append(scene_seed))
         with pytest.raises(RuntimeError, match="play episodes succeeded"):
             list(play.record_play(SimpleNamespace(robot=CalvinEnv.robot), demos, params.seed))
         return set(drawn)
