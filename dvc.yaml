@@ -1,4 +1,4 @@
-# The stage graph: prepare -> pretrain -> fit_head -> evaluate -> aggregate -> report, one `vkt` command each.
+# The stage graph: prepare, import -> pretrain -> fit_head -> evaluate -> aggregate -> report, one `vkt` command each.
 # Each command is `exec vkt ...`: DVC runs it through $SHELL -c (/bin/sh when SHELL is unset), and dash does not
 # exec a lone command by itself; exec makes `vkt` DVC's own child, so it ends with a killed `dvc repro`.
 # Matrix stages run once per entry of params.yaml (environments, pretrain.runs, policies); every stage lists only
@@ -28,15 +28,43 @@ stages:
         - data/${key}:
             persist: true  # DVC keeps it when it reruns the stage: the stage resumes or starts again (cli.py)
 
+  import:  # a real dataset (params.yaml imports; the default has none) -> data/imported/<name>, for pretraining
+    foreach: ${imports}
+    do:
+      cmd: exec vkt import-dataset ${key}
+      deps:
+        - ${item.source}
+        - packages/chain/src/vkt_chain
+        - packages/data/src/vkt_data
+        - packages/envs/src/vkt_envs/__init__.py
+        - packages/envs/src/vkt_envs/evaluation.py  # write_json (persistence.py)
+        - packages/envs/src/vkt_envs/protocols.py
+        - packages/envs/src/vkt_envs/seeds.py
+        - packages/pipeline/src/vkt_pipeline/__init__.py
+        - packages/pipeline/src/vkt_pipeline/cli.py
+        - packages/pipeline/src/vkt_pipeline/params.py
+        - packages/pipeline/src/vkt_pipeline/profiles.py
+        - packages/pipeline/src/vkt_pipeline/workspace.py
+        - packages/pipeline/src/vkt_pipeline/stages/__init__.py
+        - packages/pipeline/src/vkt_pipeline/persistence.py
+        - packages/pipeline/src/vkt_pipeline/stages/imports.py
+      params:
+        - samples.n_points
+        - imports.${key}
+      outs:
+        - data/imported/${key}:
+            persist: true  # as prepare's
+
   pretrain:
     foreach: ${pretrain.runs}
     do:
       cmd: exec vkt pretrain ${key}
-      deps:  # every environment's data: a run reads those its params.yaml entry names
+      deps:  # every environment's data and every import's: a run reads those its params.yaml entry names
         - data/aloha
         - data/metaworld
         - data/calvin
         - data/kuka
+        - data/imported  # in the repository (its README, which .dvcignore leaves out), so it exists with no import
         - packages/chain/src/vkt_chain
         - packages/data/src/vkt_data
         - packages/model/src/vkt_model

@@ -42,6 +42,10 @@ environments:  # each: how `prepare` records it and how `evaluate` runs it (vkt_
     eval_runs: 1
     eval_episodes: 6      # the paper: 65 trials
 
+# Real datasets (none ship): name -> {format, source, and the options of its importer}, imported into
+# data/imported/<name> by the import stage; a pretrain run lists the name in its envs. docs/your-data.md
+imports: {}
+
 samples:  # vkt_data.SampleConfig
   horizon: 8              # T
   stride: 2

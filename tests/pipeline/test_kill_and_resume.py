@@ -50,6 +50,8 @@ def workspace(folder: Path, edit=None) -> Path:
             shutil.copytree(source, folder / name, ignore=shutil.ignore_patterns("tmp", "cache"))
         elif source.exists():
             shutil.copy(source, folder / name)
+    (folder / "data" / "imported").mkdir(parents=True)  # in git, as every pretrain stage depends on it (dvc.yaml)
+    shutil.copy(ROOT / "data" / "imported" / "README.md", folder / "data" / "imported")
     ignore = shutil.ignore_patterns("*.egg-info", "__pycache__")
     shutil.copytree(ROOT / "packages", folder / "packages", ignore=ignore)
     subprocess.run(["git", "init", "-q"], cwd=folder, check=True)

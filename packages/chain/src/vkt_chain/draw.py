@@ -16,6 +16,7 @@ from vkt_chain.point_set import PointSet
 CURRENT = (220, 20, 20)  # the chain of the current step
 FORECAST = (30, 70, 235)  # forecast chains; later steps fade towards white
 OUTLINE = (255, 255, 255)  # a light rim keeps dots visible on robots of the same colour
+OFF_ROBOT = (250, 200, 0)  # chain-check: points that miss the robot's pixels
 
 
 def draw_point_sets(
@@ -55,6 +56,13 @@ def _default_colours(n: int) -> list[tuple[int, int, int]]:
         fade = 0.6 * (k - 1) / max(n - 2, 1)
         colours.append(tuple(int(c + fade * (255 - c)) for c in FORECAST))
     return colours[:n]
+
+
+def side_by_side(images: Sequence[np.ndarray], gap: int = 4) -> np.ndarray:
+    """Images (H, W, 3) in one row, top-aligned, with a white gap after each."""
+    height = max(image.shape[0] for image in images)
+    padded = [np.pad(image, ((0, height - image.shape[0]), (0, gap), (0, 0)), constant_values=255) for image in images]
+    return np.concatenate(padded, axis=1)
 
 
 def save_png(image: np.ndarray, path: str | Path) -> Path:

@@ -13,12 +13,11 @@ import argparse
 import logging
 from pathlib import Path
 
-import numpy as np
 import torch
 from tqdm import tqdm
 
 from vkt_chain.chain import render_chain
-from vkt_chain.draw import draw_point_sets, save_png
+from vkt_chain.draw import draw_point_sets, save_png, side_by_side
 from vkt_chain.scenes import open_scene
 from vkt_chain.spec import load_robot_spec, robot_names
 
@@ -42,9 +41,7 @@ def render_gallery(out: Path, robots: list[str], n_points: int = 100) -> list[Pa
         written.append(save_png(overlay, out / f"{name}.png"))
         tiles.append(overlay)
         log.info("%s: %d of %d chain points visible -> %s", name, int(points.visible.sum()), n_points, written[-1])
-    height = max(t.shape[0] for t in tiles)
-    padded = [np.pad(t, ((0, height - t.shape[0]), (0, 4), (0, 0)), constant_values=255) for t in tiles]
-    written.append(save_png(np.concatenate(padded, axis=1), out / "gallery.png"))
+    written.append(save_png(side_by_side(tiles), out / "gallery.png"))
     return written
 
 

@@ -44,7 +44,17 @@ def build_mjcf_kinematics(path: Path, root_bodies: list[str] | None = None) -> p
         _check_static(model, parent, path)
         pose = _compose(data.xpos[parent], data.xquat[parent], model.body_pos[body], model.body_quat[body])
         _add_body(model, world, body, pose, path)
+    names = list(_frame_names(world))
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:  # MuJoCo names bodies and sites apart; frames share one namespace
+        raise ValueError(f"MJCF {path}: a body and a site share the names {twice}; choose root_bodies without them")
     return pk.Chain(world, **_F64)
+
+
+def _frame_names(frame: Frame):
+    yield frame.name
+    for child in frame.children:
+        yield from _frame_names(child)
 
 
 def _body(model: mujoco.MjModel, name: str, path: Path) -> int:

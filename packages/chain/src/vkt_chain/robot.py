@@ -1,4 +1,4 @@
-"""Robot models from URDF or MJCF, and batched, differentiable forward kinematics in torch.
+"""Robot models from URDF, xacro or MJCF, and batched, differentiable forward kinematics in torch.
 
 A robot is a tree of named frames (URDF links, MJCF bodies and sites) driven by named joints, plus optional
 extra frames: points rigidly attached to a frame (a fingertip, a tool centre point) that the file does not name.
@@ -6,10 +6,8 @@ extra frames: points rigidly attached to a frame (a fingertip, a tool centre poi
 
 from __future__ import annotations
 
-import contextlib
 import copy
 import difflib
-import io
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,8 +17,8 @@ import pytorch_kinematics as pk
 import torch
 
 from vkt_chain.mjcf import build_mjcf_kinematics
+from vkt_chain.urdf import URDF_SUFFIXES, XACRO_SUFFIXES, build_urdf_kinematics
 
-URDF_SUFFIXES = (".urdf",)
 MJCF_SUFFIXES = (".xml", ".mjcf")
 
 
@@ -65,25 +63,23 @@ class RobotModel:
         name: str | None = None,
         extra_frames: Mapping[str, ExtraFrame] | None = None,
         root_bodies: list[str] | None = None,
+        xacro_args: Mapping[str, str] | None = None,
     ) -> RobotModel:
-        """Load a URDF (`.urdf`) or an MJCF (`.xml`, `.mjcf`); `root_bodies` picks the robot in an MJCF scene."""
+        """Load a URDF (`.urdf`), a xacro (`.xacro`, compiled with `xacro_args`) or an MJCF (`.xml`, `.mjcf`);
+        `root_bodies` picks the robot in an MJCF scene. What a URDF holds beyond its kinematics is left out,
+        and logged in one warning when it was not well-formed standard URDF (see vkt_chain.urdf)."""
         path = Path(path)
         if not path.is_file():
             raise FileNotFoundError(f"robot model file not found: {path}")
         suffix = path.suffix.lower()
-        if suffix in URDF_SUFFIXES:
-            warnings = io.StringIO()  # the URDF parser prints every tag it skips; keep them for errors only
-            try:
-                with contextlib.redirect_stderr(warnings):
-                    kinematics = pk.build_chain_from_urdf(path.read_bytes())
-            except Exception as err:  # the URDF parser raises bare Exceptions and XML errors
-                raise ValueError(f"malformed URDF {path}: {err}\n{warnings.getvalue()}".rstrip()) from err
+        if suffix in URDF_SUFFIXES + XACRO_SUFFIXES:
+            kinematics = build_urdf_kinematics(path, xacro_args)
         elif suffix in MJCF_SUFFIXES:
             kinematics = build_mjcf_kinematics(path, root_bodies)
         else:
             raise ValueError(
-                f"robot model {path}: expected a URDF ({', '.join(URDF_SUFFIXES)}) "
-                f"or an MJCF ({', '.join(MJCF_SUFFIXES)}) file, got {suffix!r}"
+                f"robot model {path}: expected a URDF ({', '.join(URDF_SUFFIXES)}) or an MJCF "
+                f"({', '.join(MJCF_SUFFIXES)}) file, or a xacro ({', '.join(XACRO_SUFFIXES)}), got {suffix!r}"
             )
         return cls(name or path.stem, kinematics, extra_frames, source=str(path))
 

@@ -2,12 +2,15 @@
 
 A scene sets joint positions by the model's own joint names, reports the simulator's own frame positions
 (MuJoCo `data.xpos` / `site_xpos`, PyBullet `getLinkState` link frames) and renders the spec's gallery view with
-the matching `Camera`. The gallery and the tests that hold forward kinematics and projection against the
-simulators use it; the environments (vkt_envs) build their own, richer scenes.
+the matching `Camera`, and the mask of the robot's pixels in it (the simulator's segmentation). A xacro model is
+compiled for PyBullet, which reads URDF only. The gallery, chain-check and the tests that hold forward kinematics
+and projection against the simulators use it; the environments (vkt_envs) build their own, richer scenes.
 """
 
 from __future__ import annotations
 
+import tempfile
+from pathlib import Path
 from typing import Protocol
 
 import numpy as np
@@ -15,6 +18,7 @@ import numpy as np
 from vkt_chain.camera import Camera
 from vkt_chain.robot import MJCF_SUFFIXES, RobotModel
 from vkt_chain.spec import GalleryView, RobotSpec
+from vkt_chain.urdf import XACRO_SUFFIXES, standalone_urdf
 
 
 class RobotScene(Protocol):
@@ -24,6 +28,7 @@ class RobotScene(Protocol):
     def set_joint_positions(self, q: np.ndarray) -> None: ...
     def frame_position(self, frame: str) -> np.ndarray: ...
     def render(self, view: GalleryView) -> tuple[np.ndarray, Camera]: ...
+    def robot_mask(self, view: GalleryView) -> np.ndarray: ...
     def close(self) -> None: ...
 
 
@@ -77,15 +82,36 @@ class MujocoScene:
         raise ValueError(f"MuJoCo scene of {self.robot.name!r} has no body or site {frame!r}")
 
     def render(self, view: GalleryView) -> tuple[np.ndarray, Camera]:
+        camera = self._camera(view)
+        renderer = self._renderer(view)
+        renderer.update_scene(self.data, camera=view.camera)
+        return renderer.render().copy(), camera
+
+    def robot_mask(self, view: GalleryView) -> np.ndarray:
+        """(H, W) bool: the pixels of the geoms of the robot's bodies."""
+        self._camera(view)
+        renderer = self._renderer(view)
+        renderer.enable_segmentation_rendering()
+        try:
+            renderer.update_scene(self.data, camera=view.camera)
+            segmentation = renderer.render()  # (H, W, 2): object id, object type; -1 where no object
+        finally:
+            renderer.disable_segmentation_rendering()
+        bodies = [self.model.body(f).id for f, k in self._kind.items() if k == self._mj.mjtObj.mjOBJ_BODY]
+        robot_geoms = np.flatnonzero(np.isin(self.model.geom_bodyid, bodies))
+        is_geom = segmentation[..., 1] == self._mj.mjtObj.mjOBJ_GEOM
+        return is_geom & np.isin(segmentation[..., 0], robot_geoms)
+
+    def _camera(self, view: GalleryView) -> Camera:
         if view.camera is None:
             raise ValueError(f"robot {self.robot.name!r}: an MJCF gallery view needs a camera of the model")
+        return Camera.from_mujoco(self.model, self.data, view.camera, view.width, view.height)
+
+    def _renderer(self, view: GalleryView):
         size = (view.width, view.height)
         if size not in self._renderers:
             self._renderers[size] = self._mj.Renderer(self.model, view.height, view.width)
-        renderer = self._renderers[size]
-        renderer.update_scene(self.data, camera=view.camera)
-        image = renderer.render().copy()
-        return image, Camera.from_mujoco(self.model, self.data, view.camera, view.width, view.height)
+        return self._renderers[size]
 
     def close(self) -> None:
         """Frees every renderer's GL context, each in its own (a second close does nothing)."""
@@ -111,7 +137,13 @@ class PybulletScene:
         self.client = pybullet.connect(pybullet.DIRECT)
         pybullet.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=self.client)
         pybullet.loadURDF("plane.urdf", physicsClientId=self.client)
-        self.body = pybullet.loadURDF(str(spec.model_path), useFixedBase=True, physicsClientId=self.client)
+        if spec.model_path.suffix.lower() in XACRO_SUFFIXES:  # PyBullet reads the compiled URDF, meshes absolute
+            with tempfile.TemporaryDirectory(prefix="vkt-xacro-") as folder:
+                compiled = Path(folder) / f"{spec.model_path.stem}.urdf"
+                compiled.write_text(standalone_urdf(spec.model_path, spec.xacro_args))
+                self.body = pybullet.loadURDF(str(compiled), useFixedBase=True, physicsClientId=self.client)
+        else:
+            self.body = pybullet.loadURDF(str(spec.model_path), useFixedBase=True, physicsClientId=self.client)
         self._joint_index, self._link_index = {}, {}
         for i in range(pybullet.getNumJoints(self.body, physicsClientId=self.client)):
             info = pybullet.getJointInfo(self.body, i, physicsClientId=self.client)
@@ -135,12 +167,21 @@ class PybulletScene:
         return np.asarray(state[4])  # the URDF link frame (state[0] is the centre of mass)
 
     def render(self, view: GalleryView) -> tuple[np.ndarray, Camera]:
+        rgba, _, camera = self._camera_image(view)
+        return np.asarray(rgba, dtype=np.uint8).reshape(view.height, view.width, 4)[..., :3].copy(), camera
+
+    def robot_mask(self, view: GalleryView) -> np.ndarray:
+        """(H, W) bool: the pixels of the robot's body (the segmentation mask holds each pixel's body id)."""
+        _, segmentation, _ = self._camera_image(view)
+        return np.asarray(segmentation).reshape(view.height, view.width) == self.body
+
+    def _camera_image(self, view: GalleryView):
         pb = self._pb
         view_matrix = pb.computeViewMatrix(view.eye, view.target, (0, 0, 1), physicsClientId=self.client)
         projection = pb.computeProjectionMatrixFOV(
             view.fovy, view.width / view.height, 0.01, 20.0, physicsClientId=self.client
         )
-        _, _, rgba, _, _ = pb.getCameraImage(
+        _, _, rgba, _, segmentation = pb.getCameraImage(
             view.width,
             view.height,
             view_matrix,
@@ -148,8 +189,8 @@ class PybulletScene:
             renderer=pb.ER_TINY_RENDERER,
             physicsClientId=self.client,
         )
-        image = np.asarray(rgba, dtype=np.uint8).reshape(view.height, view.width, 4)[..., :3].copy()
-        return image, Camera.from_pybullet(view_matrix, projection, view.width, view.height, tiny_renderer=True)
+        camera = Camera.from_pybullet(view_matrix, projection, view.width, view.height, tiny_renderer=True)
+        return rgba, segmentation, camera
 
     def close(self) -> None:
         if self._pb.isConnected(self.client):

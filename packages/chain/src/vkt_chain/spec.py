@@ -2,8 +2,8 @@
 
 A spec names the model file (`package:relative/path` for files that ship inside an installed package, or a
 path relative to the YAML file), where the chain starts and ends, extra frames such as fingertips, an optional
-explicit edge list that overrides the derived chain, a home posture and the gallery view. Nothing per robot is
-code: a new URDF or MJCF needs only a new YAML file.
+explicit edge list that overrides the derived chain, a home posture, the gallery view and, for a `.xacro` model,
+the values of its `<xacro:arg>`s. Nothing per robot is code: a new URDF, xacro or MJCF needs only a new YAML file.
 """
 
 from __future__ import annotations
@@ -43,6 +43,7 @@ class RobotSpec:
     model: str
     description: str = ""
     root_bodies: tuple[str, ...] | None = None  # MJCF only: the robot's bodies in a scene file
+    xacro_args: dict[str, str] = field(default_factory=dict)  # xacro only: name -> value of its <xacro:arg>s
     bases: tuple[str, ...] = ()  # where the chain starts (one per arm); default: the model's root frame
     end_effectors: tuple[str, ...] = ()
     tips: tuple[str, ...] = ()  # end effector and finger tips; default: every leaf of the tree
@@ -81,7 +82,7 @@ class RobotSpec:
 @functools.cache
 def _load_model(spec: RobotSpec) -> RobotModel:
     roots = list(spec.root_bodies) if spec.root_bodies else None
-    return RobotModel.from_file(spec.model_path, spec.name, spec.extra_frames, roots)
+    return RobotModel.from_file(spec.model_path, spec.name, spec.extra_frames, roots, spec.xacro_args)
 
 
 def robot_names() -> list[str]:
@@ -133,6 +134,7 @@ def parse_robot_spec(raw: Any, path: Path) -> RobotSpec:
             model=raw["model"],
             description=raw.get("description", ""),
             root_bodies=tuple(raw["root_bodies"]) if raw.get("root_bodies") else None,
+            xacro_args={str(k): _xacro_value(k, v) for k, v in (raw.get("xacro_args") or {}).items()},
             bases=tuple(raw.get("bases") or ()),
             end_effectors=tuple(raw.get("end_effectors") or ()),
             tips=tuple(raw.get("tips") or ()),
@@ -144,6 +146,15 @@ def parse_robot_spec(raw: Any, path: Path) -> RobotSpec:
         )
     except (KeyError, TypeError, ValueError) as err:
         raise ValueError(f"robot spec {path}: malformed field: {err}") from err
+
+
+def _xacro_value(name: Any, value: Any) -> str:
+    """A xacro argument as xacro reads it from a command line: text, with YAML's booleans as true/false."""
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, str | int | float):
+        return str(value)
+    raise ValueError(f"xacro_args {name!r} must be a string, a number or a boolean, got {type(value).__name__}")
 
 
 def resolve_resource(resource: str, relative_to: Path) -> Path:

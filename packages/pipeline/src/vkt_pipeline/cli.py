@@ -1,6 +1,8 @@
 """vkt: the pipeline's command line. `dvc repro` calls one subcommand per stage; every one reads params.yaml.
 
     vkt prepare aloha                 record demonstrations into data/aloha/
+    vkt import-dataset my_robot       import params.yaml's imports.my_robot (a real dataset): data/imported/my_robot/
+    vkt import lerobot SOURCE my_robot --option robot=panda ...   the same without a params entry
     vkt pretrain vkt_general          pretrain a backbone into runs/pretrain/vkt_general/
     vkt fit-head vkt_general-aloha    deploy it: fit the conv head (VKT) into runs/policies/vkt_general-aloha/
     vkt fit-image-free aloha          the image-free baseline: runs/policies/image_free-aloha/
@@ -15,11 +17,12 @@
     vkt overlay vkt_general-aloha     draw a policy's predicted chains on frames of its environment
     vkt sweep --cluster example       submit every stage as Slurm job arrays (slurm/example.yaml, slurm/README.md)
     vkt control metaworld             positive control: one task, BCT / VKT / image-free / expert in closed loop
+    vkt chain-check my_robot.yaml     a robot spec's chain over its simulator's render: the share on robot pixels
 
 Heavy libraries (torch, simulators, transformers) are imported by the subcommand that needs them, so
 `vkt --help` is instant.
 
-Resuming: prepare, pretrain, fit-head and evaluate continue from what a killed run of theirs left (finished
+Resuming: prepare, import, pretrain, fit-head and evaluate continue from what a killed run of theirs left (finished
 episodes, the last checkpoint, finished evaluation runs) when it was made with the same settings, and refuse work
 made with other settings, naming what changed; `--fresh` deletes it and starts again. Under `dvc repro` (DVC sets
 DVC_STAGE for the commands it runs; their outputs are persistent, so DVC no longer empties them) such work is
@@ -37,7 +40,7 @@ import signal
 import sys
 from pathlib import Path
 
-RESUMABLE = ("prepare", "pretrain", "fit-head", "evaluate")  # the subcommands with --fresh
+RESUMABLE = ("prepare", "import-dataset", "pretrain", "fit-head", "evaluate")  # the subcommands with --fresh
 
 
 def _params(args):
@@ -60,6 +63,28 @@ def _prepare(args) -> None:
     from vkt_pipeline.stages.prepare import prepare
 
     prepare(_params(args), args.env, **_resuming(args))
+
+
+def _import_dataset(args) -> None:
+    from vkt_pipeline.stages.imports import import_named
+
+    import_named(_params(args), args.name, **_resuming(args))
+
+
+def _import(args) -> None:
+    import yaml
+
+    from vkt_pipeline.params import ImportParams
+    from vkt_pipeline.stages.imports import import_entry
+
+    options = {}
+    for option in args.option:
+        key, equals, value = option.partition("=")
+        if not equals or not key:
+            raise ValueError(f"--option {option!r}: expected KEY=VALUE (VALUE in YAML)")
+        options[key] = yaml.safe_load(value)
+    entry = ImportParams.parse({"format": args.format, "source": args.source, **options}, f"imports.{args.name}")
+    import_entry(entry, args.name, _params(args).sample_setting("n_points"), **_resuming(args))
 
 
 def _pretrain(args) -> None:
@@ -163,6 +188,12 @@ def _control(args) -> None:
     print("\n".join(summary_lines(record)))
 
 
+def _chain_check(args) -> None:
+    from vkt_chain.check import run_check
+
+    print("\n".join(run_check(args.spec, args.camera, args.out, args.points, args.tolerance)))
+
+
 def parser() -> argparse.ArgumentParser:
     main = argparse.ArgumentParser(
         prog="vkt", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -171,6 +202,7 @@ def parser() -> argparse.ArgumentParser:
     commands = main.add_subparsers(dest="command", required=True)
     for name, function, argument, text in (
         ("prepare", _prepare, "env", "record an environment's demonstrations"),
+        ("import-dataset", _import_dataset, "name", "import a real dataset of params.yaml's imports"),
         ("pretrain", _pretrain, "run", "pretrain one backbone"),
         ("fit-head", _fit_head, "policy", "deploy a backbone on an environment"),
         ("fit-image-free", _image_free, "env", "fit an environment's image-free baseline (joints + instruction)"),
@@ -187,6 +219,22 @@ def parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--workers", type=int, default=None, help="worker processes (default: every core)")
     _fresh_option(evaluate)
     evaluate.set_defaults(function=_evaluate)
+    imported = commands.add_parser(
+        "import", help="import a real dataset into data/imported/NAME (docs/your-data.md), without a params entry"
+    )
+    imported.add_argument("format", help="calvin, rlbench, aloha_act, lerobot or keypoints")
+    imported.add_argument("source", help="the dataset's folder")
+    imported.add_argument("name", help="its name: the folder data/imported/NAME, and a pretrain run's envs entry")
+    imported.add_argument(
+        "--option",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="an option of the format's importer, VALUE in YAML (robot=panda, 'joint_map={panda_joint1: 0}'): "
+        "the keys of a params.yaml imports entry",
+    )
+    _fresh_option(imported)
+    imported.set_defaults(function=_import)
     openx = commands.add_parser("openx-pretrain", help="pretrain one VKT on every Open-X stand-in")
     openx.set_defaults(function=_openx_pretrain)
     adhoc = commands.add_parser("eval", help="evaluate any policy on seeds of your choosing, outside DVC")
@@ -219,6 +267,13 @@ def parser() -> argparse.ArgumentParser:
     control.add_argument("--controls", type=Path, default=Path("controls.yaml"), help="control settings")
     control.add_argument("--out", type=Path, help="work folder (default: controls/ENV)")
     control.set_defaults(function=_control)
+    check = commands.add_parser("chain-check", help="hold a robot spec's chain against its simulator's own render")
+    check.add_argument("spec", help="a shipped robot's name or a robot spec YAML file")
+    check.add_argument("--camera", nargs="+", default=[], help="cameras to check (default: the spec's gallery view)")
+    check.add_argument("--out", type=Path, help="picture to write (default: chain-check-ROBOT.png)")
+    check.add_argument("--points", type=int, default=100, help="points per chain (N)")
+    check.add_argument("--tolerance", type=int, default=1, help="pixels a point may lie off the robot (default: 1)")
+    check.set_defaults(function=_chain_check)
     return main
 
 

@@ -198,7 +198,7 @@ def training_l1(params: Params, env: str, folder: Path, samples: int = 256) -> f
     from vkt_pipeline.stages.pretrain import datasets
 
     chain = params.runs[json.loads((folder / "policy.json").read_text())["backbone"]].chain
-    (data,) = datasets(params, (env,), chain=chain, augment=False)
+    (data,) = datasets(params, (env,), params.seed, chain=chain, augment=False)
     picks = np.linspace(0, len(data) - 1, min(samples, len(data))).round().astype(int).tolist()
     with torch.no_grad():
         return float(validation_l1(build_model(folder), Subset(data, picks)).mean())

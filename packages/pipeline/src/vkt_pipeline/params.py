@@ -29,6 +29,7 @@ CHAINS = ("full", "end_effector")
 
 
 OVERRIDES = "overrides"  # a profile's first key: the profile of its folder (experiments/) it changes
+IMPORT_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*")  # an imported dataset's name: its folder data/imported/<name>
 
 
 class ParamsError(ValueError):
@@ -253,12 +254,16 @@ class RunParams:
     loss: str | None = None  # overrides model.loss.backend ("chamfer" for the ablation)
     steps: int | None = None  # overrides pretrain.train.steps
     targets: str | None = None  # overrides samples.targets for every env of the run (the forecast-target ablation)
+    seed: int | None = None  # the training seed of the run and of its policies' heads; null: the profile's seed
 
     @classmethod
-    def parse(cls, raw: Any, path: str, environments: dict) -> RunParams:
+    def parse(cls, raw: Any, path: str, datasets: dict) -> RunParams:
+        """`datasets`: the environments and the imported datasets, which a run may mix alike."""
         raw = _fields(cls, raw, path, ("variant", "envs"))
         values = dict(raw, envs=tuple(raw["envs"]))
         _positive_integers(values, ("steps",), path, optional=True)
+        seed = values.get("seed")
+        _require(seed is None or (type(seed) is int and seed >= 0), f"{path}.seed", "null or an integer >= 0", seed)
         backends = _loss_backends()
         loss = values.get("loss")
         _require(loss is None or loss in backends, f"{path}.loss", f"null or one of {backends}", loss)
@@ -268,7 +273,7 @@ class RunParams:
         _require(values.get("chain", "full") in CHAINS, f"{path}.chain", f"one of {CHAINS}", values.get("chain"))
         _require(len(values["envs"]) > 0, f"{path}.envs", "at least one environment", values["envs"])
         for env in values["envs"]:
-            _require(env in environments, f"{path}.envs", f"names from environments {sorted(environments)}", env)
+            _require(env in datasets, f"{path}.envs", f"names from environments or imports {sorted(datasets)}", env)
         return cls(**values)
 
 
@@ -282,9 +287,15 @@ class PolicyParams:
     backbone_step: int | None = None  # a kept pretraining snapshot (pretrain.train.keep_steps); None: the last
 
     @classmethod
-    def parse(cls, raw: Any, path: str, runs: dict, environments: dict) -> PolicyParams:
+    def parse(cls, raw: Any, path: str, runs: dict, environments: dict, imports: dict) -> PolicyParams:
         raw = _fields(cls, raw, path, ("backbone", "env"))
         _require(raw["backbone"] in runs, f"{path}.backbone", f"a run of pretrain.runs {sorted(runs)}", raw["backbone"])
+        if raw["env"] in imports:
+            raise ParamsError(
+                f"params {path}.env: {raw['env']!r} is an imported dataset (imports.{raw['env']}), which has no "
+                "simulator: no policy is fitted or evaluated on it; a policy's env is one of environments "
+                f"{sorted(environments)}"
+            )
         _require(raw["env"] in environments, f"{path}.env", f"an environment of {sorted(environments)}", raw["env"])
         run = runs[raw["backbone"]]
         _require(
@@ -345,14 +356,67 @@ class OpenXParams:
 
 
 @dataclass(frozen=True)
+class ImportParams:
+    """A real dataset, imported by `vkt import-dataset <name>` (dvc.yaml's import stage) into data/imported/<name>:
+    pretraining data that a run lists in its envs beside the simulated environments, and mixes alike. It has no
+    simulator, so no policy is fitted or evaluated on it. Every key but format and source is an option of the
+    format's importer (vkt_data.importers.import_<format>), as YAML writes it (docs/your-data.md lists them)."""
+
+    format: str  # a vkt_data.importers format: calvin, rlbench, aloha_act, lerobot, keypoints
+    source: str  # the dataset's folder: relative to the repository root, or absolute
+    options: dict = field(default_factory=dict)  # the importer's options but n_points (samples.n_points sets it)
+
+    @classmethod
+    def parse(cls, raw: Any, path: str) -> ImportParams:
+        _require(isinstance(raw, dict), path, "a mapping: format, source and the importer's options", raw)
+        for key in ("format", "source"):
+            _require(key in raw, f"{path}.{key}", "a value (the field is required)", None)
+        source = raw["source"]
+        _require(isinstance(source, str) and source.strip() != "", f"{path}.source", "the dataset's folder", source)
+        options = {k: v for k, v in raw.items() if k not in ("format", "source")}
+        _importer_options(raw["format"], options, path)
+        return cls(raw["format"], source, options)
+
+
+# validates params only: no stage's output depends on the imports below (tests/pipeline/test_dvc_contract.py)
+def _importer_options(format: Any, options: dict, path: str) -> None:
+    """An imports entry's format and options: the importer's option names, values of their annotated types, and
+    what its converters (vkt_data.importers.CONVERTERS) build from them (cameras, keypoints, configs)."""
+    from vkt_data.importers import IMPORTERS, importer, importer_option, importer_options
+
+    _require(isinstance(format, str) and format in IMPORTERS, f"{path}.format", f"one of {list(IMPORTERS)}", format)
+    why = "no value (samples.n_points sets it)"
+    _require("n_points" not in options, f"{path}.n_points", why, options.get("n_points"))
+    _unknown_keys(options, ["format", "source", *(n for n in importer_options(format) if n != "n_points")], path)
+    hints = typing.get_type_hints(importer(format))
+    for name, value in options.items():
+        _check_value(value, hints.get(name, Any), f"{path}.{name}")
+        try:
+            importer_option(format, name, value)
+        except (ValueError, TypeError) as err:
+            raise ParamsError(f"params {path}.{name}: {err}") from err
+
+
+def _imports(raw: Any, environments: dict) -> dict[str, ImportParams]:
+    _require(isinstance(raw, dict), "imports", "a mapping name -> dataset", raw)
+    for name in raw:
+        ok = isinstance(name, str) and IMPORT_NAME.fullmatch(name) is not None
+        _require(ok, "imports", f"names of folders ({IMPORT_NAME.pattern})", name)
+        _require(name not in environments, f"imports.{name}", "a name that is no environment's", name)
+    return {name: ImportParams.parse(entry, f"imports.{name}") for name, entry in raw.items()}
+
+
+@dataclass(frozen=True)
 class Params:
     profile: str
     seed: int
     environments: dict[str, EnvironmentParams]
+    imports: dict[str, ImportParams]  # real datasets in data/imported/<name>: pretraining data, no simulator
     samples: dict  # vkt_data.SampleConfig fields but targets
-    targets: dict[str, str]  # environment -> vkt_data.SampleConfig.targets (samples.targets: one kind, or per env)
-    augment: dict[str, dict]  # environment -> vkt_data.AugmentConfig fields (pretrain.augment); others: none
-    mix_weights: dict[str, float]  # environment -> odds of its samples in a general run (pretrain.mix_weights)
+    # these three are per environment or imported dataset
+    targets: dict[str, str]  # -> vkt_data.SampleConfig.targets (samples.targets: one kind, or per env)
+    augment: dict[str, dict]  # -> vkt_data.AugmentConfig fields (pretrain.augment); others: none
+    mix_weights: dict[str, float]  # -> odds of its samples in a general run (pretrain.mix_weights)
     model: dict  # {"preset": name, ...VKTConfig overrides}
     pretrain_train: dict  # vkt_train.TrainConfig fields
     runs: dict[str, RunParams]
@@ -372,6 +436,12 @@ class Params:
         """A samples field as a stage uses it: the profile's value, else vkt_data.SampleConfig's default (its one
         home, never retyped in stage code)."""
         return self.samples.get(name, getattr(SampleConfig, name))
+
+    def training_seed(self, run: str) -> int:
+        """The seed pretraining run `run` trains with, and the heads of its policies: its own, else the profile's.
+        Runs that differ in their seed alone are replicates: the tables pool their policies by training seed."""
+        seed = self.runs[run].seed
+        return self.seed if seed is None else seed
 
     def policy_env(self, name: str) -> str:
         """The environment of a policy of params.policies or of an image-free baseline."""
@@ -398,16 +468,20 @@ class Params:
             isinstance(raw["environments"], dict), "environments", "a mapping of environments", raw["environments"]
         )
         environments = {k: EnvironmentParams.parse(v, f"environments.{k}") for k, v in raw["environments"].items()}
+        imports = _imports(raw.get("imports") or {}, environments)
+        datasets = {**environments, **imports}  # what a pretraining run may mix
         pretrain = raw["pretrain"]
         _require(isinstance(pretrain, dict) and "runs" in pretrain, "pretrain.runs", "a mapping of runs", pretrain)
         _fields(_PretrainSection, pretrain, "pretrain")
-        runs = {k: RunParams.parse(v, f"pretrain.runs.{k}", environments) for k, v in pretrain["runs"].items()}
+        runs = {k: RunParams.parse(v, f"pretrain.runs.{k}", datasets) for k, v in pretrain["runs"].items()}
         _require(isinstance(raw["policies"], dict), "policies", "a mapping of policies", raw["policies"])
-        policies = {k: PolicyParams.parse(v, f"policies.{k}", runs, environments) for k, v in raw["policies"].items()}
+        policies = {
+            k: PolicyParams.parse(v, f"policies.{k}", runs, environments, imports) for k, v in raw["policies"].items()
+        }
         _require("augment" not in raw, "augment", "no section (it is per environment: pretrain.augment)", raw)
         _require(isinstance(raw["samples"], dict), "samples", "a mapping of SampleConfig fields", raw["samples"])
         samples = dict(raw["samples"])
-        targets = _targets(samples.pop("targets", "stride"), environments)
+        targets = _targets(samples.pop("targets", "stride"), datasets)
         samples = _config(_config_classes()["samples"], samples, "samples", {"chain": ("full", "each run sets it")})
         heads = _fields(_HeadsSection, raw["heads"] or {}, "heads")
         pretrain_train = _train(pretrain.get("train"), "pretrain.train", seed)
@@ -416,10 +490,11 @@ class Params:
             profile=str(raw["profile"]),
             seed=seed,
             environments=environments,
+            imports=imports,
             samples=samples,
             targets=targets,
-            augment=_augment(pretrain.get("augment") or {}, environments),
-            mix_weights=_mix_weights(pretrain.get("mix_weights") or {}, environments),
+            augment=_augment(pretrain.get("augment") or {}, datasets),
+            mix_weights=_mix_weights(pretrain.get("mix_weights") or {}, datasets),
             model=_model(raw["model"], samples, runs),
             pretrain_train=pretrain_train,
             runs=runs,
@@ -469,36 +544,37 @@ def _policy_names(policies: dict[str, PolicyParams], runs: dict[str, RunParams],
             )
 
 
-def _targets(raw: Any, environments: dict) -> dict[str, str]:
-    """samples.targets: one kind for every environment, or a mapping environment -> kind (others: "stride")."""
-    kinds = raw if isinstance(raw, dict) else dict.fromkeys(environments, raw)
+def _targets(raw: Any, datasets: dict) -> dict[str, str]:
+    """samples.targets: one kind for every environment and imported dataset (`datasets`), or a mapping name -> kind
+    (others: "stride")."""
+    kinds = raw if isinstance(raw, dict) else dict.fromkeys(datasets, raw)
     for env, kind in kinds.items():
-        _require(env in environments, "samples.targets", f"environments of {sorted(environments)}", env)
+        _require(env in datasets, "samples.targets", f"environments of {sorted(datasets)}", env)
         _require(
             kind in TARGETS,
             f"samples.targets.{env}" if isinstance(raw, dict) else "samples.targets",
             f"one of {TARGETS}",
             kind,
         )
-    return {env: kinds.get(env, "stride") for env in environments}
+    return {env: kinds.get(env, "stride") for env in datasets}
 
 
-def _augment(raw: Any, environments: dict) -> dict[str, dict]:
+def _augment(raw: Any, datasets: dict) -> dict[str, dict]:
     _require(isinstance(raw, dict), "pretrain.augment", "a mapping environment -> AugmentConfig fields", raw)
     for env, settings in raw.items():
-        _require(env in environments, "pretrain.augment", f"environments of {sorted(environments)}", env)
+        _require(env in datasets, "pretrain.augment", f"environments of {sorted(datasets)}", env)
         _require(isinstance(settings, dict), f"pretrain.augment.{env}", "vkt_data.AugmentConfig fields", settings)
         _config(_config_classes()["augment"], settings, f"pretrain.augment.{env}")
     return dict(raw)
 
 
-def _mix_weights(raw: Any, environments: dict) -> dict[str, float]:
+def _mix_weights(raw: Any, datasets: dict) -> dict[str, float]:
     _require(isinstance(raw, dict), "pretrain.mix_weights", "a mapping environment -> weight", raw)
     for env, weight in raw.items():
-        _require(env in environments, "pretrain.mix_weights", f"environments of {sorted(environments)}", env)
+        _require(env in datasets, "pretrain.mix_weights", f"environments of {sorted(datasets)}", env)
         ok = isinstance(weight, int | float) and not isinstance(weight, bool) and weight > 0
         _require(ok, f"pretrain.mix_weights.{env}", "a number > 0", weight)
-    return {env: float(raw.get(env, 1.0)) for env in environments}
+    return {env: float(raw.get(env, 1.0)) for env in datasets}
 
 
 @dataclass(frozen=True)

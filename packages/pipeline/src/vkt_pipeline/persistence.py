@@ -14,6 +14,7 @@ import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
+from vkt_data.store import finished_episodes
 from vkt_envs.evaluation import write_json
 
 log = logging.getLogger(__name__)
@@ -72,6 +73,19 @@ class PersistentOutput:
                 else:
                     path.unlink()
         self.write(wanted, finished=False)
+
+    def start_episodes(self, wanted: dict, fresh: bool, restart_if_changed: bool, doing: str) -> int:
+        """Start an episode store (prepare's recording, an import; `doing`: "recording", "importing"): keep the
+        finished episodes (`restart_reason`), delete the rest and mark the work as under way; returns the number of
+        finished episodes kept, where the work resumes."""
+        done = finished_episodes(self.folder, verify=True)  # a corrupt episode and those after it are made again
+        if (reason := self.restart_reason(wanted, done, fresh, restart_if_changed)) is not None:
+            log.info("%s: %s %s again from the start: %s", self.stage, doing, self.folder, reason)
+            done = 0
+        elif done:
+            log.info("%s: resuming %s after its %d finished episodes", self.stage, self.folder, done)
+        self.begin(wanted, keep={f"episode_{i:06d}.h5" for i in range(done)})
+        return done
 
     def write(self, settings: dict, finished: bool) -> None:
         write_json(self.folder / self.record, {"finished": finished, "settings": settings})

@@ -119,8 +119,10 @@ def expand_pipeline(definitions: dict[str, dict], raw: dict) -> list[Stage]:
             if isinstance(entries, str):
                 match = _VARIABLE.fullmatch(entries.strip())
                 entries = _lookup(raw, match.group(1), where) if match else entries
-            if not isinstance(entries, dict) or not entries:
-                raise ValueError(f"dvc.yaml {where}: foreach must expand to a non-empty mapping, got {entries!r}")
+            if not isinstance(entries, dict):
+                raise ValueError(f"dvc.yaml {where}: foreach must expand to a mapping, got {entries!r}")
+            if not entries:  # no entry, no stage, as in DVC (the default profile imports no dataset)
+                continue
             body, scopes = spec["do"], [(key, {**raw, "key": key, "item": item}) for key, item in entries.items()]
         else:
             body, scopes = spec, [(None, raw)]

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 DATA = Path("data")
+IMPORTED = DATA / "imported"
 RUNS = Path("runs")
 RESULTS = Path("results")
 REPORTS = Path("reports")
@@ -12,6 +13,15 @@ REPORTS = Path("reports")
 
 def data_dir(env: str) -> Path:
     return DATA / env
+
+
+def imported_dir(name: str) -> Path:
+    """An imported dataset's episodes (params imports.<name>). The pretrain stage depends on data/imported, the
+    folder of every import, which the repository keeps (its README) so that the dependency exists with none."""
+    return IMPORTED / name
+
+
+IMPORT_RECORD = "import.json"  # beside an import's episodes: {"settings": ..., "finished": bool} (persistence.py)
 
 
 def pretrain_dir(run: str) -> Path:

@@ -22,7 +22,6 @@ in gym_aloha's or ACT's scene; a real ALOHA's cameras are not these, and its com
 from __future__ import annotations
 
 import re
-from collections.abc import Sequence
 from pathlib import Path
 
 import h5py
@@ -65,7 +64,7 @@ def import_aloha_act(
     source: str | Path,
     out_dir: str | Path,
     n_points: int = 100,
-    cameras: Sequence[str] = ("top",),
+    cameras: tuple[str, ...] = ("top",),
     task: str | None = None,
     instruction: str | None = None,
     robot: str = "aloha",

@@ -147,6 +147,8 @@ def calvin_config(config: CalvinConfig | Mapping | None) -> CalvinConfig:
     """A CalvinConfig from itself, None (the defaults) or a dict of its fields."""
     if config is None or isinstance(config, CalvinConfig):
         return config or CalvinConfig()
+    if not isinstance(config, Mapping):
+        raise ValueError(f"Calvin importer config: expected a mapping of CalvinConfig fields, got {config!r}")
     raw = dict(config)
     try:
         if isinstance(raw.get("camera"), Mapping):

@@ -21,6 +21,9 @@ LeRobot stores no camera parameters, so the caller supplies the geometry, one of
   * keypoints: `keypoints=LeRobotKeypoints(edges, columns={video_key: data column})`, where each named column
     holds K x 3 numbers per frame (u, v, visible for each keypoint, pixels of that video, vkt_chain's
     convention, as in keypoints.py); the chain comes from KeypointChain, with no robot and identity cameras.
+A params file writes these as plain values, which `import_dataset` converts (`lerobot_cameras`,
+`lerobot_keypoints`, `state_conversion`): a camera as {intrinsics, world_to_camera, width, height}, keypoints as
+{edges, columns}, state_to_joints by name ("aloha_act").
 View names drop the `observation.images.` prefix. The instruction is the task of the episode's first frame; when
 its frames carry several task_index values, each run becomes a Segment.
 """
@@ -39,6 +42,7 @@ import numpy as np
 
 from vkt_chain import Camera, load_robot_spec
 from vkt_data.episode import Episode, Segment
+from vkt_data.importers.aloha_act import act_to_aloha_joints
 from vkt_data.importers.common import (
     SourceFormatError,
     field,
@@ -51,12 +55,57 @@ from vkt_data.importers.keypoints import keypoint_chain_arrays
 
 log = logging.getLogger(__name__)
 IMAGE_PREFIX = "observation.images."
+STATE_CONVERSIONS = {"aloha_act": act_to_aloha_joints}  # state_to_joints by name, as a params file gives it
 
 
 @dataclass(frozen=True)
 class LeRobotKeypoints:
     edges: tuple[tuple[int, int], ...]
     columns: Mapping[str, str]  # video key -> data column of K * 3 floats (u, v, visible) per frame
+
+
+# --- the options as a params file gives them (plain YAML values) -----------------------------------------------
+def lerobot_cameras(cameras: Mapping) -> dict[str, Camera]:
+    """cameras=: {video key: a Camera, or its fields intrinsics (3x3), world_to_camera (4x4, from the robot's base
+    frame), width, height}."""
+    if not isinstance(cameras, Mapping) or not cameras:
+        raise ValueError(f"expected a mapping video key -> camera, got {cameras!r}")
+    found = {}
+    for key, camera in cameras.items():
+        if not isinstance(camera, Camera | Mapping):
+            raise ValueError(f"{key}: expected intrinsics, world_to_camera, width and height, got {camera!r}")
+        try:
+            found[key] = camera if isinstance(camera, Camera) else Camera(**{"name": _view(key), **camera})
+        except TypeError as err:
+            raise ValueError(f"{key}: {err} (a camera has intrinsics, world_to_camera, width, height)") from err
+    return found
+
+
+def lerobot_keypoints(keypoints: LeRobotKeypoints | Mapping) -> LeRobotKeypoints:
+    """keypoints=: a LeRobotKeypoints, or {edges: [[a, b], ...], columns: {video key: data column}}."""
+    if isinstance(keypoints, LeRobotKeypoints):
+        return keypoints
+    expected = "{edges: [[a, b], ...], columns: {video key: data column}}"
+    if not isinstance(keypoints, Mapping) or set(keypoints) != {"edges", "columns"}:
+        raise ValueError(f"expected {expected}, got {keypoints!r}")
+    edges, columns = keypoints["edges"], keypoints["columns"]
+    pairs = isinstance(edges, Sequence) and all(isinstance(e, Sequence) and len(e) == 2 for e in edges)
+    if not pairs or not edges or not isinstance(columns, Mapping) or not columns:
+        raise ValueError(f"expected {expected}, got {dict(keypoints)!r}")
+    return LeRobotKeypoints(tuple((int(a), int(b)) for a, b in edges), dict(columns))
+
+
+def state_conversion(convert: Callable | str) -> Callable:
+    """state_to_joints=: a function, or the name of one of STATE_CONVERSIONS."""
+    if callable(convert):
+        return convert
+    if convert not in STATE_CONVERSIONS:
+        raise ValueError(f"expected a function or one of {sorted(STATE_CONVERSIONS)}, got {convert!r}")
+    return STATE_CONVERSIONS[convert]
+
+
+def _view(key: str) -> str:
+    return key.removeprefix(IMAGE_PREFIX)
 
 
 def import_lerobot(
@@ -94,7 +143,7 @@ def import_lerobot(
     spec = load_robot_spec(robot) if cameras is not None else None
     data, videos = _ParquetFiles(root, info, info_path), _Videos(root, info, info_path)
     ids = [f"episode_{int(e['episode_index']):06d}" for e in episodes]
-    views = tuple(key.removeprefix(IMAGE_PREFIX) for key in video_keys)
+    views = tuple(_view(key) for key in video_keys)
 
     def load(i: int) -> Episode:
         meta = episodes[i]

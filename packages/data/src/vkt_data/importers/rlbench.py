@@ -76,12 +76,7 @@ def import_rlbench(
 ) -> int:
     """Import every episode folder (holding low_dim_obs.pkl) below `source`; returns episodes written (resumes)."""
     root = Path(source)
-    if isinstance(config, Mapping):  # a dict of RLBenchConfig's fields, as a params file gives it
-        try:
-            config = RLBenchConfig(**{k: tuple(v) if k in ("cameras", "ee_frames") else v for k, v in config.items()})
-        except TypeError as err:
-            raise ValueError(f"RLBench importer config: {err}") from err
-    config = config or RLBenchConfig()
+    config = rlbench_config(config)
     if not root.is_dir():
         raise FileNotFoundError(f"RLBench folder not found: {root}")
     folders = sorted((p.parent for p in root.rglob(LOW_DIM)), key=lambda p: _natural(p.relative_to(root)))
@@ -138,6 +133,18 @@ def import_rlbench(
         )
 
     return write_episodes(out_dir, ids, load, f"rlbench {root.name}")
+
+
+def rlbench_config(config: RLBenchConfig | Mapping | None) -> RLBenchConfig:
+    """An RLBenchConfig from itself, None (the defaults) or a dict of its fields (as a params file gives it)."""
+    if config is None or isinstance(config, RLBenchConfig):
+        return config or RLBenchConfig()
+    if not isinstance(config, Mapping):
+        raise ValueError(f"RLBench importer config: expected a mapping of RLBenchConfig fields, got {config!r}")
+    try:
+        return RLBenchConfig(**{k: tuple(v) if k in ("cameras", "ee_frames") else v for k, v in dict(config).items()})
+    except TypeError as err:
+        raise ValueError(f"RLBench importer config: {err}") from err
 
 
 # --- reading the pickles without RLBench ----------------------------------------------------------------------

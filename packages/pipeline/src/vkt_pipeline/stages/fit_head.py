@@ -44,14 +44,15 @@ def fit_head(params: Params, policy_name: str, fresh: bool = False, restart_if_c
     }
     folder = policy_dir(policy_name)
     if run.variant != "bct":
-        (samples,) = datasets(params, (policy.env,), chain=run.chain, augment=False, targets=run.targets)
+        seed = params.training_seed(policy.backbone)
+        (samples,) = datasets(params, (policy.env,), seed, chain=run.chain, augment=False, targets=run.targets)
         description["action_dim"] = int(samples.actions_per_episode[0].shape[-1])
         backbone = load_backbone(checkpoint)
         head = paper_head(backbone.config.dim, description["action_dim"], backbone.config.horizon)
         model = DeployedVKT(backbone, head, ActionNormalisation.of([samples]))
-        config = train_config(params.head_train, params.seed)
+        config = train_config(params.head_train, seed)
         record = {"policy": description, "backbone_sha256": _sha256(checkpoint / "model.safetensors")}
-        record |= data_settings((policy.env,))
+        record |= data_settings(params, (policy.env,))
 
         def train(fresh: bool):
             if fresh:  # the policy is whole again only when this fit has finished

@@ -43,7 +43,7 @@ def prepare(params: Params, env_name: str, fresh: bool = False, restart_if_chang
     settings = params.environments[env_name]
     out = data_dir(env_name)
     wanted = recording_settings(params, env_name)
-    done = _start(env_name, out, wanted, fresh, restart_if_changed)
+    done = _output(env_name, out).start_episodes(wanted, fresh, restart_if_changed, "recording")
     entry = environment(settings.env)
     env = entry.make_env(**{**settings.options, **settings.record_options})
     tasks = settings.tasks or env.tasks
@@ -63,20 +63,6 @@ def prepare(params: Params, env_name: str, fresh: bool = False, restart_if_chang
     total = finished_episodes(out)
     log.info("prepare %s: %d episodes in %s (%d were already there)", env_name, total, out, done)
     return total
-
-
-def _start(env_name: str, out: Path, wanted: dict, fresh: bool, restart_if_changed: bool) -> int:
-    """Decide what of `out` to keep, delete the rest and mark the recording as under way; returns the number of
-    finished episodes kept (where recording resumes)."""
-    output = _output(env_name, out)
-    done = finished_episodes(out, verify=True)  # a corrupt episode and those after it are recorded again
-    if (reason := output.restart_reason(wanted, done, fresh, restart_if_changed)) is not None:
-        log.info("prepare %s: recording %s again from the start: %s", env_name, out, reason)
-        done = 0
-    elif done:
-        log.info("prepare %s: resuming %s after its %d finished episodes", env_name, out, done)
-    output.begin(wanted, keep={f"episode_{i:06d}.h5" for i in range(done)})
-    return done
 
 
 def _output(env_name: str, out: Path) -> PersistentOutput:

@@ -1,9 +1,13 @@
 """Stage `pretrain`: one backbone (VKT, single-view VKT or BCT; general or specialized; ablations) per run.
 
+A run's envs are environments (their episodes in data/<env>, recorded by prepare) or imported datasets (in
+data/imported/<name>, by the import stage): both are mixed alike.
+
 Resumable, as every training stage (`resumable_training`): a restarted run continues from its last checkpoint
 (vkt_train), and the trainer refuses a checkpoint made with other settings (ResumeMismatch). The settings it
-compares are the run's config and the recording settings of its data (data/<env>/prepare.json), so data
-recorded again with other settings is not trained on from a checkpoint of the old.
+compares are the run's config and the settings its data was made with (data/<env>/prepare.json,
+data/imported/<name>/import.json), so data made again with other settings is not trained on from a checkpoint of
+the old.
 """
 
 from __future__ import annotations
@@ -18,7 +22,7 @@ from typing import TypeVar
 from vkt_data import AugmentConfig, ChainAugmentation, ChainSamples, EpisodeStore, InstructionTokens, SampleConfig
 from vkt_model import VKTConfig, preset
 from vkt_pipeline.params import Params, RunParams
-from vkt_pipeline.workspace import data_dir, pretrain_dir
+from vkt_pipeline.workspace import IMPORT_RECORD, data_dir, imported_dir, pretrain_dir
 from vkt_train import ResumeMismatch, TrainConfig, latest_checkpoint
 from vkt_train.pretraining import pretrain as pretrain_backbone
 
@@ -37,6 +41,11 @@ def sample_config(params: Params, env: str, chain: str = "full", targets: str | 
     return SampleConfig(**params.samples, chain=chain, targets=targets or params.targets[env])
 
 
+def data_folder(params: Params, env: str) -> Path:
+    """The episodes of an environment (data/<env>) or of an imported dataset (data/imported/<name>)."""
+    return imported_dir(env) if env in params.imports else data_dir(env)
+
+
 def augmentation(params: Params, env: str) -> ChainAugmentation | None:
     """The 2D image augmentation of pretrain.augment.<env>, or None when the environment is not augmented."""
     settings = params.augment.get(env)
@@ -44,19 +53,25 @@ def augmentation(params: Params, env: str) -> ChainAugmentation | None:
 
 
 def datasets(
-    params: Params, envs: tuple[str, ...], chain: str = "full", augment: bool = True, targets: str | None = None
+    params: Params,
+    envs: tuple[str, ...],
+    seed: int,
+    chain: str = "full",
+    augment: bool = True,
+    targets: str | None = None,
 ) -> list[ChainSamples]:
-    """The samples of each environment (env_id = its position), augmented as it is configured unless `augment`
-    is False (head fitting and the positive controls fit on plain samples)."""
+    """The samples of each environment (env_id = its position), their random draws seeded by `seed` (the training
+    seed), augmented as it is configured unless `augment` is False (head fitting and the positive controls fit on
+    plain samples)."""
     tokens = InstructionTokens()
     return [
         ChainSamples(
-            EpisodeStore(data_dir(env)),
+            EpisodeStore(data_folder(params, env)),
             sample_config(params, env, chain, targets),
             tokens,
             env_id=i,
             augment=augmentation(params, env) if augment else None,
-            seed=params.seed,
+            seed=seed,
         )
         for i, env in enumerate(envs)
     ]
@@ -83,13 +98,15 @@ def train_config(values: dict, seed: int, **changes) -> TrainConfig:
     return TrainConfig(**values)
 
 
-def data_settings(envs: tuple[str, ...]) -> dict:
-    """{"data": {env: the settings data/<env> was recorded with (its prepare.json), or None without one}}: part
-    of a training run's record, so the trainer resumes only on the data its checkpoints were trained on."""
+def data_settings(params: Params, envs: tuple[str, ...]) -> dict:
+    """{"data": {env: the settings its data was made with (data/<env>/prepare.json, an import's import.json), or
+    None without one}}: part of a training run's record, so the trainer resumes only on the data its checkpoints
+    were trained on."""
     found = {}
     for env in envs:
+        record = IMPORT_RECORD if env in params.imports else PREPARE_RECORD
         try:
-            found[env] = json.loads((data_dir(env) / PREPARE_RECORD).read_text())["settings"]
+            found[env] = json.loads((data_folder(params, env) / record).read_text())["settings"]
         except (OSError, ValueError, KeyError, TypeError):
             found[env] = None
     return {"data": found}
@@ -132,17 +149,17 @@ def pretrain(params: Params, run_name: str, fresh: bool = False, restart_if_chan
     if run_name not in params.runs:
         raise ValueError(f"unknown pretrain run {run_name!r}; params.yaml has {sorted(params.runs)}")
     run = params.runs[run_name]
-    samples = datasets(params, run.envs, chain=run.chain, targets=run.targets)
+    samples = datasets(params, run.envs, params.training_seed(run_name), chain=run.chain, targets=run.targets)
     config = model_config(params, run, samples)
     probabilities = [params.mix_weights[env] for env in run.envs]  # every environment in each batch
     folder = pretrain_dir(run_name)
-    training = train_config(params.pretrain_train, params.seed, steps=run.steps)
+    training = train_config(params.pretrain_train, params.training_seed(run_name), steps=run.steps)
     record = {
         "run": run_name,
         "envs": list(run.envs),
         "chain": run.chain,
         "samples": [asdict(d.config) for d in samples],
-        **data_settings(run.envs),
+        **data_settings(params, run.envs),
     }
     resumable_training(
         f"pretrain {run_name}",

@@ -1,0 +1,111 @@
+"""Does the chain sit on the robot? The spec's chain drawn over the simulator's own render of the robot, and the
+fraction of its points that land on the robot's pixels (the simulator's segmentation mask).
+
+    vkt chain-check panda                                   # a shipped robot, its spec's gallery view
+    vkt chain-check my_robot.yaml --camera top wrist        # named cameras of an MJCF scene
+    vkt chain-check my_robot.yaml --out chain-check.png
+
+One `camera: fraction` line per camera. The picture shows the points on the robot in red and the others in
+yellow. The robot stands in its spec's home posture; a point within `--tolerance` pixels (default 1, for the
+rasteriser's rounding at thin links) of a robot pixel is on the robot. The fraction counts all N points of the
+chain, so points outside the image count as misses: a camera that sees the whole robot, with the model, the
+spec's extra frames and the camera conventions right, gives 0.9 or more (docs/your-robot.md has measured
+numbers); a wrong extra frame, a frame tree that is not the simulator's or a camera that looks elsewhere gives
+less, and the yellow points show where.
+
+A URDF scene (PyBullet) has one camera, the spec's gallery view, named `gallery`; an MJCF scene has the
+model's cameras, and `gallery` for the one its spec's gallery view names.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from vkt_chain.chain import render_chain
+from vkt_chain.draw import CURRENT, OFF_ROBOT, draw_point_sets, save_png, side_by_side
+from vkt_chain.point_set import PointSet
+from vkt_chain.robot import MJCF_SUFFIXES
+from vkt_chain.scenes import open_scene
+from vkt_chain.spec import GalleryView, RobotSpec, load_robot_spec
+
+log = logging.getLogger(__name__)
+
+GALLERY = "gallery"  # the spec's own gallery view
+
+
+@dataclass(frozen=True)
+class CameraCheck:
+    camera: str
+    on_robot: float  # fraction of the chain's points that land on robot pixels
+    overlay: np.ndarray  # (H, W, 3) the render with the chain drawn over it
+
+
+def check_chain(
+    spec: RobotSpec, cameras: Sequence[str] = (), n_points: int = 100, tolerance: int = 1
+) -> list[CameraCheck]:
+    """Render the robot in its home posture through each camera (default: the spec's gallery view) and hold the
+    chain's points against the simulator's mask of the robot's pixels, grown by `tolerance` pixels."""
+    if tolerance < 0:
+        raise ValueError(f"tolerance must be a number of pixels >= 0, got {tolerance}")
+    views = [(name, _view(spec, name)) for name in cameras or [GALLERY]]
+    q = spec.home_posture()
+    scene = open_scene(spec)
+    try:
+        scene.set_joint_positions(q)
+        renders = [(name, *scene.render(view), scene.robot_mask(view)) for name, view in views]
+    finally:
+        scene.close()
+    checks = []
+    for (name, view), (_, image, camera, mask) in zip(views, renders, strict=True):
+        points = render_chain(spec.chain(), torch.from_numpy(q), camera, n_points=n_points)
+        on = _on_mask(points, _grow(mask, tolerance))
+        hits = PointSet(points.pixels, points.visible & on, points.width, points.height)
+        misses = PointSet(points.pixels, points.visible & ~on, points.width, points.height)
+        overlay = draw_point_sets(image, [hits, misses], colours=[CURRENT, OFF_ROBOT])
+        label = view.camera if name == GALLERY and view.camera else name
+        checks.append(CameraCheck(label, float(on.double().mean()), overlay))
+    return checks
+
+
+def _view(spec: RobotSpec, name: str) -> GalleryView:
+    if name == GALLERY:
+        return spec.gallery
+    if spec.model_path.suffix.lower() not in MJCF_SUFFIXES:
+        raise ValueError(
+            f"robot {spec.name!r}: a URDF scene has one camera, the spec's gallery view {GALLERY!r}; got {name!r}"
+        )
+    return dataclasses.replace(spec.gallery, camera=name)
+
+
+def _grow(mask: np.ndarray, pixels: int) -> np.ndarray:
+    """`mask` (H, W) with every pixel within `pixels` (in x and y) of a set one set too."""
+    grown = F.max_pool2d(torch.from_numpy(mask).double()[None, None], 2 * pixels + 1, stride=1, padding=pixels)
+    return grown[0, 0].numpy() > 0
+
+
+def _on_mask(points: PointSet, mask: np.ndarray) -> torch.Tensor:
+    """(N,) bool: the point is in the image and its pixel is set in `mask` (H, W)."""
+    pixels = points.pixels.detach().round().long()
+    u = pixels[..., 0].clamp(0, points.width - 1)
+    v = pixels[..., 1].clamp(0, points.height - 1)
+    return points.visible & torch.from_numpy(mask)[v, u]
+
+
+def run_check(
+    spec: str | Path, cameras: Sequence[str] = (), out: Path | None = None, n_points: int = 100, tolerance: int = 1
+) -> list[str]:
+    """`check_chain` for a shipped robot's name or a spec file: writes the picture (default
+    chain-check-ROBOT.png) and returns one `camera: fraction` line per camera."""
+    robot = load_robot_spec(spec)
+    checks = check_chain(robot, cameras, n_points, tolerance)
+    written = save_png(side_by_side([c.overlay for c in checks]), out or Path(f"chain-check-{robot.name}.png"))
+    log.info("wrote %s", written)
+    return [f"{c.camera}: {c.on_robot:.3f}" for c in checks]
