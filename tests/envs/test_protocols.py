@@ -12,7 +12,7 @@ import torch
 from toy_env import SIZE, GoalExpert, MakeToy, StandStill, ToyReach, overhead, write_robot
 
 from vkt_chain import load_robot_spec, render_chain
-from vkt_envs.evaluation import EvalConfig, evaluate, run_in_workers, write_record
+from vkt_envs.evaluation import EvalConfig, evaluate, run_in_workers, shared_workers, write_record
 from vkt_envs.recording import record
 
 
@@ -71,6 +71,28 @@ def test_workers_share_the_cores_instead_of_each_taking_all(spec):
     seen = run_in_workers(MakeToy(spec), GoalExpert, _threads, [(i,) for i in range(4)], workers=2)
     share = max(1, (os.cpu_count() or 1) // 2)
     assert seen == [(share, str(share))] * 4
+
+
+def _who(env, policy, _):
+    return os.getpid(), id(env), type(policy).__name__
+
+
+def stand_still(env):
+    return StandStill()
+
+
+def test_a_shared_pool_builds_each_workers_environment_and_policy_once_for_every_run(spec):
+    jobs = [(i,) for i in range(4)]
+    separate = [set(run_in_workers(MakeToy(spec), GoalExpert, _who, jobs, workers=2)) for _ in range(2)]
+    assert not {pid for pid, _, _ in separate[0]} & {pid for pid, _, _ in separate[1]}  # a pool per run
+    with shared_workers(2):
+        runs = [set(run_in_workers(MakeToy(spec), GoalExpert, _who, jobs, workers=2)) for _ in range(2)]
+        other = set(run_in_workers(MakeToy(spec), stand_still, _who, jobs, workers=2))
+    seen = runs[0] | runs[1]  # (worker, its environment) pairs; the pool starts its workers as jobs need them
+    pids = {pid for pid, _, _ in seen}
+    assert len(pids) <= 2 and len(seen) == len(pids)  # the same workers, each with the one env it built
+    assert {policy for _, _, policy in other} == {"StandStill"}  # another policy: built anew, never a stale one
+    assert len(pids | {pid for pid, _, _ in other}) <= 2  # all three calls ran on one pool of two workers
 
 
 def test_bad_task_and_action_are_named(spec):

@@ -18,7 +18,7 @@ from vkt_model.config import preset
 from vkt_pipeline.params import Params, ParamsError
 from vkt_pipeline.profiles import install_profile, load_params, read_profile
 from vkt_pipeline.stages.aggregate import aggregate, policy_columns, record_rows
-from vkt_pipeline.statistics import summarize
+from vkt_pipeline.statistics import difference, summarize
 from vkt_pipeline.workspace import RESULTS_CSV, eval_record, pretrain_dir
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -142,6 +142,74 @@ def test_bootstrap_interval_brackets_the_mean():
     assert s.mean == pytest.approx(0.5) and s.std == pytest.approx(np.std([0.2, 0.4, 0.6, 0.8, 0.5], ddof=1))
     assert s.low < s.mean < s.high and s.runs == 5
     assert summarize([0.3]).latex(scale=100) == "30.0" and summarize([]).latex() == "--"
+
+
+def test_the_interval_carries_training_variance_and_a_gap_excludes_zero_only_when_resolved():
+    seeds = {0: [0.1, 0.1, 0.1], 1: [0.9, 0.9, 0.9]}  # two training seeds that disagree, each evaluation exact
+    nested, pooled = summarize(seeds), summarize([0.1, 0.1, 0.1, 0.9, 0.9, 0.9])
+    assert nested.mean == pytest.approx(0.5) and (nested.seeds, nested.runs) == (2, 6) and pooled.seeds == 1
+    assert (nested.low, nested.high) == pytest.approx((0.1, 0.9))  # one seed drawn twice is as likely as both
+    assert nested.high - nested.low > pooled.high - pooled.low  # runs alone hide the training variance
+    unequal = summarize({0: [0.2], 1: [0.4, 0.4, 0.4]})  # each seed weighs the same, whatever its runs
+    assert unequal.mean == pytest.approx(0.3) and unequal.runs == 4
+    apart = difference({0: [0.8, 0.9], 1: [0.85, 0.9]}, {0: [0.1, 0.2], 1: [0.15, 0.1]})
+    assert apart.mean == pytest.approx(0.725) and apart.excludes_zero and apart.low > 0.5
+    mixed = difference(seeds, {0: [0.5, 0.5, 0.5]})
+    assert mixed.mean == pytest.approx(0.0) and not mixed.excludes_zero
+    assert difference([], [0.5]) is None
+
+
+def test_cells_say_how_many_training_seeds_they_hold(tmp_path):
+    from vkt_pipeline.stages.aggregate import COLUMNS
+    from vkt_pipeline.summary import comparisons
+    from vkt_pipeline.tables import ONE_SEED, Results, table_1
+
+    rows = []
+    for policy, method, seeds in (
+        ("vkt_specialized-metaworld", "vkt", (0, 1)),
+        ("bct_specialized-metaworld", "bct", (0,)),
+    ):
+        for seed in seeds:
+            for run, value in enumerate((0.8, 0.9) if method == "vkt" else (0.1, 0.2)):
+                rows.append(dict.fromkeys(COLUMNS, "") | {
+                    "policy": policy, "method": method, "variant": method, "agent": "specialized", "chain": "full",
+                    "loss": "exact", "data_fraction": 1.0, "train_seed": seed, "env": "metaworld", "run": run,
+                    "metric": "success_rate", "value": value + 0.02 * seed,
+                })  # fmt: skip
+    with open(tmp_path / "results.csv", "w", newline="") as f:
+        writer = csv.DictWriter(f, COLUMNS)
+        writer.writeheader()
+        writer.writerows(rows)
+    results = Results(tmp_path / "results.csv")
+    table = table_1(
+        results, yaml.safe_load((ROOT / "packages/pipeline/src/vkt_pipeline/paper_results.yaml").read_text())
+    )
+    vkt_row = next(line for line in table.splitlines() if line.startswith(" & VKT"))
+    bct_row = next(line for line in table.splitlines() if line.startswith("Specialized & BCT"))
+    assert "86.0 $\\pm$ 5.9 &" in vkt_row and ONE_SEED not in vkt_row  # the mean of the seeds' means: 85 and 87
+    assert f"15.0 $\\pm$ 7.1{ONE_SEED}" in bct_row and f"{ONE_SEED}: one training seed" in table
+    gap = next(line for line in comparisons(results) if line.startswith("| VKT vs BCT (specialized) | rlbench"))
+    assert "| +71.0 |" in gap and gap.endswith("| VKT | yes |")
+
+
+def test_a_run_trained_from_another_seed_is_a_replicate_of_its_cell():
+    raw = read_profile(ROOT / "params.yaml")
+    raw["pretrain"]["runs"]["vkt_specialized_metaworld_seed1"] = {"variant": "vkt", "envs": ["metaworld"], "seed": 1}
+    raw["policies"]["vkt_specialized-metaworld-seed1"] = {
+        "backbone": "vkt_specialized_metaworld_seed1",
+        "env": "metaworld",
+    }
+    params = Params.parse(raw)
+    assert params.training_seed("vkt_specialized_metaworld_seed1") == 1
+    assert params.training_seed("vkt_specialized_metaworld") == params.seed
+    replicate, first = (policy_columns(params, f"vkt_specialized-metaworld{s}") for s in ("-seed1", ""))
+    assert replicate.pop("train_seed") == 1 and first.pop("train_seed") == params.seed
+    assert {k: v for k, v in replicate.items() if k != "policy"} == {k: v for k, v in first.items() if k != "policy"}
+    raw["pretrain"]["runs"]["vkt_specialized_metaworld_seed1"]["seed"] = -1
+    with pytest.raises(
+        ParamsError, match=r"pretrain.runs.vkt_specialized_metaworld_seed1.seed: expected null or an integer >= 0"
+    ):
+        Params.parse(raw)
 
 
 def test_calvin_and_kuka_records_become_rows():

@@ -8,6 +8,7 @@ environment, so a scripted expert (which reads the simulator's state) is evaluat
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import math
@@ -117,10 +118,12 @@ def write_video(frames: Sequence[np.ndarray], path: Path, fps: int = 25) -> None
 
 
 class _Worker:
-    """Per-process state: the environment and policy, built on the first job and kept."""
+    """Per-process state: the environment and policy, built on the first job and kept for the jobs of the same
+    factories (a shared pool's worker rebuilds them when a job brings others)."""
 
     env: Env | None = None
     policy: Policy | None = None
+    factories: tuple = ()
 
 
 def _share_cores(workers: int) -> None:
@@ -133,10 +136,38 @@ def _share_cores(workers: int) -> None:
 
 
 def _in_worker(make_env, make_policy, episode_fn, job) -> object:
-    if _Worker.env is None:
-        _Worker.env = make_env()
+    factories = (make_env, make_policy)  # compared by value: a job brings unpickled copies (dataclasses, classes)
+    if _Worker.env is None or factories != _Worker.factories:
+        if _Worker.env is not None:
+            _Worker.env.close()
+        _Worker.env, _Worker.factories = make_env(), factories
         _Worker.policy = make_policy(_Worker.env)
     return episode_fn(_Worker.env, _Worker.policy, *job)
+
+
+_SHARED: dict[int, ProcessPoolExecutor] = {}  # worker count -> the pool `shared_workers` holds open
+
+
+@contextlib.contextmanager
+def shared_workers(workers: int | None = None):
+    """Inside the block, every `run_in_workers` call with this many workers (None: every core) hands its jobs to
+    one pool, whose workers keep the environment and policy they built: the runs of an evaluate stage then pay
+    for spawning the workers and building their environment and policy once, not once per run."""
+    check_limits(workers=workers)
+    count = workers or os.cpu_count() or 1
+    if count <= 1 or count in _SHARED:  # inline, or already shared by an enclosing block
+        yield
+        return
+    with _pool(count) as pool:
+        _SHARED[count] = pool
+        try:
+            yield
+        finally:
+            del _SHARED[count]
+
+
+def _pool(workers: int) -> ProcessPoolExecutor:
+    return ProcessPoolExecutor(workers, mp_context=get_context("spawn"), initializer=_share_cores, initargs=(workers,))
 
 
 def run_in_workers(
@@ -154,6 +185,7 @@ def run_in_workers(
     check_limits(workers=workers)
     if not jobs:
         raise ValueError(f"{description}: no episodes to run (episodes must be at least 1)")
+    shared = _SHARED.get(workers or os.cpu_count() or 1)
     workers = min(workers or os.cpu_count() or 1, len(jobs))
     results: dict[int, object] = {}
     with tqdm(total=len(jobs), desc=description, unit="episode") as progress:
@@ -167,9 +199,7 @@ def run_in_workers(
                     _Worker.env.close()
                 _Worker.env = _Worker.policy = None
         else:
-            with ProcessPoolExecutor(
-                workers, mp_context=get_context("spawn"), initializer=_share_cores, initargs=(workers,)
-            ) as pool:
+            with contextlib.nullcontext(shared) if shared is not None else _pool(workers) as pool:
                 futures = {
                     pool.submit(_in_worker, make_env, make_policy, episode_fn, job): i for i, job in enumerate(jobs)
                 }

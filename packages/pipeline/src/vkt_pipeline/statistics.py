@@ -1,19 +1,33 @@
-"""Summaries over seeds: mean, standard deviation and a percentile-bootstrap confidence interval of the mean."""
+"""Summaries over training seeds and evaluation runs: the mean, the standard deviation over runs, and a
+hierarchical percentile-bootstrap confidence interval that carries both sources of variance.
+
+A cell's values come grouped by training seed (one policy trained again from another seed), each group holding
+that policy's evaluation runs. The bootstrap resamples training seeds with replacement, then each chosen seed's
+runs with replacement, and takes the mean of the seed means; the point estimate is the mean of the seed means
+(each seed weighs the same). With one training seed this is the plain bootstrap over runs, and it says nothing of
+training variance: `Summary.seeds` tells the tables to say so. `difference` bootstraps the gap between two cells
+the same way, each resampled on its own, so a comparison's interval that excludes zero is one the training and
+evaluation noise would rarely produce.
+"""
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
+CONFIDENCE, RESAMPLES = 0.95, 10_000
+
 
 @dataclass(frozen=True)
 class Summary:
-    mean: float
-    std: float  # sample standard deviation over runs (ddof=1; 0 for a single run)
-    low: float  # bootstrap confidence interval of the mean
+    mean: float  # mean of the training seeds' means
+    std: float  # sample standard deviation over every run (ddof=1; 0 for a single run)
+    low: float  # hierarchical bootstrap confidence interval of the mean
     high: float
-    runs: int
+    runs: int  # evaluation runs, all seeds together
+    seeds: int = 1  # training seeds
 
     def latex(self, digits: int = 1, scale: float = 1.0) -> str:
         if self.runs == 0:
@@ -22,15 +36,64 @@ class Summary:
         return f"{mean:.{digits}f}" if self.runs == 1 else f"{mean:.{digits}f} $\\pm$ {std:.{digits}f}"
 
 
-def summarize(values, confidence: float = 0.95, resamples: int = 10_000, seed: int = 0) -> Summary:
-    """Mean over runs with a percentile bootstrap interval (resampling runs with replacement)."""
-    x = np.asarray(values, dtype=np.float64)
-    if x.size == 0:
-        return Summary(float("nan"), float("nan"), float("nan"), float("nan"), 0)
-    if x.size == 1:
-        return Summary(float(x[0]), 0.0, float(x[0]), float(x[0]), 1)
-    rng = np.random.default_rng(seed)
-    means = x[rng.integers(0, x.size, size=(resamples, x.size))].mean(axis=1)
+Groups = Mapping[object, Sequence[float]]  # training seed -> its evaluation runs' values
+
+
+def _groups(values: Sequence[float] | Groups) -> list[np.ndarray]:
+    """Non-empty groups of values: a plain sequence is one training seed."""
+    raw = values.values() if isinstance(values, Mapping) else [values]
+    return [g for g in (np.asarray(v, dtype=np.float64) for v in raw) if g.size]
+
+
+def _resampled_means(groups: list[np.ndarray], rng: np.random.Generator, resamples: int) -> np.ndarray:
+    """`resamples` bootstrap means of the seed means: seeds drawn with replacement, then each one's runs."""
+    chosen = rng.integers(0, len(groups), size=(resamples, len(groups)))
+    seed_means = np.empty(chosen.shape)
+    for s, g in enumerate(groups):  # every draw of seed s: a resample of its runs
+        where = chosen == s
+        seed_means[where] = g[rng.integers(0, g.size, size=(int(where.sum()), g.size))].mean(axis=1)
+    return seed_means.mean(axis=1)
+
+
+def summarize(values: Sequence[float] | Groups, confidence: float = CONFIDENCE, resamples: int = RESAMPLES,
+              seed: int = 0) -> Summary:  # fmt: skip
+    """Mean over training seeds (a plain sequence: one seed's runs) with a hierarchical bootstrap interval."""
+    groups = _groups(values)
+    pooled = np.concatenate(groups) if groups else np.empty(0)
+    if pooled.size == 0:
+        return Summary(float("nan"), float("nan"), float("nan"), float("nan"), 0, 0)
+    mean = float(np.mean([g.mean() for g in groups]))
+    std = float(pooled.std(ddof=1)) if pooled.size > 1 else 0.0
+    if pooled.size == 1:
+        return Summary(mean, std, mean, mean, 1, 1)
+    means = _resampled_means(groups, np.random.default_rng(seed), resamples)
     alpha = (1 - confidence) / 2
     low, high = np.quantile(means, [alpha, 1 - alpha])
-    return Summary(float(x.mean()), float(x.std(ddof=1)), float(low), float(high), int(x.size))
+    return Summary(mean, std, float(low), float(high), int(pooled.size), len(groups))
+
+
+@dataclass(frozen=True)
+class Difference:
+    """a - b: the gap between two cells' means, with its hierarchical bootstrap interval."""
+
+    mean: float
+    low: float
+    high: float
+
+    @property
+    def excludes_zero(self) -> bool:
+        return self.low > 0 or self.high < 0
+
+
+def difference(a: Sequence[float] | Groups, b: Sequence[float] | Groups, confidence: float = CONFIDENCE,
+               resamples: int = RESAMPLES, seed: int = 0) -> Difference | None:  # fmt: skip
+    """The gap between the means of `a` and `b`, each resampled on its own; None when either has no value."""
+    first, second = _groups(a), _groups(b)
+    if not first or not second:
+        return None
+    rng = np.random.default_rng(seed)
+    gaps = _resampled_means(first, rng, resamples) - _resampled_means(second, rng, resamples)
+    alpha = (1 - confidence) / 2
+    low, high = np.quantile(gaps, [alpha, 1 - alpha])
+    mean = float(np.mean([g.mean() for g in first]) - np.mean([g.mean() for g in second]))
+    return Difference(mean, float(low), float(high))

@@ -1,13 +1,14 @@
 """reports/SUMMARY.md: every number the tables hold, beside the paper's, with its spread and a bootstrap interval.
 
-Each measured cell is the mean ± standard deviation over evaluation runs (seeds), with a 95% percentile-bootstrap
-confidence interval of the mean and the number of runs; Open-X L1s are over validation samples instead. The
+Each measured cell is the mean over training seeds ± the standard deviation over evaluation runs, with a 95%
+hierarchical bootstrap interval (training seeds, then their runs: `vkt_pipeline.statistics`; "runs only" where
+one seed was trained) and the number of seeds and runs; Open-X L1s are over validation samples instead. The
 image-free reference (joints and instruction, no image) stands beside every success rate.
 """
 
 from __future__ import annotations
 
-from vkt_pipeline.statistics import Summary, summarize
+from vkt_pipeline.statistics import Summary, difference, summarize
 from vkt_pipeline.tables import PAPER_ENVS, SCALE, Results, headline, image_free, on, plain
 
 STAND_INS = """| paper | here |
@@ -25,10 +26,11 @@ def _cells(s: Summary, scale: float) -> list[str]:
     if s.runs == 0:
         return ["not run", "", "0"]
     digits = 2 if scale == 1.0 else 1
+    interval = f"[{s.low * scale:.{digits}f}, {s.high * scale:.{digits}f}]"
     return [
         f"{s.mean * scale:.{digits}f} ± {s.std * scale:.{digits}f}",
-        f"[{s.low * scale:.{digits}f}, {s.high * scale:.{digits}f}]",
-        str(s.runs),
+        interval + (" (runs only)" if s.seeds == 1 else ""),
+        f"{s.seeds} × {s.runs // s.seeds}" if s.runs % s.seeds == 0 else f"{s.seeds} seeds, {s.runs} runs",
     ]
 
 
@@ -41,7 +43,7 @@ def _table(header: list[str], rows: list[list[str]]) -> list[str]:
     ]
 
 
-MEASURED = ["ours (mean ± std)", "95% CI", "runs"]
+MEASURED = ["ours (mean ± std)", "95% CI", "training seeds × runs"]
 
 
 def _env_name(env: str) -> str:
@@ -205,18 +207,67 @@ def openx(records: list[dict]) -> list[str]:
     ]
 
 
+def _chamfer(r: dict) -> bool:
+    """General VKT trained with the Chamfer loss (the EMD vs Chamfer ablation), otherwise unablated."""
+    return plain("vkt", "general")({**r, "loss": ""}) and r["loss"] == "chamfer"
+
+
+def comparisons(results: Results) -> list[str]:
+    """Each comparison the paper makes, per environment where both sides were evaluated: which way it went
+    (a - b of the headline metric) and whether the 95% hierarchical bootstrap interval of the gap excludes 0."""
+    vkt, bct = plain("vkt", "specialized"), plain("bct", "specialized")
+    general = {"VKT": plain("vkt", "general"), "BCT": plain("bct", "general")}
+    pairs = [  # (a, b, what both are), a's select, b's select
+        (("VKT", "BCT", "specialized"), vkt, bct),
+        (("VKT", "BCT", "general"), general["VKT"], general["BCT"]),
+        (("general", "specialized", "VKT"), general["VKT"], vkt),
+        (("general", "specialized", "BCT"), general["BCT"], bct),
+        (("full chain", "end effector", "general VKT"), general["VKT"], plain("vkt", "general", chain="end_effector")),
+        (("multi-view", "single view", "specialized VKT"), vkt, plain("vkt", "specialized", variant="single_view")),
+        (("EMD", "Chamfer", "general VKT"), general["VKT"], _chamfer),
+        *(((name, "image-free", "the no-vision reference"), select, image_free) for name, select in
+          (("specialized VKT", vkt), ("specialized BCT", bct), ("general VKT", general["VKT"]),
+           ("general BCT", general["BCT"]))),
+    ]  # fmt: skip
+    rows = []
+    for (first, second, both), a, b in pairs:
+        for env in ("calvin", "rlbench", "aloha"):
+            ours, scale = PAPER_ENVS[env], SCALE[env]
+            gap = difference(*(results.values(on(ours, side), headline(ours)) for side in (a, b)))
+            if gap is None:
+                continue
+            digits = 2 if scale == 1.0 else 1
+            went = first if gap.mean > 0 else second if gap.mean < 0 else "neither"
+            rows.append([
+                f"{first} vs {second} ({both})", _env_name(env), f"{gap.mean * scale:+.{digits}f}",
+                f"[{gap.low * scale:+.{digits}f}, {gap.high * scale:+.{digits}f}]", went,
+                "yes" if gap.excludes_zero else "no",
+            ])  # fmt: skip
+    return [
+        "## The paper's comparisons",
+        "",
+        "Each comparison a vs b: the gap a - b of the headline metric (percentage points; Calvin: average length),",
+        "its 95% hierarchical bootstrap interval, and whether that interval excludes zero (only then has the",
+        "evaluation told the two apart).",
+        "",
+        *_table(["a vs b", "environment", "a - b", "95% CI", "higher", "interval excludes 0"], rows),
+    ]
+
+
 def summary_markdown(
     results: Results, paper: dict, profile: str, tasks: list[str], objects: list[str], openx_records: list[dict]
 ) -> str:
     lines = [
         f"# Reproduction summary ({profile} profile)",
         "",
-        "Every measured number beside the paper's: mean ± standard deviation over evaluation runs (seeds), a 95%",
-        f"percentile-bootstrap confidence interval of the mean, and the number of runs. {UNITS}",
+        "Every measured number beside the paper's: the mean over training seeds ± the standard deviation over",
+        'evaluation runs, a 95% hierarchical bootstrap interval (training seeds, then their runs; "runs only" where',
+        f"one seed was trained), and the numbers of seeds and runs. {UNITS}",
         "The image-free reference sees joints and the instruction, never an image: a policy no better than it has",
         "not shown that it used vision.",
         "",
         *table_1(results, paper),
+        *comparisons(results),
         *table_a1(results, paper),
         *table_a2(results, paper),
         *table_a3(results, paper),

@@ -30,8 +30,16 @@ class Results:
             self.rows = list(csv.DictReader(f))
 
     def summary(self, select: Callable[[dict], bool], metric: str, task: str = "") -> Summary:
-        values = [float(r["value"]) for r in self.rows if r["metric"] == metric and r["task"] == task and select(r)]
-        return summarize(values)
+        """The selected rows' values, grouped by training seed (`statistics.summarize`)."""
+        return summarize(self.values(select, metric, task))
+
+    def values(self, select: Callable[[dict], bool], metric: str, task: str = "") -> dict[str, list[float]]:
+        """Training seed -> the values of the selected rows with that seed."""
+        groups: dict[str, list[float]] = {}
+        for r in self.rows:
+            if r["metric"] == metric and r["task"] == task and select(r):
+                groups.setdefault(r["train_seed"], []).append(float(r["value"]))
+        return groups
 
 
 def headline(env: str) -> str:
@@ -68,8 +76,12 @@ def on(env: str, select):
     return lambda r: r["env"] == env and select(r)
 
 
+ONE_SEED = "$^\\dagger$"  # marks a cell whose policy was trained from one seed only
+
+
 def cell(summary: Summary, scale: float) -> str:
-    return summary.latex(digits=2 if scale == 1.0 else 1, scale=scale)
+    text = summary.latex(digits=2 if scale == 1.0 else 1, scale=scale)
+    return text + ONE_SEED if summary.seeds == 1 else text
 
 
 LATEX_SPECIAL = {"\\": r"\textbackslash{}", "&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#", "_": r"\_",
@@ -82,7 +94,10 @@ def escape(text: str) -> str:
 
 
 def booktabs(caption: str, label: str, header: list[str], body: list[list[str]], align: str) -> str:
-    """A table float; LaTeX numbers it, so captions carry no number (the paper's own number is named in words)."""
+    """A table float; LaTeX numbers it, so captions carry no number (the paper's own number is named in words).
+    A caption whose table marks a cell of one training seed says what the mark means."""
+    if any(ONE_SEED in cell for row in body for cell in row):
+        caption += f" {ONE_SEED}: one training seed, so the spread is over evaluation runs only."
     lines = [
         "\\begin{table}[t]\\centering",
         f"\\caption{{{caption}}}\\label{{{label}}}",

@@ -3,7 +3,8 @@
 Columns say what each policy is (method, variant, general or specialized agent, chain, loss, forecast targets,
 data fraction, backbone step), so tables select rows by meaning, not by name. `targets` is the run's override of
 samples.targets (the forecast-target ablation), "" where it forecasts what samples.targets sets for the env;
-`backbone_step` "" is the last one. Task "" is the environment's headline metric;
+`backbone_step` "" is the last one; `train_seed` the seed the policy trained with (policies that differ in it
+alone are replicates of one cell). Task "" is the environment's headline metric;
 Calvin adds `success_step_k` rows (k = 1..5), Kuka per-object rows.
 
 `loss` is what the backbone trained with: "l1 (actions)" for BCT, which regresses actions and has no point loss,
@@ -24,8 +25,8 @@ from vkt_pipeline.params import IMAGE_FREE, Params, PolicyParams
 from vkt_pipeline.workspace import RESULTS_CSV, eval_record, pretrain_dir
 
 COLUMNS = (
-    "policy", "method", "variant", "agent", "chain", "loss", "targets", "backbone_step", "data_fraction", "env", "run",
-    "metric", "task", "value",
+    "policy", "method", "variant", "agent", "chain", "loss", "targets", "backbone_step", "data_fraction", "train_seed",
+    "env", "run", "metric", "task", "value",
 )  # fmt: skip
 BCT_LOSS = "l1 (actions)"  # BCT's objective: L1 on its (normalised) actions; it predicts no chains
 
@@ -68,6 +69,7 @@ def policy_columns(params: Params, name: str) -> dict:
             "variant": IMAGE_FREE,
             "agent": "specialized",
             "data_fraction": 1.0,
+            "train_seed": params.seed,
             "env": params.image_free_policies[name],
         }
     policy = params.policies[name]
@@ -82,6 +84,7 @@ def policy_columns(params: Params, name: str) -> dict:
         "targets": run.targets or "",
         "backbone_step": policy.backbone_step if policy.backbone_step is not None else "",
         "data_fraction": policy.data_fraction,
+        "train_seed": params.training_seed(policy.backbone),
         "env": policy.env,
     }
 

@@ -19,7 +19,7 @@ import subprocess
 from dataclasses import asdict
 from pathlib import Path
 
-from vkt_envs.evaluation import check_limits, read_record, write_json
+from vkt_envs.evaluation import check_limits, read_record, shared_workers, write_json
 from vkt_envs.registry import EnvFactory, environment
 from vkt_envs.seeds import EVALUATION, evaluation_seed
 from vkt_pipeline.params import Params
@@ -56,18 +56,20 @@ def evaluate(
     wanted = evaluation_settings(params, policy_name)
     _start(policy_name, folder, wanted, settings.eval_runs, fresh, restart_if_changed)
     records = []
-    for run in range(settings.eval_runs):
-        path = eval_record(policy_name, run)
-        if path.is_file():
-            records.append(read_record(path))
-            continue
-        start = evaluation_seed(settings.eval_start_seed + 100_000 * run)
-        evaluation_seed(start + settings.eval_episodes - 1)  # and the run's last seed
-        result = run_protocol(params, env, policy_dir(policy_name), settings.eval_episodes, start, workers)
-        record = {"policy": policy_name, "env": env, "run": run, "start_seed": start, "git": git_revision(), **result}
-        write_json(path, record)
-        records.append(record)
-        log.info("evaluate %s run %d: %s = %.3f", policy_name, run, result["metric"], result["value"])
+    with shared_workers(workers or settings.eval_workers):  # one pool for every run: workers built once
+        for run in range(settings.eval_runs):
+            path = eval_record(policy_name, run)
+            if path.is_file():
+                records.append(read_record(path))
+                continue
+            start = evaluation_seed(settings.eval_start_seed + 100_000 * run)
+            evaluation_seed(start + settings.eval_episodes - 1)  # and the run's last seed
+            result = run_protocol(params, env, policy_dir(policy_name), settings.eval_episodes, start, workers)
+            record = {"policy": policy_name, "env": env, "run": run, "start_seed": start, "git": git_revision()}
+            record |= result
+            write_json(path, record)
+            records.append(record)
+            log.info("evaluate %s run %d: %s = %.3f", policy_name, run, result["metric"], result["value"])
     _output(policy_name, folder).write(wanted, finished=True)
     return records
 
