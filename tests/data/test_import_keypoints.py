@@ -8,46 +8,18 @@ import json
 import numpy as np
 import pytest
 import torch
-from PIL import Image
+from keypoint_files import EDGES, HEIGHT, NAMES, WIDTH, write_video, write_videos
 
 from vkt_chain import KeypointChain
 from vkt_data.importers import IMPORTERS, SourceFormatError, import_dataset, import_keypoints
 from vkt_data.store import EpisodeStore
 
-WIDTH, HEIGHT = 64, 48  # not square, so u and v cannot be swapped unnoticed
-EDGES = [[0, 1], [1, 2], [1, 3]]
-NAMES = ["base", "elbow", "finger_left", "finger_right"]
-
-
-def write_video(folder, keypoints: np.ndarray, actions: np.ndarray | None, dataset: str = "bridge") -> None:
-    (folder / "frames").mkdir(parents=True)
-    frames = []
-    for s, marks in enumerate(keypoints):
-        Image.fromarray(np.full((HEIGHT, WIDTH, 3), 10 * s, np.uint8)).save(folder / f"frames/{s:06d}.png")
-        frame = {"image": f"frames/{s:06d}.png", "keypoints": marks.tolist()}
-        if actions is not None:
-            frame["action"] = actions[s].tolist()
-        frames.append(frame)
-    annotation = {
-        "dataset": dataset,
-        "instruction": "put the spoon in the pot",
-        "keypoint_names": NAMES,
-        "edges": EDGES,
-        "frames": frames,
-    }
-    (folder / "annotation.json").write_text(json.dumps(annotation))
-
 
 @pytest.fixture(scope="module")
 def videos(tmp_path_factory):
     root = tmp_path_factory.mktemp("openx")
-    base = np.array([[10.0, 40.0, 1], [30.0, 20.0, 1], [50.0, 12.0, 1], [52.0, 26.0, 1]])
-    keypoints = np.stack([base + np.array([s, -s, 0]) for s in range(3)])
-    keypoints[1, 3, 2] = 0  # finger_right not annotated in frame 1
     actions = np.arange(6, dtype=np.float32).reshape(3, 2)
-    write_video(root / "bridge_0001", keypoints, actions)
-    write_video(root / "bridge_0002", keypoints[:2], None)
-    return root, keypoints, actions
+    return root, write_videos(root, actions), actions
 
 
 def distance_to_segments(points: np.ndarray, segments: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:

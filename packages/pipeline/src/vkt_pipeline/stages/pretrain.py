@@ -64,17 +64,38 @@ def datasets(
     seed), augmented as it is configured unless `augment` is False (head fitting and the positive controls fit on
     plain samples)."""
     tokens = InstructionTokens()
+    stores = [EpisodeStore(data_folder(params, env)) for env in envs]
     return [
         ChainSamples(
-            EpisodeStore(data_folder(params, env)),
-            sample_config(params, env, chain, targets),
+            store,
+            sample_config(params, env, stored_without_robot(store, chain), targets),
             tokens,
             env_id=i,
             augment=augmentation(params, env) if augment else None,
             seed=seed,
         )
-        for i, env in enumerate(envs)
+        for i, (env, store) in enumerate(zip(envs, stores, strict=True))
     ]
+
+
+def stored_without_robot(store: EpisodeStore, chain: str) -> str:
+    """The chain variant of a dataset: "stored" for the full chain of data without a robot model (keypoint chains:
+    there are no joints to render them again from), else `chain`."""
+    robotless = not any(store.attributes(i)["robot"] for i in range(len(store)))
+    return "stored" if chain == "full" and robotless else chain
+
+
+def check_actions(params: Params, run_name: str, samples: list[ChainSamples]) -> None:
+    """A BCT run learns actions: every episode of each of its datasets must carry some."""
+    for env, data in zip(params.runs[run_name].envs, samples, strict=True):
+        missing = [e for e, actions in enumerate(data.actions_per_episode) if actions.shape[-1] == 0]
+        if missing:
+            where = f"imports.{env}" if env in params.imports else f"environments.{env}"
+            raise ValueError(
+                f"pretrain run {run_name!r}: variant bct learns actions, but {where} ({data.store.root}) has "
+                f"{len(missing)} of {len(data.actions_per_episode)} episodes with no actions (episode {missing[0]} "
+                "first); a vkt run learns its chains only"
+            )
 
 
 def model_config(params: Params, run: RunParams, samples: list[ChainSamples]) -> VKTConfig:
@@ -150,6 +171,8 @@ def pretrain(params: Params, run_name: str, fresh: bool = False, restart_if_chan
         raise ValueError(f"unknown pretrain run {run_name!r}; params.yaml has {sorted(params.runs)}")
     run = params.runs[run_name]
     samples = datasets(params, run.envs, params.training_seed(run_name), chain=run.chain, targets=run.targets)
+    if run.variant == "bct":
+        check_actions(params, run_name, samples)
     config = model_config(params, run, samples)
     probabilities = [params.mix_weights[env] for env in run.envs]  # every environment in each batch
     folder = pretrain_dir(run_name)
