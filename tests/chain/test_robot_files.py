@@ -13,10 +13,10 @@ import pybullet_data
 import pytest
 import torch
 import yaml
+from simulated_frames import frame_errors
 
 from vkt_chain import RobotModel, RobotSpec, load_robot_spec
 from vkt_chain.check import check_chain
-from vkt_chain.scenes import open_scene
 from vkt_chain.spec import resolve_resource
 from vkt_chain.urdf import standalone_urdf
 from vkt_pipeline.cli import main
@@ -35,26 +35,6 @@ def spec_for(folder: Path, model: Path | str, **fields) -> RobotSpec:
     return load_robot_spec(
         write_spec(folder, name=f"{Path(model).stem}-{len(list(folder.iterdir()))}", model=str(model), **fields)
     )
-
-
-def frame_errors(robot: RobotModel, reference: RobotSpec) -> float:
-    """Largest distance (m) between `robot`'s frames and those of the simulator that loads `reference`'s model
-    (with the same joints), over a few random joint configurations within the limits."""
-    scene = open_scene(reference)
-    try:
-        assert scene.robot.joint_names == robot.joint_names
-        assert len(scene.simulator_frames) >= len(robot.joint_names)  # every moving link is compared
-        low, high = robot.joint_limits.T
-        configurations = np.random.default_rng(0).uniform(low, high, size=(5, len(robot.joint_names)))
-        ours = robot.frame_positions(torch.from_numpy(configurations), scene.simulator_frames).numpy()
-        errors = []
-        for q, expected in zip(configurations, ours, strict=True):
-            scene.set_joint_positions(q)
-            simulated = np.stack([scene.frame_position(f) for f in scene.simulator_frames])
-            errors.append(np.abs(expected - simulated).max())
-        return max(errors)
-    finally:
-        scene.close()
 
 
 def warnings_of(caplog) -> list[str]:
@@ -307,18 +287,7 @@ def test_husky_urdf_with_an_unexpanded_xacro_origin_raises_a_clear_error():
 def test_installed_mujoco_models_follow_mujoco(model, root_bodies, tmp_path):
     fields = {"name": "robot", "model": model} | ({"root_bodies": root_bodies} if root_bodies else {})
     spec = load_robot_spec(write_spec(tmp_path, **fields))
-    robot = spec.load_model()
-    scene = open_scene(spec)
-    try:
-        low, high = robot.joint_limits.T
-        configurations = np.random.default_rng(0).uniform(low, high, size=(5, len(robot.joint_names)))
-        ours = robot.frame_positions(torch.from_numpy(configurations), scene.simulator_frames).numpy()
-        for q, expected in zip(configurations, ours, strict=True):
-            scene.set_joint_positions(q)
-            simulated = np.stack([scene.frame_position(f) for f in scene.simulator_frames])
-            np.testing.assert_allclose(expected, simulated, atol=1e-9, rtol=0)
-    finally:
-        scene.close()
+    assert frame_errors(spec.load_model(), spec) <= 1e-9
 
 
 def test_mjcf_frames_named_twice_are_refused():

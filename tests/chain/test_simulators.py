@@ -4,13 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import torch
 from PIL import Image
+from simulated_frames import frame_errors
 
 from vkt_chain import load_robot_spec, robot_names
 from vkt_chain.draw import CURRENT
 from vkt_chain.gallery import render_gallery
-from vkt_chain.scenes import open_scene
 
 pytestmark = pytest.mark.sim
 
@@ -18,20 +17,7 @@ pytestmark = pytest.mark.sim
 @pytest.mark.parametrize("name", robot_names())
 def test_forward_kinematics_matches_the_simulator(name):
     spec = load_robot_spec(name)
-    robot = spec.load_model()
-    scene = open_scene(spec)
-    try:
-        assert len(scene.simulator_frames) >= len(robot.joint_names)  # every moving link is compared
-        rng = np.random.default_rng(0)
-        low, high = robot.joint_limits.T
-        configurations = rng.uniform(low, high, size=(10, len(robot.joint_names)))
-        ours = robot.frame_positions(torch.from_numpy(configurations), scene.simulator_frames).numpy()
-        for q, expected in zip(configurations, ours, strict=True):
-            scene.set_joint_positions(q)
-            simulated = np.stack([scene.frame_position(f) for f in scene.simulator_frames])
-            np.testing.assert_allclose(expected, simulated, atol=1e-5, rtol=0)
-    finally:
-        scene.close()
+    assert frame_errors(spec.load_model(), spec, configurations=10) <= 1e-5
 
 
 def test_gallery_draws_each_robot_chain_on_its_render(tmp_path):
