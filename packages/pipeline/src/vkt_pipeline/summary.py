@@ -207,11 +207,6 @@ def openx(records: list[dict]) -> list[str]:
     ]
 
 
-def _chamfer(r: dict) -> bool:
-    """General VKT trained with the Chamfer loss (the EMD vs Chamfer ablation), otherwise unablated."""
-    return plain("vkt", "general")({**r, "loss": ""}) and r["loss"] == "chamfer"
-
-
 def comparisons(results: Results) -> list[str]:
     """Each comparison the paper makes, per environment where both sides were evaluated: which way it went
     (a - b of the headline metric) and whether the 95% hierarchical bootstrap interval of the gap excludes 0."""
@@ -224,7 +219,7 @@ def comparisons(results: Results) -> list[str]:
         (("general", "specialized", "BCT"), general["BCT"], bct),
         (("full chain", "end effector", "general VKT"), general["VKT"], plain("vkt", "general", chain="end_effector")),
         (("multi-view", "single view", "specialized VKT"), vkt, plain("vkt", "specialized", variant="single_view")),
-        (("EMD", "Chamfer", "general VKT"), general["VKT"], _chamfer),
+        (("EMD", "Chamfer", "general VKT"), general["VKT"], plain("vkt", "general", chamfer=True)),
         *(((name, "image-free", "the no-vision reference"), select, image_free) for name, select in
           (("specialized VKT", vkt), ("specialized BCT", bct), ("general VKT", general["VKT"]),
            ("general BCT", general["BCT"]))),

@@ -46,8 +46,9 @@ def headline(env: str) -> str:
     return "average_length" if env == "calvin" else "success_rate"
 
 
-def plain(method: str, agent: str, chain: str = "full", variant: str | None = None):
-    """Rows of the unablated method: the default loss and forecast targets, the whole data, the last backbone step."""
+def plain(method: str, agent: str, chain: str = "full", variant: str | None = None, chamfer: bool = False):
+    """Rows of the unablated method: the default loss (`chamfer`: the Chamfer ablation's instead) and forecast
+    targets, the whole data, the last backbone step."""
 
     def select(r: dict) -> bool:
         return (
@@ -55,7 +56,7 @@ def plain(method: str, agent: str, chain: str = "full", variant: str | None = No
             and r["agent"] == agent
             and r["chain"] == chain
             and r["variant"] == (variant or method)
-            and r["loss"] != "chamfer"
+            and (r["loss"] == "chamfer") == chamfer
             and r["targets"] == ""
             and float(r["data_fraction"]) == 1.0
             and r["backbone_step"] == ""
