@@ -11,7 +11,7 @@ STAMP := $(VENV)/.installed
 # texlive-latex-recommended: pdflatex and booktabs, with which a test compiles every generated table (40 s).
 APT_PACKAGES := libosmesa6 libgl1 texlive-latex-recommended
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
-MEMBERS := packages/chain[sim] packages/data[calvin,aloha] packages/model packages/train packages/heads packages/envs packages/pipeline
+MEMBERS := packages/chain[sim] packages/data[calvin,aloha] packages/model packages/train packages/heads packages/baselines packages/envs packages/pipeline
 PROJECT_FILES := pyproject.toml constraints.txt $(wildcard packages/*/pyproject.toml)
 export PATH := $(abspath $(VENV))/bin:$(PATH)  # dvc's stage commands call `vkt`
 export MUJOCO_GL ?= osmesa

@@ -102,6 +102,7 @@ stages:
         - packages/model/src/vkt_model
         - packages/train/src/vkt_train
         - packages/heads/src/vkt_heads
+        - packages/baselines/src/vkt_baselines
         - packages/envs/src/vkt_envs/__init__.py
         - packages/envs/src/vkt_envs/protocols.py
         - packages/envs/src/vkt_envs/seeds.py
@@ -136,6 +137,7 @@ stages:
         - packages/model/src/vkt_model
         - packages/train/src/vkt_train
         - packages/heads/src/vkt_heads
+        - packages/baselines/src/vkt_baselines
         - packages/pipeline/src/vkt_pipeline/__init__.py
         - packages/pipeline/src/vkt_pipeline/cli.py
         - packages/pipeline/src/vkt_pipeline/params.py
@@ -163,6 +165,7 @@ stages:
         - packages/model/src/vkt_model
         - packages/train/src/vkt_train
         - packages/heads/src/vkt_heads
+        - packages/baselines/src/vkt_baselines
         - packages/envs/src/vkt_envs/__init__.py
         - packages/envs/src/vkt_envs/protocols.py
         - packages/envs/src/vkt_envs/seeds.py
@@ -173,6 +176,7 @@ stages:
         - packages/pipeline/src/vkt_pipeline/workspace.py
         - packages/pipeline/src/vkt_pipeline/stages/__init__.py
         - packages/pipeline/src/vkt_pipeline/policies.py
+        - packages/pipeline/src/vkt_pipeline/stages/pretrain.py  # train_config, resumable_training
         - packages/pipeline/src/vkt_pipeline/stages/image_free.py
       params:
         - seed
@@ -193,6 +197,7 @@ stages:
         - packages/model/src/vkt_model
         - packages/train/src/vkt_train
         - packages/heads/src/vkt_heads
+        - packages/baselines/src/vkt_baselines
         - packages/pipeline/src/vkt_pipeline/__init__.py
         - packages/pipeline/src/vkt_pipeline/cli.py
         - packages/pipeline/src/vkt_pipeline/params.py
@@ -220,6 +225,7 @@ stages:
         - packages/model/src/vkt_model
         - packages/train/src/vkt_train
         - packages/heads/src/vkt_heads
+        - packages/baselines/src/vkt_baselines
         - packages/envs/src/vkt_envs/__init__.py
         - packages/envs/src/vkt_envs/protocols.py
         - packages/envs/src/vkt_envs/seeds.py
@@ -252,6 +258,7 @@ stages:
       - packages/model/src/vkt_model
       - packages/train/src/vkt_train
       - packages/heads/src/vkt_heads
+      - packages/baselines/src/vkt_baselines
       - packages/envs/src/vkt_envs/__init__.py
       - packages/envs/src/vkt_envs/protocols.py
       - packages/envs/src/vkt_envs/seeds.py
@@ -286,6 +293,7 @@ stages:
         - packages/model/src/vkt_model
         - packages/train/src/vkt_train
         - packages/heads/src/vkt_heads
+        - packages/baselines/src/vkt_baselines
         - packages/envs/src/vkt_envs/__init__.py
         - packages/envs/src/vkt_envs/protocols.py
         - packages/envs/src/vkt_envs/seeds.py
@@ -314,7 +322,6 @@ stages:
       - runs/pretrain  # the loss column: each backbone's checkpoint.json
       - packages/chain/src/vkt_chain
       - packages/data/src/vkt_data
-      - packages/model/src/vkt_model
       - packages/train/src/vkt_train
       - packages/envs/src/vkt_envs/__init__.py
       - packages/envs/src/vkt_envs/evaluation.py  # read_record
@@ -333,6 +340,7 @@ stages:
       - environments  # each one's eval_runs
     outs:
       - results/results.csv
+      - results/episodes.csv
     metrics:
       - results/metrics.json:
           cache: false
@@ -341,6 +349,7 @@ stages:
     cmd: exec vkt report
     deps:
       - results/results.csv
+      - results/episodes.csv
       - results/openx
       - runs/policies
       - packages/chain/src/vkt_chain
@@ -348,6 +357,7 @@ stages:
       - packages/model/src/vkt_model
       - packages/train/src/vkt_train
       - packages/heads/src/vkt_heads
+      - packages/baselines/src/vkt_baselines
       - packages/envs/src/vkt_envs/__init__.py
       - packages/envs/src/vkt_envs/protocols.py
       - packages/envs/src/vkt_envs/seeds.py

@@ -19,7 +19,7 @@ import time
 import numpy as np
 
 from vkt_envs import registry
-from vkt_envs.evaluation import EvalConfig, evaluate
+from vkt_envs.evaluation import evaluate_tasks
 
 
 def main() -> None:
@@ -42,19 +42,27 @@ def main() -> None:
     probe = make_env()
     tasks = args.tasks.split(",") if args.tasks else list(probe.tasks)
     probe.close()
-    config = EvalConfig(episodes=args.episodes, start_seed=args.start_seed, workers=args.workers)
     rates = []
     for task in tasks:
         started = time.perf_counter()
-        results = evaluate(make_env, make_expert, config, task=task, description=f"{args.env}/{task}")
-        steps = [r.steps for r in results if r.success]
-        successes = sum(r.success for r in results)
+        record = evaluate_tasks(
+            make_env,
+            make_expert,
+            [task],
+            args.episodes,
+            args.start_seed,
+            args.workers,
+            description=f"{args.env}/{task}",
+        )
+        results = record["episodes"]
+        steps = [r["steps"] for r in results if r["success"]]
+        successes = sum(r["success"] for r in results)
         rates.append(successes / len(results))
         name = f"{args.env}/{task}"
         print(f"{name} expert success: {successes}/{len(results)} ({100 * successes / len(results):.0f}%)")
         if steps:
             print(f"{name} steps of successes (mean, max): {np.mean(steps):.0f}, {max(steps)}")
-        failed = [r.seed for r in results if not r.success]
+        failed = [r["seed"] for r in results if not r["success"]]
         if failed:
             print(f"{name} failed seeds: {failed}")
         print(f"{name} seconds: {time.perf_counter() - started:.0f}", flush=True)

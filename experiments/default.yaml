@@ -110,7 +110,8 @@ policies:  # backbone-environment; VKT policies fit a head, BCT policies use the
 execution: {execute: 4}  # vkt_heads.ExecutionConfig: actions executed per prediction (or ensemble: true)
 
 image_free:  # per environment, the image-free baseline (joints + instruction -> actions) shown beside every result
-  train: {hidden: 128, layers: 2, steps: 1500, batch_size: 256, lr: 0.001}  # vkt_heads.ImageFreeConfig
+  model: {hidden: 128, layers: 2}  # vkt_baselines.ImageFreeConfig (samples.horizon sets its horizon)
+  train: {steps: 1500, batch_size: 256, lr: 0.001, weight_decay: 0.0001, warmup_steps: 0, grad_clip: null, checkpoint_every: 500, log_every: 100}
 
 openx:  # the Open-X stand-in (paper Sec. 4.4): keypoint-annotated videos of four robots, no robot model in training
   datasets:  # name: the recorded environment annotated, in one view (Open-X keeps one canonical view)

@@ -80,7 +80,8 @@ policies:
 execution: {execute: 10}
 
 image_free:  # not in the paper: the no-vision reference every report shows
-  train: {hidden: 256, layers: 3, steps: 5000}
+  model: {hidden: 256, layers: 3}
+  train: {steps: 5000, checkpoint_every: 1000}
 
 openx:  # the paper: four datasets, 80 annotated videos; the whole network fine-tuned (VKT) or trained from scratch (BCT)
   videos: 20

@@ -42,7 +42,8 @@ policies:
   vkt_specialized-calvin-data50: {backbone: vkt_specialized_calvin, env: calvin, data_fraction: 0.5}
   vkt_specialized-calvin-step6: {backbone: vkt_specialized_calvin, env: calvin, backbone_step: 6}
 image_free:
-  train: {hidden: 16, layers: 1, steps: 20, batch_size: 32}
+  model: {hidden: 16, layers: 1}
+  train: {steps: 20, batch_size: 32}
 openx:
   videos: 2
   validation_videos: 1

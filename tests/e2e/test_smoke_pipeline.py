@@ -91,4 +91,4 @@ def check_table_1_numbers(root: Path) -> None:
             (line,) = [line for line in summary.splitlines() if f"({env}) | {agent} | {method} |" in line]
             cells = line.split(" | ")  # environment, agent, method, mean ± std, interval, seeds × runs, paper
             assert cells[3] == f"{mean:.{digits}f} ± {std:.{digits}f}", (policy, line)
-            assert cells[4].endswith("(runs only)") and cells[5] == f"1 × {len(values)}", (policy, line)
+            assert cells[4].endswith("(one seed)") and cells[5] == f"1 × {len(values)}", (policy, line)

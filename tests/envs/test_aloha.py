@@ -9,7 +9,7 @@ import pytest
 
 from vkt_envs import registry
 from vkt_envs.aloha import CAMERAS, AlohaTransferCube, ScriptedTransferExpert, make_env, make_expert
-from vkt_envs.evaluation import EvalConfig, evaluate
+from vkt_envs.evaluation import evaluate_tasks
 from vkt_envs.mujoco_rendering import recorded_chain_agreement
 from vkt_envs.recording import record
 
@@ -89,11 +89,12 @@ def test_without_termination_the_left_arm_ends_up_holding_the_cube():
 
 def test_evaluator_with_the_expert_reproduces_its_success(demonstrations):
     make = functools.partial(make_env, **SMALL)
-    results = evaluate(make, make_expert, EvalConfig(episodes=len(SEEDS), start_seed=SEEDS[0], workers=2))
-    assert [(r.seed, r.success, r.steps) for r in results] == [
+    record = evaluate_tasks(make, make_expert, ["transfer_cube"], len(SEEDS), SEEDS[0], workers=2)
+    results = record["episodes"]
+    assert [(r["seed"], r["success"], r["steps"]) for r in results] == [
         (e.metadata["seed"], e.metadata["success"], e.length) for e in demonstrations
     ]
-    assert all(r.max_reward == 4 for r in results)
+    assert all(r["max_reward"] == 4 for r in results) and record["value"] == 1.0
 
 
 def assert_chain_on_robot(env, observation) -> None:

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import torch
 
+from vkt_baselines.image_free import _words  # the image-free baseline's words, by which it matches unseen phrasings
 from vkt_chain import load_robot_spec
 from vkt_envs.calvin import CalvinConfig, evaluate_protocol, layout, make_env, make_expert
 from vkt_envs.calvin.expert import plan
@@ -19,7 +20,6 @@ from vkt_envs.calvin.tasks import TASK_NAMES, TASKS
 from vkt_envs.protocols import Env
 from vkt_envs.recording import record
 from vkt_envs.registry import EnvFactory
-from vkt_heads.image_free import _words  # the image-free baseline's words, by which it matches unseen phrasings
 
 
 @pytest.fixture(scope="module")

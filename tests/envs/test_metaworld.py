@@ -12,7 +12,7 @@ import torch
 
 from vkt_chain import load_robot_spec
 from vkt_envs import registry
-from vkt_envs.evaluation import EvalConfig, evaluate
+from vkt_envs.evaluation import evaluate_tasks
 from vkt_envs.metaworld import CAMERAS, SUITE, MetaWorldExpert, MetaWorldSuite, make_env, make_expert
 from vkt_envs.mujoco_rendering import recorded_chain_agreement
 from vkt_envs.recording import record
@@ -138,14 +138,13 @@ def test_experts_succeed_on_fixed_seeds(env):
 
 def test_evaluator_with_the_expert_reproduces_its_success(env):
     make = functools.partial(make_env, **SMALL)
-    config = EvalConfig(episodes=2, start_seed=0, workers=1)
-    results = evaluate(make, make_expert, config, task="button-press")
+    results = evaluate_tasks(make, make_expert, ["button-press"], episodes=2, start_seed=0, workers=1)["episodes"]
     direct = [record(env, make_expert, 1, seed, "button-press", keep_failures=True, n_points=4) for seed in (0, 1)]
     direct = [next(episodes) for episodes in direct]
-    assert [(r.seed, r.success, r.steps, r.task) for r in results] == [
+    assert [(r["seed"], r["success"], r["steps"], r["task"]) for r in results] == [
         (e.metadata["seed"], e.metadata["success"], e.length, "button-press") for e in direct
     ]
-    assert all(r.success for r in results)
+    assert all(r["success"] for r in results)
 
 
 def test_recorded_chain_lies_on_the_robot_in_every_camera():

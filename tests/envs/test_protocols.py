@@ -12,7 +12,7 @@ import torch
 from toy_env import SIZE, GoalExpert, MakeToy, StandStill, ToyReach, overhead, write_robot
 
 from vkt_chain import load_robot_spec, render_chain
-from vkt_envs.evaluation import EvalConfig, evaluate, run_in_workers, shared_workers, write_record
+from vkt_envs.evaluation import evaluate_tasks, rollout, run_in_workers, shared_workers, write_json
 from vkt_envs.recording import record
 
 
@@ -47,19 +47,19 @@ def test_failed_rollouts_are_skipped_or_reported(spec):
 
 
 def test_evaluator_in_worker_processes_reproduces_the_expert(spec, tmp_path):
-    config = EvalConfig(episodes=4, start_seed=10, workers=2, video_episodes=(1,), video_dir=str(tmp_path / "video"))
-    results = evaluate(MakeToy(spec), GoalExpert, config, task="reach")
-    assert [r.seed for r in results] == [10, 11, 12, 13] and all(r.success for r in results)
-    assert all(0 < r.steps < ToyReach.max_steps for r in results)
-    serial = evaluate(MakeToy(spec), GoalExpert, EvalConfig(episodes=4, start_seed=10, workers=1), task="reach")
-    assert [(r.seed, r.steps) for r in serial] == [(r.seed, r.steps) for r in results]  # same seed, same episode
-    frames = imageio.mimread(results[1].video)
-    assert len(frames) == results[1].steps
-    still = evaluate(MakeToy(spec), lambda env: StandStill(), EvalConfig(episodes=2, workers=1))
-    assert not any(r.success for r in still) and all(r.steps == ToyReach.max_steps for r in still)
-    record_ = write_record(tmp_path / "run.json", results, env="toy", policy="expert")
-    assert json.loads((tmp_path / "run.json").read_text()) == record_
-    assert record_["success_rate"] == 1.0 and record_["episodes"][0]["seed"] == 10
+    parallel = evaluate_tasks(MakeToy(spec), GoalExpert, ["reach"], episodes=4, start_seed=10, workers=2)
+    results = parallel["episodes"]
+    assert [r["seed"] for r in results] == [10, 11, 12, 13] and all(r["success"] for r in results)
+    assert all(0 < r["steps"] < ToyReach.max_steps for r in results) and parallel["value"] == 1.0
+    serial = evaluate_tasks(MakeToy(spec), GoalExpert, ["reach"], episodes=4, start_seed=10, workers=1)
+    assert [(r["seed"], r["steps"]) for r in serial["episodes"]] == [(r["seed"], r["steps"]) for r in results]
+    env = ToyReach(spec)
+    filmed = rollout(env, GoalExpert(env), 11, "reach", ToyReach.max_steps, tmp_path / "video" / "reach_11.mp4")
+    assert filmed.steps == results[1]["steps"] and len(imageio.mimread(filmed.video)) == filmed.steps
+    still = evaluate_tasks(MakeToy(spec), lambda env: StandStill(), ["reach"], episodes=2, start_seed=0, workers=1)
+    assert still["value"] == 0.0 and all(r["steps"] == ToyReach.max_steps for r in still["episodes"])
+    write_json(tmp_path / "run.json", parallel)
+    assert json.loads((tmp_path / "run.json").read_text()) == parallel
 
 
 def _threads(env, policy, _):

@@ -11,13 +11,14 @@ import math
 import subprocess
 import sys
 import types
+from dataclasses import asdict
 from pathlib import Path
 
 import pytest
 import yaml
 
 from vkt_envs import registry
-from vkt_envs.evaluation import EpisodeResult, evaluate_tasks, write_record
+from vkt_envs.evaluation import EpisodeResult, evaluate_tasks, write_json
 from vkt_pipeline.cli import main
 from vkt_pipeline.params import Params, ParamsError
 from vkt_pipeline.profiles import load_params
@@ -89,7 +90,7 @@ def test_the_good_spellings_load():
                        "null"), ("environments.metaworld.eval_max_steps", "1")):  # fmt: skip
         _set(path, text)(raw)
     params = Params.parse(raw)
-    assert params.pretrain_train["lr"] == 0.001 and params.head_train["lr"] == 1  # an integer is a number
+    assert params.pretrain_train.lr == 0.001 and params.head_train.lr == 1  # an integer is a number
 
 
 def test_the_cli_answers_a_settings_error_with_one_line(tmp_path):
@@ -156,12 +157,11 @@ def test_vkt_eval_with_no_episodes_fails_with_one_line(toy, caplog):
 def test_a_record_never_holds_nan_or_infinity(tmp_path):
     empty = EpisodeResult(seed=1, success=False, steps=0, max_reward=-math.inf)  # what 0 steps made
     with pytest.raises(ValueError, match=r"run\.json: episodes\[0\]\.max_reward is -inf, not a finite number"):
-        write_record(tmp_path / "run.json", [empty], env="toy")
-    with pytest.raises(ValueError, match=r"run\.json: a record of no episodes has no success rate"):
-        write_record(tmp_path / "run.json", [], env="toy")
+        write_json(tmp_path / "run.json", {"env": "toy", "episodes": [asdict(empty)]})
     assert not list(tmp_path.iterdir())  # nothing written, not even a temporary file
     done = EpisodeResult(seed=1, success=True, steps=4, max_reward=-0.5)
-    record = write_record(tmp_path / "run.json", [done], env="toy")
+    record = {"env": "toy", "value": 1.0, "episodes": [asdict(done)]}
+    write_json(tmp_path / "run.json", record)
     assert json.loads((tmp_path / "run.json").read_text()) == record
 
 

@@ -57,6 +57,7 @@ class ImportGraph:
     counts a.b.c when c is a submodule. Two kinds of indirect loading are followed too:
     - `importlib.import_module(...)`: in a module that calls it, every string constant naming a workspace module
       (vkt_envs.registry names its environments so);
+    - `if typing.TYPE_CHECKING:` blocks are left out: only a type checker reads them;
     - data files: a string constant naming a non-Python file or folder next to the module or in its top package
       (vkt_chain's `robots`, the kuka `assets`, vkt_pipeline's `paper_results.yaml`), or a `vkt_x:inner/path`
       resource string.
@@ -94,6 +95,9 @@ class ImportGraph:
             node = pending.pop()
             function = isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef)
             if function and (not deferred or self.validates_params_only(module, node)):
+                continue
+            if isinstance(node, ast.If) and ast.unparse(node.test) in ("TYPE_CHECKING", "typing.TYPE_CHECKING"):
+                pending.extend(node.orelse)  # a type checker's imports: Python never executes them
                 continue
             if isinstance(node, ast.Import):
                 for alias in node.names:

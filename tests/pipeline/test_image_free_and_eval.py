@@ -46,7 +46,10 @@ def toy_workspace(tmp_path, monkeypatch):
         "heads": {},
         "policies": {"vkt-toy": {"backbone": "vkt_toy", "env": "toy"}},
         "execution": {"execute": 2},
-        "image_free": {"train": {"hidden": 64, "layers": 2, "steps": 600, "batch_size": 64, "lr": 0.003}},
+        "image_free": {
+            "model": {"hidden": 64, "layers": 2},
+            "train": {"steps": 600, "batch_size": 64, "lr": 0.003, "warmup_steps": 0, "grad_clip": None},
+        },
     }
     (tmp_path / "params.yaml").write_text(json.dumps(raw))
     return Params.parse(raw)

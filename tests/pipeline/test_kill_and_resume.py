@@ -367,7 +367,7 @@ def test_evaluate_keeps_only_the_runs_of_the_same_settings(tmp_path, monkeypatch
         if len(runs) in fail_at:
             raise KeyboardInterrupt  # as a kill would stop it
         runs.append(start_seed)
-        return {"metric": "success_rate", "value": 0.5, "execute": params.execution["execute"], "episodes": []}
+        return {"metric": "success_rate", "value": 0.5, "execute": params.execution.execute, "episodes": []}
 
     monkeypatch.setattr(stage, "run_protocol", protocol)
     monkeypatch.setattr(stage, "git_revision", lambda: "test")

@@ -36,7 +36,8 @@ def test_every_profile_validates(path):
 def test_profiles_run_the_same_stages_up_to_their_figure_variants():
     default, paper = load_params(ROOT / "params.yaml"), load_params(ROOT / "experiments" / "paper.yaml")
     assert set(default.runs) == set(paper.runs) and set(default.environments) == set(paper.environments)
-    assert paper.model == {"preset": "paper"} and len(paper.environments["metaworld"].tasks) == 17
+    assert paper.raw["model"] == {"preset": "paper"} and paper.model == preset("paper")  # its own sizes
+    assert len(paper.environments["metaworld"].tasks) == 17
 
 
 def test_errors_name_the_field():
@@ -59,7 +60,7 @@ def test_forecast_targets_augmentation_and_mixing_are_per_environment():
     assert paper.targets == {"aloha": "stride", "metaworld": "keyframes", "calvin": "subtask", "kuka": "stride"}
     assert set(paper.augment) == {"kuka"} and paper.mix_weights == dict.fromkeys(paper.environments, 1.0)
     default = load_params(ROOT / "params.yaml")
-    assert set(default.targets.values()) == {"stride"} and "targets" not in default.samples
+    assert set(default.targets.values()) == {"stride"}
     assert default.runs["vkt_specialized_metaworld_targets"].targets == "keyframes"
     raw = yaml.safe_load((ROOT / "params.yaml").read_text())
     raw["samples"]["targets"] = {"metaworld": "keyframe"}
@@ -157,6 +158,43 @@ def test_the_interval_carries_training_variance_and_a_gap_excludes_zero_only_whe
     mixed = difference(seeds, {0: [0.5, 0.5, 0.5]})
     assert mixed.mean == pytest.approx(0.0) and not mixed.excludes_zero
     assert difference([], [0.5]) is None
+
+
+def test_the_interval_resamples_episodes_where_the_records_give_them():
+    # one seed, 3 runs of 4 episodes, 2 successes in each: the runs agree (0.5, 0.5, 0.5), so resampling runs
+    # gives a zero-width interval, though 12 episodes say far less than that
+    runs, episodes = [0.5, 0.5, 0.5], {0: [1, 1, 0, 0] * 3}
+    by_runs, by_episodes = summarize(runs), summarize({0: runs}, episodes)
+    assert by_episodes.mean == by_runs.mean == pytest.approx(0.5)
+    assert by_episodes.std == by_runs.std == 0 and (by_episodes.runs, by_episodes.seeds) == (3, 1)  # the paper's ±
+    assert (by_runs.low, by_runs.high) == (0.5, 0.5)
+    draws = np.random.default_rng(0).binomial(12, 0.5, size=100_000) / 12  # the binomial spread of 12 episodes
+    assert (by_episodes.low, by_episodes.high) == pytest.approx(tuple(np.quantile(draws, [0.025, 0.975])), abs=0.09)
+
+
+def test_aggregate_writes_every_episode_under_its_headline_metric():
+    from vkt_pipeline.stages.aggregate import episode_rows
+
+    columns = {"policy": "p", "train_seed": 0}
+    tasks = {"run": 1, "metric": "success_rate", "value": 0.5, "episodes": [
+        {"seed": 7, "success": True, "task": "push"}, {"seed": 8, "success": False, "task": "reach"}]}  # fmt: skip
+    assert [(r["task"], r["value"], r["run"]) for r in episode_rows(tasks, columns)] == [
+        ("push", 1.0, 1),
+        ("reach", 0.0, 1),
+    ]
+    sequences = {
+        "run": 0,
+        "metric": "average_length",
+        "value": 3.0,
+        "episodes": [
+            {"seed": 3, "successes": [True, False], "length": 1},
+            {"seed": 4, "successes": [True] * 5, "length": 5},
+        ],
+    }
+    assert [(r["metric"], r["task"], r["value"]) for r in episode_rows(sequences, columns)] == [
+        ("average_length", "", 1),
+        ("average_length", "", 5),
+    ]
 
 
 def test_cells_say_how_many_training_seeds_they_hold(tmp_path):

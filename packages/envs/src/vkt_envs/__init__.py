@@ -3,5 +3,5 @@
 protocols   Env, Policy, Observation, ActionSpace, StepResult: what every environment and policy follows
 registry    the environments by name, each with its typed entry (`Environment`), and `EnvFactory`
 recording   record(env, make_expert, episodes, seed): demonstrations as vkt_data Episodes with chain labels
-evaluation  evaluate(make_env, make_policy, EvalConfig): seeded episodes in worker processes, JSON records
+evaluation  evaluate_tasks(make_env, make_policy, tasks, episodes, start_seed): seeded episodes in worker processes
 """

@@ -1,4 +1,4 @@
-"""Policies in the loop: seeded episodes in parallel worker processes, one JSON record per run, optional videos.
+"""Policies in the loop: seeded episodes in parallel worker processes, JSON records, optional videos.
 
 Episode i of a run is seeded `start_seed + i` (as LeRobot's evaluation does). Workers are spawned processes
 (MuJoCo's and PyBullet's software renderers are not fork-safe); each builds its own environment and policy
@@ -26,7 +26,6 @@ from tqdm import tqdm
 from vkt_chain import draw_point_sets
 from vkt_chain.atomic_files import atomic_path, atomic_write
 from vkt_envs.protocols import ChainForecaster, Env, Policy
-from vkt_envs.seeds import EVALUATION
 
 log = logging.getLogger(__name__)
 
@@ -46,24 +45,6 @@ def check_limits(episodes=1, max_steps=None, workers=None) -> None:
     _count(episodes, "episodes", optional=False)
     _count(max_steps, "max_steps", optional=True)
     _count(workers, "workers", optional=True)
-
-
-@dataclass(frozen=True)
-class EvalConfig:
-    episodes: int = 10
-    start_seed: int = EVALUATION.start  # evaluation seeds: demonstrations never use them (vkt_envs.seeds)
-    max_steps: int | None = None  # default: the environment's own limit
-    workers: int | None = None  # default: every core
-    video_episodes: tuple[int, ...] = ()  # episode indices to film, with the policy's predicted chain drawn
-    video_dir: str | None = None
-
-    def __post_init__(self) -> None:
-        try:
-            check_limits(self.episodes, self.max_steps, self.workers)
-        except ValueError as err:
-            raise ValueError(f"EvalConfig.{err}") from None
-        if self.video_episodes and self.video_dir is None:
-            raise ValueError("EvalConfig.video_dir is needed when video_episodes are given")
 
 
 @dataclass(frozen=True)
@@ -215,23 +196,6 @@ def rollout_job(env: Env, policy: Policy, seed: int, task, max_steps, video) -> 
     return rollout(env, policy, seed, task, max_steps or env.max_steps, Path(video) if video else None)
 
 
-def evaluate(
-    make_env: Callable[[], Env],
-    make_policy: Callable[[Env], Policy],
-    config: EvalConfig,
-    task: str | None = None,
-    description: str = "evaluate",
-) -> list[EpisodeResult]:
-    """Run `config.episodes` seeded episodes over worker processes; results in episode order."""
-    jobs = []
-    for i in range(config.episodes):
-        video = None
-        if i in config.video_episodes:
-            video = str(Path(config.video_dir) / f"{task or 'episode'}_{config.start_seed + i}.mp4")
-        jobs.append((config.start_seed + i, task, config.max_steps, video))
-    return run_in_workers(make_env, make_policy, rollout_job, jobs, config.workers, description)
-
-
 def evaluate_tasks(
     make_env: Callable[[], Env],
     make_policy: Callable[[Env], Policy],
@@ -256,20 +220,6 @@ def evaluate_tasks(
         "per_task": per_task,
         "episodes": [asdict(r) for r in results],
     }
-
-
-def write_record(path: str | Path, results: Sequence[EpisodeResult], **fields) -> dict:
-    """The run's JSON record: every episode's seed, success, steps and max reward, plus `fields` (env, policy,
-    config hash, ...); written atomically."""
-    if not results:
-        raise ValueError(f"{path}: a record of no episodes has no success rate")
-    record = {
-        **fields,
-        "episodes": [asdict(r) for r in results],
-        "success_rate": float(np.mean([r.success for r in results])),
-    }
-    write_json(path, record)
-    return record
 
 
 def non_finite(record, where: str = "") -> tuple[str, float] | None:

@@ -40,7 +40,8 @@ import signal
 import sys
 from pathlib import Path
 
-RESUMABLE = ("prepare", "import-dataset", "pretrain", "fit-head", "evaluate")  # the subcommands with --fresh
+# the subcommands with --fresh
+RESUMABLE = ("prepare", "import-dataset", "pretrain", "fit-head", "fit-image-free", "evaluate")
 
 
 def _params(args):
@@ -84,7 +85,7 @@ def _import(args) -> None:
             raise ValueError(f"--option {option!r}: expected KEY=VALUE (VALUE in YAML)")
         options[key] = yaml.safe_load(value)
     entry = ImportParams.parse({"format": args.format, "source": args.source, **options}, f"imports.{args.name}")
-    import_entry(entry, args.name, _params(args).sample_setting("n_points"), **_resuming(args))
+    import_entry(entry, args.name, _params(args).samples.n_points, **_resuming(args))
 
 
 def _pretrain(args) -> None:
@@ -102,7 +103,7 @@ def _fit_head(args) -> None:
 def _image_free(args) -> None:
     from vkt_pipeline.stages.image_free import image_free
 
-    image_free(_params(args), args.env)
+    image_free(_params(args), args.env, **_resuming(args))
 
 
 def _evaluate(args) -> None:

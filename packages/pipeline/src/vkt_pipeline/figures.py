@@ -41,7 +41,7 @@ def head_loss_curves(params: Params, out: Path) -> Path | None:
         if params.runs[policy.backbone].variant == "bct" or not metrics.is_file() or policy.data_fraction != 1.0:
             continue
         losses = [r["head_l1"] for r in json.loads(metrics.read_text())]
-        step = policy.backbone_step or params.runs[policy.backbone].steps or params.pretrain_train.get("steps")
+        step = policy.backbone_step or params.runs[policy.backbone].steps or params.pretrain_train.steps
         tail = losses[-max(1, len(losses) // 10) :]
         points.setdefault((policy.env, policy.backbone), []).append((int(step), float(np.mean(tail))))
     envs = sorted({env for (env, _), line in points.items() if len(line) > 1})  # where a backbone has snapshots

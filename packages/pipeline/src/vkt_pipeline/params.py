@@ -1,7 +1,9 @@
 """The pipeline's parameters (params.yaml and the profiles in experiments/), typed and validated.
 
 Every number that changes a result lives here and nowhere in code. Errors name the field by its path in the file
-(`pretrain.runs.vkt_general.envs`) and say what was expected.
+(`pretrain.runs.vkt_general.envs`) and say what was expected. `Params` is typed to the leaves: each section is the
+config dataclass of the package that uses it (`samples` a SampleConfig, `pretrain.train` a TrainConfig, `model`
+the VKTConfig every run starts from, ...), built and checked at load, so a stage reads a field and never a default.
 
 Profiles (experiments/NAME.yaml, resolved into complete parameters) are vkt_pipeline.profiles' job;
 `Params.parse` takes complete parameters only.
@@ -12,6 +14,7 @@ data_fraction (`_policy_names`), and a backbone_step must be a checkpoint its ru
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 import math
 import re
@@ -20,8 +23,15 @@ import typing
 from dataclasses import dataclass, field, fields, is_dataclass
 from typing import Any
 
+from vkt_data.augment import AugmentConfig
 from vkt_data.samples import TARGETS, SampleConfig
 from vkt_envs.seeds import EVALUATION
+
+if typing.TYPE_CHECKING:
+    from vkt_baselines.image_free import ImageFreeConfig
+    from vkt_heads.policy import ExecutionConfig
+    from vkt_model.config import VKTConfig
+    from vkt_train.config import TrainConfig
 
 METHODS = ("vkt", "bct")
 VARIANTS = ("vkt", "single_view", "bct")
@@ -144,7 +154,7 @@ def _check_value(value: Any, annotation: Any, path: str) -> None:
 
 def _check_types(cls, raw: dict, path: str) -> None:
     """Each value of `raw` against the annotation of the field of `cls` it sets; nested dataclasses recursively."""
-    hints = typing.get_type_hints(cls)
+    hints = _hints(cls)
     for key, value in raw.items():
         annotation = hints.get(key, Any)
         if is_dataclass(annotation) and isinstance(value, dict):
@@ -164,10 +174,10 @@ def _named(err: Exception, owners: dict[str, str]) -> ParamsError:
     return ParamsError(f"params {next(iter(owners.values()))}: {message}")
 
 
-def _config(cls, raw: Any, path: str, fixed: dict[str, tuple[Any, str]] | None = None) -> dict:
-    """Validate `raw`, fields of the config dataclass `cls` at params `path`: known names (the `fixed` ones,
+def _config(cls, raw: Any, path: str, fixed: dict[str, tuple[Any, str]] | None = None):
+    """`raw`, fields of the config dataclass `cls` at params `path`, as a `cls`: known names (the `fixed` ones,
     name -> (value, what sets it), are the pipeline's to set and refused here), values of their annotated types,
-    then whatever `cls` checks itself, by building it. Returns the fields as a dict (the stages build `cls`)."""
+    then whatever `cls` checks itself (a YAML list becomes the tuple a field is annotated with)."""
     fixed = fixed or {}
     raw = {} if raw is None else raw
     _require(isinstance(raw, dict), path, f"a mapping of {cls.__name__} fields", raw)
@@ -175,11 +185,12 @@ def _config(cls, raw: Any, path: str, fixed: dict[str, tuple[Any, str]] | None =
         _require(key not in raw, f"{path}.{key}", f"no value ({why})", raw.get(key))
     _unknown_keys(raw, [f.name for f in fields(cls) if f.name not in fixed], path)
     _check_types(cls, raw, path)
+    hints = _hints(cls)
+    values = {k: tuple(v) if typing.get_origin(hints[k]) is tuple else v for k, v in raw.items()}
     try:
-        cls(**raw, **{key: value for key, (value, _) in fixed.items()})
+        return cls(**values, **{key: value for key, (value, _) in fixed.items()})
     except (ValueError, TypeError) as err:
         raise _named(err, {cls.__name__: path}) from err
-    return dict(raw)
 
 
 # validates params only: no stage's output depends on the imports below (tests/pipeline/test_dvc_contract.py)
@@ -189,12 +200,13 @@ def _loss_backends() -> tuple[str, ...]:
     return typing.get_args(LossBackend)
 
 
+# (a stage that uses one of these configs imports its package itself, and lists it in its deps)
 # validates params only: no stage's output depends on the imports below (tests/pipeline/test_dvc_contract.py)
 def _config_classes() -> dict[str, type]:
-    """The config dataclasses the raw sections become (imported on use: vkt_train and vkt_heads import torch)."""
+    """The config dataclasses the sections become (imported on use: vkt_train and vkt_heads import torch)."""
+    from vkt_baselines.image_free import ImageFreeConfig
     from vkt_data.augment import AugmentConfig
     from vkt_data.samples import SampleConfig
-    from vkt_heads.image_free import ImageFreeConfig
     from vkt_heads.policy import ExecutionConfig
     from vkt_train.config import TrainConfig
 
@@ -207,7 +219,12 @@ def _config_classes() -> dict[str, type]:
     }
 
 
-def _train(raw: Any, path: str, seed: int) -> dict:
+def _hints(cls) -> dict[str, Any]:
+    """The field annotations of `cls`, the config classes of the sections resolved (params imports them on use)."""
+    return typing.get_type_hints(cls, localns={c.__name__: c for c in _config_classes().values()})
+
+
+def _train(raw: Any, path: str, seed: int) -> TrainConfig:
     """A vkt_train.TrainConfig section (pretrain.train, heads.train, openx.pretrain, openx.finetune)."""
     return _config(_config_classes()["train"], raw, path, {"seed": (seed, "the top-level seed sets it")})
 
@@ -334,8 +351,8 @@ class OpenXParams:
     validation_videos: int = 4  # of them, the last ones, held out for the L1 comparison
     frame_stride: int = 1  # annotate every k-th frame of a video
     annotation_noise: float = 0.0  # pixels: standard deviation of the annotators' error on every keypoint
-    pretrain: dict = field(default_factory=dict)  # vkt_train.TrainConfig fields
-    finetune: dict = field(default_factory=dict)  # vkt_train.TrainConfig fields, the same for VKT and BCT
+    pretrain: TrainConfig | None = None  # of the pretraining (params: vkt_train.TrainConfig fields)
+    finetune: TrainConfig | None = None  # of every fine-tuning, VKT and BCT alike (params: the same)
 
     @classmethod
     def parse(cls, raw: Any, path: str, environments: dict, seed: int = 0) -> OpenXParams:
@@ -412,30 +429,27 @@ class Params:
     seed: int
     environments: dict[str, EnvironmentParams]
     imports: dict[str, ImportParams]  # real datasets in data/imported/<name>: pretraining data, no simulator
-    samples: dict  # vkt_data.SampleConfig fields but targets
+    samples: SampleConfig  # samples: the layout of every sample (a run sets its chain, `targets` its targets)
     # these three are per environment or imported dataset
     targets: dict[str, str]  # -> vkt_data.SampleConfig.targets (samples.targets: one kind, or per env)
-    augment: dict[str, dict]  # -> vkt_data.AugmentConfig fields (pretrain.augment); others: none
+    augment: dict[str, AugmentConfig]  # pretrain.augment: the augmented environments' 2D augmentation
     mix_weights: dict[str, float]  # -> odds of its samples in a general run (pretrain.mix_weights)
-    model: dict  # {"preset": name, ...VKTConfig overrides}
-    pretrain_train: dict  # vkt_train.TrainConfig fields
+    model: VKTConfig  # model's preset and overrides, with samples' sizes; a run sets its variant, loss, actions
+    pretrain_train: TrainConfig  # pretrain.train (a run's own steps and seed over it)
     runs: dict[str, RunParams]
-    head_train: dict  # vkt_train.TrainConfig fields for head fitting
+    head_train: TrainConfig  # heads.train (the seed of its backbone's run over it)
     policies: dict[str, PolicyParams]
-    execution: dict  # vkt_heads.ExecutionConfig fields
+    execution: ExecutionConfig  # execution: how a deployed policy executes its predicted actions
     openx: OpenXParams | None  # the Open-X experiment; None when the profile leaves it out
-    image_free: dict | None  # {"train": vkt_heads.ImageFreeConfig fields}: a baseline per environment, or None
-    raw: dict
+    # image_free.model and image_free.train: the baseline of every environment and its training, or both None
+    image_free: ImageFreeConfig | None
+    image_free_train: TrainConfig | None
+    raw: dict  # the parameters as read: what a composed parameter set (the positive controls) starts from
 
     @property
     def image_free_policies(self) -> dict[str, str]:
         """Policy name -> environment of the image-free baselines (none without an image_free section)."""
         return {f"{IMAGE_FREE}-{env}": env for env in self.environments} if self.image_free is not None else {}
-
-    def sample_setting(self, name: str) -> Any:
-        """A samples field as a stage uses it: the profile's value, else vkt_data.SampleConfig's default (its one
-        home, never retyped in stage code)."""
-        return self.samples.get(name, getattr(SampleConfig, name))
 
     def training_seed(self, run: str) -> int:
         """The seed pretraining run `run` trains with, and the heads of its policies: its own, else the profile's.
@@ -482,10 +496,12 @@ class Params:
         _require(isinstance(raw["samples"], dict), "samples", "a mapping of SampleConfig fields", raw["samples"])
         samples = dict(raw["samples"])
         targets = _targets(samples.pop("targets", "stride"), datasets)
-        samples = _config(_config_classes()["samples"], samples, "samples", {"chain": ("full", "each run sets it")})
+        samples = _config(SampleConfig, samples, "samples", {"chain": ("full", "each run sets it")})
         heads = _fields(_HeadsSection, raw["heads"] or {}, "heads")
         pretrain_train = _train(pretrain.get("train"), "pretrain.train", seed)
         _policy_names(policies, runs, pretrain_train)
+        execution = _config(_config_classes()["execution"], raw.get("execution"), "execution")
+        image_free, image_free_train = _image_free(raw.get("image_free"), samples, seed)
         return cls(
             profile=str(raw["profile"]),
             seed=seed,
@@ -500,9 +516,10 @@ class Params:
             runs=runs,
             head_train=_train(heads.get("train"), "heads.train", seed),
             policies=policies,
-            execution=_config(_config_classes()["execution"], raw.get("execution"), "execution"),
+            execution=execution,
             openx=OpenXParams.parse(raw["openx"], "openx", environments, seed) if raw.get("openx") else None,
-            image_free=_image_free(raw.get("image_free"), samples, seed),
+            image_free=image_free,
+            image_free_train=image_free_train,
             raw=raw,
         )
 
@@ -510,11 +527,10 @@ class Params:
 _NAMED_VALUE = re.compile(r"(step|data)(\d+)")  # a dash-separated part of a policy name that states a value
 
 
-def _policy_names(policies: dict[str, PolicyParams], runs: dict[str, RunParams], train: dict) -> None:
+def _policy_names(policies: dict[str, PolicyParams], runs: dict[str, RunParams], train: TrainConfig) -> None:
     """A policy name's `-stepN` is its backbone_step, `-dataN` its data_fraction in percent; every backbone_step
     is a checkpoint its run keeps (one of pretrain.train.keep_steps, or its last step)."""
-    defaults = {f.name: f.default for f in fields(_config_classes()["train"])}
-    keep = tuple(train.get("keep_steps", defaults["keep_steps"]))
+    keep = train.keep_steps
     for name, policy in policies.items():
         path = f"policies.{name}"
         for part in name.split("-")[1:]:
@@ -534,7 +550,7 @@ def _policy_names(policies: dict[str, PolicyParams], runs: dict[str, RunParams],
                 )
         step = policy.backbone_step
         if step is not None:
-            last = runs[policy.backbone].steps or train.get("steps", defaults["steps"])
+            last = runs[policy.backbone].steps or train.steps
             _require(
                 step in keep or step == last,
                 f"{path}.backbone_step",
@@ -559,13 +575,14 @@ def _targets(raw: Any, datasets: dict) -> dict[str, str]:
     return {env: kinds.get(env, "stride") for env in datasets}
 
 
-def _augment(raw: Any, datasets: dict) -> dict[str, dict]:
+def _augment(raw: Any, datasets: dict) -> dict[str, AugmentConfig]:
     _require(isinstance(raw, dict), "pretrain.augment", "a mapping environment -> AugmentConfig fields", raw)
+    augment = {}
     for env, settings in raw.items():
         _require(env in datasets, "pretrain.augment", f"environments of {sorted(datasets)}", env)
         _require(isinstance(settings, dict), f"pretrain.augment.{env}", "vkt_data.AugmentConfig fields", settings)
-        _config(_config_classes()["augment"], settings, f"pretrain.augment.{env}")
-    return dict(raw)
+        augment[env] = _config(AugmentConfig, settings, f"pretrain.augment.{env}")
+    return augment
 
 
 def _mix_weights(raw: Any, datasets: dict) -> dict[str, float]:
@@ -587,15 +604,13 @@ class _PretrainSection:
     mix_weights: dict = field(default_factory=dict)  # environment -> odds in a general run's batches (default 1)
 
 
-def _image_free(raw: Any, samples: dict, seed: int) -> dict | None:
+def _image_free(raw: Any, samples: SampleConfig, seed: int) -> tuple[ImageFreeConfig | None, TrainConfig | None]:
     if raw is None:
-        return None
+        return None, None
     raw = _fields(_ImageFreeSection, raw, "image_free")
-    fixed = {
-        "horizon": (samples.get("horizon", SampleConfig.horizon), "samples and seed fix it"),
-        "seed": (seed, "samples and seed fix it"),
-    }
-    return {"train": _config(_config_classes()["image_free"], raw.get("train"), "image_free.train", fixed)}
+    fixed = {"horizon": (samples.horizon, "samples.horizon sets it")}
+    model = _config(_config_classes()["image_free"], raw.get("model"), "image_free.model", fixed)
+    return model, _train(raw.get("train"), "image_free.train", seed)
 
 
 @dataclass(frozen=True)
@@ -613,10 +628,10 @@ _MODEL_FIXED = {
 
 
 # validates params only: no stage's output depends on the imports below (tests/pipeline/test_dvc_contract.py)
-def _model(raw: Any, samples: dict, runs: dict[str, RunParams]) -> dict:
-    """model: a vkt_model preset and its nested overrides, validated by building the VKTConfig of every run as
-    `pretrain.model_config` will (the run's variant and loss, samples' horizon and points), so a wrong model
-    field fails at load naming its params path (`model.vision.width`)."""
+def _model(raw: Any, samples: SampleConfig, runs: dict[str, RunParams]) -> VKTConfig:
+    """model: a vkt_model preset and its nested overrides, with samples' horizon, points and image size; checked
+    by building the VKTConfig of every run as `pretrain.model_config` will (the run's variant and loss), so a wrong
+    model field fails at load naming its params path (`model.vision.width`)."""
     from vkt_model.config import PRESETS, VKTConfig, preset
 
     _require(isinstance(raw, dict), "model", "a mapping: a preset and its overrides", raw)
@@ -633,29 +648,30 @@ def _model(raw: Any, samples: dict, runs: dict[str, RunParams]) -> dict:
     _check_types(VKTConfig, overrides, "model")
     owners = {name: f"model.{part}" for name, part in (("VisionConfig", "vision"), ("TextConfig", "text"))}
     owners |= {"LossConfig": "model.loss", "VKTConfig": "model"}  # the error's owner -> its params path
-    defaults = _config_classes()["samples"]()
-    shape = {
-        "horizon": samples.get("horizon", defaults.horizon),
-        "n_points": samples.get("n_points", defaults.n_points),
-    }
-    image_size = samples.get("image_size", defaults.image_size)
-    for variant, loss in sorted({(run.variant, run.loss) for run in runs.values()}, key=str) or [("vkt", None)]:
-        changes = dict(overrides, variant=variant, **shape)
-        changes["vision"] = {**changes.get("vision", {}), "image_size": image_size}
-        if variant == "bct":
-            changes["action_dims"] = (1,)
-        if loss is not None:
-            changes["loss"] = {**changes.get("loss", {}), "backend": loss}
-        try:
-            preset(name, **changes)
-        except (ValueError, TypeError) as err:
-            raise _named(err, owners) from err
-    return dict(raw)
+    changes = dict(overrides, horizon=samples.horizon, n_points=samples.n_points)
+    changes["vision"] = {**changes.get("vision", {}), "image_size": samples.image_size}
+    try:
+        model = preset(name, **changes)
+        for variant, loss in sorted({(run.variant, run.loss) for run in runs.values()}, key=str):
+            run_model(model, variant, loss, (1,))
+    except (ValueError, TypeError) as err:
+        raise _named(err, owners) from err
+    return model
+
+
+def run_model(model: VKTConfig, variant: str, loss: str | None, action_dims: tuple[int, ...]) -> VKTConfig:
+    """The network of a run: params' `model` with the run's variant, its loss backend (None: model.loss's) and,
+    for BCT, the action size of each of its environments."""
+    changes = {"variant": variant, "action_dims": action_dims if variant == "bct" else ()}
+    if loss is not None:
+        changes["loss"] = dataclasses.replace(model.loss, backend=loss)
+    return model.replace(**changes)
 
 
 @dataclass(frozen=True)
 class _ImageFreeSection:
-    train: dict  # vkt_heads.ImageFreeConfig fields but horizon and seed
+    model: dict = field(default_factory=dict)  # vkt_baselines.ImageFreeConfig fields but horizon
+    train: dict = field(default_factory=dict)  # vkt_train.TrainConfig fields but seed
 
 
 IMAGE_FREE = "image_free"  # policy names image_free-<environment>: the image-free baseline of each environment

@@ -8,9 +8,10 @@ Image-free baseline: its own weights (vkt_heads.image_free), no backbone.
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
 
+from vkt_baselines import ImageFreePolicy, load_image_free
 from vkt_chain.atomic_files import atomic_write
 from vkt_data import ActionNormalisation
 from vkt_heads import (
@@ -18,8 +19,6 @@ from vkt_heads import (
     DeployedPolicy,
     DeployedVKT,
     ExecutionConfig,
-    ImageFreePolicy,
-    load_image_free,
     paper_head,
 )
 from vkt_model import VisualKinematicsTransformer, VKTConfig
@@ -70,12 +69,10 @@ class LoadPolicy:
     """A picklable policy factory for the evaluators' worker processes: `LoadPolicy(folder)(env)`."""
 
     folder: str
-    execution: dict
+    execution: ExecutionConfig
 
     def __call__(self, env) -> DeployedPolicy | ImageFreePolicy:
-        known = {f.name for f in fields(ExecutionConfig)}
-        config = ExecutionConfig(**{k: v for k, v in self.execution.items() if k in known})
-        folder = Path(self.folder)
+        config, folder = self.execution, Path(self.folder)
         if json.loads((folder / POLICY_FILE).read_text())["method"] == IMAGE_FREE:
             return ImageFreePolicy(load_image_free(folder), config)
         return DeployedPolicy(build_model(folder), env.camera_names, config=config)

@@ -1,13 +1,16 @@
-"""Summaries over training seeds and evaluation runs: the mean, the standard deviation over runs, and a
-hierarchical percentile-bootstrap confidence interval that carries both sources of variance.
+"""Summaries over training seeds and evaluation episodes: the mean, the standard deviation over evaluation runs
+(what the paper reports), and a hierarchical percentile-bootstrap confidence interval that carries both the
+training and the evaluation variance.
 
 A cell's values come grouped by training seed (one policy trained again from another seed), each group holding
-that policy's evaluation runs. The bootstrap resamples training seeds with replacement, then each chosen seed's
-runs with replacement, and takes the mean of the seed means; the point estimate is the mean of the seed means
-(each seed weighs the same). With one training seed this is the plain bootstrap over runs, and it says nothing of
-training variance: `Summary.seeds` tells the tables to say so. `difference` bootstraps the gap between two cells
-the same way, each resampled on its own, so a comparison's interval that excludes zero is one the training and
-evaluation noise would rarely produce.
+that policy's evaluation samples: its episodes (a success of 0 or 1, a Calvin sequence's length) where the records
+give them, else its runs' values. The bootstrap resamples training seeds with replacement, then each chosen seed's
+samples with replacement, and takes the mean of the seed means; the point estimate is the mean of the seed means
+(each seed weighs the same). Episodes, not runs, are the second level: three runs of a few episodes each would
+give the interval three values to draw from. With one training seed this is the plain bootstrap over episodes,
+and it says nothing of training variance: `Summary.seeds` tells the tables to say so. `difference` bootstraps the
+gap between two cells the same way, each resampled on its own, so a comparison's interval that excludes zero is
+one the training and evaluation noise would rarely produce.
 """
 
 from __future__ import annotations
@@ -36,7 +39,7 @@ class Summary:
         return f"{mean:.{digits}f}" if self.runs == 1 else f"{mean:.{digits}f} $\\pm$ {std:.{digits}f}"
 
 
-Groups = Mapping[object, Sequence[float]]  # training seed -> its evaluation runs' values
+Groups = Mapping[object, Sequence[float]]  # training seed -> its evaluation samples (episodes, or runs)
 
 
 def _groups(values: Sequence[float] | Groups) -> list[np.ndarray]:
@@ -46,7 +49,7 @@ def _groups(values: Sequence[float] | Groups) -> list[np.ndarray]:
 
 
 def _resampled_means(groups: list[np.ndarray], rng: np.random.Generator, resamples: int) -> np.ndarray:
-    """`resamples` bootstrap means of the seed means: seeds drawn with replacement, then each one's runs."""
+    """`resamples` bootstrap means of the seed means: seeds drawn with replacement, then each one's samples."""
     chosen = rng.integers(0, len(groups), size=(resamples, len(groups)))
     seed_means = np.empty(chosen.shape)
     for s, g in enumerate(groups):  # every draw of seed s: a resample of its runs
@@ -55,21 +58,24 @@ def _resampled_means(groups: list[np.ndarray], rng: np.random.Generator, resampl
     return seed_means.mean(axis=1)
 
 
-def summarize(values: Sequence[float] | Groups, confidence: float = CONFIDENCE, resamples: int = RESAMPLES,
-              seed: int = 0) -> Summary:  # fmt: skip
-    """Mean over training seeds (a plain sequence: one seed's runs) with a hierarchical bootstrap interval."""
-    groups = _groups(values)
-    pooled = np.concatenate(groups) if groups else np.empty(0)
+def summarize(values: Sequence[float] | Groups, episodes: Groups | None = None, confidence: float = CONFIDENCE,
+              resamples: int = RESAMPLES, seed: int = 0) -> Summary:  # fmt: skip
+    """`values`: the runs' values (a plain sequence: one seed's) give the std and the counts; the mean and the
+    hierarchical bootstrap interval come from `episodes` (training seed -> its episodes' values) where given,
+    else from the runs."""
+    runs = _groups(values)
+    pooled = np.concatenate(runs) if runs else np.empty(0)
     if pooled.size == 0:
         return Summary(float("nan"), float("nan"), float("nan"), float("nan"), 0, 0)
-    mean = float(np.mean([g.mean() for g in groups]))
     std = float(pooled.std(ddof=1)) if pooled.size > 1 else 0.0
-    if pooled.size == 1:
+    groups = _groups(episodes) if episodes else runs
+    mean = float(np.mean([g.mean() for g in groups]))
+    if sum(g.size for g in groups) == 1:
         return Summary(mean, std, mean, mean, 1, 1)
     means = _resampled_means(groups, np.random.default_rng(seed), resamples)
     alpha = (1 - confidence) / 2
     low, high = np.quantile(means, [alpha, 1 - alpha])
-    return Summary(mean, std, float(low), float(high), int(pooled.size), len(groups))
+    return Summary(mean, std, float(low), float(high), int(pooled.size), len(runs))
 
 
 @dataclass(frozen=True)

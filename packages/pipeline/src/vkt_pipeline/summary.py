@@ -1,9 +1,10 @@
 """reports/SUMMARY.md: every number the tables hold, beside the paper's, with its spread and a bootstrap interval.
 
 Each measured cell is the mean over training seeds ± the standard deviation over evaluation runs, with a 95%
-hierarchical bootstrap interval (training seeds, then their runs: `vkt_pipeline.statistics`; "runs only" where
-one seed was trained) and the number of seeds and runs; Open-X L1s are over validation samples instead. The
-image-free reference (joints and instruction, no image) stands beside every success rate.
+hierarchical bootstrap interval (training seeds, then their evaluation episodes: `vkt_pipeline.statistics`; "one
+seed" where one seed was trained, so the interval holds no training variance) and the number of seeds and runs;
+Open-X L1s are over validation samples instead. The image-free reference (joints and instruction, no image)
+stands beside every success rate.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ def _cells(s: Summary, scale: float) -> list[str]:
     interval = f"[{s.low * scale:.{digits}f}, {s.high * scale:.{digits}f}]"
     return [
         f"{s.mean * scale:.{digits}f} ± {s.std * scale:.{digits}f}",
-        interval + (" (runs only)" if s.seeds == 1 else ""),
+        interval + (" (one seed)" if s.seeds == 1 else ""),
         f"{s.seeds} × {s.runs // s.seeds}" if s.runs % s.seeds == 0 else f"{s.seeds} seeds, {s.runs} runs",
     ]
 
@@ -228,7 +229,7 @@ def comparisons(results: Results) -> list[str]:
     for (first, second, both), a, b in pairs:
         for env in ("calvin", "rlbench", "aloha"):
             ours, scale = PAPER_ENVS[env], SCALE[env]
-            gap = difference(*(results.values(on(ours, side), headline(ours)) for side in (a, b)))
+            gap = difference(*(results.samples(on(ours, side), headline(ours)) for side in (a, b)))
             if gap is None:
                 continue
             digits = 2 if scale == 1.0 else 1
@@ -256,8 +257,9 @@ def summary_markdown(
         f"# Reproduction summary ({profile} profile)",
         "",
         "Every measured number beside the paper's: the mean over training seeds ± the standard deviation over",
-        'evaluation runs, a 95% hierarchical bootstrap interval (training seeds, then their runs; "runs only" where',
-        f"one seed was trained), and the numbers of seeds and runs. {UNITS}",
+        "evaluation runs, a 95% hierarchical bootstrap interval (training seeds, then their evaluation episodes;",
+        '"one seed" where one seed was trained, so it holds no training variance), and the numbers of seeds and',
+        f"runs. {UNITS}",
         "The image-free reference sees joints and the instruction, never an image: a policy no better than it has",
         "not shown that it used vision.",
         "",

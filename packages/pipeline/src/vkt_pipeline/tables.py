@@ -1,6 +1,7 @@
 """The paper's tables as LaTeX (booktabs), from results/results.csv, each measured number beside the paper's.
 
-Cells are mean +- standard deviation over evaluation runs; "--" where the profile did not run that policy. The
+Cells are mean +- standard deviation over evaluation runs (results.csv; the intervals of SUMMARY.md resample the
+episodes of episodes.csv); "--" where the profile did not run that policy. The
 paper's environments map to ours: RLBench -> Meta-World (17 tasks), Calvin -> the Calvin-protocol tabletop,
 ALOHA -> gym-aloha, the real Kuka -> the PyBullet Kuka. Baselines the paper only cites are marked as cited.
 Each table is a `table` float for `\\input` in a document that loads booktabs and graphicx: a tabular wider than the
@@ -24,22 +25,46 @@ TITLES = {
 SCALE = {"calvin": 1.0, "rlbench": 100.0, "aloha": 100.0}  # our success rates are fractions
 
 
+def _read(path: Path) -> list[dict]:
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
 class Results:
+    """results.csv (one row per policy, run, metric and task) and, where the aggregate stage wrote it beside,
+    episodes.csv (one row per episode)."""
+
     def __init__(self, path: Path):
-        with open(path, newline="") as f:
-            self.rows = list(csv.DictReader(f))
+        self.rows = _read(path)
+        episodes = Path(path).with_name("episodes.csv")
+        self.episode_rows = _read(episodes) if episodes.is_file() else []
 
     def summary(self, select: Callable[[dict], bool], metric: str, task: str = "") -> Summary:
-        """The selected rows' values, grouped by training seed (`statistics.summarize`)."""
-        return summarize(self.values(select, metric, task))
+        """The selected runs' values and, where there are any, their episodes', grouped by training seed
+        (`statistics.summarize`: the std over runs, the interval over seeds then episodes)."""
+        return summarize(self.values(select, metric, task), self.episodes(select, metric, task))
 
     def values(self, select: Callable[[dict], bool], metric: str, task: str = "") -> dict[str, list[float]]:
-        """Training seed -> the values of the selected rows with that seed."""
-        groups: dict[str, list[float]] = {}
-        for r in self.rows:
-            if r["metric"] == metric and r["task"] == task and select(r):
-                groups.setdefault(r["train_seed"], []).append(float(r["value"]))
-        return groups
+        """Training seed -> the values of the selected runs with that seed."""
+        return _grouped(r for r in self.rows if r["metric"] == metric and r["task"] == task and select(r))
+
+    def episodes(self, select: Callable[[dict], bool], metric: str, task: str = "") -> dict[str, list[float]]:
+        """Training seed -> the values of the selected episodes under `metric`: those of `task`, or all of them for
+        the headline (task ""). Empty where the records have no episodes for it (Calvin's per-step success
+        rates, Kuka's per-object ones): their intervals resample runs."""
+        chosen = (r for r in self.episode_rows if r["metric"] == metric and task in ("", r["task"]) and select(r))
+        return _grouped(chosen)
+
+    def samples(self, select: Callable[[dict], bool], metric: str, task: str = "") -> dict[str, list[float]]:
+        """What the intervals resample within each training seed: the episodes where there are any, else runs."""
+        return self.episodes(select, metric, task) or self.values(select, metric, task)
+
+
+def _grouped(rows) -> dict[str, list[float]]:
+    groups: dict[str, list[float]] = {}
+    for r in rows:
+        groups.setdefault(r["train_seed"], []).append(float(r["value"]))
+    return groups
 
 
 def headline(env: str) -> str:
@@ -98,7 +123,7 @@ def booktabs(caption: str, label: str, header: list[str], body: list[list[str]],
     """A table float; LaTeX numbers it, so captions carry no number (the paper's own number is named in words).
     A caption whose table marks a cell of one training seed says what the mark means."""
     if any(ONE_SEED in cell for row in body for cell in row):
-        caption += f" {ONE_SEED}: one training seed, so the spread is over evaluation runs only."
+        caption += f" {ONE_SEED}: one training seed, so the spread holds no training variance."
     lines = [
         "\\begin{table}[t]\\centering",
         f"\\caption{{{caption}}}\\label{{{label}}}",

@@ -53,3 +53,4 @@ def openx_record(dataset: str) -> Path:
 
 
 RESULTS_CSV = RESULTS / "results.csv"
+EPISODES_CSV = RESULTS / "episodes.csv"  # beside it: one row per evaluated episode, the intervals' samples

@@ -63,14 +63,24 @@ def record_dataset(env, tasks=(), demos_per_task: int = 10, seed: int = 0, n_poi
 
 def evaluate_protocol(make_env, make_policy, tasks, episodes: int, start_seed: int, workers=None, max_steps=None):
     """Calvin's protocol: `episodes` 5-task sequences sampled with seed `start_seed`, a sequence stops at its first
-    failure; success rate at each sequence step, average length, per-task success."""
+        failure; success rate at each sequence step, average length, per-task success, and every sequence (its scene
+    seed, tasks, successes and completed length)."""
     from vkt_envs.calvin.sequence_eval import evaluate_sequences, summarize
     from vkt_envs.calvin.sequences import sample_sequences
 
     results = evaluate_sequences(make_env, make_policy, sample_sequences(episodes, seed=start_seed), workers, max_steps)
     summary = summarize(results)
     per_task = {task: entry["rate"] for task, entry in summary["per_task"].items()}
-    return {"metric": "average_length", "value": summary["average_length"], **summary, "per_task": per_task}
+    sequences = [
+        {"seed": r.seed, "tasks": list(r.tasks), "successes": list(r.successes), "length": r.length} for r in results
+    ]
+    return {
+        "metric": "average_length",
+        "value": summary["average_length"],
+        **summary,
+        "per_task": per_task,
+        "episodes": sequences,
+    }
 
 
 ENVIRONMENT = Environment("calvin", make_env, make_expert, evaluate_protocol, record_dataset)

@@ -1,4 +1,6 @@
-"""Stage `aggregate`: every evaluation record -> results/results.csv, one row per (policy, run, metric, task).
+"""Stage `aggregate`: every evaluation record -> results/results.csv, one row per (policy, run, metric, task), and
+results/episodes.csv, one row per evaluated episode (the same columns; value: its success, 0 or 1, or a Calvin
+sequence's completed length; task: the episode's own), from which the tables' intervals resample.
 
 Columns say what each policy is (method, variant, general or specialized agent, chain, loss, forecast targets,
 data fraction, backbone step), so tables select rows by meaning, not by name. `targets` is the run's override of
@@ -22,7 +24,7 @@ from pathlib import Path
 from vkt_chain.atomic_files import atomic_write
 from vkt_envs.evaluation import read_record
 from vkt_pipeline.params import IMAGE_FREE, Params, PolicyParams
-from vkt_pipeline.workspace import RESULTS_CSV, eval_record, pretrain_dir
+from vkt_pipeline.workspace import EPISODES_CSV, RESULTS_CSV, eval_record, pretrain_dir
 
 COLUMNS = (
     "policy", "method", "variant", "agent", "chain", "loss", "targets", "backbone_step", "data_fraction", "train_seed",
@@ -34,18 +36,13 @@ BCT_LOSS = "l1 (actions)"  # BCT's objective: L1 on its (normalised) actions; it
 def backbone_loss(params: Params, policy: PolicyParams) -> str:
     """The loss the policy's backbone trained with: BCT's L1 on actions, else the chain loss backend. Read from the
     model config its pretraining record holds (checkpoint.json of the checkpoint the policy uses: its
-    `backbone_step`, else the last); without one on disk, resolved from params as `pretrain.model_config` does
-    (the run's `loss`, else model.loss.backend, else the model preset's own)."""
+    `backbone_step`, else the last); without one on disk, params': the run's `loss`, else model.loss.backend."""
     model = _pretrained_model(pretrain_dir(policy.backbone), policy.backbone_step)
     if model is not None:
         variant, backend = model["variant"], model["loss"]["backend"]
     else:
         run = params.runs[policy.backbone]
-        variant, backend = run.variant, run.loss or params.model.get("loss", {}).get("backend")
-        if backend is None and variant != "bct":
-            from vkt_model.config import preset
-
-            backend = preset(params.model.get("preset", "default")).loss.backend
+        variant, backend = run.variant, run.loss or params.model.loss.backend
     return BCT_LOSS if variant == "bct" else str(backend)
 
 
@@ -102,8 +99,26 @@ def record_rows(record: dict, columns: dict) -> list[dict]:
     return rows
 
 
+def episode_rows(record: dict, columns: dict) -> list[dict]:
+    """One row per episode of the record under its headline metric: a Calvin sequence's length, else a success."""
+    base = {**columns, "run": record["run"], "metric": record["metric"]}
+    length = record["metric"] == "average_length"
+    return [
+        {**base, "task": e.get("task", ""), "value": e["length"] if length else float(e["success"])}
+        for e in record.get("episodes", [])
+    ]
+
+
+def _write_csv(path: Path, rows: list[dict]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_write(path, newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=COLUMNS)
+        writer.writeheader()
+        writer.writerows(rows)
+
+
 def aggregate(params: Params) -> int:
-    rows = []
+    rows, episodes = [], []
     for name in [*params.policies, *params.image_free_policies]:
         columns = policy_columns(params, name)
         for run in range(params.environments[params.policy_env(name)].eval_runs):
@@ -113,13 +128,11 @@ def aggregate(params: Params) -> int:
             record = read_record(path)
             try:
                 rows.extend(record_rows(record, columns))
+                episodes.extend(episode_rows(record, columns))
             except (KeyError, TypeError, ValueError) as err:
                 raise ValueError(f"{path}: not an evaluation record ({type(err).__name__}: {err})") from err
-    RESULTS_CSV.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_write(RESULTS_CSV, newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=COLUMNS)
-        writer.writeheader()
-        writer.writerows(rows)
+    _write_csv(RESULTS_CSV, rows)
+    _write_csv(EPISODES_CSV, episodes)
     headline = {}
     for row in rows:
         if row["task"] == "" and not row["metric"].startswith("success_step"):

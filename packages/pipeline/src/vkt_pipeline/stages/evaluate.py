@@ -77,7 +77,7 @@ def evaluate(
 def evaluation_settings(params: Params, policy_name: str) -> dict:
     """What the runs of results/eval/<policy_name> are made from, as JSON gives it back."""
     settings = {
-        "execution": params.execution,
+        "execution": asdict(params.execution),
         "environment": asdict(params.environments[params.policy_env(policy_name)]),
         "policy": policy_digest(policy_dir(policy_name)),
     }

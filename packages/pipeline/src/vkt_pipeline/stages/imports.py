@@ -32,7 +32,7 @@ def import_named(params: Params, name: str, fresh: bool = False, restart_if_chan
     """data/imported/<name>/ from params imports.<name>; returns the number of episodes it holds."""
     if name not in params.imports:
         raise ValueError(f"unknown imported dataset {name!r}; params.yaml imports {sorted(params.imports)}")
-    return import_entry(params.imports[name], name, params.sample_setting("n_points"), fresh, restart_if_changed)
+    return import_entry(params.imports[name], name, params.samples.n_points, fresh, restart_if_changed)
 
 
 def import_entry(

@@ -129,7 +129,7 @@ def openx_prepare(params: Params, name: str) -> dict[str, int]:
             visible=visible,
             actions=episode.actions[steps],
         )
-    n_points = params.sample_setting("n_points")
+    n_points = params.samples.n_points
     for split in SPLITS:
         import_keypoints(root / "annotations" / split, root / split, n_points=n_points)
     counts = {split: len(EpisodeStore(root / split)) for split in SPLITS}

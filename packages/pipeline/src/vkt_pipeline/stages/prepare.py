@@ -32,7 +32,7 @@ def recording_settings(params: Params, env_name: str) -> dict:
     the environment's entry but its eval_* fields. (A changed evaluation setting then records the same episodes
     and the same record, so DVC sees data/<env> unchanged and trains nothing again.)"""
     environment = {k: v for k, v in asdict(params.environments[env_name]).items() if not k.startswith("eval_")}
-    settings = {"seed": params.seed, "n_points": params.sample_setting("n_points"), "environment": environment}
+    settings = {"seed": params.seed, "n_points": params.samples.n_points, "environment": environment}
     return json.loads(json.dumps(settings))
 
 

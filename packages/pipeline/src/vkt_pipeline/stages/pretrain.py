@@ -15,13 +15,13 @@ from __future__ import annotations
 import json
 import logging
 from collections.abc import Callable
-from dataclasses import asdict, fields
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import TypeVar
 
-from vkt_data import AugmentConfig, ChainAugmentation, ChainSamples, EpisodeStore, InstructionTokens, SampleConfig
-from vkt_model import VKTConfig, preset
-from vkt_pipeline.params import Params, RunParams
+from vkt_data import ChainAugmentation, ChainSamples, EpisodeStore, InstructionTokens, SampleConfig
+from vkt_model import VKTConfig
+from vkt_pipeline.params import Params, RunParams, run_model
 from vkt_pipeline.workspace import IMPORT_RECORD, data_dir, imported_dir, pretrain_dir
 from vkt_train import ResumeMismatch, TrainConfig, latest_checkpoint
 from vkt_train.pretraining import pretrain as pretrain_backbone
@@ -34,11 +34,7 @@ PREPARE_RECORD = "prepare.json"  # stages.prepare.RECORD (not imported: this sta
 def sample_config(params: Params, env: str, chain: str = "full", targets: str | None = None) -> SampleConfig:
     """The sample layout of one environment: samples, its forecast targets (or the run's), and the chain variant
     (chains are rendered again from joints and cameras; data without a robot model keeps its stored chains)."""
-    known = {f.name for f in fields(SampleConfig)} - {"targets", "chain"}
-    unknown = sorted(set(params.samples) - known)
-    if unknown:
-        raise ValueError(f"params samples.{unknown[0]}: no such field (expected some of {sorted(known)})")
-    return SampleConfig(**params.samples, chain=chain, targets=targets or params.targets[env])
+    return replace(params.samples, chain=chain, targets=targets or params.targets[env])
 
 
 def data_folder(params: Params, env: str) -> Path:
@@ -48,8 +44,8 @@ def data_folder(params: Params, env: str) -> Path:
 
 def augmentation(params: Params, env: str) -> ChainAugmentation | None:
     """The 2D image augmentation of pretrain.augment.<env>, or None when the environment is not augmented."""
-    settings = params.augment.get(env)
-    return ChainAugmentation(AugmentConfig(**settings)) if settings is not None else None
+    config = params.augment.get(env)
+    return ChainAugmentation(config) if config is not None else None
 
 
 def datasets(
@@ -99,24 +95,16 @@ def check_actions(params: Params, run_name: str, samples: list[ChainSamples]) ->
 
 
 def model_config(params: Params, run: RunParams, samples: list[ChainSamples]) -> VKTConfig:
-    """params.model (a preset and its overrides) with what the run and the data fix: the variant, the horizon,
-    the points per chain, the vision tower's input size (samples.image_size), BCT's action sizes and the loss
-    backend of the ablation."""
-    overrides = {k: v for k, v in params.model.items() if k != "preset"}
-    overrides |= {"variant": run.variant, "horizon": samples[0].config.horizon, "n_points": samples[0].config.n_points}
-    overrides["vision"] = {**overrides.get("vision", {}), "image_size": samples[0].config.image_size}
-    if run.variant == "bct":
-        overrides["action_dims"] = tuple(int(d.actions_per_episode[0].shape[-1]) for d in samples)
-    if run.loss is not None:
-        overrides["loss"] = {**overrides.get("loss", {}), "backend": run.loss}
-    return preset(params.model.get("preset", "default"), **overrides)
+    """params.model (its preset, overrides and samples' sizes) with what the run and its data fix: the variant,
+    the loss backend of the ablation and BCT's action size per environment."""
+    bct = run.variant == "bct"
+    action_dims = tuple(int(d.actions_per_episode[0].shape[-1]) for d in samples) if bct else ()
+    return run_model(params.model, run.variant, run.loss, action_dims)
 
 
-def train_config(values: dict, seed: int, **changes) -> TrainConfig:
-    values = {**values, **{k: v for k, v in changes.items() if v is not None}, "seed": seed}
-    if "keep_steps" in values:
-        values["keep_steps"] = tuple(values["keep_steps"])
-    return TrainConfig(**values)
+def train_config(config: TrainConfig, seed: int, steps: int | None = None) -> TrainConfig:
+    """A params training section with a run's training seed and, where it sets them, its own steps."""
+    return replace(config, seed=seed, steps=steps or config.steps)
 
 
 def data_settings(params: Params, envs: tuple[str, ...]) -> dict:

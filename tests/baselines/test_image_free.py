@@ -1,9 +1,11 @@
-"""The image-free baseline: it learns an action rule of joint state and instruction, saves and loads exactly, is
-deterministic, acts in an environment without looking at images, and names what is wrong with its inputs."""
+"""The image-free baseline: it learns an action rule of joint state and instruction through the shared trainer,
+saves and loads exactly, resumes, is deterministic, acts in an environment without looking at images, and names
+what is wrong with its inputs."""
 
 from __future__ import annotations
 
 import json
+import shutil
 import sys
 from pathlib import Path
 
@@ -11,26 +13,29 @@ import numpy as np
 import pytest
 import torch
 
-from vkt_data import Episode, EpisodeStore, Segment, write_episode
-from vkt_envs.evaluation import rollout
-from vkt_envs.protocols import Observation
-from vkt_heads import (
-    ExecutionConfig,
+from vkt_baselines import (
     ImageFreeConfig,
     ImageFreeModel,
     ImageFreePolicy,
     fit_image_free,
-    image_free_data,
+    image_free,
     image_free_metadata,
+    image_free_samples,
     load_image_free,
 )
+from vkt_data import Episode, EpisodeStore, Segment, write_episode
+from vkt_envs.evaluation import rollout
+from vkt_envs.protocols import Observation
+from vkt_heads import ExecutionConfig
+from vkt_train import TrainConfig
 
 sys.path.insert(0, str(Path(__file__).parents[1] / "envs"))
 from toy_env import ToyReach, write_robot
 
 TASKS = ("open the drawer", "press the button")
 J, S, HORIZON = 4, 20, 4
-CONFIG = ImageFreeConfig(horizon=HORIZON, hidden=64, layers=2, steps=1500, batch_size=128, lr=3e-3)
+CONFIG = ImageFreeConfig(horizon=HORIZON, hidden=64, layers=2)
+TRAINING = TrainConfig(steps=1500, batch_size=128, lr=3e-3, warmup_steps=0, grad_clip=None, checkpoint_every=500)
 
 
 def _rules() -> dict[str, tuple[np.ndarray, np.ndarray]]:
@@ -98,13 +103,13 @@ def fitted(train_store, tmp_path_factory) -> tuple[ImageFreeModel, Path]:
     threads = torch.get_num_threads()
     torch.set_num_threads(1)  # module fixtures run before the per-test one; two threads thrash on a shared machine
     try:
-        return fit_image_free([train_store], CONFIG, run), run
+        return fit_image_free(image_free_samples([train_store], HORIZON), CONFIG, TRAINING, run), run
     finally:
         torch.set_num_threads(threads)
 
 
 def test_the_data_follows_the_segments_and_clamps_the_next_actions_at_the_episode_end(train_store):
-    data = image_free_data(train_store, HORIZON)
+    data = image_free_samples(train_store, HORIZON)
     assert data.vocabulary == TASKS  # "play freely" covers no step: every play step has a segment
     assert data.joints.shape == (18 * S, J) and data.actions.shape == (18 * S, HORIZON, J)
     play = 16 * S  # the first play episode: first half one task, second half the other
@@ -116,8 +121,8 @@ def test_the_data_follows_the_segments_and_clamps_the_next_actions_at_the_episod
 
 def test_the_fitted_model_learns_the_rule_far_better_than_the_mean_action(fitted, train_store, tmp_path):
     model, run = fitted
-    held_out = image_free_data(make_store(tmp_path / "held_out", range(100, 108)), HORIZON)
-    train = image_free_data(train_store, HORIZON)
+    held_out = image_free_samples(make_store(tmp_path / "held_out", range(100, 108)), HORIZON)
+    train = image_free_samples(train_store, HORIZON)
     ids = torch.tensor([model.instruction_id(held_out.vocabulary[i]) for i in held_out.instructions])
     with torch.no_grad():
         predicted = model(held_out.joints, ids)
@@ -134,26 +139,45 @@ def test_the_fitted_model_learns_the_rule_far_better_than_the_mean_action(fitted
     meta = image_free_metadata(run)
     assert meta["vocabulary"] == list(TASKS) and meta["joint_count"] == J and meta["action_size"] == J
     assert meta["config"]["horizon"] == HORIZON and meta["samples"] == 18 * S
-    curve = [loss for _, loss in meta["loss_curve"]]
-    assert len(curve) == 100 and curve[-1] < 0.25 * curve[0]
+    curve = [row["loss"] for row in json.loads((run / "metrics.json").read_text())]  # the trainer's log
+    assert len(curve) == TRAINING.steps // TRAINING.log_every and curve[-1] < 0.25 * curve[0]
     assert meta["final_loss"] < 0.25 * curve[0]
 
 
-def test_save_and_load_round_trip_and_the_same_seed_gives_the_same_model(fitted, train_store, tmp_path):
+def test_save_and_load_round_trip_the_same_seed_gives_the_same_model_and_a_kill_resumes(
+    fitted, train_store, tmp_path, monkeypatch
+):
     model, run = fitted
     loaded = load_image_free(run)
     q, ids = torch.randn(32, J), torch.randint(0, 2, (32,))
     with torch.no_grad():
         assert torch.equal(model(q, ids), loaded(q, ids))
-    assert loaded.vocabulary == TASKS and loaded.config == CONFIG
-    quick = ImageFreeConfig(horizon=HORIZON, hidden=32, layers=2, steps=60, batch_size=64, seed=7)
-    first = fit_image_free(train_store, quick, tmp_path / "a")
-    second = fit_image_free(train_store, quick, tmp_path / "b")
-    other = fit_image_free(train_store, ImageFreeConfig(**{**vars(quick), "seed": 8}), tmp_path / "c")
+    assert loaded.vocabulary == TASKS and loaded.config == CONFIG and loaded.normalisation == model.normalisation
+    data, quick = image_free_samples(train_store, HORIZON), ImageFreeConfig(horizon=HORIZON, hidden=32, layers=2)
+    training = TrainConfig(steps=60, batch_size=64, seed=7, checkpoint_every=20, log_every=10)
+    first = fit_image_free(data, quick, training, tmp_path / "a")
+    second = fit_image_free(data, quick, training, tmp_path / "b")
+    other = fit_image_free(data, quick, TrainConfig(**{**vars(training), "seed": 8}), tmp_path / "c")
     for name, value in first.state_dict().items():
         assert torch.equal(value, second.state_dict()[name]), name
-    assert image_free_metadata(tmp_path / "a")["loss_curve"] == image_free_metadata(tmp_path / "b")["loss_curve"]
     assert not torch.equal(first.mlp[0].weight, other.mlp[0].weight)
+    # killed at step 30 and started again: it resumes from its checkpoint and ends with the same weights
+    calls, loss = [], image_free.image_free_loss
+
+    def killed_at_step_30(model, batch):
+        calls.append(1)
+        if len(calls) > 30:
+            raise KeyboardInterrupt  # as a kill would: mid-run, after the checkpoint of step 20
+        return loss(model, batch)
+
+    monkeypatch.setattr(image_free, "image_free_loss", killed_at_step_30)
+    with pytest.raises(KeyboardInterrupt):
+        fit_image_free(data, quick, training, tmp_path / "killed")
+    monkeypatch.undo()
+    assert not (tmp_path / "killed" / "image_free.json").exists()  # an unfinished fit is no baseline
+    resumed = fit_image_free(data, quick, training, tmp_path / "killed")
+    for name, value in first.state_dict().items():
+        assert torch.equal(value, resumed.state_dict()[name]), name
 
 
 def test_loading_refuses_a_missing_or_mismatched_save(fitted, tmp_path):
@@ -161,11 +185,10 @@ def test_loading_refuses_a_missing_or_mismatched_save(fitted, tmp_path):
         load_image_free(tmp_path)
     _, run = fitted
     copy = tmp_path / "copy"
-    copy.mkdir()
-    (copy / "model.safetensors").write_bytes((run / "model.safetensors").read_bytes())
+    shutil.copytree(run, copy)
     meta = json.loads((run / "image_free.json").read_text())
-    (copy / "image_free.json").write_text(json.dumps(dict(meta, weights_sha256="0" * 64)))
-    with pytest.raises(ValueError, match="does not match"):
+    (copy / "image_free.json").write_text(json.dumps(dict(meta, joint_count=J + 1)))
+    with pytest.raises(ValueError, match="joint_mean"):  # the weights are not this model's
         load_image_free(copy)
     assert not list(run.glob(".*"))  # no temporary file left behind
 
@@ -219,21 +242,23 @@ def test_clear_errors_for_instructions_joints_and_datasets(tmp_path):
         policy.act(Observation({}, {}, np.zeros(3), TASKS[1], 0))
     with pytest.raises(ValueError, match="execute=4 exceeds the model's horizon T=3"):
         ImageFreePolicy(model, ExecutionConfig(execute=4))
-    for bad in ({"horizon": 0}, {"steps": -1}, {"lr": 0.0}, {"hidden": 2.5}):
+    for bad in ({"horizon": 0}, {"layers": -1}, {"hidden": 2.5}):
         with pytest.raises(ValueError, match=f"ImageFreeConfig.{next(iter(bad))}"):
             ImageFreeConfig(**bad)
     empty = tmp_path / "empty"
     empty.mkdir()
     with pytest.raises(ValueError, match="holds no episodes"):
-        fit_image_free(EpisodeStore(empty), CONFIG, tmp_path / "run")
+        image_free_samples(EpisodeStore(empty), HORIZON)
     with pytest.raises(ValueError, match="no dataset given"):
-        fit_image_free([], CONFIG, tmp_path / "run")
+        image_free_samples([], HORIZON)
     four, three = make_store(tmp_path / "four", [0]), make_store(tmp_path / "three", [1], actions=3)
     with pytest.raises(ValueError, match=r"action size 3, but episode 0 of .*four has 4 joints and action size 4"):
-        fit_image_free([four, three], CONFIG, tmp_path / "run")
+        image_free_samples([four, three], HORIZON)
     other = tmp_path / "five_joints"
     episode = rule_episode(2, [TASKS[0]])
     write_episode(other, 0, Episode(**{**vars(episode), "joint_positions": np.zeros((S, 5))}))
     with pytest.raises(ValueError, match="has 5 joints"):
-        fit_image_free([four, EpisodeStore(other)], CONFIG, tmp_path / "run")
+        image_free_samples([four, EpisodeStore(other)], HORIZON)
+    with pytest.raises(ValueError, match=r"the config's horizon is 3; make them with image_free_samples\(stores, 3\)"):
+        fit_image_free(image_free_samples(four, HORIZON), ImageFreeConfig(horizon=3), TRAINING, tmp_path / "run")
     assert not (tmp_path / "run").exists()

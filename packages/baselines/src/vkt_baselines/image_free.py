@@ -4,29 +4,25 @@ At CPU scale an image-free policy can match small vision policies (README: the i
 positive controls), so the reports show one beside every success rate: a vision policy that does no better has
 not used vision.
 
-    model = fit_image_free([EpisodeStore("data/metaworld")], ImageFreeConfig(horizon=10), "runs/image_free/metaworld")
-    policy = ImageFreePolicy(load_image_free("runs/image_free/metaworld"), ExecutionConfig(execute=5))
-
 Inputs: the joint positions (J,) of an `Observation` (the proprio state the episodes store; the image-free stand-in
 for "end-effector state") and a learned embedding of the instruction, from the vocabulary of the instructions seen
 in training (per step, through segments, for play data); an unseen phrasing maps to the known instruction that
 shares the most words with it. Output: the actions at steps t, t+1, ..., t+T-1 (those executed from step t
-on), clamped at the episode's end as `vkt_data.samples.action_steps` does. Joint positions and actions are
-z-normalised with the training statistics (the actions as every policy's are: `vkt_data.normalisation`), which
-the model keeps as buffers, so it deploys as one object.
+on), clamped at the episode's end as `vkt_data.samples.action_steps` does. Joint positions are z-normalised with
+the training statistics (buffers of the model); actions as every policy's are (`vkt_data.ActionNormalisation`,
+saved beside the checkpoints as a head's is).
 
-Training is behaviour cloning (L1 on the z-normalised actions, AdamW, cosine decay), all in memory: only
-joint positions, actions and instructions are read, never images. The run folder gets `model.safetensors` and
-`image_free.json` (config, vocabulary, sizes, losses, the weights' SHA-256), each written to a temporary file and
-renamed; `load_image_free` checks that the two belong together.
+Training is behaviour cloning, L1 on the z-normalised actions, through `vkt_train.train` like every other network
+here: its optimiser and schedule, checkpoints, resume and non-finite guards. The run folder holds the trainer's
+checkpoints and metrics, `normalisation.json`, and `image_free.json` (the model's config, vocabulary and sizes,
+the data it was fitted on, the final losses), written last and atomically: a folder without it is a fit that
+has not finished.
 """
 
 from __future__ import annotations
 
-import hashlib
 import json
 import logging
-import math
 import re
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
@@ -35,22 +31,21 @@ from pathlib import Path
 import numpy as np
 import torch
 import torch.nn.functional as F
-from safetensors.torch import save_file
 from torch import nn
-from tqdm import tqdm
+from torch.utils.data import Dataset
 
-from vkt_chain.atomic_files import atomic_path, atomic_write
+from vkt_chain.atomic_files import atomic_write
 from vkt_data.episode import instruction_at
-from vkt_data.normalisation import action_statistics
+from vkt_data.normalisation import ActionNormalisation
 from vkt_data.samples import action_steps
 from vkt_data.store import EpisodeStore
 from vkt_envs.protocols import Observation
 from vkt_heads.policy import ActionExecution, ExecutionConfig
-from vkt_train.checkpoint import load_weights
+from vkt_train import TrainConfig, latest_checkpoint, load_weights, train
 
 log = logging.getLogger(__name__)
 
-WEIGHTS, METADATA = "model.safetensors", "image_free.json"
+METADATA = "image_free.json"
 _MIN_STD = 1e-6  # a joint that never moves is only centred
 
 
@@ -59,29 +54,25 @@ class ImageFreeConfig:
     horizon: int = 10  # T: actions predicted per call
     hidden: int = 256  # width of the MLP and of the instruction embedding
     layers: int = 3  # hidden layers of the MLP
-    steps: int = 3000  # optimiser steps
-    batch_size: int = 256
-    lr: float = 1e-3  # peak learning rate, decayed to 0 with a cosine
-    weight_decay: float = 1e-4
-    seed: int = 0
 
     def __post_init__(self) -> None:
-        for name in ("horizon", "hidden", "layers", "steps", "batch_size"):
+        for name in ("horizon", "hidden", "layers"):
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                 raise ValueError(f"ImageFreeConfig.{name} must be an integer of at least 1, got {value!r}")
-        if not (isinstance(self.lr, int | float) and math.isfinite(self.lr) and self.lr > 0):
-            raise ValueError(f"ImageFreeConfig.lr must be a positive number, got {self.lr!r}")
-        if not (isinstance(self.weight_decay, int | float) and self.weight_decay >= 0):
-            raise ValueError(f"ImageFreeConfig.weight_decay must be non-negative, got {self.weight_decay!r}")
-        if not isinstance(self.seed, int) or isinstance(self.seed, bool):
-            raise ValueError(f"ImageFreeConfig.seed must be an integer, got {self.seed!r}")
 
 
 class ImageFreeModel(nn.Module):
     """(joint positions (B, J), instruction ids (B,)) -> actions (B, T, A), in the environment's action units."""
 
-    def __init__(self, config: ImageFreeConfig, vocabulary: Sequence[str], joint_count: int, action_size: int):
+    def __init__(
+        self,
+        config: ImageFreeConfig,
+        vocabulary: Sequence[str],
+        joint_count: int,
+        action_size: int,
+        normalisation: ActionNormalisation | None = None,
+    ):
         super().__init__()
         if not vocabulary:
             raise ValueError("ImageFreeModel needs at least one instruction in its vocabulary")
@@ -93,6 +84,8 @@ class ImageFreeModel(nn.Module):
             )
         self.config, self.vocabulary = config, tuple(vocabulary)
         self.joint_count, self.action_size = int(joint_count), int(action_size)
+        # the action units: one environment's (env_id 0); without one, the identity
+        self.normalisation = normalisation or ActionNormalisation(((0.0,) * action_size,), ((1.0,) * action_size,))
         self._ids = {text: i for i, text in enumerate(self.vocabulary)}
         self.embedding = nn.Embedding(len(self.vocabulary), config.hidden)
         width, blocks = joint_count + config.hidden, []
@@ -102,8 +95,6 @@ class ImageFreeModel(nn.Module):
         self.mlp = nn.Sequential(*blocks, nn.Linear(width, config.horizon * action_size))
         self.register_buffer("joint_mean", torch.zeros(joint_count))
         self.register_buffer("joint_std", torch.ones(joint_count))
-        self.register_buffer("action_mean", torch.zeros(action_size))
-        self.register_buffer("action_std", torch.ones(action_size))
 
     def instruction_id(self, instruction: str) -> int:
         """The vocabulary index of `instruction`; an unseen phrasing (Calvin samples one of several per task)
@@ -120,14 +111,10 @@ class ImageFreeModel(nn.Module):
             )
         return best
 
-    def set_statistics(self, joints: torch.Tensor, actions: torch.Tensor) -> None:
-        """Normalisation statistics from training joint positions (N, J) and recorded actions (N, A); the actions'
-        are `vkt_data.normalisation.action_statistics`, the convention every policy shares."""
+    def set_joint_statistics(self, joints: torch.Tensor) -> None:
+        """The joint normalisation from the training joint positions (N, J)."""
         self.joint_mean.copy_(joints.mean(0))
         self.joint_std.copy_(joints.std(0, unbiased=False).clamp_min(_MIN_STD))
-        mean, std = action_statistics(actions.numpy())
-        self.action_mean.copy_(torch.from_numpy(mean))
-        self.action_std.copy_(torch.from_numpy(std))
 
     def normalised(self, joint_positions: torch.Tensor, instruction_ids: torch.Tensor) -> torch.Tensor:
         """The prediction in z-normalised action units (B, T, A): what training compares with."""
@@ -140,21 +127,44 @@ class ImageFreeModel(nn.Module):
         return self.mlp(x).view(len(x), self.config.horizon, self.action_size)
 
     def forward(self, joint_positions: torch.Tensor, instruction_ids: torch.Tensor) -> torch.Tensor:
-        return self.normalised(joint_positions, instruction_ids) * self.action_std + self.action_mean
+        return self.normalisation.denormalise(self.normalised(joint_positions, instruction_ids), 0)
+
+
+@dataclass(frozen=True)
+class ImageFreeBatch:
+    joints: torch.Tensor  # (B, J)
+    instructions: torch.Tensor  # (B,) vocabulary ids
+    actions: torch.Tensor  # (B, T, A), the environment's units
+
+    def to(self, device) -> ImageFreeBatch:
+        return ImageFreeBatch(self.joints.to(device), self.instructions.to(device), self.actions.to(device))
 
 
 @dataclass(frozen=True, eq=False)
-class ImageFreeData:
-    """Every training sample in memory: joint positions (N, J), instruction ids (N,), target actions (N, T, A)."""
+class ImageFreeSamples(Dataset):
+    """Every training sample in memory, one per step: joint positions (N, J), instruction ids (N,), target
+    actions (N, T, A)."""
 
     joints: torch.Tensor
     instructions: torch.Tensor
     actions: torch.Tensor
     vocabulary: tuple[str, ...]
+    datasets: tuple[str, ...]  # the episode folders
     episodes: int
 
+    def __len__(self) -> int:
+        return len(self.joints)
 
-def image_free_data(stores: EpisodeStore | Sequence[EpisodeStore], horizon: int) -> ImageFreeData:
+    def __getitem__(self, i: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        return self.joints[i], self.instructions[i], self.actions[i]
+
+
+def collate(items: list[tuple[torch.Tensor, torch.Tensor, torch.Tensor]]) -> ImageFreeBatch:
+    joints, instructions, actions = zip(*items, strict=True)
+    return ImageFreeBatch(torch.stack(joints), torch.stack(instructions), torch.stack(actions))
+
+
+def image_free_samples(stores: EpisodeStore | Sequence[EpisodeStore], horizon: int) -> ImageFreeSamples:
     """One sample per step of every episode (targets at t, t+1, ... clamped at the end); never reads images."""
     stores = [stores] if isinstance(stores, EpisodeStore) else list(stores)
     if not stores:
@@ -187,124 +197,101 @@ def image_free_data(stores: EpisodeStore | Sequence[EpisodeStore], horizon: int)
             texts += [instruction_at(attrs["segments"], attrs["instruction"], int(t)) for t in steps]
     vocabulary = tuple(sorted(set(texts)))
     ids = {text: i for i, text in enumerate(vocabulary)}
-    return ImageFreeData(
+    return ImageFreeSamples(
         joints=torch.from_numpy(np.concatenate(joints)),
         instructions=torch.tensor([ids[t] for t in texts], dtype=torch.int64),
         actions=torch.from_numpy(np.concatenate(actions)),
         vocabulary=vocabulary,
+        datasets=tuple(str(s.root) for s in stores),
         episodes=sum(len(s) for s in stores),
     )
 
 
+def image_free_loss(model: ImageFreeModel, batch: ImageFreeBatch) -> tuple[torch.Tensor, dict]:
+    """L1 between the predicted and the recorded actions, both in z units."""
+    targets = model.normalisation.normalise_actions(batch.actions, 0)
+    return F.l1_loss(model.normalised(batch.joints, batch.instructions), targets), {}
+
+
 def fit_image_free(
-    stores: EpisodeStore | Sequence[EpisodeStore],
+    data: ImageFreeSamples,
     config: ImageFreeConfig,
+    training: TrainConfig,
     run_folder: str | Path,
-    progress: bool | None = None,
+    fresh: bool = False,
+    record: dict | None = None,
 ) -> ImageFreeModel:
-    """Train the baseline on every step of `stores` and save it into `run_folder`; deterministic given the seed
-    (on one machine and thread count). `progress`: a tqdm bar (None: only on a terminal)."""
-    stores = [stores] if isinstance(stores, EpisodeStore) else list(stores)
-    data = image_free_data(stores, config.horizon)
+    """Train the baseline on every sample of `data` (`image_free_samples` with config.horizon) in `run_folder`;
+    deterministic given training.seed (on one machine and thread count). A killed fit resumes from its last
+    checkpoint; `fresh` starts it again, and a checkpoint made with other settings (the configs, the data's
+    description, `record`) is refused (vkt_train.train)."""
+    if data.actions.shape[1] != config.horizon:
+        raise ValueError(
+            f"image-free baseline: the samples hold {data.actions.shape[1]} actions each, the config's horizon "
+            f"is {config.horizon}; make them with image_free_samples(stores, {config.horizon})"
+        )
+    run_folder = Path(run_folder)
+    (run_folder / METADATA).unlink(missing_ok=True)  # the baseline is whole again only when this fit has finished
+    normalisation = ActionNormalisation.fit([[data.actions[:, 0].numpy()]])  # each step's own action
     with torch.random.fork_rng(devices=[]):  # the initialisation is seeded without touching the caller's RNG
-        torch.manual_seed(config.seed)
-        model = ImageFreeModel(config, data.vocabulary, data.joints.shape[1], data.actions.shape[-1])
-    model.set_statistics(data.joints, data.actions[:, 0])  # each step's own action
-    targets = (data.actions - model.action_mean) / model.action_std
-    optimiser = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
-    schedule = torch.optim.lr_scheduler.LambdaLR(
-        optimiser, lambda step: 0.5 * (1 + math.cos(math.pi * min(step, config.steps) / config.steps))
-    )
-    generator = torch.Generator().manual_seed(config.seed)
-    count, batch = len(targets), min(config.batch_size, len(targets))
-    order, position = torch.randperm(count, generator=generator), 0
-    every = max(1, config.steps // 100)
-    curve, window = [], []
+        torch.manual_seed(training.seed)
+        model = ImageFreeModel(config, data.vocabulary, data.joints.shape[1], data.actions.shape[-1], normalisation)
+    model.set_joint_statistics(data.joints)
+    description = {
+        "config": asdict(config),
+        "vocabulary": list(data.vocabulary),
+        "joint_count": model.joint_count,
+        "action_size": model.action_size,
+        "samples": len(data),
+        "episodes": data.episodes,
+        "datasets": list(data.datasets),
+    }
     log.info(
-        "image-free baseline: %d samples of %d episodes, %d instructions", count, data.episodes, len(data.vocabulary)
+        "image-free baseline: %d samples of %d episodes, %d instructions",
+        len(data),
+        data.episodes,
+        len(data.vocabulary),
     )
-    model.train()
-    bar = tqdm(
-        range(config.steps),
-        desc="fit image-free",
-        unit="step",
-        disable=(not progress) if progress is not None else None,
-    )
-    for step in bar:
-        if position + batch > count:  # a fresh permutation per epoch; every sample once before any twice
-            order, position = torch.randperm(count, generator=generator), 0
-        index = order[position : position + batch]
-        position += batch
-        loss = F.l1_loss(model.normalised(data.joints[index], data.instructions[index]), targets[index])
-        optimiser.zero_grad(set_to_none=True)
-        loss.backward()
-        optimiser.step()
-        schedule.step()
-        window.append(float(loss.detach()))
-        if (step + 1) % every == 0 or step + 1 == config.steps:
-            curve.append([step + 1, float(np.mean(window))])
-            window = []
-            bar.set_postfix(l1=f"{curve[-1][1]:.4f}")
-            if (step + 1) % max(1, config.steps // 10) == 0:
-                log.info("image-free baseline: step %d/%d, L1 %.4f", step + 1, config.steps, curve[-1][1])
+    record = {"image_free": description, **(record or {})}
+    train(model, image_free_loss, [data], [1.0], training, run_folder, collate, record=record, fresh=fresh)
+    load_weights(model, latest_checkpoint(run_folder))  # a resumed fit that had finished trains no step
     model.eval()
     with torch.no_grad():
         predicted = model.normalised(data.joints, data.instructions)
-        final_loss = float(F.l1_loss(predicted, targets))
-        final_l1 = float(F.l1_loss(predicted * model.action_std + model.action_mean, data.actions))
+        final_loss = float(F.l1_loss(predicted, model.normalisation.normalise_actions(data.actions, 0)))
+        final_l1 = float(F.l1_loss(model.normalisation.denormalise(predicted, 0), data.actions))
+    normalisation.save(run_folder)
     metadata = {
-        "config": asdict(config),
-        "vocabulary": list(data.vocabulary),
-        "action_size": model.action_size,
-        "joint_count": model.joint_count,
-        "samples": count,
-        "episodes": data.episodes,
-        "datasets": [str(s.root) for s in stores],
+        **description,
         "final_loss": final_loss,  # L1 of the z-normalised actions over every training sample
         "final_l1_actions": final_l1,  # the same, in the environment's action units
-        "loss_curve": curve,  # [step, mean training L1 (z-normalised) since the previous point]
     }
-    save_image_free(model, run_folder, metadata)
+    with atomic_write(run_folder / METADATA) as f:
+        f.write(json.dumps(metadata, indent=2))
     return model
 
 
-def save_image_free(model: ImageFreeModel, run_folder: str | Path, metadata: dict | None = None) -> Path:
-    """Weights, then the JSON that names their SHA-256, each written to a temporary file and renamed."""
-    folder = Path(run_folder)
-    folder.mkdir(parents=True, exist_ok=True)
-    weights = {k: v.detach().contiguous().cpu() for k, v in model.state_dict().items()}
-    with atomic_path(folder / WEIGHTS) as tmp:
-        save_file(weights, tmp)
-    metadata = dict(
-        metadata or {},
-        config=asdict(model.config),
-        vocabulary=list(model.vocabulary),
-        action_size=model.action_size,
-        joint_count=model.joint_count,
-        weights_sha256=_sha256(folder / WEIGHTS),
-    )
-    with atomic_write(folder / METADATA) as f:
-        f.write(json.dumps(metadata, indent=2))
-    return folder
-
-
 def load_image_free(run_folder: str | Path) -> ImageFreeModel:
-    """The baseline `fit_image_free` saved into `run_folder`, in eval mode."""
+    """The baseline `fit_image_free` trained in `run_folder` (its last checkpoint), in eval mode."""
     folder = Path(run_folder)
-    meta_path = folder / METADATA
-    if not meta_path.is_file() or not (folder / WEIGHTS).is_file():
-        raise FileNotFoundError(f"no image-free baseline in {folder}: expected {WEIGHTS} and {METADATA}")
-    metadata = json.loads(meta_path.read_text())
-    if metadata.get("weights_sha256") != _sha256(folder / WEIGHTS):
-        raise ValueError(f"image-free baseline in {folder}: {WEIGHTS} does not match {METADATA} (an interrupted save?)")
+    checkpoint = latest_checkpoint(folder)
+    if not (folder / METADATA).is_file() or checkpoint is None:
+        raise FileNotFoundError(
+            f"no image-free baseline in {folder}: expected {METADATA} and a checkpoint (a fit that has finished)"
+        )
+    metadata = image_free_metadata(folder)
     config = ImageFreeConfig(**metadata["config"])
-    model = ImageFreeModel(config, metadata["vocabulary"], metadata["joint_count"], metadata["action_size"])
-    load_weights(model, folder)
+    normalisation = ActionNormalisation.load(folder)
+    model = ImageFreeModel(
+        config, metadata["vocabulary"], metadata["joint_count"], metadata["action_size"], normalisation
+    )
+    load_weights(model, checkpoint)
     return model.eval()
 
 
 def image_free_metadata(run_folder: str | Path) -> dict:
-    """The JSON a fit wrote: config, vocabulary, sizes, final losses and the loss curve."""
+    """What a finished fit wrote: config, vocabulary, sizes, data and final losses (the loss curve is the
+    trainer's metrics.json)."""
     return json.loads((Path(run_folder) / METADATA).read_text())
 
 
@@ -344,7 +331,3 @@ class ImageFreePolicy:
 
 def _words(text: str) -> set[str]:
     return set(re.findall(r"[a-z0-9]+", text.lower()))
-
-
-def _sha256(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
