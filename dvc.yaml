@@ -15,6 +15,7 @@ stages:
         - packages/pipeline/src/vkt_pipeline/__init__.py
         - packages/pipeline/src/vkt_pipeline/cli.py
         - packages/pipeline/src/vkt_pipeline/params.py
+        - packages/pipeline/src/vkt_pipeline/validation.py
         - packages/pipeline/src/vkt_pipeline/profiles.py
         - packages/pipeline/src/vkt_pipeline/workspace.py
         - packages/pipeline/src/vkt_pipeline/stages/__init__.py
@@ -43,6 +44,7 @@ stages:
         - packages/pipeline/src/vkt_pipeline/__init__.py
         - packages/pipeline/src/vkt_pipeline/cli.py
         - packages/pipeline/src/vkt_pipeline/params.py
+        - packages/pipeline/src/vkt_pipeline/validation.py
         - packages/pipeline/src/vkt_pipeline/profiles.py
         - packages/pipeline/src/vkt_pipeline/workspace.py
         - packages/pipeline/src/vkt_pipeline/stages/__init__.py
@@ -74,6 +76,7 @@ stages:
         - packages/pipeline/src/vkt_pipeline/__init__.py
         - packages/pipeline/src/vkt_pipeline/cli.py
         - packages/pipeline/src/vkt_pipeline/params.py
+        - packages/pipeline/src/vkt_pipeline/validation.py
         - packages/pipeline/src/vkt_pipeline/profiles.py
         - packages/pipeline/src/vkt_pipeline/workspace.py
         - packages/pipeline/src/vkt_pipeline/stages/__init__.py
@@ -109,6 +112,7 @@ stages:
         - packages/pipeline/src/vkt_pipeline/__init__.py
         - packages/pipeline/src/vkt_pipeline/cli.py
         - packages/pipeline/src/vkt_pipeline/params.py
+        - packages/pipeline/src/vkt_pipeline/validation.py
         - packages/pipeline/src/vkt_pipeline/profiles.py
         - packages/pipeline/src/vkt_pipeline/workspace.py
         - packages/pipeline/src/vkt_pipeline/stages/__init__.py
@@ -141,6 +145,7 @@ stages:
         - packages/pipeline/src/vkt_pipeline/__init__.py
         - packages/pipeline/src/vkt_pipeline/cli.py
         - packages/pipeline/src/vkt_pipeline/params.py
+        - packages/pipeline/src/vkt_pipeline/validation.py
         - packages/pipeline/src/vkt_pipeline/profiles.py
         - packages/pipeline/src/vkt_pipeline/workspace.py
         - packages/pipeline/src/vkt_pipeline/stages/__init__.py
@@ -172,6 +177,7 @@ stages:
         - packages/pipeline/src/vkt_pipeline/__init__.py
         - packages/pipeline/src/vkt_pipeline/cli.py
         - packages/pipeline/src/vkt_pipeline/params.py
+        - packages/pipeline/src/vkt_pipeline/validation.py
         - packages/pipeline/src/vkt_pipeline/profiles.py
         - packages/pipeline/src/vkt_pipeline/workspace.py
         - packages/pipeline/src/vkt_pipeline/stages/__init__.py
@@ -201,6 +207,7 @@ stages:
         - packages/pipeline/src/vkt_pipeline/__init__.py
         - packages/pipeline/src/vkt_pipeline/cli.py
         - packages/pipeline/src/vkt_pipeline/params.py
+        - packages/pipeline/src/vkt_pipeline/validation.py
         - packages/pipeline/src/vkt_pipeline/profiles.py
         - packages/pipeline/src/vkt_pipeline/workspace.py
         - packages/pipeline/src/vkt_pipeline/stages/__init__.py
@@ -232,6 +239,7 @@ stages:
         - packages/pipeline/src/vkt_pipeline/__init__.py
         - packages/pipeline/src/vkt_pipeline/cli.py
         - packages/pipeline/src/vkt_pipeline/params.py
+        - packages/pipeline/src/vkt_pipeline/validation.py
         - packages/pipeline/src/vkt_pipeline/profiles.py
         - packages/pipeline/src/vkt_pipeline/workspace.py
         - packages/pipeline/src/vkt_pipeline/stages/__init__.py
@@ -265,6 +273,7 @@ stages:
       - packages/pipeline/src/vkt_pipeline/__init__.py
       - packages/pipeline/src/vkt_pipeline/cli.py
       - packages/pipeline/src/vkt_pipeline/params.py
+      - packages/pipeline/src/vkt_pipeline/validation.py
       - packages/pipeline/src/vkt_pipeline/profiles.py
       - packages/pipeline/src/vkt_pipeline/workspace.py
       - packages/pipeline/src/vkt_pipeline/stages/__init__.py
@@ -300,6 +309,7 @@ stages:
         - packages/pipeline/src/vkt_pipeline/__init__.py
         - packages/pipeline/src/vkt_pipeline/cli.py
         - packages/pipeline/src/vkt_pipeline/params.py
+        - packages/pipeline/src/vkt_pipeline/validation.py
         - packages/pipeline/src/vkt_pipeline/profiles.py
         - packages/pipeline/src/vkt_pipeline/workspace.py
         - packages/pipeline/src/vkt_pipeline/stages/__init__.py
@@ -330,6 +340,7 @@ stages:
       - packages/pipeline/src/vkt_pipeline/__init__.py
       - packages/pipeline/src/vkt_pipeline/cli.py
       - packages/pipeline/src/vkt_pipeline/params.py
+      - packages/pipeline/src/vkt_pipeline/validation.py
       - packages/pipeline/src/vkt_pipeline/profiles.py
       - packages/pipeline/src/vkt_pipeline/workspace.py
       - packages/pipeline/src/vkt_pipeline/stages/__init__.py
@@ -364,6 +375,7 @@ stages:
       - packages/pipeline/src/vkt_pipeline/__init__.py
       - packages/pipeline/src/vkt_pipeline/cli.py
       - packages/pipeline/src/vkt_pipeline/params.py
+      - packages/pipeline/src/vkt_pipeline/validation.py
       - packages/pipeline/src/vkt_pipeline/profiles.py
       - packages/pipeline/src/vkt_pipeline/workspace.py
       - packages/pipeline/src/vkt_pipeline/stages/__init__.py

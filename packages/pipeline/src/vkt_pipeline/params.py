@@ -5,8 +5,10 @@ Every number that changes a result lives here and nowhere in code. Errors name t
 config dataclass of the package that uses it (`samples` a SampleConfig, `pretrain.train` a TrainConfig, `model`
 the VKTConfig every run starts from, ...), built and checked at load, so a stage reads a field and never a default.
 
-Profiles (experiments/NAME.yaml, resolved into complete parameters) are vkt_pipeline.profiles' job;
-`Params.parse` takes complete parameters only.
+Profiles (experiments/NAME.yaml, resolved into complete parameters) are vkt_pipeline.profiles' job, and how a
+section is checked (known keys, annotated types, named errors) vkt_pipeline.validation's; this module is the
+schema: every section of params.yaml and how the sections fit together. `Params.parse` takes complete parameters
+only.
 
 Policy names that state a value (`...-step100`, `...-data25`) are checked against the policy's backbone_step and
 data_fraction (`_policy_names`), and a backbone_step must be a checkpoint its run keeps.
@@ -15,17 +17,29 @@ data_fraction (`_policy_names`), and a backbone_step must be a checkpoint its ru
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import math
 import re
-import types
 import typing
-from dataclasses import dataclass, field, fields, is_dataclass
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 from vkt_data.augment import AugmentConfig
 from vkt_data.samples import TARGETS, SampleConfig
 from vkt_envs.seeds import EVALUATION
+from vkt_pipeline.validation import (
+    ParamsError,
+    build,
+    check_types,
+    check_value,
+    config_classes,
+    known_fields,
+    loss_backends,
+    named,
+    positive_integers,
+    require,
+    train_section,
+    unknown_keys,
+)
 
 if typing.TYPE_CHECKING:
     from vkt_baselines.image_free import ImageFreeConfig
@@ -40,193 +54,6 @@ CHAINS = ("full", "end_effector")
 
 OVERRIDES = "overrides"  # a profile's first key: the profile of its folder (experiments/) it changes
 IMPORT_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*")  # an imported dataset's name: its folder data/imported/<name>
-
-
-class ParamsError(ValueError):
-    pass
-
-
-def _require(ok: bool, path: str, expected: str, value: Any) -> None:
-    if not ok:
-        raise ParamsError(f"params {path}: expected {expected}, got {value!r}")
-
-
-def _positive_integers(values: dict, names: tuple[str, ...], path: str, optional: bool = False) -> None:
-    """Each of `names` in `values` is a positive integer (or, when `optional`, null: the default applies)."""
-    for name in names:
-        if name in values and not (optional and values[name] is None):
-            value = values[name]
-            ok = isinstance(value, int) and not isinstance(value, bool) and value > 0
-            _require(ok, f"{path}.{name}", "a positive integer" + (" or null" if optional else ""), value)
-
-
-def _unknown_keys(raw: dict, known: list[str], path: str) -> None:
-    for key in raw:
-        if key not in known:
-            close = difflib.get_close_matches(str(key), known, n=1) or [k for k in known if str(key) in k][:1]
-            hint = f"; did you mean {close[0]!r}?" if close else ""
-            raise ParamsError(f"params {path}.{key}: no such field{hint} (expected some of {known})")
-
-
-def _fields(cls, raw: Any, path: str, required: tuple[str, ...] = ()) -> dict:
-    _require(isinstance(raw, dict), path, "a mapping", raw)
-    _unknown_keys(raw, [f.name for f in fields(cls)], path)
-    for key in required:
-        _require(key in raw, f"{path}.{key}", "a value (the field is required)", None)
-    _check_types(cls, raw, path)
-    return raw
-
-
-# --- types: every value against the annotation of the dataclass field it sets -----------------------------------
-_NUMBER_STRING = re.compile(r"\s*([+-]?(?:\d+\.?\d*|\.\d+))([eE][+-]?\d+)?\s*")
-
-
-def _describe(annotation: Any) -> str:
-    """What a value of `annotation` looks like in YAML, for an error message."""
-    origin, args = typing.get_origin(annotation), typing.get_args(annotation)
-    if annotation is type(None):
-        return "null"
-    if origin in (typing.Union, types.UnionType):
-        return " or ".join(_describe(a) for a in args)
-    if origin is typing.Literal:
-        return f"one of {args}"
-    if origin is tuple:
-        if len(args) == 2 and args[1] is Ellipsis:
-            return f"a list of {_plural(args[0])}"
-        return f"a list of {len(args)} {_plural(args[0])}" if len(set(args)) == 1 else "a list"
-    if list in (origin, annotation):
-        return "a list"
-    if dict in (origin, annotation) or is_dataclass(annotation):
-        return "a mapping"
-    return {bool: "true or false", int: "an integer", float: "a number", str: "a string"}.get(annotation, "a value")
-
-
-def _plural(annotation: Any) -> str:
-    return {bool: "true or false values", int: "integers", float: "numbers", str: "strings"}.get(annotation, "values")
-
-
-def _conforms(value: Any, annotation: Any) -> bool:
-    origin, args = typing.get_origin(annotation), typing.get_args(annotation)
-    if annotation is Any:
-        return True
-    if annotation is type(None):
-        return value is None
-    if origin in (typing.Union, types.UnionType):
-        return any(_conforms(value, a) for a in args)
-    if origin is typing.Literal:
-        return value in args
-    if origin is tuple:
-        if not isinstance(value, list | tuple):
-            return False
-        if len(args) == 2 and args[1] is Ellipsis:
-            return all(_conforms(v, args[0]) for v in value)
-        return len(value) == len(args) and all(_conforms(v, a) for v, a in zip(value, args, strict=True))
-    if list in (origin, annotation):
-        return isinstance(value, list)
-    if dict in (origin, annotation) or is_dataclass(annotation):
-        return isinstance(value, dict)
-    if annotation is bool:
-        return isinstance(value, bool)
-    if annotation is int:
-        return isinstance(value, int) and not isinstance(value, bool)
-    if annotation is float:  # an integer is a number too; NaN and infinity are no setting
-        return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
-    if annotation is str:
-        return isinstance(value, str)
-    return True  # an annotation this check does not know: the dataclass's own validation decides
-
-
-def _hint(value: Any) -> str:
-    """Why a value YAML read as a string may look like a number to its author."""
-    match = _NUMBER_STRING.fullmatch(value) if isinstance(value, str) else None
-    if match is None:
-        return ""
-    mantissa, exponent = match.groups()
-    if exponent and "." not in mantissa:
-        return f" (YAML reads {value.strip()} as a string: write {mantissa}.0{exponent})"
-    return " (a string: write the number without quotes)"
-
-
-def _check_value(value: Any, annotation: Any, path: str) -> None:
-    if not _conforms(value, annotation):
-        raise ParamsError(f"params {path}: expected {_describe(annotation)}, got {value!r}{_hint(value)}")
-
-
-def _check_types(cls, raw: dict, path: str) -> None:
-    """Each value of `raw` against the annotation of the field of `cls` it sets; nested dataclasses recursively."""
-    hints = _hints(cls)
-    for key, value in raw.items():
-        annotation = hints.get(key, Any)
-        if is_dataclass(annotation) and isinstance(value, dict):
-            _unknown_keys(value, [f.name for f in fields(annotation)], f"{path}.{key}")
-            _check_types(annotation, value, f"{path}.{key}")
-        else:
-            _check_value(value, annotation, f"{path}.{key}")
-
-
-def _named(err: Exception, owners: dict[str, str]) -> ParamsError:
-    """A config class's own error (`TrainConfig.lr must ...`) with its params path (`params pretrain.train.lr ...`)."""
-    message = str(err)
-    for owner, path in owners.items():
-        message = re.sub(rf"\b{owner}\b(?=[.:])", path, message)
-    if any(message.startswith(path) for path in owners.values()):
-        return ParamsError(f"params {message}")
-    return ParamsError(f"params {next(iter(owners.values()))}: {message}")
-
-
-def _config(cls, raw: Any, path: str, fixed: dict[str, tuple[Any, str]] | None = None):
-    """`raw`, fields of the config dataclass `cls` at params `path`, as a `cls`: known names (the `fixed` ones,
-    name -> (value, what sets it), are the pipeline's to set and refused here), values of their annotated types,
-    then whatever `cls` checks itself (a YAML list becomes the tuple a field is annotated with)."""
-    fixed = fixed or {}
-    raw = {} if raw is None else raw
-    _require(isinstance(raw, dict), path, f"a mapping of {cls.__name__} fields", raw)
-    for key, (_, why) in fixed.items():
-        _require(key not in raw, f"{path}.{key}", f"no value ({why})", raw.get(key))
-    _unknown_keys(raw, [f.name for f in fields(cls) if f.name not in fixed], path)
-    _check_types(cls, raw, path)
-    hints = _hints(cls)
-    values = {k: tuple(v) if typing.get_origin(hints[k]) is tuple else v for k, v in raw.items()}
-    try:
-        return cls(**values, **{key: value for key, (value, _) in fixed.items()})
-    except (ValueError, TypeError) as err:
-        raise _named(err, {cls.__name__: path}) from err
-
-
-# validates params only: no stage's output depends on the imports below (tests/pipeline/test_dvc_contract.py)
-def _loss_backends() -> tuple[str, ...]:
-    from vkt_model.config import LossBackend
-
-    return typing.get_args(LossBackend)
-
-
-# (a stage that uses one of these configs imports its package itself, and lists it in its deps)
-# validates params only: no stage's output depends on the imports below (tests/pipeline/test_dvc_contract.py)
-def _config_classes() -> dict[str, type]:
-    """The config dataclasses the sections become (imported on use: vkt_train and vkt_heads import torch)."""
-    from vkt_baselines.image_free import ImageFreeConfig
-    from vkt_data.augment import AugmentConfig
-    from vkt_data.samples import SampleConfig
-    from vkt_heads.policy import ExecutionConfig
-    from vkt_train.config import TrainConfig
-
-    return {
-        "augment": AugmentConfig,
-        "samples": SampleConfig,
-        "image_free": ImageFreeConfig,
-        "execution": ExecutionConfig,
-        "train": TrainConfig,
-    }
-
-
-def _hints(cls) -> dict[str, Any]:
-    """The field annotations of `cls`, the config classes of the sections resolved (params imports them on use)."""
-    return typing.get_type_hints(cls, localns={c.__name__: c for c in _config_classes().values()})
-
-
-def _train(raw: Any, path: str, seed: int) -> TrainConfig:
-    """A vkt_train.TrainConfig section (pretrain.train, heads.train, openx.pretrain, openx.finetune)."""
-    return _config(_config_classes()["train"], raw, path, {"seed": (seed, "the top-level seed sets it")})
 
 
 @dataclass(frozen=True)
@@ -249,15 +76,15 @@ class EnvironmentParams:
 
     @classmethod
     def parse(cls, raw: Any, path: str) -> EnvironmentParams:
-        raw = _fields(cls, raw, path, ("env",))
+        raw = known_fields(cls, raw, path, ("env",))
         values = dict(raw, tasks=tuple(raw.get("tasks", ())))
-        _positive_integers(values, ("demos_per_task", "eval_runs", "eval_episodes"), path)
-        _positive_integers(values, ("eval_max_steps", "eval_workers"), path, optional=True)
+        positive_integers(values, ("demos_per_task", "eval_runs", "eval_episodes"), path)
+        positive_integers(values, ("eval_max_steps", "eval_workers"), path, optional=True)
         recordings = ("environment", "per_task")
-        _require(values.get("recording", "environment") in recordings, f"{path}.recording", f"one of {recordings}", raw)
+        require(values.get("recording", "environment") in recordings, f"{path}.recording", f"one of {recordings}", raw)
         start = values.get("eval_start_seed", EVALUATION.start)
         seeds = f"an evaluation seed in [{EVALUATION.start}, {EVALUATION.stop}) (demonstrations use those below)"
-        _require(isinstance(start, int) and start in EVALUATION, f"{path}.eval_start_seed", seeds, start)
+        require(isinstance(start, int) and start in EVALUATION, f"{path}.eval_start_seed", seeds, start)
         return cls(**values)
 
 
@@ -276,21 +103,21 @@ class RunParams:
     @classmethod
     def parse(cls, raw: Any, path: str, datasets: dict) -> RunParams:
         """`datasets`: the environments and the imported datasets, which a run may mix alike."""
-        raw = _fields(cls, raw, path, ("variant", "envs"))
+        raw = known_fields(cls, raw, path, ("variant", "envs"))
         values = dict(raw, envs=tuple(raw["envs"]))
-        _positive_integers(values, ("steps",), path, optional=True)
+        positive_integers(values, ("steps",), path, optional=True)
         seed = values.get("seed")
-        _require(seed is None or (type(seed) is int and seed >= 0), f"{path}.seed", "null or an integer >= 0", seed)
-        backends = _loss_backends()
+        require(seed is None or (type(seed) is int and seed >= 0), f"{path}.seed", "null or an integer >= 0", seed)
+        backends = loss_backends()
         loss = values.get("loss")
-        _require(loss is None or loss in backends, f"{path}.loss", f"null or one of {backends}", loss)
+        require(loss is None or loss in backends, f"{path}.loss", f"null or one of {backends}", loss)
         targets = values.get("targets")
-        _require(targets is None or targets in TARGETS, f"{path}.targets", f"one of {TARGETS}", targets)
-        _require(values["variant"] in VARIANTS, f"{path}.variant", f"one of {VARIANTS}", values["variant"])
-        _require(values.get("chain", "full") in CHAINS, f"{path}.chain", f"one of {CHAINS}", values.get("chain"))
-        _require(len(values["envs"]) > 0, f"{path}.envs", "at least one environment", values["envs"])
+        require(targets is None or targets in TARGETS, f"{path}.targets", f"one of {TARGETS}", targets)
+        require(values["variant"] in VARIANTS, f"{path}.variant", f"one of {VARIANTS}", values["variant"])
+        require(values.get("chain", "full") in CHAINS, f"{path}.chain", f"one of {CHAINS}", values.get("chain"))
+        require(len(values["envs"]) > 0, f"{path}.envs", "at least one environment", values["envs"])
         for env in values["envs"]:
-            _require(env in datasets, f"{path}.envs", f"names from environments or imports {sorted(datasets)}", env)
+            require(env in datasets, f"{path}.envs", f"names from environments or imports {sorted(datasets)}", env)
         return cls(**values)
 
 
@@ -305,24 +132,24 @@ class PolicyParams:
 
     @classmethod
     def parse(cls, raw: Any, path: str, runs: dict, environments: dict, imports: dict) -> PolicyParams:
-        raw = _fields(cls, raw, path, ("backbone", "env"))
-        _require(raw["backbone"] in runs, f"{path}.backbone", f"a run of pretrain.runs {sorted(runs)}", raw["backbone"])
+        raw = known_fields(cls, raw, path, ("backbone", "env"))
+        require(raw["backbone"] in runs, f"{path}.backbone", f"a run of pretrain.runs {sorted(runs)}", raw["backbone"])
         if raw["env"] in imports:
             raise ParamsError(
                 f"params {path}.env: {raw['env']!r} is an imported dataset (imports.{raw['env']}), which has no "
                 "simulator: no policy is fitted or evaluated on it; a policy's env is one of environments "
                 f"{sorted(environments)}"
             )
-        _require(raw["env"] in environments, f"{path}.env", f"an environment of {sorted(environments)}", raw["env"])
+        require(raw["env"] in environments, f"{path}.env", f"an environment of {sorted(environments)}", raw["env"])
         run = runs[raw["backbone"]]
-        _require(
+        require(
             raw["env"] in run.envs,
             f"{path}.env",
             f"an environment backbone {raw['backbone']!r} saw {run.envs}",
             raw["env"],
         )
         fraction = raw.get("data_fraction", 1.0)
-        _require(0 < fraction <= 1, f"{path}.data_fraction", "a fraction in (0, 1]", fraction)
+        require(0 < fraction <= 1, f"{path}.data_fraction", "a fraction in (0, 1]", fraction)
         return cls(**raw)
 
 
@@ -335,8 +162,8 @@ class OpenXDatasetParams:
 
     @classmethod
     def parse(cls, raw: Any, path: str, environments: dict) -> OpenXDatasetParams:
-        raw = _fields(cls, raw, path, ("source",))
-        _require(raw["source"] in environments, f"{path}.source", f"an environment of {sorted(environments)}", raw)
+        raw = known_fields(cls, raw, path, ("source",))
+        require(raw["source"] in environments, f"{path}.source", f"an environment of {sorted(environments)}", raw)
         return cls(**raw)
 
 
@@ -356,19 +183,19 @@ class OpenXParams:
 
     @classmethod
     def parse(cls, raw: Any, path: str, environments: dict, seed: int = 0) -> OpenXParams:
-        raw = _fields(cls, raw, path, ("datasets",))
+        raw = known_fields(cls, raw, path, ("datasets",))
         datasets = raw["datasets"]
-        _require(isinstance(datasets, dict) and datasets, f"{path}.datasets", "a mapping of datasets", datasets)
+        require(isinstance(datasets, dict) and datasets, f"{path}.datasets", "a mapping of datasets", datasets)
         values = dict(raw)
         values["datasets"] = {
             k: OpenXDatasetParams.parse(v, f"{path}.datasets.{k}", environments) for k, v in datasets.items()
         }
-        _positive_integers(values, ("videos", "validation_videos", "frame_stride"), path)
+        positive_integers(values, ("videos", "validation_videos", "frame_stride"), path)
         videos, held_out = values.get("videos", 20), values.get("validation_videos", 4)
-        _require(held_out < videos, f"{path}.validation_videos", f"fewer than videos ({videos})", held_out)
-        _require(values.get("annotation_noise", 0.0) >= 0, f"{path}.annotation_noise", "pixels >= 0", raw)
+        require(held_out < videos, f"{path}.validation_videos", f"fewer than videos ({videos})", held_out)
+        require(values.get("annotation_noise", 0.0) >= 0, f"{path}.annotation_noise", "pixels >= 0", raw)
         for section in ("pretrain", "finetune"):
-            values[section] = _train(values.get(section), f"{path}.{section}", seed)
+            values[section] = train_section(values.get(section), f"{path}.{section}", seed)
         return cls(**values)
 
 
@@ -385,11 +212,11 @@ class ImportParams:
 
     @classmethod
     def parse(cls, raw: Any, path: str) -> ImportParams:
-        _require(isinstance(raw, dict), path, "a mapping: format, source and the importer's options", raw)
+        require(isinstance(raw, dict), path, "a mapping: format, source and the importer's options", raw)
         for key in ("format", "source"):
-            _require(key in raw, f"{path}.{key}", "a value (the field is required)", None)
+            require(key in raw, f"{path}.{key}", "a value (the field is required)", None)
         source = raw["source"]
-        _require(isinstance(source, str) and source.strip() != "", f"{path}.source", "the dataset's folder", source)
+        require(isinstance(source, str) and source.strip() != "", f"{path}.source", "the dataset's folder", source)
         options = {k: v for k, v in raw.items() if k not in ("format", "source")}
         _importer_options(raw["format"], options, path)
         return cls(raw["format"], source, options)
@@ -401,13 +228,13 @@ def _importer_options(format: Any, options: dict, path: str) -> None:
     what its converters (vkt_data.importers.CONVERTERS) build from them (cameras, keypoints, configs)."""
     from vkt_data.importers import IMPORTERS, importer, importer_option, importer_options
 
-    _require(isinstance(format, str) and format in IMPORTERS, f"{path}.format", f"one of {list(IMPORTERS)}", format)
+    require(isinstance(format, str) and format in IMPORTERS, f"{path}.format", f"one of {list(IMPORTERS)}", format)
     why = "no value (samples.n_points sets it)"
-    _require("n_points" not in options, f"{path}.n_points", why, options.get("n_points"))
-    _unknown_keys(options, ["format", "source", *(n for n in importer_options(format) if n != "n_points")], path)
+    require("n_points" not in options, f"{path}.n_points", why, options.get("n_points"))
+    unknown_keys(options, ["format", "source", *(n for n in importer_options(format) if n != "n_points")], path)
     hints = typing.get_type_hints(importer(format))
     for name, value in options.items():
-        _check_value(value, hints.get(name, Any), f"{path}.{name}")
+        check_value(value, hints.get(name, Any), f"{path}.{name}")
         try:
             importer_option(format, name, value)
         except (ValueError, TypeError) as err:
@@ -415,11 +242,11 @@ def _importer_options(format: Any, options: dict, path: str) -> None:
 
 
 def _imports(raw: Any, environments: dict) -> dict[str, ImportParams]:
-    _require(isinstance(raw, dict), "imports", "a mapping name -> dataset", raw)
+    require(isinstance(raw, dict), "imports", "a mapping name -> dataset", raw)
     for name in raw:
         ok = isinstance(name, str) and IMPORT_NAME.fullmatch(name) is not None
-        _require(ok, "imports", f"names of folders ({IMPORT_NAME.pattern})", name)
-        _require(name not in environments, f"imports.{name}", "a name that is no environment's", name)
+        require(ok, "imports", f"names of folders ({IMPORT_NAME.pattern})", name)
+        require(name not in environments, f"imports.{name}", "a name that is no environment's", name)
     return {name: ImportParams.parse(entry, f"imports.{name}") for name, entry in raw.items()}
 
 
@@ -468,39 +295,37 @@ class Params:
 
     @classmethod
     def parse(cls, raw: Any, source: str = "params.yaml") -> Params:
-        _require(isinstance(raw, dict), source, "a mapping", type(raw).__name__)
+        require(isinstance(raw, dict), source, "a mapping", type(raw).__name__)
         if OVERRIDES in raw:
             raise ParamsError(
                 f"params {OVERRIDES}: {raw[OVERRIDES]!r} makes this a profile of changes to another one; "
                 "load_params(path) or read_profile(path) resolves it, Params.parse takes complete parameters"
             )
         for key in ("profile", "seed", "environments", "samples", "model", "pretrain", "heads", "policies"):
-            _require(key in raw, f"{key}", "a value (the section is required)", None)
+            require(key in raw, f"{key}", "a value (the section is required)", None)
         seed = raw["seed"]
-        _require(isinstance(seed, int) and not isinstance(seed, bool), "seed", "an integer", seed)
-        _require(
-            isinstance(raw["environments"], dict), "environments", "a mapping of environments", raw["environments"]
-        )
+        require(isinstance(seed, int) and not isinstance(seed, bool), "seed", "an integer", seed)
+        require(isinstance(raw["environments"], dict), "environments", "a mapping of environments", raw["environments"])
         environments = {k: EnvironmentParams.parse(v, f"environments.{k}") for k, v in raw["environments"].items()}
         imports = _imports(raw.get("imports") or {}, environments)
         datasets = {**environments, **imports}  # what a pretraining run may mix
         pretrain = raw["pretrain"]
-        _require(isinstance(pretrain, dict) and "runs" in pretrain, "pretrain.runs", "a mapping of runs", pretrain)
-        _fields(_PretrainSection, pretrain, "pretrain")
+        require(isinstance(pretrain, dict) and "runs" in pretrain, "pretrain.runs", "a mapping of runs", pretrain)
+        known_fields(_PretrainSection, pretrain, "pretrain")
         runs = {k: RunParams.parse(v, f"pretrain.runs.{k}", datasets) for k, v in pretrain["runs"].items()}
-        _require(isinstance(raw["policies"], dict), "policies", "a mapping of policies", raw["policies"])
+        require(isinstance(raw["policies"], dict), "policies", "a mapping of policies", raw["policies"])
         policies = {
             k: PolicyParams.parse(v, f"policies.{k}", runs, environments, imports) for k, v in raw["policies"].items()
         }
-        _require("augment" not in raw, "augment", "no section (it is per environment: pretrain.augment)", raw)
-        _require(isinstance(raw["samples"], dict), "samples", "a mapping of SampleConfig fields", raw["samples"])
+        require("augment" not in raw, "augment", "no section (it is per environment: pretrain.augment)", raw)
+        require(isinstance(raw["samples"], dict), "samples", "a mapping of SampleConfig fields", raw["samples"])
         samples = dict(raw["samples"])
         targets = _targets(samples.pop("targets", "stride"), datasets)
-        samples = _config(SampleConfig, samples, "samples", {"chain": ("full", "each run sets it")})
-        heads = _fields(_HeadsSection, raw["heads"] or {}, "heads")
-        pretrain_train = _train(pretrain.get("train"), "pretrain.train", seed)
+        samples = build(SampleConfig, samples, "samples", {"chain": ("full", "each run sets it")})
+        heads = known_fields(_HeadsSection, raw["heads"] or {}, "heads")
+        pretrain_train = train_section(pretrain.get("train"), "pretrain.train", seed)
         _policy_names(policies, runs, pretrain_train)
-        execution = _config(_config_classes()["execution"], raw.get("execution"), "execution")
+        execution = build(config_classes()["execution"], raw.get("execution"), "execution")
         image_free, image_free_train = _image_free(raw.get("image_free"), samples, seed)
         return cls(
             profile=str(raw["profile"]),
@@ -514,7 +339,7 @@ class Params:
             model=_model(raw["model"], samples, runs),
             pretrain_train=pretrain_train,
             runs=runs,
-            head_train=_train(heads.get("train"), "heads.train", seed),
+            head_train=train_section(heads.get("train"), "heads.train", seed),
             policies=policies,
             execution=execution,
             openx=OpenXParams.parse(raw["openx"], "openx", environments, seed) if raw.get("openx") else None,
@@ -551,7 +376,7 @@ def _policy_names(policies: dict[str, PolicyParams], runs: dict[str, RunParams],
         step = policy.backbone_step
         if step is not None:
             last = runs[policy.backbone].steps or train.steps
-            _require(
+            require(
                 step in keep or step == last,
                 f"{path}.backbone_step",
                 f"a step whose checkpoint run {policy.backbone!r} keeps: one of pretrain.train.keep_steps "
@@ -565,8 +390,8 @@ def _targets(raw: Any, datasets: dict) -> dict[str, str]:
     (others: "stride")."""
     kinds = raw if isinstance(raw, dict) else dict.fromkeys(datasets, raw)
     for env, kind in kinds.items():
-        _require(env in datasets, "samples.targets", f"environments of {sorted(datasets)}", env)
-        _require(
+        require(env in datasets, "samples.targets", f"environments of {sorted(datasets)}", env)
+        require(
             kind in TARGETS,
             f"samples.targets.{env}" if isinstance(raw, dict) else "samples.targets",
             f"one of {TARGETS}",
@@ -576,21 +401,21 @@ def _targets(raw: Any, datasets: dict) -> dict[str, str]:
 
 
 def _augment(raw: Any, datasets: dict) -> dict[str, AugmentConfig]:
-    _require(isinstance(raw, dict), "pretrain.augment", "a mapping environment -> AugmentConfig fields", raw)
+    require(isinstance(raw, dict), "pretrain.augment", "a mapping environment -> AugmentConfig fields", raw)
     augment = {}
     for env, settings in raw.items():
-        _require(env in datasets, "pretrain.augment", f"environments of {sorted(datasets)}", env)
-        _require(isinstance(settings, dict), f"pretrain.augment.{env}", "vkt_data.AugmentConfig fields", settings)
-        augment[env] = _config(AugmentConfig, settings, f"pretrain.augment.{env}")
+        require(env in datasets, "pretrain.augment", f"environments of {sorted(datasets)}", env)
+        require(isinstance(settings, dict), f"pretrain.augment.{env}", "vkt_data.AugmentConfig fields", settings)
+        augment[env] = build(AugmentConfig, settings, f"pretrain.augment.{env}")
     return augment
 
 
 def _mix_weights(raw: Any, datasets: dict) -> dict[str, float]:
-    _require(isinstance(raw, dict), "pretrain.mix_weights", "a mapping environment -> weight", raw)
+    require(isinstance(raw, dict), "pretrain.mix_weights", "a mapping environment -> weight", raw)
     for env, weight in raw.items():
-        _require(env in datasets, "pretrain.mix_weights", f"environments of {sorted(datasets)}", env)
+        require(env in datasets, "pretrain.mix_weights", f"environments of {sorted(datasets)}", env)
         ok = isinstance(weight, int | float) and not isinstance(weight, bool) and weight > 0
-        _require(ok, f"pretrain.mix_weights.{env}", "a number > 0", weight)
+        require(ok, f"pretrain.mix_weights.{env}", "a number > 0", weight)
     return {env: float(raw.get(env, 1.0)) for env in datasets}
 
 
@@ -607,10 +432,10 @@ class _PretrainSection:
 def _image_free(raw: Any, samples: SampleConfig, seed: int) -> tuple[ImageFreeConfig | None, TrainConfig | None]:
     if raw is None:
         return None, None
-    raw = _fields(_ImageFreeSection, raw, "image_free")
+    raw = known_fields(_ImageFreeSection, raw, "image_free")
     fixed = {"horizon": (samples.horizon, "samples.horizon sets it")}
-    model = _config(_config_classes()["image_free"], raw.get("model"), "image_free.model", fixed)
-    return model, _train(raw.get("train"), "image_free.train", seed)
+    model = build(config_classes()["image_free"], raw.get("model"), "image_free.model", fixed)
+    return model, train_section(raw.get("train"), "image_free.train", seed)
 
 
 @dataclass(frozen=True)
@@ -634,18 +459,18 @@ def _model(raw: Any, samples: SampleConfig, runs: dict[str, RunParams]) -> VKTCo
     model field fails at load naming its params path (`model.vision.width`)."""
     from vkt_model.config import PRESETS, VKTConfig, preset
 
-    _require(isinstance(raw, dict), "model", "a mapping: a preset and its overrides", raw)
+    require(isinstance(raw, dict), "model", "a mapping: a preset and its overrides", raw)
     overrides = {k: v for k, v in raw.items() if k != "preset"}
     name = raw.get("preset", "default")
-    _require(isinstance(name, str) and name in PRESETS, "model.preset", f"one of {sorted(PRESETS)}", name)
+    require(isinstance(name, str) and name in PRESETS, "model.preset", f"one of {sorted(PRESETS)}", name)
     for key, why in _MODEL_FIXED.items():
-        _require(key not in overrides, f"model.{key}", f"no value ({why})", overrides.get(key))
-    _unknown_keys(overrides, [f.name for f in fields(VKTConfig) if f.name not in _MODEL_FIXED], "model")
+        require(key not in overrides, f"model.{key}", f"no value ({why})", overrides.get(key))
+    unknown_keys(overrides, [f.name for f in fields(VKTConfig) if f.name not in _MODEL_FIXED], "model")
     vision = overrides.get("vision")
     if isinstance(vision, dict):
         why = "no value (samples.image_size sets it: the images are resized to it before the tower)"
-        _require("image_size" not in vision, "model.vision.image_size", why, vision.get("image_size"))
-    _check_types(VKTConfig, overrides, "model")
+        require("image_size" not in vision, "model.vision.image_size", why, vision.get("image_size"))
+    check_types(VKTConfig, overrides, "model")
     owners = {name: f"model.{part}" for name, part in (("VisionConfig", "vision"), ("TextConfig", "text"))}
     owners |= {"LossConfig": "model.loss", "VKTConfig": "model"}  # the error's owner -> its params path
     changes = dict(overrides, horizon=samples.horizon, n_points=samples.n_points)
@@ -655,7 +480,7 @@ def _model(raw: Any, samples: SampleConfig, runs: dict[str, RunParams]) -> VKTCo
         for variant, loss in sorted({(run.variant, run.loss) for run in runs.values()}, key=str):
             run_model(model, variant, loss, (1,))
     except (ValueError, TypeError) as err:
-        raise _named(err, owners) from err
+        raise named(err, owners) from err
     return model
 
 
