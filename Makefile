@@ -58,8 +58,11 @@ repro: setup
 gallery: setup
 	$(VENV)/bin/vkt-chain-gallery --out reports/figures/chains
 
-bench: setup  # every benchmark but the closed-loop controls (about 15 minutes each: `make controls`)
-	@for b in benchmarks/*.py; do [ $$b = benchmarks/closed_loop.py ] || { echo "# $$b"; $(PY) $$b; }; done
+# every benchmark that needs no argument: not the closed-loop controls (about 15 minutes each: `make controls`),
+# nor expert_success.py and vision_dependence.py, which take an environment (README: "Tasks that need vision")
+bench: setup
+	@for b in benchmarks/*.py; do case $$b in */closed_loop.py|*/expert_success.py|*/vision_dependence.py) ;; \
+	    *) echo "# $$b"; $(PY) $$b;; esac; done
 
 controls: setup  # the positive control of every environment of controls.yaml
 	@for env in metaworld kuka calvin aloha; do echo "# control $$env"; $(PY) benchmarks/closed_loop.py $$env; done

@@ -6,6 +6,9 @@ expert knows the goal; the action is an absolute joint target, approached at mos
 
 from __future__ import annotations
 
+import sys
+import types
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -13,6 +16,7 @@ import numpy as np
 import torch
 
 from vkt_chain import Camera, load_robot_spec, render_chain
+from vkt_envs import registry
 from vkt_envs.protocols import ActionSpace, Observation, StepResult, check_task
 
 URDF = """<robot name="planar">
@@ -122,3 +126,31 @@ class MakeToy:
 
     def __call__(self) -> ToyReach:
         return ToyReach(self.spec)
+
+
+def register_toy(monkeypatch, folder: Path) -> Callable[..., ToyReach]:
+    """The toy arm (its robot written into `folder`) as the registry's environment "toy" for one test; its
+    make_env."""
+    spec = str(write_robot(folder))
+    module = types.ModuleType("toy_registry")
+    module.make_env = lambda **options: MakeToy(spec)()
+    module.ENVIRONMENT = registry.Environment("toy", make_env=module.make_env, make_expert=GoalExpert)
+    monkeypatch.setitem(sys.modules, "toy_registry", module)
+    monkeypatch.setitem(registry.ENVIRONMENTS, "toy", "toy_registry")
+    return module.make_env
+
+
+def toy_params(environment: dict, **sections) -> dict:
+    """Complete parameters of the toy environment alone (`environment`: its entry's settings but `env`): one VKT
+    run on the smoke model and its policy, `sections` over them."""
+    return {
+        "profile": "toy",
+        "seed": 0,
+        "environments": {"toy": {"env": "toy", **environment}},
+        "samples": {"horizon": 4, "stride": 1},
+        "model": {"preset": "smoke"},
+        "pretrain": {"runs": {"vkt_toy": {"variant": "vkt", "envs": ["toy"]}}},
+        "heads": {},
+        "policies": {"vkt-toy": {"backbone": "vkt_toy", "env": "toy"}},
+        **sections,
+    }

@@ -17,7 +17,6 @@ from pathlib import Path
 import pytest
 import yaml
 
-from vkt_envs import registry
 from vkt_envs.evaluation import EpisodeResult, evaluate_tasks, write_json
 from vkt_pipeline.cli import main
 from vkt_pipeline.params import Params, ParamsError
@@ -26,7 +25,7 @@ from vkt_pipeline.stages.aggregate import aggregate
 from vkt_pipeline.workspace import eval_record
 
 sys.path.insert(0, str(Path(__file__).parents[1] / "envs"))
-from toy_env import GoalExpert, MakeToy, write_robot
+from toy_env import GoalExpert, register_toy, toy_params
 
 ROOT = Path(__file__).resolve().parents[2]
 DEFAULT = yaml.safe_load((ROOT / "params.yaml").read_text())
@@ -110,26 +109,13 @@ def test_the_cli_answers_a_settings_error_with_one_line(tmp_path):
 def toy(tmp_path, monkeypatch):
     """A workspace of the toy planar arm: params.yaml with one environment and one policy, a policy folder."""
     monkeypatch.chdir(tmp_path)
-    spec = str(write_robot(tmp_path / "robot"))
-    module = types.ModuleType("toy_registry")
-    module.ENVIRONMENT = registry.Environment("toy", make_env=lambda **options: MakeToy(spec)(), make_expert=GoalExpert)
-    monkeypatch.setitem(sys.modules, "toy_registry", module)
-    monkeypatch.setitem(registry.ENVIRONMENTS, "toy", "toy_registry")
-    raw = {
-        "profile": "toy",
-        "seed": 0,
-        "environments": {"toy": {"env": "toy", "eval_runs": 1, "eval_episodes": 2, "eval_workers": 1}},
-        "samples": {"horizon": 4, "stride": 1},
-        "model": {"preset": "smoke"},
-        "pretrain": {"runs": {"vkt_toy": {"variant": "vkt", "envs": ["toy"]}}},
-        "heads": {},
-        "policies": {"vkt-toy": {"backbone": "vkt_toy", "env": "toy"}},
-    }
+    make_env = register_toy(monkeypatch, tmp_path / "robot")
+    raw = toy_params({"eval_runs": 1, "eval_episodes": 2, "eval_workers": 1})
     (tmp_path / "params.yaml").write_text(json.dumps(raw))
     folder = tmp_path / "policy"
     folder.mkdir()
     (folder / "policy.json").write_text(json.dumps({"env": "toy"}))  # never loaded: the limits are checked first
-    return types.SimpleNamespace(spec=spec, params=load_params(tmp_path / "params.yaml"), policy=folder)
+    return types.SimpleNamespace(make_env=make_env, params=load_params(tmp_path / "params.yaml"), policy=folder)
 
 
 @pytest.mark.parametrize(
@@ -144,7 +130,7 @@ def toy(tmp_path, monkeypatch):
 def test_evaluation_limits_are_checked_before_anything_runs(toy, limits, message):
     settings = {"episodes": 2, "start_seed": 5, "workers": 1, "max_steps": None} | limits
     with pytest.raises(ValueError, match=message):
-        evaluate_tasks(MakeToy(toy.spec), GoalExpert, ["reach"], **settings)
+        evaluate_tasks(toy.make_env, GoalExpert, ["reach"], **settings)
 
 
 def test_vkt_eval_with_no_episodes_fails_with_one_line(toy, caplog):

@@ -5,13 +5,11 @@ from __future__ import annotations
 
 import json
 import sys
-import types
 from pathlib import Path
 
 import pytest
 
 from vkt_data.store import write_episode
-from vkt_envs import registry
 from vkt_envs.recording import record_tasks
 from vkt_pipeline.cli import main
 from vkt_pipeline.params import Params
@@ -21,36 +19,23 @@ from vkt_pipeline.stages.image_free import image_free
 from vkt_pipeline.tables import Results
 
 sys.path.insert(0, str(Path(__file__).parents[1] / "envs"))
-from toy_env import GoalExpert, MakeToy, write_robot
+from toy_env import GoalExpert, register_toy, toy_params
 
 
 @pytest.fixture
 def toy_workspace(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    spec = str(write_robot(tmp_path / "robot"))
-    module = types.ModuleType("toy_registry")
-    module.make_env = lambda **options: MakeToy(spec)()
-    module.ENVIRONMENT = registry.Environment("toy", make_env=module.make_env, make_expert=GoalExpert)
-    monkeypatch.setitem(sys.modules, "toy_registry", module)
-    monkeypatch.setitem(registry.ENVIRONMENTS, "toy", "toy_registry")
-    env = module.make_env()
+    env = register_toy(monkeypatch, tmp_path / "robot")()
     for index, episode in record_tasks(env, GoalExpert, env.tasks, 6, seed=0, n_points=20):
         write_episode(Path("data/toy"), index, episode)
-    raw = {
-        "profile": "toy",
-        "seed": 0,
-        "environments": {"toy": {"env": "toy", "eval_runs": 2, "eval_episodes": 8, "eval_workers": 1}},
-        "samples": {"horizon": 4, "stride": 1},
-        "model": {"preset": "smoke"},
-        "pretrain": {"runs": {"vkt_toy": {"variant": "vkt", "envs": ["toy"]}}},
-        "heads": {},
-        "policies": {"vkt-toy": {"backbone": "vkt_toy", "env": "toy"}},
-        "execution": {"execute": 2},
-        "image_free": {
+    raw = toy_params(
+        {"eval_runs": 2, "eval_episodes": 8, "eval_workers": 1},
+        execution={"execute": 2},
+        image_free={
             "model": {"hidden": 64, "layers": 2},
             "train": {"steps": 600, "batch_size": 64, "lr": 0.003, "warmup_steps": 0, "grad_clip": None},
         },
-    }
+    )
     (tmp_path / "params.yaml").write_text(json.dumps(raw))
     return Params.parse(raw)
 
