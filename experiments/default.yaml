@@ -17,11 +17,14 @@ environments:  # each: how `prepare` records it and how `evaluate` runs it (vkt_
   metaworld:  # RLBench's stand-in; the paper profile runs all 17 tasks
     env: metaworld
     options: {cameras: [front, left, right], width: 64, height: 64}
-    tasks: [button-press, drawer-open, faucet-open, door-close, push]
+    # five tasks that need vision: their objects and goals move with the seed, so the image-free reference solves
+    # at most 15% of them (0-15% with these 4 demonstrations a task, 0-5% with 30) while the expert solves 95-100%
+    # (benchmarks/vision_dependence.py; README "Tasks that need vision")
+    tasks: [push, pick-place, shelf-place, basketball, pick-out-of-hole]
     demos_per_task: 4
     eval_runs: 3          # the paper: 5 runs x 25 episodes per task
-    eval_episodes: 1
-    eval_max_steps: 150   # these five experts finish in 53-89 steps; the environment's own limit is 300
+    eval_episodes: 3      # 3 runs x 3 episodes x 5 tasks: 45 episodes per policy
+    eval_max_steps: 150   # the experts' longest successes: 59-126 steps; the environment's own limit is 300
   calvin:  # Calvin D's stand-in: play data, 5-task evaluation sequences
     env: calvin
     options: {width: 64, height: 64}

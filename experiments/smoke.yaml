@@ -10,6 +10,7 @@ environments:  # one or two tasks, two demonstrations, one short evaluation epis
     tasks: [button-press, drawer-open]
     demos_per_task: 2
     eval_runs: 1
+    eval_episodes: 1
     eval_max_steps: 12
     eval_workers: 1
   calvin: {demos_per_task: 2, eval_runs: 1, eval_episodes: 1, eval_max_steps: 12, eval_workers: 1}
