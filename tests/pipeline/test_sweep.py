@@ -19,8 +19,9 @@ import yaml
 from submitit.helpers import DelayedSubmission
 
 from vkt_pipeline.cli import main
+from vkt_pipeline.cluster import ClusterError, dvc_stages, load_cluster
 from vkt_pipeline.profiles import load_params, read_profile
-from vkt_pipeline.sweep import ClusterError, StageTask, dvc_stages, expand_pipeline, load_cluster, plan, submit, sweep
+from vkt_pipeline.sweep import StageTask, expand_pipeline, plan, submit, sweep
 
 ROOT = Path(__file__).resolve().parents[2]
 SMOKE = ROOT / "experiments" / "smoke.yaml"
