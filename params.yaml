@@ -119,6 +119,7 @@ execution: {execute: 4}  # vkt_heads.ExecutionConfig: actions executed per predi
 
 image_free:  # per environment, the image-free baseline (joints + instruction -> actions) shown beside every result
   model: {hidden: 128, layers: 2}  # vkt_baselines.ImageFreeConfig (samples.horizon sets its horizon)
+  # seeds: [0, 1]   one fit per training seed (default: [seed]); the tables pool the replicates
   train: {steps: 1500, batch_size: 256, lr: 0.001, weight_decay: 0.0001, warmup_steps: 0, grad_clip: null, checkpoint_every: 500, log_every: 100}
 
 openx:  # the Open-X stand-in (paper Sec. 4.4): keypoint-annotated videos of four robots, no robot model in training

@@ -115,7 +115,7 @@ def measure(params: Params, env: str, folder: Path, label: str) -> dict:
     from vkt_envs.evaluation import write_json
     from vkt_envs.registry import EnvFactory, environment
     from vkt_pipeline.control import _inside
-    from vkt_pipeline.policies import LoadPolicy
+    from vkt_pipeline.policies import LoadPolicy, replicate_folders
     from vkt_pipeline.stages.image_free import image_free
     from vkt_pipeline.stages.prepare import prepare
     from vkt_pipeline.workspace import policy_dir
@@ -141,7 +141,7 @@ def measure(params: Params, env: str, folder: Path, label: str) -> dict:
         make_env = EnvFactory(settings.env, settings.options)
         tasks = list(settings.tasks) or list(_env_tasks(make_env))
         policies = {
-            "image_free": LoadPolicy(str(policy_dir(f"{IMAGE_FREE}-{env}")), params.execution),
+            "image_free": LoadPolicy(str(replicate_folders(policy_dir(f"{IMAGE_FREE}-{env}"))[0]), params.execution),
             "expert": entry.make_expert,
         }
         results = {}

@@ -72,3 +72,29 @@ def test_vkt_eval_runs_any_policy_on_chosen_seeds(toy_workspace, capsys, tmp_pat
         evaluate_adhoc(params, "image_free-toy", tasks=["swim"])
     with pytest.raises(FileNotFoundError, match="no policy 'nothing'"):
         evaluate_adhoc(params, "nothing")
+
+
+def test_image_free_replicates_are_one_fit_per_seed_pooled_by_training_seed(toy_workspace):
+    from vkt_pipeline.tables import image_free as image_free_rows
+
+    raw = {**toy_workspace.raw, "policies": {}}
+    raw["environments"] = {"toy": {**raw["environments"]["toy"], "eval_runs": 1, "eval_episodes": 4}}
+    raw["image_free"] = {**raw["image_free"], "seeds": [0, 3]}
+    params = Params.parse(raw)
+    assert params.replicates("image_free-toy") == (0, 3)
+    image_free(params, "toy")
+    folder = Path("runs/policies/image_free-toy")
+    assert json.loads((folder / "policy.json").read_text())["replicates"] == [0, 3]
+    weights = [json.loads((folder / f"seed_{s}" / "image_free.json").read_text()) for s in (0, 3)]
+    assert weights[0]["final_loss"] != weights[1]["final_loss"]  # two fits, not one copied
+    records = evaluate(params, "image_free-toy")
+    assert [(r["run"], r["train_seed"]) for r in records] == [(0, 0), (1, 3)]
+    assert records[0]["start_seed"] == records[1]["start_seed"]  # each replicate on the same evaluation seeds
+    aggregate(params)
+    results = Results(Path("results/results.csv"))
+    assert sorted(results.values(image_free_rows, "success_rate")) == ["0", "3"]
+    assert results.summary(image_free_rows, "success_rate").seeds == 2 and len(results.episode_rows) == 2 * 2 * 4
+    image_free(Params.parse({**raw, "image_free": {**raw["image_free"], "seeds": [3]}}), "toy")
+    assert sorted(p.name for p in folder.glob("seed_*")) == ["seed_3"]  # a seed no longer listed is removed
+    with pytest.raises(ValueError, match=r"image_free\.seeds: expected a list of distinct integers >= 0"):
+        Params.parse({**raw, "image_free": {**raw["image_free"], "seeds": [1, 1]}})

@@ -123,7 +123,7 @@ def run_control(
     """The control of `env` in `folder` (default controls/<env>); returns and writes its record."""
     from vkt_envs.evaluation import evaluate_tasks
     from vkt_envs.registry import EnvFactory, environment
-    from vkt_pipeline.policies import LoadPolicy
+    from vkt_pipeline.policies import LoadPolicy, replicate_folders
     from vkt_pipeline.stages.evaluate import write_json
     from vkt_pipeline.stages.fit_head import fit_head
     from vkt_pipeline.stages.image_free import image_free
@@ -160,7 +160,8 @@ def run_control(
 
         results, started = {}, time.perf_counter()
         for method, name in policies.items():
-            results[method] = protocol(LoadPolicy(str(policy_dir(name)), params.execution))
+            (folder,) = replicate_folders(policy_dir(name))  # the control trains one seed of each
+            results[method] = protocol(LoadPolicy(str(folder), params.execution))
         results["expert"] = protocol(entry.make_expert)
         minutes["evaluate"] = (time.perf_counter() - started) / 60
         fit = {m: training_l1(params, env, policy_dir(policies[m])) for m in METHODS}

@@ -271,6 +271,7 @@ class Params:
     # image_free.model and image_free.train: the baseline of every environment and its training, or both None
     image_free: ImageFreeConfig | None
     image_free_train: TrainConfig | None
+    image_free_seeds: tuple[int, ...]  # image_free.seeds: its replicates' training seeds (default: the profile's)
     raw: dict  # the parameters as read: what a composed parameter set (the positive controls) starts from
 
     @property
@@ -283,6 +284,13 @@ class Params:
         Runs that differ in their seed alone are replicates: the tables pool their policies by training seed."""
         seed = self.runs[run].seed
         return self.seed if seed is None else seed
+
+    def replicates(self, name: str) -> tuple[int, ...]:
+        """The training seeds of a policy's replicates, each evaluated for its environment's eval_runs: an
+        image-free baseline's image_free.seeds (its policy folder holds one fit per seed), else its run's seed."""
+        if name in self.image_free_policies:
+            return self.image_free_seeds
+        return (self.training_seed(self.policies[name].backbone),)
 
     def policy_env(self, name: str) -> str:
         """The environment of a policy of params.policies or of an image-free baseline."""
@@ -326,7 +334,7 @@ class Params:
         pretrain_train = train_section(pretrain.get("train"), "pretrain.train", seed)
         _policy_names(policies, runs, pretrain_train)
         execution = build(config_classes()["execution"], raw.get("execution"), "execution")
-        image_free, image_free_train = _image_free(raw.get("image_free"), samples, seed)
+        image_free, image_free_train, image_free_seeds = _image_free(raw.get("image_free"), samples, seed)
         return cls(
             profile=str(raw["profile"]),
             seed=seed,
@@ -345,6 +353,7 @@ class Params:
             openx=OpenXParams.parse(raw["openx"], "openx", environments, seed) if raw.get("openx") else None,
             image_free=image_free,
             image_free_train=image_free_train,
+            image_free_seeds=image_free_seeds,
             raw=raw,
         )
 
@@ -429,13 +438,17 @@ class _PretrainSection:
     mix_weights: dict = field(default_factory=dict)  # environment -> odds in a general run's batches (default 1)
 
 
-def _image_free(raw: Any, samples: SampleConfig, seed: int) -> tuple[ImageFreeConfig | None, TrainConfig | None]:
+def _image_free(raw: Any, samples: SampleConfig, seed: int) -> tuple:
+    """image_free: (the model's config, its training, the replicates' seeds), or (None, None, ()) without one."""
     if raw is None:
-        return None, None
+        return None, None, ()
     raw = known_fields(_ImageFreeSection, raw, "image_free")
     fixed = {"horizon": (samples.horizon, "samples.horizon sets it")}
     model = build(config_classes()["image_free"], raw.get("model"), "image_free.model", fixed)
-    return model, train_section(raw.get("train"), "image_free.train", seed)
+    seeds = raw.get("seeds", [seed])
+    ok = seeds and all(type(s) is int and s >= 0 for s in seeds) and len(set(seeds)) == len(seeds)
+    require(bool(ok), "image_free.seeds", "a list of distinct integers >= 0 (training seeds)", seeds)
+    return model, train_section(raw.get("train"), "image_free.train", seed), tuple(seeds)
 
 
 @dataclass(frozen=True)
@@ -497,6 +510,8 @@ def run_model(model: VKTConfig, variant: str, loss: str | None, action_dims: tup
 class _ImageFreeSection:
     model: dict = field(default_factory=dict)  # vkt_baselines.ImageFreeConfig fields but horizon
     train: dict = field(default_factory=dict)  # vkt_train.TrainConfig fields but seed
+    # training seeds: one fit of the baseline per seed, replicates pooled in the tables (default: [seed])
+    seeds: list = field(default_factory=list)
 
 
 IMAGE_FREE = "image_free"  # policy names image_free-<environment>: the image-free baseline of each environment

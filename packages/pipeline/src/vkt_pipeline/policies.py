@@ -2,7 +2,7 @@
 
 VKT: the pretrained backbone with the head fitted on its kinematics tokens (the head's checkpoint holds both).
 BCT: the pretrained network with its own head for the environment and its action normalisation.
-Image-free baseline: its own weights (vkt_heads.image_free), no backbone.
+Image-free baseline: its own weights (vkt_baselines), no backbone; one replicate per training seed in seed_<s>/.
 """
 
 from __future__ import annotations
@@ -43,6 +43,18 @@ def load_backbone(checkpoint: Path) -> VisualKinematicsTransformer:
     return model
 
 
+def replicate_folder(seed: int) -> str:
+    """The subfolder of a policy folder that holds its replicate trained from `seed` (image-free baselines)."""
+    return f"seed_{seed}"
+
+
+def replicate_folders(folder: Path) -> list[Path]:
+    """The policy folders a policy folder holds, one per training seed: the seed_<s>/ subfolders its policy.json
+    lists (an image-free baseline's replicates), else the folder itself."""
+    description = json.loads((folder / POLICY_FILE).read_text())
+    return [folder / replicate_folder(int(s)) for s in description.get("replicates", [])] or [folder]
+
+
 def write_policy(folder: Path, description: dict) -> Path:
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / POLICY_FILE
@@ -73,6 +85,10 @@ class LoadPolicy:
 
     def __call__(self, env) -> DeployedPolicy | ImageFreePolicy:
         config, folder = self.execution, Path(self.folder)
-        if json.loads((folder / POLICY_FILE).read_text())["method"] == IMAGE_FREE:
+        description = json.loads((folder / POLICY_FILE).read_text())
+        if "replicates" in description:
+            names = [p.name for p in replicate_folders(folder)]
+            raise ValueError(f"{folder} holds replicates, one policy per training seed: load one of {names}")
+        if description["method"] == IMAGE_FREE:
             return ImageFreePolicy(load_image_free(folder), config)
         return DeployedPolicy(build_model(folder), env.camera_names, config=config)

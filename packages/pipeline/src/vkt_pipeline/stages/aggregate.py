@@ -66,7 +66,7 @@ def policy_columns(params: Params, name: str) -> dict:
             "variant": IMAGE_FREE,
             "agent": "specialized",
             "data_fraction": 1.0,
-            "train_seed": params.seed,
+            "train_seed": params.image_free_seeds[0],  # each record names its replicate's
             "env": params.image_free_policies[name],
         }
     policy = params.policies[name]
@@ -121,14 +121,16 @@ def aggregate(params: Params) -> int:
     rows, episodes = [], []
     for name in [*params.policies, *params.image_free_policies]:
         columns = policy_columns(params, name)
-        for run in range(params.environments[params.policy_env(name)].eval_runs):
+        runs = params.environments[params.policy_env(name)].eval_runs * len(params.replicates(name))
+        for run in range(runs):
             path = eval_record(name, run)
             if not path.is_file():
                 raise FileNotFoundError(f"evaluation record missing: {path} (run `vkt evaluate {name}`)")
             record = read_record(path)
             try:
-                rows.extend(record_rows(record, columns))
-                episodes.extend(episode_rows(record, columns))
+                seeded = columns | {"train_seed": record.get("train_seed", columns["train_seed"])}  # a replicate's
+                rows.extend(record_rows(record, seeded))
+                episodes.extend(episode_rows(record, seeded))
             except (KeyError, TypeError, ValueError) as err:
                 raise ValueError(f"{path}: not an evaluation record ({type(err).__name__}: {err})") from err
     _write_csv(RESULTS_CSV, rows)

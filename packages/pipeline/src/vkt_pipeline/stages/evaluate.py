@@ -22,9 +22,9 @@ from pathlib import Path
 from vkt_envs.evaluation import check_limits, read_record, shared_workers, write_json
 from vkt_envs.registry import EnvFactory, environment
 from vkt_envs.seeds import EVALUATION, evaluation_seed
-from vkt_pipeline.params import Params
+from vkt_pipeline.params import IMAGE_FREE, Params
 from vkt_pipeline.persistence import PersistentOutput
-from vkt_pipeline.policies import POLICY_FILE, LoadPolicy
+from vkt_pipeline.policies import POLICY_FILE, LoadPolicy, replicate_folder, replicate_folders
 from vkt_pipeline.workspace import eval_record, policy_dir
 
 log = logging.getLogger(__name__)
@@ -54,24 +54,32 @@ def evaluate(
         )
     folder = eval_record(policy_name, 0).parent
     wanted = evaluation_settings(params, policy_name)
-    _start(policy_name, folder, wanted, settings.eval_runs, fresh, restart_if_changed)
+    seeds = params.replicates(policy_name)
+    _start(policy_name, folder, wanted, settings.eval_runs * len(seeds), fresh, restart_if_changed)
     records = []
     with shared_workers(workers or settings.eval_workers):  # one pool for every run: workers built once
-        for run in range(settings.eval_runs):
-            path = eval_record(policy_name, run)
+        for index, (seed, run) in enumerate((s, r) for s in seeds for r in range(settings.eval_runs)):
+            path = eval_record(policy_name, index)
             if path.is_file():
                 records.append(read_record(path))
                 continue
-            start = evaluation_seed(settings.eval_start_seed + 100_000 * run)
+            start = evaluation_seed(settings.eval_start_seed + 100_000 * run)  # every replicate: the same seeds
             evaluation_seed(start + settings.eval_episodes - 1)  # and the run's last seed
-            result = run_protocol(params, env, policy_dir(policy_name), settings.eval_episodes, start, workers)
-            record = {"policy": policy_name, "env": env, "run": run, "start_seed": start, "git": git_revision()}
-            record |= result
+            replicate = replicate_policy(policy_name, seed)
+            result = run_protocol(params, env, replicate, settings.eval_episodes, start, workers)
+            record = {"policy": policy_name, "env": env, "run": index, "train_seed": seed, "start_seed": start}
+            record |= {"git": git_revision(), **result}
             write_json(path, record)
             records.append(record)
-            log.info("evaluate %s run %d: %s = %.3f", policy_name, run, result["metric"], result["value"])
+            log.info("evaluate %s run %d: %s = %.3f", policy_name, index, result["metric"], result["value"])
     _output(policy_name, folder).write(wanted, finished=True)
     return records
+
+
+def replicate_policy(policy_name: str, seed: int) -> Path:
+    """The policy folder of one replicate: an image-free baseline's seed_<s>/, else the policy's own folder."""
+    folder = policy_dir(policy_name)
+    return folder / replicate_folder(seed) if policy_name.startswith(f"{IMAGE_FREE}-") else folder
 
 
 def evaluation_settings(params: Params, policy_name: str) -> dict:
@@ -170,14 +178,18 @@ def evaluate_adhoc(
     if not EVALUATION.start <= start_seed < EVALUATION.stop:
         log.warning("vkt eval: seed %d is no evaluation seed (vkt_envs.seeds); demonstrations may use it", start_seed)
     folder = Path(policy) if Path(policy, POLICY_FILE).is_file() else policy_dir(policy)
+    if not (folder / POLICY_FILE).is_file():
+        raise FileNotFoundError(f"no policy {policy!r}: neither a policy folder nor a built policy of params.yaml")
     if env is None:
-        if not (folder / POLICY_FILE).is_file():
-            raise FileNotFoundError(f"no policy {policy!r}: neither a policy folder nor a built policy of params.yaml")
         env = json.loads((folder / POLICY_FILE).read_text())["env"]
+    named = folder
+    folder, *others = replicate_folders(named)
+    if others:
+        log.info("vkt eval: %s holds %d replicates; evaluating the first, %s", policy, 1 + len(others), folder)
     if env not in params.environments:
         raise ValueError(f"unknown environment {env!r}; params.yaml has {sorted(params.environments)}")
     result = run_protocol(params, env, folder, episodes, start_seed, workers, tasks, max_steps)
-    record = {"policy": str(folder), "env": env, "start_seed": start_seed, "git": git_revision(), **result}
+    record = {"policy": str(named), "env": env, "start_seed": start_seed, "git": git_revision(), **result}
     if out is not None:
         write_json(Path(out), record)
     return record
