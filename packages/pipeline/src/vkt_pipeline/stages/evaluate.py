@@ -22,7 +22,7 @@ from pathlib import Path
 from vkt_envs.evaluation import check_limits, read_record, shared_workers, write_json
 from vkt_envs.registry import EnvFactory, environment
 from vkt_envs.seeds import EVALUATION, evaluation_seed
-from vkt_pipeline.params import IMAGE_FREE, Params
+from vkt_pipeline.params import Params
 from vkt_pipeline.persistence import PersistentOutput
 from vkt_pipeline.policies import POLICY_FILE, LoadPolicy, replicate_folder, replicate_folders
 from vkt_pipeline.workspace import eval_record, policy_dir
@@ -65,7 +65,7 @@ def evaluate(
                 continue
             start = evaluation_seed(settings.eval_start_seed + 100_000 * run)  # every replicate: the same seeds
             evaluation_seed(start + settings.eval_episodes - 1)  # and the run's last seed
-            replicate = replicate_policy(policy_name, seed)
+            replicate = replicate_policy(params, policy_name, seed)
             result = run_protocol(params, env, replicate, settings.eval_episodes, start, workers)
             record = {"policy": policy_name, "env": env, "run": index, "train_seed": seed, "start_seed": start}
             record |= {"git": git_revision(), **result}
@@ -76,10 +76,10 @@ def evaluate(
     return records
 
 
-def replicate_policy(policy_name: str, seed: int) -> Path:
+def replicate_policy(params: Params, policy_name: str, seed: int) -> Path:
     """The policy folder of one replicate: an image-free baseline's seed_<s>/, else the policy's own folder."""
     folder = policy_dir(policy_name)
-    return folder / replicate_folder(seed) if policy_name.startswith(f"{IMAGE_FREE}-") else folder
+    return folder / replicate_folder(seed) if policy_name in params.image_free_policies else folder
 
 
 def evaluation_settings(params: Params, policy_name: str) -> dict:
