@@ -81,3 +81,20 @@ def episodes() -> list[Episode]:
 def make_episode():
     """The synthetic-episode factory, for tests that need other sizes, camera counts or environments."""
     return synthetic_episode
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Longest files first, so that `make test`'s two workers (one file each at a time) finish together: the smoke
+    `dvc repro` (tests/e2e, most of the suite's time), then the files with slow tests, then the rest, each file's
+    tests in their own order."""
+
+    def rank(path) -> int:
+        if path.parent.name == "e2e":
+            return 0
+        return 1 if any(item.get_closest_marker("slow") for item in by_file[path]) else 2
+
+    by_file: dict = {}
+    for item in items:
+        by_file.setdefault(item.path, []).append(item)
+    order = {path: (rank(path), index) for index, path in enumerate(by_file)}
+    items.sort(key=lambda item: order[item.path])

@@ -110,6 +110,7 @@ def fitted(recorded):
     return fitted_policies(store, root)
 
 
+@pytest.mark.slow  # its fixture fits VKT + head and BCT on the episode: about two minutes
 @pytest.mark.parametrize("execution", EXECUTIONS.values(), ids=EXECUTIONS.keys())
 @pytest.mark.parametrize("method", ["vkt", "bct"])
 def test_a_policy_fitted_on_an_episode_reproduces_its_actions_through_the_evaluator(
