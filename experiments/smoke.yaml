@@ -38,6 +38,8 @@ heads:
   train: {steps: 8, batch_size: 8, warmup_steps: 2, checkpoint_every: 8, log_every: 2}
 policies:
   vkt_targets-metaworld: null  # its backbone is not smoked
+  vkt_end_effector-aloha: null  # the end-effector ablation on one environment (Table A1's other cells read --)
+  vkt_end_effector-calvin: null
   vkt_specialized-calvin-data25: null
   vkt_specialized-calvin-step100: null
   vkt_specialized-calvin-data50: {backbone: vkt_specialized_calvin, env: calvin, data_fraction: 0.5}
@@ -46,6 +48,7 @@ image_free:
   model: {hidden: 16, layers: 1}
   train: {steps: 20, batch_size: 32}
 openx:
+  datasets: {calvin: null, kuka: null}  # two of the four stand-ins: every Open-X stage, row and bar still made
   videos: 2
   validation_videos: 1
   pretrain: {steps: 6, batch_size: 4, lr: 0.001, warmup_steps: 1, checkpoint_every: 3, log_every: 3}
