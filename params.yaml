@@ -17,8 +17,8 @@ environments:  # each: how `prepare` records it and how `evaluate` runs it (vkt_
     env: aloha
     options: {cameras: [top], width: 64, height: 48}
     demos_per_task: 8
-    eval_runs: 3          # the paper: 3 runs x 100 episodes
-    eval_episodes: 4
+    eval_runs: 2          # the paper: 3 runs x 100 episodes
+    eval_episodes: 10     # 2 runs x 10 episodes a training seed: 40 for each Table 1 cell over its two seeds
   metaworld:  # RLBench's stand-in; the paper profile runs all 17 tasks
     env: metaworld
     options: {cameras: [front, left, right], width: 64, height: 64}
@@ -27,15 +27,15 @@ environments:  # each: how `prepare` records it and how `evaluate` runs it (vkt_
     # (benchmarks/vision_dependence.py; README "Tasks that need vision")
     tasks: [push, pick-place, shelf-place, basketball, pick-out-of-hole]
     demos_per_task: 4
-    eval_runs: 3          # the paper: 5 runs x 25 episodes per task
-    eval_episodes: 3      # 3 runs x 3 episodes x 5 tasks: 45 episodes per policy
+    eval_runs: 2          # the paper: 5 runs x 25 episodes per task
+    eval_episodes: 2      # 2 runs x 2 episodes x 5 tasks a training seed: 40 for each Table 1 cell
     eval_max_steps: 150   # the experts' longest successes: 59-126 steps; the environment's own limit is 300
   calvin:  # Calvin D's stand-in: play data, 5-task evaluation sequences
     env: calvin
     options: {width: 64, height: 64}
     demos_per_task: 12    # play episodes of 5 subtasks
-    eval_runs: 3          # the paper: 3 runs x 1000 evaluation sequences
-    eval_episodes: 4
+    eval_runs: 2          # the paper: 3 runs x 1000 evaluation sequences
+    eval_episodes: 10     # as ALOHA's: 40 sequences for each Table 1 cell
   kuka:  # the real Kuka's stand-in
     env: kuka
     options: {width: 64, height: 64}
@@ -86,6 +86,16 @@ pretrain:
     vkt_single_view_metaworld: {variant: single_view, envs: [metaworld]}
     vkt_general_chamfer: {variant: vkt, envs: [aloha, metaworld, calvin], loss: chamfer}  # EMD vs Chamfer
     vkt_specialized_metaworld_targets: {variant: vkt, envs: [metaworld], targets: keyframes}  # vs samples.targets
+    # Table 1's second training seed: replicates (runs that differ in their seed alone), pooled in the tables so
+    # that each cell's interval holds training variance; -seedN must be the run's seed (params check it)
+    vkt_general-seed1: {variant: vkt, envs: [aloha, metaworld, calvin], seed: 1}
+    bct_general-seed1: {variant: bct, envs: [aloha, metaworld, calvin], seed: 1}
+    vkt_specialized_aloha-seed1: {variant: vkt, envs: [aloha], seed: 1}
+    bct_specialized_aloha-seed1: {variant: bct, envs: [aloha], seed: 1}
+    vkt_specialized_metaworld-seed1: {variant: vkt, envs: [metaworld], seed: 1}
+    bct_specialized_metaworld-seed1: {variant: bct, envs: [metaworld], seed: 1}
+    vkt_specialized_calvin-seed1: {variant: vkt, envs: [calvin], seed: 1}
+    bct_specialized_calvin-seed1: {variant: bct, envs: [calvin], seed: 1}
 
 heads:
   train: {steps: 200, batch_size: 16, lr: 0.001, warmup_steps: 20, checkpoint_every: 100, log_every: 20}
@@ -114,12 +124,25 @@ policies:  # backbone-environment; VKT policies fit a head, BCT policies use the
   vkt_targets-metaworld: {backbone: vkt_specialized_metaworld_targets, env: metaworld}
   vkt_specialized-calvin-data25: {backbone: vkt_specialized_calvin, env: calvin, data_fraction: 0.25}
   vkt_specialized-calvin-step100: {backbone: vkt_specialized_calvin, env: calvin, backbone_step: 100}
+  # Table 1's second training seed (pretrain.runs *-seed1)
+  vkt_general-aloha-seed1: {backbone: vkt_general-seed1, env: aloha}
+  vkt_general-metaworld-seed1: {backbone: vkt_general-seed1, env: metaworld}
+  vkt_general-calvin-seed1: {backbone: vkt_general-seed1, env: calvin}
+  bct_general-aloha-seed1: {backbone: bct_general-seed1, env: aloha}
+  bct_general-metaworld-seed1: {backbone: bct_general-seed1, env: metaworld}
+  bct_general-calvin-seed1: {backbone: bct_general-seed1, env: calvin}
+  vkt_specialized-aloha-seed1: {backbone: vkt_specialized_aloha-seed1, env: aloha}
+  bct_specialized-aloha-seed1: {backbone: bct_specialized_aloha-seed1, env: aloha}
+  vkt_specialized-metaworld-seed1: {backbone: vkt_specialized_metaworld-seed1, env: metaworld}
+  bct_specialized-metaworld-seed1: {backbone: bct_specialized_metaworld-seed1, env: metaworld}
+  vkt_specialized-calvin-seed1: {backbone: vkt_specialized_calvin-seed1, env: calvin}
+  bct_specialized-calvin-seed1: {backbone: bct_specialized_calvin-seed1, env: calvin}
 
 execution: {execute: 4}  # vkt_heads.ExecutionConfig: actions executed per prediction (or ensemble: true)
 
 image_free:  # per environment, the image-free baseline (joints + instruction -> actions) shown beside every result
   model: {hidden: 128, layers: 2}  # vkt_baselines.ImageFreeConfig (samples.horizon sets its horizon)
-  # seeds: [0, 1]   one fit per training seed (default: [seed]); the tables pool the replicates
+  seeds: [0, 1]    # one fit per training seed (default: [seed]), as Table 1's runs; the tables pool the replicates
   train: {steps: 1500, batch_size: 256, lr: 0.001, weight_decay: 0.0001, warmup_steps: 0, grad_clip: null, checkpoint_every: 500, log_every: 100}
 
 openx:  # the Open-X stand-in (paper Sec. 4.4): keypoint-annotated videos of four robots, no robot model in training

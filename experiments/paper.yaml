@@ -9,6 +9,7 @@ environments:
   aloha:
     options: {width: 224, height: 224}
     demos_per_task: 50
+    eval_runs: 3
     eval_episodes: 100    # 3 runs x 100 episodes
   metaworld:
     options: {width: 224, height: 224}
@@ -21,6 +22,7 @@ environments:
   calvin:
     options: {width: 200, height: 200}
     demos_per_task: 1000
+    eval_runs: 3
     eval_episodes: 1000   # 3 runs x 1000 evaluation sequences
   kuka:
     options: {width: 224, height: 224}

@@ -231,21 +231,16 @@ def test_cells_say_how_many_training_seeds_they_hold(tmp_path):
 
 
 def test_a_run_trained_from_another_seed_is_a_replicate_of_its_cell():
-    raw = read_profile(ROOT / "params.yaml")
-    raw["pretrain"]["runs"]["vkt_specialized_metaworld_seed1"] = {"variant": "vkt", "envs": ["metaworld"], "seed": 1}
-    raw["policies"]["vkt_specialized-metaworld-seed1"] = {
-        "backbone": "vkt_specialized_metaworld_seed1",
-        "env": "metaworld",
-    }
+    raw = read_profile(ROOT / "params.yaml")  # the default's Table 1 runs each have a -seed1 replicate
     params = Params.parse(raw)
-    assert params.training_seed("vkt_specialized_metaworld_seed1") == 1
-    assert params.training_seed("vkt_specialized_metaworld") == params.seed
+    assert params.training_seed("vkt_specialized_metaworld-seed1") == 1
+    assert params.training_seed("vkt_specialized_metaworld") == params.seed == 0
     replicate, first = (policy_columns(params, f"vkt_specialized-metaworld{s}") for s in ("-seed1", ""))
     assert replicate.pop("train_seed") == 1 and first.pop("train_seed") == params.seed
     assert {k: v for k, v in replicate.items() if k != "policy"} == {k: v for k, v in first.items() if k != "policy"}
-    raw["pretrain"]["runs"]["vkt_specialized_metaworld_seed1"]["seed"] = -1
+    raw["pretrain"]["runs"]["vkt_specialized_metaworld-seed1"]["seed"] = -1
     with pytest.raises(
-        ParamsError, match=r"pretrain.runs.vkt_specialized_metaworld_seed1.seed: expected null or an integer >= 0"
+        ParamsError, match=r"pretrain.runs.vkt_specialized_metaworld-seed1.seed: expected null or an integer >= 0"
     ):
         Params.parse(raw)
 
@@ -282,9 +277,11 @@ def test_the_loss_column_says_what_each_backbone_trained_with(tmp_path, monkeypa
     write_pretrain_record("vkt_specialized_calvin", 100, variant="vkt", loss={"backend": "pot"})
     write_pretrain_record("vkt_specialized_calvin", 300, variant="vkt", loss={"backend": "sinkhorn"})
     for name in [*params.policies, *params.image_free_policies]:
-        for run in range(params.environments[params.policy_env(name)].eval_runs):
+        runs = params.environments[params.policy_env(name)].eval_runs
+        for run, seed in enumerate(s for s in params.replicates(name) for _ in range(runs)):  # as evaluate numbers
+            record = {"run": run, "train_seed": seed, "metric": "success_rate", "value": 0.5}
             eval_record(name, run).parent.mkdir(parents=True, exist_ok=True)
-            eval_record(name, run).write_text(json.dumps({"run": run, "metric": "success_rate", "value": 0.5}))
+            eval_record(name, run).write_text(json.dumps(record))
     aggregate(params)
     with RESULTS_CSV.open() as f:
         loss = {row["policy"]: row["loss"] for row in csv.DictReader(f)}

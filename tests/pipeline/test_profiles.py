@@ -130,6 +130,23 @@ def test_policy_names_agree_with_the_values_they_state():
     assert Params.parse(merge_profile(default, {"policies": {"vkt_calvin-last": last}})).policies["vkt_calvin-last"]
 
 
+def test_replicate_names_agree_with_their_training_seed():
+    default = read_profile(EXPERIMENTS / "default.yaml")
+    params = Params.parse(default)
+    assert params.training_seed("vkt_general-seed1") == 1 and params.training_seed("vkt_general") == 0
+    raw = merge_profile(default, {"pretrain": {"runs": {"vkt_general-seed1": {"seed": 2}}}})
+    message = r"pretrain\.runs\.vkt_general-seed1\.seed: the name says seed 1, but the run trains with seed 2"
+    with pytest.raises(ParamsError, match=message):
+        Params.parse(raw)
+    raw = merge_profile(default, {"pretrain": {"runs": {"vkt_general-seed1": {"seed": None}}}})  # the profile's: 0
+    with pytest.raises(ParamsError, match=r"says seed 1, but the run trains with seed 0 \(the profile seed\)"):
+        Params.parse(raw)
+    raw = merge_profile(default, {"policies": {"vkt_general-aloha-seed1": {"backbone": "vkt_general"}}})
+    message = r"policies\.vkt_general-aloha-seed1\.backbone: the name .* says seed 1, but its backbone 'vkt_general'"
+    with pytest.raises(ParamsError, match=message + " trains with seed 0"):
+        Params.parse(raw)
+
+
 def _repository_copy(folder: Path) -> Path:
     """The working tree's versions of the repository's files that git tracks or would (not the ignored ones)."""
     listed = subprocess.run(

@@ -10,8 +10,9 @@ section is checked (known keys, annotated types, named errors) vkt_pipeline.vali
 schema: every section of params.yaml and how the sections fit together. `Params.parse` takes complete parameters
 only.
 
-Policy names that state a value (`...-step100`, `...-data25`) are checked against the policy's backbone_step and
-data_fraction (`_policy_names`), and a backbone_step must be a checkpoint its run keeps.
+Names that state a value are checked against it (`_named_values`): a policy's `-step100` against its backbone_step
+(which must be a checkpoint its run keeps), `-data25` against its data_fraction, and a run's or a policy's `-seed1`
+against the training seed (a replicate: runs that differ in their seed alone are pooled in the tables).
 """
 
 from __future__ import annotations
@@ -332,7 +333,7 @@ class Params:
         samples = build(SampleConfig, samples, "samples", {"chain": ("full", "each run sets it")})
         heads = known_fields(_HeadsSection, raw["heads"] or {}, "heads")
         pretrain_train = train_section(pretrain.get("train"), "pretrain.train", seed)
-        _policy_names(policies, runs, pretrain_train)
+        _named_values(policies, runs, pretrain_train, seed)
         execution = build(config_classes()["execution"], raw.get("execution"), "execution")
         image_free, image_free_train, image_free_seeds = _image_free(raw.get("image_free"), samples, seed)
         return cls(
@@ -358,20 +359,35 @@ class Params:
         )
 
 
-_NAMED_VALUE = re.compile(r"(step|data)(\d+)")  # a dash-separated part of a policy name that states a value
+_NAMED_VALUE = re.compile(r"(step|data|seed)(\d+)")  # a dash-separated part of a name that states a value
 
 
-def _policy_names(policies: dict[str, PolicyParams], runs: dict[str, RunParams], train: TrainConfig) -> None:
-    """A policy name's `-stepN` is its backbone_step, `-dataN` its data_fraction in percent; every backbone_step
-    is a checkpoint its run keeps (one of pretrain.train.keep_steps, or its last step)."""
+def _stated(name: str) -> list[tuple[str, int]]:
+    """The values a run's or policy's name states: ("step", 100) for `...-step100`, as for -dataN and -seedN."""
+    matches = (_NAMED_VALUE.fullmatch(part) for part in name.split("-")[1:])
+    return [(m.group(1), int(m.group(2))) for m in matches if m is not None]
+
+
+def _named_values(policies: dict[str, PolicyParams], runs: dict[str, RunParams], train: TrainConfig, seed: int) -> None:
+    """A name's `-seedN` is the training seed (a run's own or the profile's; a policy's is its backbone's), a policy
+    name's `-stepN` its backbone_step and `-dataN` its data_fraction in percent; every backbone_step is a checkpoint
+    its run keeps (one of pretrain.train.keep_steps, or its last step)."""
+    seeds = {name: seed if run.seed is None else run.seed for name, run in runs.items()}
+    for name, kind, number in ((n, k, v) for n in runs for k, v in _stated(n)):
+        if kind == "seed" and seeds[name] != number:
+            raise ParamsError(
+                f"params pretrain.runs.{name}.seed: the name says seed {number}, but the run trains with seed "
+                f"{seeds[name]} ({'its seed' if runs[name].seed is not None else 'the profile seed'})"
+            )
     keep = train.keep_steps
     for name, policy in policies.items():
         path = f"policies.{name}"
-        for part in name.split("-")[1:]:
-            match = _NAMED_VALUE.fullmatch(part)
-            if match is None:
-                continue
-            kind, number = match.group(1), int(match.group(2))
+        for kind, number in _stated(name):
+            if kind == "seed" and seeds[policy.backbone] != number:
+                raise ParamsError(
+                    f"params {path}.backbone: the name {name!r} says seed {number}, but its backbone "
+                    f"{policy.backbone!r} trains with seed {seeds[policy.backbone]}"
+                )
             if kind == "step" and policy.backbone_step != number:
                 raise ParamsError(
                     f"params {path}.backbone_step: the name {name!r} says step {number}, "
