@@ -44,8 +44,10 @@ $(STAMP): $(PROJECT_FILES)
 	$(PY) -m pip install -q --no-deps open_clip_torch==3.3.0
 	@touch $(STAMP)
 
-test: setup  # the test files spread over two worker processes, one file per worker at a time (fixtures stay shared)
-	$(PY) -m pytest -n 2 --dist loadfile
+# The test files spread over two worker processes, one file per worker at a time (fixtures stay shared), in the
+# order tests/conftest.py gives them (longest first); xdist would otherwise hand out the files with most tests first.
+test: setup
+	$(PY) -m pytest -n 2 --dist loadfile --no-loadscope-reorder
 
 # opt-in, not part of `make test`: a one-node Slurm from Debian's packages (needs root or sudo), the smoke sweep
 # through it, a time-limited and a cancelled task (slurm/README.md)

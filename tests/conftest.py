@@ -86,7 +86,8 @@ def make_episode():
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     """Longest files first, so that `make test`'s two workers (one file each at a time) finish together: the smoke
     `dvc repro` (tests/e2e, most of the suite's time), then the files with slow tests, then the rest, each file's
-    tests in their own order."""
+    tests in their own order. `make test` passes --no-loadscope-reorder, without which xdist hands out the files
+    with the most tests first (tests/e2e, with one, last)."""
 
     def rank(path) -> int:
         if path.parent.name == "e2e":
