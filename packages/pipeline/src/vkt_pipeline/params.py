@@ -333,10 +333,9 @@ class Params:
         samples = build(SampleConfig, samples, "samples", {"chain": ("full", "each run sets it")})
         heads = known_fields(_HeadsSection, raw["heads"] or {}, "heads")
         pretrain_train = train_section(pretrain.get("train"), "pretrain.train", seed)
-        _named_values(policies, runs, pretrain_train, seed)
         execution = build(config_classes()["execution"], raw.get("execution"), "execution")
         image_free, image_free_train, image_free_seeds = _image_free(raw.get("image_free"), samples, seed)
-        return cls(
+        params = cls(
             profile=str(raw["profile"]),
             seed=seed,
             environments=environments,
@@ -357,6 +356,8 @@ class Params:
             image_free_seeds=image_free_seeds,
             raw=raw,
         )
+        _named_values(params)
+        return params
 
 
 _NAMED_VALUE = re.compile(r"(step|data|seed)(\d+)")  # a dash-separated part of a name that states a value
@@ -368,11 +369,12 @@ def _stated(name: str) -> list[tuple[str, int]]:
     return [(m.group(1), int(m.group(2))) for m in matches if m is not None]
 
 
-def _named_values(policies: dict[str, PolicyParams], runs: dict[str, RunParams], train: TrainConfig, seed: int) -> None:
-    """A name's `-seedN` is the training seed (a run's own or the profile's; a policy's is its backbone's), a policy
+def _named_values(params: Params) -> None:
+    """A name's `-seedN` is the training seed (`Params.training_seed`; a policy's is its backbone's), a policy
     name's `-stepN` its backbone_step and `-dataN` its data_fraction in percent; every backbone_step is a checkpoint
     its run keeps (one of pretrain.train.keep_steps, or its last step)."""
-    seeds = {name: seed if run.seed is None else run.seed for name, run in runs.items()}
+    runs, policies, train = params.runs, params.policies, params.pretrain_train
+    seeds = {name: params.training_seed(name) for name in runs}
     for name, kind, number in ((n, k, v) for n in runs for k, v in _stated(n)):
         if kind == "seed" and seeds[name] != number:
             raise ParamsError(
