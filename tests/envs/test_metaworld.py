@@ -159,6 +159,22 @@ def test_recorded_chain_lies_on_the_robot_in_every_camera():
         env.close()
 
 
+def test_frames_are_rendered_without_reflections(env):
+    """The reflective floor and table cost about a third of a software render: off, and kept off by every frame."""
+    env.reset(0, "push")
+    renderer = env.renderer
+    plain = renderer.images(env.data)["front"]
+    flags = renderer.renderer.scene.flags
+    assert not flags[mujoco.mjtRndFlag.mjRND_REFLECTION]
+    flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = True
+    try:
+        reflected = renderer.images(env.data)["front"]
+    finally:
+        flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
+    assert np.abs(plain.astype(int) - reflected).sum() > 0  # the flag shows in this scene
+    np.testing.assert_array_equal(renderer.images(env.data)["front"], plain)
+
+
 def test_bad_input_is_named(env):
     with pytest.raises(ValueError, match=r"metaworld: unknown task 'open-drawer'; expected one of \['bin-picking'"):
         env.reset(0, "open-drawer")

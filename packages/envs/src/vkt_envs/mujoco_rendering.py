@@ -1,7 +1,8 @@
 """Rendering the named cameras of a MuJoCo model for the MuJoCo environments (ALOHA, Meta-World).
 
-Only the cameras an environment was asked for are rendered, at one resolution, with shadows and multisampling off
-by default: in software rendering (OSMesa) shadows cost about 10x and 4x multisampling about 5x. Each image comes
+Only the cameras an environment was asked for are rendered, at one resolution, with shadows, reflections and
+multisampling off by default: in software rendering (OSMesa) shadows cost about 10x, 4x multisampling about 5x and
+Meta-World's reflective floor and table about 1.5x (18.8 against 12.0 ms a 64 x 64 frame here). Each image comes
 with the vkt_chain `Camera` that projects onto it (`Camera.from_mujoco`, so the chain of a robot whose model root is
 MuJoCo's world frame lands on the robot's pixels). Segmentation and depth renders check exactly that:
 `chain_on_robot` counts the chain points that fall on the robot's own pixels.
@@ -50,6 +51,7 @@ class CameraRenderer:
     def renderer(self) -> mujoco.Renderer:
         if self._renderer is None:  # the GL context is made on first use, in the process that renders
             self._renderer = mujoco.Renderer(self.model, self.height, self.width)
+            self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False  # kept by every update_scene
         return self._renderer
 
     def images(self, data: mujoco.MjData, names: Iterable[str] | None = None) -> dict[str, np.ndarray]:
