@@ -155,6 +155,7 @@ stages:
       params:
         - execution
         - environments.${item.env}
+        - policies.${key}  # its eval_runs
       outs:
         - results/eval/${key}:
             persist: true  # as prepare's: a killed evaluation keeps its finished runs
@@ -348,7 +349,7 @@ stages:
     params:
       - policies
       - image_free
-      - environments  # each one's eval_runs
+      - environments  # each one's eval_runs (a policy's own in policies)
     outs:
       - results/results.csv
       - results/episodes.csv

@@ -96,7 +96,8 @@ heads:
   train: {steps: 200, batch_size: 16, lr: 0.001, warmup_steps: 20, checkpoint_every: 100, log_every: 20}
 
 policies:  # backbone-environment; VKT policies fit a head, BCT policies use their own. A name's -stepN must be
-  # its backbone_step (one of keep_steps) and -dataN its data_fraction in percent: params check both
+  # its backbone_step (one of keep_steps) and -dataN its data_fraction in percent: params check both. The
+  # ablations (one training seed) evaluate one run of their environment's (10 episodes, Meta-World 2 x 5 tasks)
   vkt_general-aloha: {backbone: vkt_general, env: aloha}
   vkt_general-metaworld: {backbone: vkt_general, env: metaworld}
   vkt_general-calvin: {backbone: vkt_general, env: calvin}
@@ -111,14 +112,14 @@ policies:  # backbone-environment; VKT policies fit a head, BCT policies use the
   bct_specialized-calvin: {backbone: bct_specialized_calvin, env: calvin}
   vkt_specialized-kuka: {backbone: vkt_specialized_kuka, env: kuka}
   bct_specialized-kuka: {backbone: bct_specialized_kuka, env: kuka}
-  vkt_end_effector-aloha: {backbone: vkt_general_end_effector, env: aloha}
-  vkt_end_effector-metaworld: {backbone: vkt_general_end_effector, env: metaworld}
-  vkt_end_effector-calvin: {backbone: vkt_general_end_effector, env: calvin}
-  vkt_single_view-metaworld: {backbone: vkt_single_view_metaworld, env: metaworld}
-  vkt_chamfer-metaworld: {backbone: vkt_general_chamfer, env: metaworld}
-  vkt_targets-metaworld: {backbone: vkt_specialized_metaworld_targets, env: metaworld}
-  vkt_specialized-calvin-data25: {backbone: vkt_specialized_calvin, env: calvin, data_fraction: 0.25}
-  vkt_specialized-calvin-step100: {backbone: vkt_specialized_calvin, env: calvin, backbone_step: 100}
+  vkt_end_effector-aloha: {backbone: vkt_general_end_effector, env: aloha, eval_runs: 1}
+  vkt_end_effector-metaworld: {backbone: vkt_general_end_effector, env: metaworld, eval_runs: 1}
+  vkt_end_effector-calvin: {backbone: vkt_general_end_effector, env: calvin, eval_runs: 1}
+  vkt_single_view-metaworld: {backbone: vkt_single_view_metaworld, env: metaworld, eval_runs: 1}
+  vkt_chamfer-metaworld: {backbone: vkt_general_chamfer, env: metaworld, eval_runs: 1}
+  vkt_targets-metaworld: {backbone: vkt_specialized_metaworld_targets, env: metaworld, eval_runs: 1}
+  vkt_specialized-calvin-data25: {backbone: vkt_specialized_calvin, env: calvin, data_fraction: 0.25, eval_runs: 1}
+  vkt_specialized-calvin-step100: {backbone: vkt_specialized_calvin, env: calvin, backbone_step: 100, eval_runs: 1}
   # Table 1's second training seed (pretrain.runs *-seed1)
   vkt_general-aloha-seed1: {backbone: vkt_general-seed1, env: aloha}
   vkt_general-metaworld-seed1: {backbone: vkt_general-seed1, env: metaworld}

@@ -70,6 +70,13 @@ pretrain:
 heads:
   train: {steps: 20000, batch_size: 96, lr: 0.0003, warmup_steps: 500, checkpoint_every: 1000, log_every: 50, workers: 8}
 policies:
+  # the ablations get their environment's full evaluation, as Table 1's cells (the default runs them smaller)
+  vkt_end_effector-aloha: {eval_runs: null}
+  vkt_end_effector-metaworld: {eval_runs: null}
+  vkt_end_effector-calvin: {eval_runs: null}
+  vkt_single_view-metaworld: {eval_runs: null}
+  vkt_chamfer-metaworld: {eval_runs: null}
+  vkt_targets-metaworld: {eval_runs: null}
   vkt_specialized-calvin-data25: null  # the default's points of Fig. A3 and A2, replaced by the paper's
   vkt_specialized-calvin-step100: null
   vkt_specialized-calvin-data1: {backbone: vkt_specialized_calvin, env: calvin, data_fraction: 0.01}

@@ -350,7 +350,7 @@ def test_a_stage_command_ends_with_its_dvc_repro(tmp_path):
 def test_evaluate_keeps_only_the_runs_of_the_same_settings(tmp_path, monkeypatch, caplog):
     """The evaluate stage in process (the protocol a stand-in): a killed evaluation resumes with its finished runs;
     other settings are refused outside DVC and start again under it (a changed execution, another fit of the
-    policy), as does a finished evaluation that DVC reruns."""
+    policy, the policy's own number of runs), as does a finished evaluation that DVC reruns."""
     from vkt_pipeline.params import Params
     from vkt_pipeline.stages import evaluate as stage
 
@@ -407,6 +407,12 @@ def test_evaluate_keeps_only_the_runs_of_the_same_settings(tmp_path, monkeypatch
     assert evaluate(restart_if_changed=True) == 3
     assert "it was complete, and DVC reruns a complete stage only when" in caplog.text
     assert evaluate(fresh=True) == 3
+
+    raw["policies"]["vkt_specialized-kuka"]["eval_runs"] = 1  # its own count, below its environment's 3
+    params = Params.parse({**raw, "execution": {"execute": 2}})
+    assert evaluate(restart_if_changed=True) == 1
+    assert "other settings (runs: 3 -> 1)" in caplog.text
+    assert sorted(p.name for p in records.iterdir()) == ["evaluate.json", "run_0.json"]
 
 
 def test_prepare_records_what_its_episodes_depend_on_and_no_evaluation_setting():

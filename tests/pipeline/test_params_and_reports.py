@@ -40,6 +40,18 @@ def test_profiles_run_the_same_stages_up_to_their_figure_variants():
     assert len(paper.environments["metaworld"].tasks) == 17
 
 
+def test_ablations_evaluate_fewer_runs_than_table_1s_cells_and_the_paper_all():
+    default, paper = load_params(ROOT / "params.yaml"), load_params(ROOT / "experiments" / "paper.yaml")
+    assert default.eval_runs("vkt_general-metaworld") == default.environments["metaworld"].eval_runs == 2
+    assert default.eval_runs("vkt_single_view-metaworld") == 1  # its own eval_runs
+    assert default.eval_runs("image_free-calvin") == 2
+    assert paper.eval_runs("vkt_single_view-metaworld") == paper.environments["metaworld"].eval_runs == 5
+    raw = yaml.safe_load((ROOT / "params.yaml").read_text())
+    raw["policies"]["vkt_chamfer-metaworld"]["eval_runs"] = 0
+    with pytest.raises(ParamsError, match=r"policies\.vkt_chamfer-metaworld\.eval_runs: expected a positive integer"):
+        Params.parse(raw)
+
+
 def test_errors_name_the_field():
     raw = yaml.safe_load((ROOT / "params.yaml").read_text())
     raw["pretrain"]["runs"]["vkt_general"]["envs"] = ["aloha", "rlbench"]
@@ -277,7 +289,7 @@ def test_the_loss_column_says_what_each_backbone_trained_with(tmp_path, monkeypa
     write_pretrain_record("vkt_specialized_calvin", 100, variant="vkt", loss={"backend": "pot"})
     write_pretrain_record("vkt_specialized_calvin", 300, variant="vkt", loss={"backend": "sinkhorn"})
     for name in [*params.policies, *params.image_free_policies]:
-        runs = params.environments[params.policy_env(name)].eval_runs
+        runs = params.eval_runs(name)
         for run, seed in enumerate(s for s in params.replicates(name) for _ in range(runs)):  # as evaluate numbers
             record = {"run": run, "train_seed": seed, "metric": "success_rate", "value": 0.5}
             eval_record(name, run).parent.mkdir(parents=True, exist_ok=True)

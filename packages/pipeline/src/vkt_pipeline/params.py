@@ -130,6 +130,7 @@ class PolicyParams:
     env: str  # an environment
     data_fraction: float = 1.0  # of the environment's demonstrations the head is fitted on (VKT only)
     backbone_step: int | None = None  # a kept pretraining snapshot (pretrain.train.keep_steps); None: the last
+    eval_runs: int | None = None  # evaluation runs per training seed; None: its environment's (ablations run fewer)
 
     @classmethod
     def parse(cls, raw: Any, path: str, runs: dict, environments: dict, imports: dict) -> PolicyParams:
@@ -151,6 +152,7 @@ class PolicyParams:
         )
         fraction = raw.get("data_fraction", 1.0)
         require(0 < fraction <= 1, f"{path}.data_fraction", "a fraction in (0, 1]", fraction)
+        positive_integers(raw, ("eval_runs",), path, optional=True)
         return cls(**raw)
 
 
@@ -286,8 +288,14 @@ class Params:
         seed = self.runs[run].seed
         return self.seed if seed is None else seed
 
+    def eval_runs(self, name: str) -> int:
+        """How many evaluation runs each replicate of a policy (or image-free baseline) gets: its own eval_runs,
+        else its environment's."""
+        own = self.policies[name].eval_runs if name in self.policies else None
+        return self.environments[self.policy_env(name)].eval_runs if own is None else own
+
     def replicates(self, name: str) -> tuple[int, ...]:
-        """The training seeds of a policy's replicates, each evaluated for its environment's eval_runs: an
+        """The training seeds of a policy's replicates, each evaluated for `eval_runs(name)` runs: an
         image-free baseline's image_free.seeds (its policy folder holds one fit per seed), else its run's seed."""
         if name in self.image_free_policies:
             return self.image_free_seeds

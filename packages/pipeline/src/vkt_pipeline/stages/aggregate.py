@@ -121,7 +121,7 @@ def aggregate(params: Params) -> int:
     rows, episodes = [], []
     for name in [*params.policies, *params.image_free_policies]:
         columns = policy_columns(params, name)
-        runs = params.environments[params.policy_env(name)].eval_runs * len(params.replicates(name))
+        runs = params.eval_runs(name) * len(params.replicates(name))
         for run in range(runs):
             path = eval_record(name, run)
             if not path.is_file():

@@ -54,11 +54,11 @@ def evaluate(
         )
     folder = eval_record(policy_name, 0).parent
     wanted = evaluation_settings(params, policy_name)
-    seeds = params.replicates(policy_name)
-    _start(policy_name, folder, wanted, settings.eval_runs * len(seeds), fresh, restart_if_changed)
+    seeds, runs = params.replicates(policy_name), params.eval_runs(policy_name)
+    _start(policy_name, folder, wanted, runs * len(seeds), fresh, restart_if_changed)
     records = []
     with shared_workers(workers or settings.eval_workers):  # one pool for every run: workers built once
-        for index, (seed, run) in enumerate((s, r) for s in seeds for r in range(settings.eval_runs)):
+        for index, (seed, run) in enumerate((s, r) for s in seeds for r in range(runs)):
             path = eval_record(policy_name, index)
             if path.is_file():
                 records.append(read_record(path))
@@ -87,6 +87,7 @@ def evaluation_settings(params: Params, policy_name: str) -> dict:
     settings = {
         "execution": asdict(params.execution),
         "environment": asdict(params.environments[params.policy_env(policy_name)]),
+        "runs": params.eval_runs(policy_name),
         "policy": policy_digest(policy_dir(policy_name)),
     }
     return json.loads(json.dumps(settings))
