@@ -19,6 +19,7 @@ environments:  # each: how `prepare` records it and how `evaluate` runs it (vkt_
     demos_per_task: 8
     eval_runs: 2          # the paper: 3 runs x 100 episodes
     eval_episodes: 10     # 2 runs x 10 episodes a training seed: 40 for each Table 1 cell over its two seeds
+    eval_max_steps: 350   # the expert's successes: 276-296 steps on 32 evaluation seeds; the environment's limit is 400
   metaworld:  # RLBench's stand-in; the paper profile runs all 17 tasks
     env: metaworld
     options: {cameras: [front, left, right], width: 64, height: 64}

@@ -11,6 +11,7 @@ environments:
     demos_per_task: 50
     eval_runs: 3
     eval_episodes: 100    # 3 runs x 100 episodes
+    eval_max_steps: null  # the environment's own limit (ACT's 400)
   metaworld:
     options: {width: 224, height: 224}
     tasks: [bin-picking, stick-pull, faucet-open, push, drawer-open, shelf-place, peg-insert-side, sweep-into, pick-out-of-hole,
