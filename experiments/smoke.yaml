@@ -31,7 +31,7 @@ model:  # the smoke preset as it is: the default's overrides of its preset are d
   vision: null
   text: null
 pretrain:
-  train: {steps: 12, batch_size: 8, lr: 0.001, warmup_steps: 2, checkpoint_every: 6, keep_steps: [6], log_every: 3}
+  train: {steps: 12, batch_size: 8, lr: 0.001, warmup_steps: 2, checkpoint_every: 6, keep_steps: [6], log_every: 3, workers: 0}
   runs:
     vkt_specialized_metaworld_targets: null  # the forecast-target ablation is not smoked
     # Table 1's second training seed is not smoked: one seed per cell (the pooling has its own tests)
