@@ -90,5 +90,5 @@ def check_table_1_numbers(root: Path) -> None:
             assert shown == f"{mean:.{digits}f}{spread}$^\\dagger$", (policy, tex_rows[row])
             (line,) = [line for line in summary.splitlines() if f"({env}) | {agent} | {method} |" in line]
             cells = line.split(" | ")  # environment, agent, method, mean ± std, interval, seeds × runs, paper
-            assert cells[3] == f"{mean:.{digits}f} ± {std:.{digits}f}", (policy, line)
+            assert cells[3] == f"{mean:.{digits}f}" + spread.replace(" $\\pm$", " ±"), (policy, line)
             assert cells[4].endswith("(one seed)") and cells[5] == f"1 × {len(values)}", (policy, line)

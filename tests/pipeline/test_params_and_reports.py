@@ -242,6 +242,16 @@ def test_cells_say_how_many_training_seeds_they_hold(tmp_path):
     assert "| +71.0 |" in gap and gap.endswith("| VKT | yes |")
 
 
+def test_a_summary_cell_of_one_run_shows_no_spread():
+    from vkt_pipeline.statistics import summarize
+    from vkt_pipeline.summary import _cells
+
+    one = summarize([0.1], episodes={0: [0.0] * 9 + [1.0]})
+    assert _cells(one, 1.0) == ["0.10", "[0.00, 0.30] (one seed)", "1 × 1"]
+    two = summarize({0: [0.1], 1: [0.3]})
+    assert _cells(two, 100.0)[0] == "20.0 ± 14.1"
+
+
 def test_a_run_trained_from_another_seed_is_a_replicate_of_its_cell():
     raw = read_profile(ROOT / "params.yaml")  # the default's Table 1 runs each have a -seed1 replicate
     params = Params.parse(raw)
