@@ -28,6 +28,7 @@ def test_every_control_composes_a_one_task_pipeline_from_the_default_profile(env
         "bct_control": ("bct", (env,)),
     }
     assert sorted(params.policies) == [f"bct_control-{env}", f"vkt_control-{env}"]
+    assert params.image_free_seeds == (params.seed,)  # one reference fit, though the profile's Table 1 has two
     assert params.pretrain_train.steps == control.pretrain_steps and params.head_train.steps == control.head_steps
     default = load_params(ROOT / "params.yaml")
     assert params.model == default.model and params.samples == default.samples  # the pipeline's own model

@@ -101,6 +101,8 @@ def control_params(base: Params, env: str, control: ControlParams) -> Params:
         raw["pretrain"]["train"]["batch_size"] = raw["heads"]["train"]["batch_size"] = control.batch_size
     raw["pretrain"]["runs"] = {f"{m}_control": {"variant": m, "envs": [env]} for m in METHODS}
     raw["policies"] = {f"{m}_control-{env}": {"backbone": f"{m}_control", "env": env} for m in METHODS}
+    if isinstance(raw.get("image_free"), dict):  # one image-free fit, on the profile's seed, as the backbones
+        raw["image_free"] = {k: v for k, v in raw["image_free"].items() if k != "seeds"}
     raw.pop("openx", None)
     return Params.parse(raw, f"params.yaml + {CONTROLS}:{env}")
 
