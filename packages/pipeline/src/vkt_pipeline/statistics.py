@@ -33,10 +33,12 @@ class Summary:
     seeds: int = 1  # training seeds
 
     def latex(self, digits: int = 1, scale: float = 1.0) -> str:
-        if self.runs == 0:
-            return "--"
-        mean, std = self.mean * scale, self.std * scale
-        return f"{mean:.{digits}f}" if self.runs == 1 else f"{mean:.{digits}f} $\\pm$ {std:.{digits}f}"
+        return "--" if self.runs == 0 else self.text(digits, scale, " $\\pm$ ")
+
+    def text(self, digits: int = 1, scale: float = 1.0, plus_minus: str = " ± ") -> str:
+        """The mean, with the standard deviation where there are several runs (one run has no spread)."""
+        mean = f"{self.mean * scale:.{digits}f}"
+        return mean if self.runs == 1 else f"{mean}{plus_minus}{self.std * scale:.{digits}f}"
 
 
 Groups = Mapping[object, Sequence[float]]  # training seed -> its evaluation samples (episodes, or runs)

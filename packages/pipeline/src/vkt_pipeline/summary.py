@@ -28,9 +28,8 @@ def _cells(s: Summary, scale: float) -> list[str]:
         return ["not run", "", "0"]
     digits = 2 if scale == 1.0 else 1
     interval = f"[{s.low * scale:.{digits}f}, {s.high * scale:.{digits}f}]"
-    mean = f"{s.mean * scale:.{digits}f}"
     return [
-        mean if s.runs == 1 else f"{mean} ± {s.std * scale:.{digits}f}",  # one run has no spread to show
+        s.text(digits, scale),
         interval + (" (one seed)" if s.seeds == 1 else ""),
         f"{s.seeds} × {s.runs // s.seeds}" if s.runs % s.seeds == 0 else f"{s.seeds} seeds, {s.runs} runs",
     ]
