@@ -3,14 +3,20 @@ are named."""
 
 from __future__ import annotations
 
+import json
+import sys
 from pathlib import Path
 
+import imageio.v2 as imageio
 import pytest
 
 from vkt_envs.seeds import EVALUATION
-from vkt_pipeline.control import control_params, load_control, summary_lines
+from vkt_pipeline.control import control_params, load_control, run_control, summary_lines
 from vkt_pipeline.params import ParamsError
 from vkt_pipeline.profiles import load_params
+
+sys.path.insert(0, str(Path(__file__).parents[1] / "envs"))
+from toy_env import register_toy, toy_params
 
 ROOT = Path(__file__).parents[2]
 
@@ -70,3 +76,34 @@ def test_summary_lines_are_name_value_pairs():
         "kuka_evaluate_minutes: 3.0",
         "kuka_target_met: 1",
     ]
+
+
+def test_a_control_runs_end_to_end_and_writes_its_record_in_its_folder(tmp_path, monkeypatch):
+    """`run_control` on the toy arm, every phase: record, pretrain and fit both methods, fit the image-free
+    reference (its params asking for two seeds, as the default profile's do), evaluate, film. "fold" sends one
+    target for every seed, so every learned policy solves it: this checks the control's path and record, not how
+    well a policy learns."""
+    register_toy(monkeypatch, tmp_path / "robot")
+    raw = toy_params(
+        {"eval_workers": 1},
+        execution={"execute": 2},
+        image_free={"model": {"hidden": 32, "layers": 2}, "seeds": [0, 1], "train": {"steps": 50, "batch_size": 32}},
+    )
+    (tmp_path / "params.yaml").write_text(json.dumps(raw))
+    (tmp_path / "controls.yaml").write_text(
+        "toy: {task: fold, demos: 3, episodes: 3, pretrain_steps: 10, head_steps: 10, batch_size: 4, target: 0.5}\n"
+    )
+    elsewhere = tmp_path / "cwd"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    record = run_control("toy", tmp_path / "out", tmp_path / "params.yaml", tmp_path / "controls.yaml")
+    assert record["demonstrations"] == 3 and record["evaluation_seeds"] == [EVALUATION.start, EVALUATION.start + 2]
+    assert {m: record[f"success_{m}"] for m in ("vkt", "bct", "image_free", "expert")} == dict.fromkeys(
+        ("vkt", "bct", "image_free", "expert"), 1.0
+    )
+    assert record["target_met"] and all(len(episodes) == 3 for episodes in record["episodes"].values())
+    assert json.loads((tmp_path / "out" / "control.json").read_text())["success_vkt"] == 1.0
+    assert record["filmed"] == str(tmp_path / "out" / "control_toy.png")
+    strip = imageio.imread(record["filmed"])
+    assert strip.shape[0] == 128 + 4 and strip.shape[1] > 128  # frames enlarged from 32 px to 128, side by side
+    assert list(elsewhere.iterdir()) == []  # nothing written outside the control's folder

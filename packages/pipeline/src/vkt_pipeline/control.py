@@ -92,11 +92,13 @@ def control_params(base: Params, env: str, control: ControlParams) -> Params:
     if control.max_steps is not None:
         settings["eval_max_steps"] = control.max_steps
     raw["environments"] = {env: settings}
+    for section in ("pretrain", "heads", "samples"):  # a section params.yaml leaves out has its defaults
+        raw.setdefault(section, {})
     for section, key in (("pretrain", "augment"), ("pretrain", "mix_weights"), ("samples", "targets")):
         if isinstance(raw[section].get(key), dict):  # per environment: this one's entry alone
             raw[section][key] = {e: v for e, v in raw[section][key].items() if e == env}
-    raw["pretrain"]["train"] = dict(raw["pretrain"]["train"], steps=control.pretrain_steps, keep_steps=[])
-    raw["heads"]["train"] = dict(raw["heads"]["train"], steps=control.head_steps)
+    raw["pretrain"]["train"] = dict(raw["pretrain"].get("train", {}), steps=control.pretrain_steps, keep_steps=[])
+    raw["heads"]["train"] = dict(raw["heads"].get("train", {}), steps=control.head_steps)
     if control.batch_size is not None:
         raw["pretrain"]["train"]["batch_size"] = raw["heads"]["train"]["batch_size"] = control.batch_size
     raw["pretrain"]["runs"] = {f"{m}_control": {"variant": m, "envs": [env]} for m in METHODS}
@@ -162,8 +164,8 @@ def run_control(
 
         results, started = {}, time.perf_counter()
         for method, name in policies.items():
-            (folder,) = replicate_folders(policy_dir(name))  # the control trains one seed of each
-            results[method] = protocol(LoadPolicy(str(folder), params.execution))
+            (replicate,) = replicate_folders(policy_dir(name))  # the control trains one seed of each
+            results[method] = protocol(LoadPolicy(str(replicate), params.execution))
         results["expert"] = protocol(entry.make_expert)
         minutes["evaluate"] = (time.perf_counter() - started) / 60
         fit = {m: training_l1(params, env, policy_dir(policies[m])) for m in METHODS}
