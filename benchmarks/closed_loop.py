@@ -2,6 +2,7 @@
 
     python benchmarks/closed_loop.py metaworld
     python benchmarks/closed_loop.py kuka --out /tmp/control-kuka
+    python benchmarks/closed_loop.py metaworld --controls /tmp/shorter.yaml   (other counts than controls.yaml's)
 
 Runs `vkt control ENV` (vkt_pipeline.control): demonstrations of the task set in controls.yaml,
 BCT and VKT + head pretrained on them through the pipeline's own stages and params.yaml's model, then BCT, VKT,
@@ -24,9 +25,10 @@ def main() -> None:
     parser.add_argument("env", help="an environment with an entry in controls.yaml")
     parser.add_argument("--out", type=Path, default=None, help="work folder (default: controls/ENV)")
     parser.add_argument("--params", type=Path, default=Path("params.yaml"))
+    parser.add_argument("--controls", type=Path, default=CONTROLS, help=f"the controls' settings (default: {CONTROLS})")
     args = parser.parse_args()
     logging.basicConfig(level=logging.WARNING)
-    for line in summary_lines(run_control(args.env, args.out, args.params, CONTROLS)):
+    for line in summary_lines(run_control(args.env, args.out, args.params, args.controls)):
         print(line)
 
 
