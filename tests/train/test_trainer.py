@@ -91,6 +91,19 @@ def test_a_killed_run_resumes_to_the_same_weights(tmp_path):
     )
 
 
+def test_a_fresh_run_s_draws_follow_its_seed_not_the_rng_state_before_it(tmp_path):
+    """Dropout draws from torch's RNG: two fits of the same initial weights and seed agree bit for bit, whatever
+    the code before them drew (as a control runs its stages in one process), and another seed draws otherwise."""
+    weights = {}
+    for name, drawn_before, seed in (("a", 0, 0), ("b", 1000, 0), ("c", 0, 1)):
+        model = network()
+        torch.randn(drawn_before)  # what an earlier stage in the process consumed
+        train(model, mse, [Regression()], [1.0], replace(CONFIG, seed=seed), tmp_path / name, collate)
+        weights[name] = list(model.state_dict().values())
+    assert all(torch.equal(p, q) for p, q in zip(weights["a"], weights["b"], strict=True))
+    assert not all(torch.equal(p, q) for p, q in zip(weights["a"], weights["c"], strict=True))
+
+
 def test_nan_loss_stops_with_a_clear_error(tmp_path):
     def poisoned(model, batch):
         loss, logs = mse(model, batch)

@@ -118,6 +118,8 @@ def train(
         start, checkpoint = restore(resumed, model, optimizer, scheduler), resumed.path
         log.info("resuming %s from step %d", run, start)
         del resumed  # the weights are in the model now
+    else:  # a fresh run's draws (the samples', dropout's) follow its seed, not what ran before it in the process
+        torch.manual_seed(config.seed)
     if start >= config.steps:
         return TrainResult(start, checkpoint, float("nan"), 0.0)
     network = DistributedDataParallel(model) if context.world_size > 1 else model

@@ -16,6 +16,8 @@ import hashlib
 import shutil
 from pathlib import Path
 
+import torch
+
 from vkt_data import ActionNormalisation
 from vkt_heads import DeployedVKT, paper_head
 from vkt_heads import fit_head as fit
@@ -48,7 +50,9 @@ def fit_head(params: Params, policy_name: str, fresh: bool = False, restart_if_c
         (samples,) = datasets(params, (policy.env,), seed, chain=run.chain, augment=False, targets=run.targets)
         description["action_dim"] = int(samples.actions_per_episode[0].shape[-1])
         backbone = load_backbone(checkpoint)
-        head = paper_head(backbone.config.dim, description["action_dim"], backbone.config.horizon)
+        with torch.random.fork_rng(devices=[]):  # the head's initialisation follows the training seed alone
+            torch.manual_seed(seed)
+            head = paper_head(backbone.config.dim, description["action_dim"], backbone.config.horizon)
         model = DeployedVKT(backbone, head, ActionNormalisation.of([samples]))
         config = train_config(params.head_train, seed)
         record = {"policy": description, "backbone_sha256": _sha256(checkpoint / "model.safetensors")}
