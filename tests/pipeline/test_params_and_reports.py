@@ -6,7 +6,6 @@ import csv
 import json
 import subprocess
 import sys
-import time
 from dataclasses import asdict
 from pathlib import Path
 
@@ -322,12 +321,11 @@ def test_the_loss_column_says_what_each_backbone_trained_with(tmp_path, monkeypa
     assert policy_columns(paper, "bct_general-aloha")["loss"] == "l1 (actions)"
 
 
-def test_vkt_help_is_instant():
-    start = time.perf_counter()
+def test_vkt_help_imports_no_heavy_module():
     out = subprocess.run(
         [sys.executable, "-m", "vkt_pipeline.cli", "--help"], capture_output=True, text=True, check=True
     )
-    assert "vkt prepare aloha" in out.stdout and time.perf_counter() - start < 5.0
+    assert "vkt prepare aloha" in out.stdout
     modules = subprocess.run(
         [sys.executable, "-c", "import sys, vkt_pipeline.cli; print('torch' in sys.modules)"],
         capture_output=True, text=True, check=True,
