@@ -6,7 +6,8 @@ metaworld:
   task: push            # its goal moves with the seed, so the policy has to look
   demos: 30
   episodes: 20
-  pretrain_steps: 5000  # with 1500 (and head 600): BCT 10%, VKT 15%, fitting even the demonstrated seeds poorly
+  pretrain_steps: 5000  # with 1500 (and head 600): BCT 10%, VKT 15% at lr 0.0005, fitting even the demonstrated
+  #                       seeds poorly; BCT 15%, VKT 20% at params.yaml's lr 0.002
   head_steps: 1500
   max_steps: 150
   target: 0.8

@@ -65,8 +65,9 @@ model:  # a vkt_model preset and its overrides (the run sets variant, horizon, n
 
 pretrain:
   # workers: one loader process prepares the batches on the second core (vkt_general's 300 steps: 107 s without
-  # it, 62 s with it, here); one intra-op thread each (Makefile)
-  train: {steps: 300, batch_size: 16, lr: 0.0005, warmup_steps: 30, checkpoint_every: 100, keep_steps: [100], log_every: 20, workers: 1}
+  # it, 62 s with it, here); one intra-op thread each (Makefile). lr: 0.002 fits faster than 0.0005 did (the push
+  # control at 1500 steps: training L1 VKT 0.116 vs 0.141, BCT 0.077 vs 0.092; README "Positive controls")
+  train: {steps: 300, batch_size: 16, lr: 0.002, warmup_steps: 30, checkpoint_every: 100, keep_steps: [100], log_every: 20, workers: 1}
   augment: {}      # environment -> vkt_data.AugmentConfig fields: 2D augmentation of its samples (none here)
   mix_weights: {aloha: 1.0, metaworld: 1.0, calvin: 1.0}  # odds of each environment in a general run
   runs:
