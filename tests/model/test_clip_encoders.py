@@ -131,6 +131,19 @@ def test_text_cache_returns_the_uncached_features(smoke):
     assert len(encoder._cache) == 0  # new weights invalidate the cache
 
 
+def test_an_instructions_cached_features_do_not_depend_on_what_came_with_it(smoke):
+    """A resumed run starts with an empty cache: an instruction first met beside a longer one must get the very
+    bits it gets when met alone, or the resumed run drifts from the uninterrupted one (it did: 177 of 197 tensors)."""
+    torch.manual_seed(0)
+    together, alone = TextEncoder(smoke.text), TextEncoder(smoke.text)
+    alone.load_state_dict(together.state_dict())
+    tokens = torch.randint(1, 1000, (2, 9))
+    mask = torch.arange(9)[None, :] < torch.tensor([9, 4])[:, None]
+    both = together(tokens * mask, mask)  # the short one, first met beside a long one
+    single = alone(tokens[1:, :4], mask[1:, :4])  # the short one met alone
+    assert torch.equal(both[1, :4], single[0])
+
+
 def test_text_mask_must_be_a_prefix(smoke):
     encoder = TextEncoder(smoke.text)
     tokens = torch.randint(1, 1000, (1, 4))

@@ -181,11 +181,15 @@ class ChainSamples(Dataset):
         return _render_in_current_view(self._chain_of[robot], q, K, E, width, height, self.config.n_points)
 
     def __getitem__(self, i: int) -> dict:
-        """Sample i; its random draws (view subset, augmentation) are new at every visit, seeded by the run's
-        seed, the index and one draw of torch's RNG, which the trainer seeds from the run's seed (and per
-        DataLoader worker) and restores on resume."""
+        """Sample i, its random draws new at every visit (one draw of torch's RNG picks them); training reads
+        samples through `draw` instead, at their positions in the run's stream (vkt_data.mixing)."""
+        return self.draw(i, int(torch.randint(2**62, ())))
+
+    def draw(self, i: int, position: int) -> dict:
+        """Sample i with its random draws (view subset, augmentation) seeded by the dataset's seed, the index and
+        `position`: the same arguments give the same sample in any process."""
         episode, t = (int(x) for x in self.index[i])
-        generator = np.random.default_rng((self.seed, i, int(torch.randint(2**62, ()))))
+        generator = np.random.default_rng((self.seed, i, position))
         attrs, config = self._attrs[episode], self.config
         views = self.views(episode, generator)
         length = len(self._actions[episode])

@@ -173,18 +173,10 @@ class TextEncoder(nn.Module):
             if self.config.cache_size == 0:
                 return self._encode(tokens, mask)
             keys = [tuple(row[:n].tolist()) for row, n in zip(tokens, lengths.tolist(), strict=True)]
-            missing = list(dict.fromkeys(k for k in keys if k and k not in self._cache))
-            if missing:
-                longest = max(len(k) for k in missing)
-                ids = torch.zeros(len(missing), longest, dtype=tokens.dtype, device=tokens.device)
-                real = torch.zeros(len(missing), longest, dtype=torch.bool, device=tokens.device)
-                for i, key in enumerate(missing):
-                    ids[i, : len(key)] = torch.tensor(key, dtype=tokens.dtype)
-                    real[i, : len(key)] = True
-                for key, feats, n in zip(missing, self._encode(ids, real), map(len, missing), strict=True):
-                    self._cache[key] = feats[:n]
-                    if len(self._cache) > self.config.cache_size:
-                        self._cache.popitem(last=False)
+            for key in dict.fromkeys(k for k in keys if k and k not in self._cache):
+                self._cache[key] = self._encode_alone(key, tokens.device)
+                if len(self._cache) > self.config.cache_size:
+                    self._cache.popitem(last=False)
             dtype = self.clip.get_input_embeddings().weight.dtype
             out = torch.zeros(B, L, self.width, dtype=dtype, device=tokens.device)
             for b, key in enumerate(keys):
@@ -192,8 +184,15 @@ class TextEncoder(nn.Module):
                     continue
                 feats = self._cache.get(key)
                 if feats is None:  # evicted within this batch (more distinct rows than the cache holds)
-                    feats = self._encode(tokens[b : b + 1, : len(key)], mask[b : b + 1, : len(key)])[0]
+                    feats = self._encode_alone(key, tokens.device)
                 else:
                     self._cache.move_to_end(key)
                 out[b, : len(key)] = feats
             return out
+
+    def _encode_alone(self, key: tuple[int, ...], device: torch.device) -> torch.Tensor:
+        """One instruction's features (n, width), encoded on its own: the same numbers whichever instructions are
+        new in the batch that first meets it (encoded together, padded to the longest, they differ in the last
+        bits, and a resumed run, whose cache starts empty, would drift from the uninterrupted one)."""
+        ids = torch.tensor([key], dtype=torch.int64, device=device)
+        return self._encode(ids, torch.ones_like(ids, dtype=torch.bool))[0]

@@ -6,10 +6,11 @@ from dataclasses import dataclass
 
 WANDB_MODES = ("disabled", "offline", "online")
 
-# The fields a resumed run may change: they decide what is logged and which checkpoints are written and kept,
-# never an update, a draw or the schedule. Every other field refuses a resume: steps sets the cosine schedule
-# and the data stream, workers moves the samples' random draws into worker processes, bf16 changes the numbers.
-RESUMABLE_CHANGES = ("checkpoint_every", "keep_steps", "log_every", "wandb")
+# The fields a resumed run may change: they decide what is logged, which checkpoints are written and kept and
+# how many processes load the data, never an update, a draw or the schedule (a sample's random draws follow its
+# position in the stream, vkt_data.mixing, not the process that loads it). Every other field refuses a resume:
+# steps sets the cosine schedule and the data stream, bf16 changes the numbers.
+RESUMABLE_CHANGES = ("checkpoint_every", "keep_steps", "log_every", "wandb", "workers")
 
 
 @dataclass(frozen=True)
