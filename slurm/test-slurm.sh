@@ -14,8 +14,9 @@
 #              array queued with afterok on the arrays it reads and started after they ended, every table of
 #              the report written, `dvc commit -f`, then `dvc status` up to date.
 #   timelimit  the sweep's recordings and one pretraining run made long (the smoke profile cut down to it and
-#              its policy), swept with a 3-minute limit: Slurm signals it (USR2) before the limit, submitit
-#              requeues it, it resumes from its checkpoint; its final weights are compared tensor by tensor
+#              its policy), swept; once it has written its first checkpoint its time limit is cut to end 95 s
+#              later: Slurm signals it (USR2, 90 s before the limit), submitit requeues it, the limit goes back
+#              to an hour and it resumes from its checkpoint; its final weights are compared tensor by tensor
 #              with the same run swept without a limit (bit-equal on CPU).
 #   scancel    the same run, its head and its evaluation swept; the running pretrain task is cancelled
 #              (`scancel`), the arrays after it can never start, they are cancelled and the three stages
@@ -499,8 +500,9 @@ phase_sweep() {
 # A copy with the sweep's recordings and the smoke profile cut down to one pretraining run, long enough for a
 # time limit and a scancel to land in the middle of it, and the one policy on that backbone.
 RUN=${VKT_SLURM_RUN:-vkt_specialized_metaworld}
-# 900 steps: 100-150 s here (6-9 steps/s), past the first signal (60-90 s into a leg), done in the second or
-# third leg; a machine much faster may finish before the signal (timelimit_requeued fails): raise it
+# 900 steps: 100-150 s here (6-9 steps/s); the time limit is cut after the first checkpoint (step 20), and the
+# signal comes within Slurm's 30 s check of that, at step 300 or so: a machine more than 3x faster may finish
+# first (timelimit_requeued fails): raise it
 STEPS=${VKT_SLURM_STEPS:-900}
 EVERY=${VKT_SLURM_EVERY:-20}
 LONG=
@@ -509,6 +511,7 @@ long_copy() {
     LONG=$WORK/long
     say "long: $RUN for $STEPS steps, a checkpoint every $EVERY, in $LONG"
     copy_repo "$LONG"
+    rm -rf "${LONG:?}/data"  # the copy's tracked files there (data/imported/README.md) are the sweep's too
     cp -al "$SMOKE/data" "$LONG/data"  # read only: hard links
     checks scenario_params "$SMOKE/params.yaml" "$LONG/params.yaml" "$RUN" "$STEPS" "$EVERY"
     cluster_profile "$WORK/long.yaml" "$WORK/logs/long" "timeout_min: 120"
@@ -535,15 +538,37 @@ reference_run() {  # the run swept without a limit, kept as $WORK/reference
     cp -a "$LONG/runs/pretrain/$RUN" "$REFERENCE"
 }
 
+seconds_of() {  # seconds_of ELAPSED: squeue's %M ([days-][hours:]minutes:seconds) in seconds
+    local days=0 rest=$1 total=0 part
+    if [[ $rest == *-* ]]; then days=${rest%%-*}; rest=${rest#*-}; fi
+    for part in ${rest//:/ }; do total=$((total * 60 + 10#$part)); done
+    echo $((days * 86400 + total))
+}
+
 phase_timelimit() {
     long_copy
-    local rc=0 start=$SECONDS job log
-    say "timelimit: $RUN under a 3-minute limit"
+    local rc=0 start=$SECONDS job task elapsed limit log
+    say "timelimit: $RUN, its time limit cut to end 95 s after its first checkpoint"
     rm -rf "${LONG:?}/runs/pretrain/$RUN"
-    # USR2 90 s before the limit (submitit's default): 30-90 s into each leg (Slurm checks every 30 s)
-    cluster_profile "$WORK/limited.yaml" "$WORK/logs/limited" "timeout_min: 3" "max_retries: 8"
+    cluster_profile "$WORK/limited.yaml" "$WORK/logs/limited" "timeout_min: 60" "max_retries: 8"
     sweep "$LONG" "$WORK/limited.out" --cluster "$WORK/limited.yaml" --stages pretrain || die "vkt sweep failed"
     job=$SUBMITTED
+    task=${job}_0
+    # sized by the run's progress, not by seconds: the signal lands after its first checkpoint, mid-run
+    for _ in $(seq 2400); do
+        if [ "$(squeue -h -j "$task" -o %t 2>/dev/null)" = R ] && last_checkpoint >/dev/null; then break; fi
+        sleep 0.25
+    done
+    last_checkpoint >/dev/null || die "$RUN wrote no checkpoint"
+    elapsed=$(seconds_of "$(squeue -h -j "$task" -o %M)")
+    limit=$((elapsed + 95))  # submitit asks for USR2 90 s before the limit
+    scontrol update JobId="$task" TimeLimit="$((limit / 60)):$((limit % 60))" || die "scontrol update failed"
+    result timelimit_cut_at "$(last_checkpoint), ${elapsed} s into the task"
+    for _ in $(seq 1200); do  # until submitit has requeued it; then its next leg may run to the end
+        grep -qs 'submitit: Requeued job' "$WORK/logs/limited/$job"*/*_log.err && break
+        sleep 0.25
+    done
+    scontrol update JobId="$task" TimeLimit=60 || die "scontrol update failed"
     wait_queue "$job" || rc=$?
     result timelimit_seconds $((SECONDS - start))
     ((rc == 0)) || die "the time-limited run did not finish (wait status $rc)"
@@ -552,7 +577,7 @@ phase_timelimit() {
     result timelimit_requeues "$(grep -c '^[0-9:]* submitit: Requeued job' <<<"$log" || true)"
     result timelimit_resumed_from "$(resumed_from <<<"$log")"
     check timelimit_completed checks completed "$WORK/limited.out" 1
-    check timelimit_requeued checks restarts "$job" 1 99
+    check timelimit_requeued checks restarts "$job" 1 1
     check timelimit_resumed grep -q 'resuming .* from step [1-9]' <<<"$log"
     mv "$LONG/runs/pretrain/$RUN" "$WORK/limited"
     reference_run
