@@ -49,8 +49,8 @@ $(STAMP): $(PROJECT_FILES)
 test: setup
 	$(PY) -m pytest -n 2 --dist loadfile --no-loadscope-reorder
 
-# not part of `make test` (.ci/run runs it after): a one-node Slurm from Debian's packages (needs root or sudo), the smoke sweep
-# through it, a time-limited and a cancelled task (slurm/README.md)
+# not part of `make test` (.ci/run runs it after): a one-node Slurm from Debian's packages (needs root or
+# sudo), the smoke sweep through it, a time-limited and a cancelled task (slurm/README.md)
 test-slurm: setup
 	VENV=$(abspath $(VENV)) bash slurm/test-slurm.sh
 
