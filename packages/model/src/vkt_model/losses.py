@@ -13,10 +13,16 @@ are comparable across backends and across N (the paper's sum is N times this):
   mean from each visible target point to its nearest prediction (not density-aware).
 Targets with M != N points, or with invisible points, are resampled to N points first (the EMD backends compare
 equal-size sets); a (sample, view, step) whose target has no visible point is left out of the loss.
+
+The losses compute in float32 (float64 stays float64) whatever autocast context their caller holds: `chain_loss` and
+`action_loss` turn autocast off and cast bf16/fp16 inputs up (`in_float32`). Under bf16 autocast geomloss's Sinkhorn
+iterations would otherwise run in bf16, its loss 20% off float32's and its gradient at cosine 0.8 to float32's.
 """
 
 from __future__ import annotations
 
+import contextlib
+import functools
 import math
 from dataclasses import dataclass
 
@@ -31,6 +37,29 @@ class ChainLoss:
     loss: torch.Tensor  # scalar, differentiable: the mean over steps of each step's mean over its valid pairs
     per_step: torch.Tensor  # (T,) detached, for logging; NaN for a step with no visible target at all
     pairs: int  # (sample, view, step) triples with a non-empty target
+
+
+def in_float32(loss):
+    """`loss` run with autocast off on its tensors' devices and its half-precision tensor arguments cast to float32.
+
+    The gradient flows back through the cast in the inputs' own dtype.
+    """
+
+    @functools.wraps(loss)
+    def full_precision(*args, **kwargs):
+        tensors = [x for x in (*args, *kwargs.values()) if isinstance(x, torch.Tensor)]
+        with contextlib.ExitStack() as stack:
+            for device_type in sorted({x.device.type for x in tensors}):
+                stack.enter_context(torch.autocast(device_type, enabled=False))
+            args = tuple(_upcast(x) for x in args)
+            return loss(*args, **{name: _upcast(x) for name, x in kwargs.items()})
+
+    return full_precision
+
+
+def _upcast(x):
+    is_half = isinstance(x, torch.Tensor) and x.is_floating_point() and x.element_size() < 4
+    return x.float() if is_half else x
 
 
 def resample_targets(points: torch.Tensor, visible: torch.Tensor, n: int) -> torch.Tensor:
@@ -126,6 +155,7 @@ def point_set_distance(
     return emd_pot(pred, target, config.p)
 
 
+@in_float32
 def chain_loss(pred: torch.Tensor, target: torch.Tensor, visible: torch.Tensor, config: LossConfig) -> ChainLoss:
     """Predicted chains (B, V, T, N, 2) against Batch.chains (B, V, T, M, 2) with Batch.chain_visible (B, V, T, M).
 
@@ -155,6 +185,7 @@ def chain_loss(pred: torch.Tensor, target: torch.Tensor, visible: torch.Tensor, 
     return ChainLoss(loss=loss, per_step=report, pairs=len(rows))
 
 
+@in_float32
 def action_loss(pred: torch.Tensor, actions: torch.Tensor, action_mask: torch.Tensor) -> torch.Tensor:
     """BCT's behaviour-cloning loss: L1 over the action dimensions each sample's environment has. (B, T, A) -> ()."""
     mask = action_mask.unsqueeze(1).to(pred.dtype)  # (B, 1, A)
