@@ -12,13 +12,13 @@ from __future__ import annotations
 
 import argparse
 import functools
-import os
 import time
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import torch
 
+from vkt_data import usable_cpus
 from vkt_model import chamfer, emd_exact, emd_pot, emd_sinkhorn
 
 
@@ -48,7 +48,7 @@ def _scipy_exact(pred: torch.Tensor, target: torch.Tensor, p: int = 1, threads: 
     def solve(chunk: np.ndarray) -> np.ndarray:
         return np.stack([linear_sum_assignment(c)[1] for c in chunk]) if len(chunk) else np.zeros((0, cost.shape[2]))
 
-    threads = threads or os.cpu_count() or 1
+    threads = threads or usable_cpus()
     if threads == 1 or len(cost) < 2 * threads:
         match = solve(cost)
     else:

@@ -17,11 +17,11 @@ from __future__ import annotations
 
 import argparse
 import logging
-import os
 import time
 from concurrent.futures import ProcessPoolExecutor
 from multiprocessing import Manager, get_context
 
+from vkt_data import usable_cpus
 from vkt_envs import registry
 
 # Per environment: the task the benchmark runs and the image sizes it tries by default (width x height). An
@@ -98,7 +98,7 @@ def main() -> None:
     parser.add_argument("--sizes", default=None, help="comma-separated WIDTHxHEIGHT; default per environment")
     parser.add_argument("--steps", type=int, default=100, help="steps per worker and size")
     parser.add_argument("--demos", type=int, default=2, help="demonstrations per worker")
-    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="'all cores'")
+    parser.add_argument("--workers", type=int, default=usable_cpus(), help="'all cores': the CPUs this process may use")
     args = parser.parse_args()
     logging.basicConfig(level=logging.WARNING)
 

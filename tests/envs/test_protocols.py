@@ -73,6 +73,25 @@ def test_workers_share_the_cores_instead_of_each_taking_all(spec):
     assert seen == [(share, str(share))] * 4
 
 
+def test_workers_share_the_allocated_cpus_not_the_nodes_cores(spec, monkeypatch):
+    # 8 CPUs allocated on a 64-core node: 2 workers take 4 threads each, not 32
+    monkeypatch.setattr(os, "cpu_count", lambda: 64)
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: set(range(8)), raising=False)
+    seen = run_in_workers(MakeToy(spec), GoalExpert, _threads, [(i,) for i in range(4)], workers=2)
+    assert seen == [(4, "4")] * 4
+
+
+def test_default_workers_are_one_per_allocated_cpu(spec, monkeypatch):
+    from vkt_envs import evaluation
+
+    monkeypatch.setattr(os, "cpu_count", lambda: 64)
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1, 2}, raising=False)
+    pools, real = [], evaluation._pool
+    monkeypatch.setattr(evaluation, "_pool", lambda workers: pools.append(workers) or real(1))
+    run_in_workers(MakeToy(spec), GoalExpert, _who, [(i,) for i in range(8)])
+    assert pools == [3]
+
+
 def _who(env, policy, _):
     return os.getpid(), id(env), type(policy).__name__
 

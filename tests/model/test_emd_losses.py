@@ -4,6 +4,7 @@ exact backend's assignment solver against scipy's linear_sum_assignment (values,
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 import ot
@@ -343,6 +344,20 @@ def test_exact_solver_threads_give_the_same_assignment():
     assert (assign_points(*points, 1, threads=0) == single).all()
     cost = (distances(pred.double(), target.double())).numpy()
     assert (assign_costs(cost, threads=3) == assign_costs(cost, threads=1)).all()
+
+
+def test_exact_solver_threads_default_to_the_allocated_cpus(monkeypatch):
+    from vkt_model import assignment
+
+    monkeypatch.setattr(os, "cpu_count", lambda: 64)
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1, 2}, raising=False)
+    pools = []
+    real = assignment._thread_pool
+    monkeypatch.setattr(assignment, "_thread_pool", lambda threads: pools.append(threads) or real(threads))
+    pred, target = chain_sets(64, 60, seed=17)  # large enough for the thread pool
+    points = pred.double().numpy(), target.double().numpy()
+    assert (assign_points(*points, 1, threads=0) == assign_points(*points, 1, threads=1)).all()
+    assert pools == [3]
 
 
 def test_exact_solver_non_finite_pairs_get_a_value_of_nan_and_leave_the_others_exact():

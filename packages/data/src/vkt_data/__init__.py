@@ -7,6 +7,7 @@ batch = collate([samples[i] for i in range(8)])              # a vkt_data.batch.
 
 from vkt_data.augment import AugmentConfig, ChainAugmentation
 from vkt_data.batch import Batch
+from vkt_data.cpus import usable_cpus
 from vkt_data.episode import Episode, Segment
 from vkt_data.normalisation import ActionNormalisation
 from vkt_data.samples import ChainSamples, SampleConfig, collate, keyframes
@@ -28,5 +29,6 @@ __all__ = [
     "collate",
     "finished_episodes",
     "keyframes",
+    "usable_cpus",
     "write_episode",
 ]

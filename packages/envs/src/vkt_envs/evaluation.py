@@ -25,6 +25,7 @@ from tqdm import tqdm
 
 from vkt_chain import draw_point_sets
 from vkt_chain.atomic_files import atomic_path, atomic_write
+from vkt_data.cpus import usable_cpus
 from vkt_envs.protocols import ChainForecaster, Env, Policy
 
 log = logging.getLogger(__name__)
@@ -40,8 +41,9 @@ def _count(value, name: str, optional: bool) -> None:
 
 def check_limits(episodes=1, max_steps=None, workers=None) -> None:
     """The counts of an evaluation: `episodes` >= 1 (per task or chain), `max_steps` >= 1 or None (the
-    environment's own limit), `workers` >= 1 or None (every core). An episode of no steps has no reward and a run
-    of no episodes no success rate: both would write a record of nothing (NaN, -Infinity), so both are refused."""
+    environment's own limit), `workers` >= 1 or None (one per usable CPU). An episode of no steps has no reward
+    and a run of no episodes no success rate: both would write a record of nothing (NaN, -Infinity), so both are
+    refused."""
     _count(episodes, "episodes", optional=False)
     _count(max_steps, "max_steps", optional=True)
     _count(workers, "workers", optional=True)
@@ -107,11 +109,10 @@ class _Worker:
     factories: tuple = ()
 
 
-def _share_cores(workers: int) -> None:
-    """Runs first in every worker process: its share of the cores for torch and for Mesa's llvmpipe rasteriser
+def _share_cores(threads: int) -> None:
+    """Runs first in every worker process: its share of the CPUs for torch and for Mesa's llvmpipe rasteriser
     (read when the GL context is made). Left alone, each worker starts a thread per core in both, and two
     workers on two cores ran Meta-World episodes about twice as slowly as one worker alone."""
-    threads = max(1, (os.cpu_count() or 1) // workers)
     os.environ["LP_NUM_THREADS"] = str(threads)
     torch.set_num_threads(threads)
 
@@ -131,11 +132,11 @@ _SHARED: dict[int, ProcessPoolExecutor] = {}  # worker count -> the pool `shared
 
 @contextlib.contextmanager
 def shared_workers(workers: int | None = None):
-    """Inside the block, every `run_in_workers` call with this many workers (None: every core) hands its jobs to
+    """Inside the block, every `run_in_workers` call with this many workers (None: one per usable CPU) hands its jobs to
     one pool, whose workers keep the environment and policy they built: the runs of an evaluate stage then pay
     for spawning the workers and building their environment and policy once, not once per run."""
     check_limits(workers=workers)
-    count = workers or os.cpu_count() or 1
+    count = workers or usable_cpus()
     if count <= 1 or count in _SHARED:  # inline, or already shared by an enclosing block
         yield
         return
@@ -148,7 +149,8 @@ def shared_workers(workers: int | None = None):
 
 
 def _pool(workers: int) -> ProcessPoolExecutor:
-    return ProcessPoolExecutor(workers, mp_context=get_context("spawn"), initializer=_share_cores, initargs=(workers,))
+    share = max(1, usable_cpus() // workers)  # of the CPUs this process may run on, not of the node's cores
+    return ProcessPoolExecutor(workers, mp_context=get_context("spawn"), initializer=_share_cores, initargs=(share,))
 
 
 def run_in_workers(
@@ -166,8 +168,9 @@ def run_in_workers(
     check_limits(workers=workers)
     if not jobs:
         raise ValueError(f"{description}: no episodes to run (episodes must be at least 1)")
-    shared = _SHARED.get(workers or os.cpu_count() or 1)
-    workers = min(workers or os.cpu_count() or 1, len(jobs))
+    workers = workers or usable_cpus()
+    shared = _SHARED.get(workers)
+    workers = min(workers, len(jobs))
     results: dict[int, object] = {}
     with tqdm(total=len(jobs), desc=description, unit="episode") as progress:
         if workers <= 1:

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import functools
 import math
-import os
 from concurrent.futures import ThreadPoolExecutor
 from itertools import pairwise
 
@@ -31,6 +30,8 @@ import numpy as np
 from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic
+
+from vkt_data.cpus import usable_cpus
 
 _IMAX = np.int64(0x7FFFFFFFFFFFFFFF)
 _INF = np.inf
@@ -324,7 +325,7 @@ def _batched(kernel, arrays: tuple[np.ndarray, ...], extra: tuple, pairs: int, n
     out = np.empty((pairs, n), np.int64)
     if pairs == 0 or n == 0:
         return out
-    threads = threads or os.cpu_count() or 1
+    threads = threads or usable_cpus()
     chunks = min(pairs, 4 * threads) if threads > 1 and pairs * n * n >= 200_000 else 1
     if chunks == 1:
         kernel(*arrays, *extra, out)

@@ -109,7 +109,7 @@ class LossConfig:
     sinkhorn_blur: float = 0.05  # geomloss defaults, as in the release
     sinkhorn_scaling: float = 0.5
     sinkhorn_debias: bool = True
-    threads: int = 0  # workers for the exact assignment; 0 = one per CPU core
+    threads: int = 0  # workers for the exact assignment; 0 = one per CPU this process may use
     consistency_weight: float = 0.0  # optional epipolar multi-view term (consistency.py); off, as in the release
 
     def __post_init__(self) -> None:

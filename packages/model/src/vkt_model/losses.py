@@ -79,8 +79,8 @@ def resample_targets(points: torch.Tensor, visible: torch.Tensor, n: int) -> tor
 def optimal_assignment(cost: np.ndarray, threads: int = 0) -> np.ndarray:
     """cost (K, N, N) -> for each pair, the column matched to each row (K, N), an optimal assignment.
 
-    The exact solver of vkt_model.assignment, the pairs split over `threads` workers (0: one per CPU core); a pair
-    with a non-finite cost gets the identity.
+    The exact solver of vkt_model.assignment, the pairs split over `threads` workers (0: one per CPU this process
+    may use); a pair with a non-finite cost gets the identity.
     """
     from vkt_model.assignment import assign_costs
 

@@ -217,7 +217,7 @@ def parser() -> argparse.ArgumentParser:
             _fresh_option(command)
     evaluate = commands.add_parser("evaluate", help="evaluate a policy under its environment's protocol")
     evaluate.add_argument("policy")
-    evaluate.add_argument("--workers", type=int, default=None, help="worker processes (default: every core)")
+    evaluate.add_argument("--workers", type=int, default=None, help="worker processes (default: one per usable CPU)")
     _fresh_option(evaluate)
     evaluate.set_defaults(function=_evaluate)
     imported = commands.add_parser(
@@ -245,7 +245,7 @@ def parser() -> argparse.ArgumentParser:
     adhoc.add_argument("--start-seed", type=int, help="seed of the first episode (default: an evaluation seed)")
     adhoc.add_argument("--tasks", nargs="+", help="tasks to run (default: the environment's list)")
     adhoc.add_argument("--max-steps", type=int, help="step limit per episode (default: the environment's)")
-    adhoc.add_argument("--workers", type=int, help="worker processes (default: params.yaml's or every core)")
+    adhoc.add_argument("--workers", type=int, help="worker processes (default: params.yaml's or one per usable CPU)")
     adhoc.add_argument("--out", type=Path, help="also write the record (every episode) as JSON here")
     adhoc.set_defaults(function=_eval)
     commands.add_parser("aggregate", help="collect every evaluation record").set_defaults(function=_aggregate)

@@ -73,7 +73,7 @@ class EnvironmentParams:
     eval_episodes: int = 10  # per run (and per task)
     eval_start_seed: int = EVALUATION.start  # an evaluation seed (vkt_envs.seeds): never a demonstration's
     eval_max_steps: int | None = None
-    eval_workers: int | None = None  # worker processes; None: every core (1 runs inline, no process start-up)
+    eval_workers: int | None = None  # worker processes; None: one per usable CPU (1 runs inline, no process start-up)
 
     @classmethod
     def parse(cls, raw: Any, path: str) -> EnvironmentParams:

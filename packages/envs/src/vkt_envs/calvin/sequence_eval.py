@@ -85,8 +85,9 @@ def evaluate_sequences(
     max_steps: int | None = None,
     description: str = "calvin sequences",
 ) -> list[SequenceResult]:
-    """Every sequence, over worker processes (default: every core); results in sequence order. Each sequence is checked
-    first: an infeasible one raises a ValueError naming its first infeasible task before anything runs."""
+    """Every sequence, over worker processes (default: one per usable CPU); results in sequence order. Each
+    sequence is checked first: an infeasible one raises a ValueError naming its first infeasible task before
+    anything runs."""
     if not sequences:
         raise ValueError("calvin: evaluate_sequences needs at least one sequence")
     for sequence in sequences:
