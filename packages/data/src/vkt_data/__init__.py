@@ -11,7 +11,7 @@ from vkt_data.cpus import usable_cpus
 from vkt_data.episode import Episode, Segment
 from vkt_data.normalisation import ActionNormalisation
 from vkt_data.samples import ChainSamples, SampleConfig, collate, keyframes
-from vkt_data.store import CorruptDataset, EpisodeStore, finished_episodes, write_episode
+from vkt_data.store import CorruptDataset, EpisodeStore, TooManyOpenFiles, finished_episodes, write_episode
 from vkt_data.tokenizer import InstructionTokens
 
 __all__ = [
@@ -26,6 +26,7 @@ __all__ = [
     "InstructionTokens",
     "SampleConfig",
     "Segment",
+    "TooManyOpenFiles",
     "collate",
     "finished_episodes",
     "keyframes",

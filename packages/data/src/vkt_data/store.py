@@ -15,12 +15,20 @@ the whole folder: cameras, image size, chain points, action size) and names the 
 read that fails later (damaged bytes inside a field) names the file and field too. `check_episode_file` reads a
 file whole (`EpisodeStore.is_intact` says yes or no), so `prepare` can record a damaged episode again; and
 `write_episode` refuses an episode whose layout differs from the episodes already in its folder.
+
+A store keeps at most `max_open` files open (64 by default; the least recently used is closed when another opens),
+so a dataset of thousands of episodes, read by every loader worker, stays under the open-file limit. A process that
+reaches the limit all the same gets a `TooManyOpenFiles` naming `ulimit -n`, not a corrupt-file error.
 """
 
 from __future__ import annotations
 
+import errno
 import json
+import os
 import re
+import resource
+from collections import OrderedDict
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -49,20 +57,28 @@ class CorruptDataset(ValueError):
     """A dataset file that cannot be read, or misses a field the schema requires."""
 
 
+class TooManyOpenFiles(OSError):
+    """The process reached its limit of open files (EMFILE) while opening an episode file; the file is not at fault."""
+
+
 class InconsistentDataset(ValueError):
     """An episode whose layout (cameras, image size, chain points, action size) differs from its folder's."""
 
 
 class EpisodeStore:
     """The episodes of one dataset folder, in index order; validated on open, then read lazily (an episode's file
-    is opened on its first use and kept open)."""
+    is opened on its first use and kept open, at most `max_open` files at a time: the least recently used closes)."""
 
-    def __init__(self, root: str | Path):
+    def __init__(self, root: str | Path, max_open: int = 64):
         self.root = Path(root)
         if not self.root.is_dir():
             raise FileNotFoundError(f"dataset folder not found: {self.root}")
+        if not isinstance(max_open, int) or isinstance(max_open, bool) or max_open < 1:
+            raise ValueError(f"EpisodeStore: max_open must be an integer >= 1 (open files at a time), got {max_open!r}")
+        self.max_open = max_open
         self.paths = sorted(p for p in self.root.iterdir() if _EPISODE.fullmatch(p.name))
-        self._files: dict[int, h5py.File] = {}
+        self._files: OrderedDict[int, h5py.File] = OrderedDict()  # least recently used first
+        self._pid = os.getpid()  # the process that opened them: a forked DataLoader worker opens its own
         first: tuple[Path, dict] | None = None
         for index in range(len(self.paths)):
             layout = self._validate(index)
@@ -79,12 +95,16 @@ class EpisodeStore:
 
     # --- reading ------------------------------------------------------------------------------------------
     def file(self, index: int) -> h5py.File:
-        if index not in self._files:
-            path = self.paths[index]
-            try:
-                self._files[index] = h5py.File(path, "r")
-            except OSError as err:
-                raise CorruptDataset(f"corrupt episode file {path}: {err}") from err
+        """The open file of episode `index`; valid until `max_open` other episodes have been opened after it."""
+        if self._pid != os.getpid():  # forked: the parent's handles are the parent's
+            self.close()
+            self._pid = os.getpid()
+        if index in self._files:
+            self._files.move_to_end(index)
+        else:
+            while len(self._files) >= self.max_open:
+                self._files.popitem(last=False)[1].close()
+            self._files[index] = _open(self.paths[index])
         return self._files[index]
 
     def attributes(self, index: int) -> dict:
@@ -116,7 +136,7 @@ class EpisodeStore:
         self._files.clear()
 
     def __getstate__(self) -> dict:  # DataLoader workers reopen their own handles
-        return {"root": self.root, "paths": self.paths, "_files": {}}
+        return {"root": self.root, "max_open": self.max_open, "paths": self.paths, "_files": OrderedDict(), "_pid": 0}
 
     # --- validation ---------------------------------------------------------------------------------------
     def _validate(self, index: int) -> dict:
@@ -126,6 +146,24 @@ class EpisodeStore:
             f = self._files.pop(index, None)  # reopened on first use: a large dataset must not hold every file open
             if f is not None:
                 f.close()
+
+
+def _open(path: Path) -> h5py.File:
+    """An episode file opened for reading; a CorruptDataset if it is not a readable HDF5 file, a TooManyOpenFiles if
+    the process has no file descriptor left."""
+    try:
+        return h5py.File(path, "r")
+    except OSError as err:
+        if err.errno == errno.EMFILE:
+            soft, hard = resource.getrlimit(resource.RLIMIT_NOFILE)
+            raise TooManyOpenFiles(
+                errno.EMFILE,
+                f"cannot open episode file {path}: this process has reached its limit of open files (soft limit "
+                f"{soft}, hard limit {hard}; `ulimit -n`), the file is not corrupt. Raise the limit (`ulimit -n "
+                f"{hard}` before the run) or open fewer files at a time (fewer loader workers or stores, "
+                "EpisodeStore's max_open)",
+            ) from err
+        raise CorruptDataset(f"corrupt episode file {path}: {err}") from err
 
 
 def _attributes(path: Path, f: h5py.File) -> dict:
@@ -238,11 +276,7 @@ def check_episode_file(path: str | Path) -> None:
     """Read the episode file at `path` whole (every field, every frame, their checksums) and validate it as an
     `Episode` (shapes, finite numbers); raise a CorruptDataset naming the file and what is wrong."""
     path = Path(path)
-    try:
-        f = h5py.File(path, "r")
-    except OSError as err:
-        raise CorruptDataset(f"corrupt episode file {path}: {err}") from err
-    with f:
+    with _open(path) as f:
         _check_schema(path, f)
         _episode(path, f)
 
@@ -251,9 +285,9 @@ def _folder_layout(root: Path, skip: Path) -> tuple[Path, dict] | None:
     """The layout of the first readable episode of `root` other than `skip` (None: there is none)."""
     for path in sorted(p for p in root.iterdir() if _EPISODE.fullmatch(p.name) and p != skip):
         try:
-            with h5py.File(path, "r") as f:
+            with _open(path) as f:
                 return path, _check_schema(path, f)
-        except (OSError, CorruptDataset):
+        except CorruptDataset:
             continue  # a damaged episode says nothing about the folder (prepare records it again)
     return None
 
