@@ -1,42 +1,57 @@
-# The README's commands. Each target sets up what it needs first, from nothing: Debian packages for software
-# rendering, a .venv, torch==2.13.0 (the CPU wheel) before anything that depends on it, then every workspace
-# member editable with the pins of constraints.txt. A second run is quick: the install is redone only when
-# pyproject.toml, a member's pyproject.toml or constraints.txt changes.
+# The README's commands. Each target sets up what it needs first, from nothing: the system libraries for rendering
+# (scripts/system_packages.py), a .venv, torch (constraints.txt's pin) before anything that depends on it, then
+# every workspace member editable with the pins of constraints.txt. A second run is quick: the install is redone
+# only when pyproject.toml, a member's pyproject.toml, constraints.txt or TORCH_INDEX changes. `make setup` ends
+# with one line: the torch it installed, its CUDA version and the GPU it sees.
+#
+# Settings, on the command line (`make setup TORCH_INDEX=...`) or in the environment:
+#   TORCH_INDEX      where pip gets torch's build. Empty (the default): pip's own index, whose default build of
+#                    torch 2.13.0 is the CPU wheel on this machine but elsewhere a CUDA 13 build (driver r580 or
+#                    newer); on a node with CUDA 12 drivers it sees no GPU. For a CUDA 12 (or CUDA 13, or CPU)
+#                    build give the PyTorch download index for your CUDA version, from pytorch's install page.
+#   MUJOCO_GL        MuJoCo's OpenGL backend: osmesa (the default; software, needs libOSMesa) or egl (a GPU node's
+#                    NVIDIA driver, or Mesa's software EGL); PYOPENGL_PLATFORM follows it.
+#   SYSTEM_PACKAGES  install (the default: on Debian as root or with password-less sudo, apt-get what is missing)
+#                    or report (only name what is missing). Setup never stops on a missing system library.
 SHELL := /bin/bash
 .SHELLFLAGS := -eu -o pipefail -c
 VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
-# libosmesa6: MuJoCo software rendering (MUJOCO_GL=osmesa). PyBullet's ER_TINY_RENDERER needs nothing.
-# texlive-latex-recommended: pdflatex and booktabs, with which a test compiles every generated table (40 s).
-APT_PACKAGES := libosmesa6 libgl1 texlive-latex-recommended
-SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
+TORCH_INDEX ?=
+SYSTEM_PACKAGES ?= install
+# the TORCH_INDEX that torch came from: rewritten only when it changes, which reinstalls torch
+TORCH_CHOICE := $(VENV)/.torch-index
+# the torch that setup installed, its CUDA version and the GPU it sees
+TORCH_REPORT := import torch; gpu = torch.cuda.is_available(); \
+    print(f"torch {torch.__version__}, CUDA {torch.version.cuda}, GPU: {torch.cuda.get_device_name() if gpu else None}")
 MEMBERS := packages/chain[sim] packages/data[calvin,aloha] packages/model packages/train packages/heads packages/baselines packages/envs packages/pipeline
 PROJECT_FILES := pyproject.toml constraints.txt $(wildcard packages/*/pyproject.toml)
 export PATH := $(abspath $(VENV))/bin:$(PATH)  # dvc's stage commands call `vkt`
 export MUJOCO_GL ?= osmesa
-export PYOPENGL_PLATFORM ?= osmesa
+export PYOPENGL_PLATFORM ?= $(MUJOCO_GL)
 # One intra-op thread per process: the default profile's tiny models are dominated by per-op overhead, and two
 # OpenMP threads spin-waiting on cores that anything else uses ran training 5x slower (the default profile's
 # bct_general beside one other job: 0.28 s per step with one thread, 1.4 s with two). Evaluation workers set
 # their own share.
 export OMP_NUM_THREADS ?= 1
 
-.PHONY: setup test repro bench controls gallery lint test-slurm
+.PHONY: setup test repro bench controls gallery lint test-slurm FORCE
 
 setup: $(STAMP)
+	@$(PY) -c '$(TORCH_REPORT)'
 
-$(STAMP): $(PROJECT_FILES)
-	@missing=$$(for p in $(APT_PACKAGES); do \
-	    dpkg-query -W -f='$${Status}\n' $$p 2>/dev/null | grep -q 'ok installed' || echo $$p; done); \
-	if [ -n "$$missing" ]; then \
-	    echo "installing Debian packages: $$missing"; \
-	    $(SUDO) apt-get update -qq; \
-	    $(SUDO) env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$missing >/dev/null; \
-	fi
+# a torch from another index satisfies constraints.txt's pin too (2.13.0+cpu is 2.13.0): pip would keep it
+$(TORCH_CHOICE): FORCE
+	@if [ "$$(cat $@ 2>/dev/null)" != '$(TORCH_INDEX)' ] && [ -x $(PY) ] && $(PY) -m pip show -q torch 2>/dev/null; \
+	then echo "TORCH_INDEX changed: reinstalling torch"; $(PY) -m pip uninstall -q -y torch; fi
+	@mkdir -p $(VENV); echo '$(TORCH_INDEX)' | cmp -s - $@ || { echo '$(TORCH_INDEX)' > $@.tmp && mv $@.tmp $@; }
+
+$(STAMP): $(PROJECT_FILES) $(TORCH_CHOICE)
+	@python3 scripts/system_packages.py $(SYSTEM_PACKAGES)
 	@test -x $(PY) || python3 -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q torch==2.13.0
+	$(PY) -m pip install -q -c constraints.txt $(if $(TORCH_INDEX),--index-url '$(TORCH_INDEX)') torch
 	$(PY) -m pip install -q -c constraints.txt $(foreach m,$(MEMBERS),-e '$(m)')
 	$(PY) -m pip install -q -c constraints.txt --group dev
 	@# CLIP's BPE vocabulary ships inside open_clip_torch; vkt_data reads that one file and never imports the
