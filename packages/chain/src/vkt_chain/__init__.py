@@ -10,8 +10,9 @@ projection -> point sets in pixels (or normalised to [-1, 1]) with a visibility 
 
 import os
 
-# Headless software rendering unless the user chose otherwise; pytorch-kinematics imports MuJoCo, which reads
-# these at import time, so they are set before anything below is imported.
+# MuJoCo's OpenGL backend, MUJOCO_GL (the Makefile's settings): headless software rendering (osmesa) unless the
+# user chose another, such as egl; PYOPENGL_PLATFORM follows it (MuJoCo refuses EGL under another). pytorch-kinematics
+# imports MuJoCo, which reads these at import time, so they are set before anything below is imported.
 os.environ.setdefault("MUJOCO_GL", "osmesa")
 os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
 

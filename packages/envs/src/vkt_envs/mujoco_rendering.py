@@ -15,7 +15,7 @@ import dataclasses
 import os
 from collections.abc import Iterable, Mapping
 
-# Headless software rendering unless the user chose otherwise, as vkt_chain does; MuJoCo (and dm_control) read
+# MUJOCO_GL as vkt_chain sets it (osmesa unless the user chose another, such as egl): MuJoCo (and dm_control) read
 # these when first imported, so this module is imported before either in the environment packages.
 os.environ.setdefault("MUJOCO_GL", "osmesa")
 os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
