@@ -14,9 +14,9 @@ ROOT = Path(__file__).parents[2]
 
 
 def make(*args: str, env: dict[str, str] | None = None) -> str:
-    done = subprocess.run(
-        ["make", "-s", *args], cwd=ROOT, env=env or os.environ, capture_output=True, text=True, timeout=120
-    )
+    """`make -s ARGS` in the repository root; under `make test` its MAKEFLAGS (with any VAR=value) are left out."""
+    env = {k: v for k, v in (env or os.environ).items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")}
+    done = subprocess.run(["make", "-s", *args], cwd=ROOT, env=env, capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stdout + done.stderr
     return done.stdout
 
