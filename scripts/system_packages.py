@@ -45,7 +45,7 @@ NEEDS = (
     ),
     Need(
         "pdflatex with booktabs (TeX Live)",
-        "only tests/pipeline/test_latex_tables.py, which compiles every generated table",
+        "tests/pipeline/test_latex_tables.py alone (it compiles every generated table)",
         programs=("pdflatex", "kpsewhich"),
         tex_files=("booktabs.sty",),
         debian=("texlive-latex-recommended",),
