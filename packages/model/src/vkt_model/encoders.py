@@ -3,7 +3,9 @@
 The paper uses CLIP ViT-B/16 for both, inputs resized to 224x224, LoRA on the vision encoder with its original weights
 frozen. With no pretrained weights (the CPU profiles) the towers are built from a CLIP config at random and the vision
 tower trains fully. The text tower's per-token features are frozen, so each instruction is encoded once and cached.
-transformers and peft are imported only when a tower is built.
+A hub id in `pretrained` loads from its copy in the local cache (vkt_model.weights; `vkt weights` fills it), never from
+the hub. The frozen weights a tower takes from its base are what `frozen_base` names: checkpoints leave them out and
+rebuild them from the base. transformers and peft are imported only when a tower is built.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from vkt_model.config import TextConfig, VisionConfig
+from vkt_model.weights import resolve
 
 log = logging.getLogger(__name__)
 
@@ -52,7 +55,7 @@ class VisionEncoder(nn.Module):
         }
         if config.pretrained:
             log.info("loading the CLIP vision tower from %s", config.pretrained)
-            self.clip = CLIPVisionModel.from_pretrained(config.pretrained)
+            self.clip = CLIPVisionModel.from_pretrained(resolve(config.pretrained), local_files_only=True)
             _check_sizes("VisionConfig", config.pretrained, self.clip.config, sizes)
         else:
             self.clip = CLIPVisionModel(CLIPVisionConfig(**{attr: value for attr, (_, value) in sizes.items()}))
@@ -89,6 +92,13 @@ class VisionEncoder(nn.Module):
         if c.pretrained is None:
             log.warning("LoRA on a randomly initialised vision tower: its frozen base weights are random")
         log.info("LoRA r=%d alpha=%d on %d modules of the vision tower", c.lora_rank, c.lora_alpha, adapted)
+
+    def frozen_base(self) -> tuple[str, list[str]] | None:
+        """The pretrained source and the state-dict keys of the tower's weights that stay as the base gave them (all
+        but LoRA's with "lora", all with "frozen"); None when the tower has no pretrained base or trains fully."""
+        if not self.config.pretrained or self.config.finetune == "full":
+            return None
+        return self.config.pretrained, [f"clip.{key}" for key in self.clip.state_dict() if "lora_" not in key]
 
     @property
     def width(self) -> int:
@@ -128,7 +138,7 @@ class TextEncoder(nn.Module):
         }
         if config.pretrained:
             log.info("loading the CLIP text tower from %s", config.pretrained)
-            self.clip = CLIPTextModel.from_pretrained(config.pretrained)
+            self.clip = CLIPTextModel.from_pretrained(resolve(config.pretrained), local_files_only=True)
             _check_sizes("TextConfig", config.pretrained, self.clip.config, sizes)
         else:
             kwargs = {attr: value for attr, (_, value) in sizes.items()}
@@ -141,6 +151,12 @@ class TextEncoder(nn.Module):
             self.clip.eval()
         self._cache: OrderedDict[tuple[int, ...], torch.Tensor] = OrderedDict()
         self.register_load_state_dict_post_hook(lambda module, _keys: module.clear_cache())
+
+    def frozen_base(self) -> tuple[str, list[str]] | None:
+        """The pretrained source and the state-dict keys of the frozen tower; None without a base or when trained."""
+        if not self.config.pretrained or not self.frozen:
+            return None
+        return self.config.pretrained, [f"clip.{key}" for key in self.clip.state_dict()]
 
     @property
     def width(self) -> int:
