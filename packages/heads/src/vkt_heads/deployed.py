@@ -5,7 +5,8 @@ kinematics tokens to get the actions of the next T steps. The head reads each vi
 the per-view actions are averaged (as single-view VKT does at deployment, and as BCT's heads do). The head
 speaks in the environment's z-normalised action units (`vkt_data.ActionNormalisation`, fitted on the head's
 training actions, as BCT's and the image-free reference's are); `DeployedVKT` undoes that, so it returns
-actions in the environment's own units.
+actions in the environment's own units. A frozen backbone is the pretraining checkpoint's, unchanged, so a head's
+checkpoint leaves it out (`DeployedVKT.frozen_base`): it holds the head alone and a fingerprint of its backbone.
 """
 
 from __future__ import annotations
@@ -47,6 +48,12 @@ class DeployedVKT(nn.Module):
             for parameter in backbone.parameters():
                 parameter.requires_grad_(False)
             backbone.eval()
+
+    def frozen_base(self) -> tuple[str, list[str]] | None:
+        """With `freeze`, every backbone tensor is the backbone checkpoint's: checkpoints store the head alone."""
+        if not self.freeze:
+            return None
+        return "the backbone checkpoint", [f"backbone.{key}" for key in self.backbone.state_dict()]
 
     def train(self, mode: bool = True) -> DeployedVKT:
         super().train(mode)

@@ -6,10 +6,18 @@ for a checkpoint and that `remove_leftovers(run)` deletes at the next start. `la
 newest checkpoint by name; `resume_point(run)` is where a restarted run resumes: the newest checkpoint whose
 files all read and whose weights and optimizer state are finite. A checkpoint that fails is moved to
 `rejected/` beside `checkpoints/` (kept for inspection, never resumed from), with a warning naming the file.
+
+A checkpoint stores what training made, not what a base gives back: the tensors of a module with a
+`frozen_base()` (a pretrained CLIP tower's frozen weights, a head's frozen backbone) are left out, and
+checkpoint.json records each such base (its source, tensor count and a SHA-256 of its tensors). Loading builds the
+network from its config, which loads the bases again, checks each against the record (another base is refused,
+naming it) and loads the rest: the same network, tensor for tensor. A tower built at random has no base and is
+stored whole.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import logging
 import random
@@ -42,6 +50,7 @@ class Checkpoint:
     config: dict  # the run's record: {"train": TrainConfig fields, "model": ..., ...}
     weights: dict[str, torch.Tensor]
     state: dict  # optimizer, scheduler and RNG states
+    base: dict  # {module name: its frozen base's record} (`frozen_bases`), the tensors `weights` leaves out
 
 
 def checkpoint_path(run: Path, step: int) -> Path:
@@ -76,9 +85,39 @@ def _listed(names: list[str], most: int = 3) -> str:
     return ", ".join(names[:most]) + (f" and {len(names) - most} more" if len(names) > most else "")
 
 
+def frozen_bases(model: torch.nn.Module) -> dict[str, tuple[str, list[str]]]:
+    """{module name: (its base's source, the model's state-dict keys it takes from it)} for the modules whose
+    `frozen_base()` names one; a module inside another such module is covered by the outer one."""
+    found: dict[str, tuple[str, list[str]]] = {}
+    for name, module in model.named_modules():
+        if any(outer == "" or name.startswith(f"{outer}.") for outer in found):
+            continue
+        base = module.frozen_base() if callable(getattr(module, "frozen_base", None)) else None
+        if base is not None:
+            source, keys = base
+            found[name] = (source, [f"{name}.{key}" if name else key for key in keys])
+    return found
+
+
+def base_record(source: str, state: dict[str, torch.Tensor], keys: list[str]) -> dict:
+    """What identifies a base: its source, how many tensors and numbers, and a SHA-256 of names, dtypes, shapes
+    and bytes."""
+    digest = hashlib.sha256()
+    for key in sorted(keys):
+        tensor = state[key].detach().cpu().contiguous()
+        digest.update(f"{key} {tensor.dtype} {tuple(tensor.shape)}\n".encode())
+        digest.update(tensor.reshape(-1).view(torch.uint8).numpy())
+    numel = sum(state[key].numel() for key in keys)
+    return {"source": source, "tensors": len(keys), "numel": numel, "sha256": digest.hexdigest()}
+
+
 def save_checkpoint(run: Path, step: int, model: torch.nn.Module, optimizer, scheduler, config: dict) -> Path:
     final = checkpoint_path(run, step)
-    weights = {k: v.detach().contiguous().cpu() for k, v in model.state_dict().items()}
+    state_dict = model.state_dict()
+    bases = frozen_bases(model)
+    base = {name: base_record(source, state_dict, keys) for name, (source, keys) in bases.items()}
+    left_out = {key for _, keys in bases.values() for key in keys}
+    weights = {k: v.detach().contiguous().cpu() for k, v in state_dict.items() if k not in left_out}
     optimizer_state = optimizer.state_dict()
     if bad := non_finite(weights) + non_finite(optimizer_state["state"], "optimizer"):
         raise FloatingPointError(f"not writing {final}: non-finite values in {_listed(bad)}")
@@ -97,7 +136,8 @@ def save_checkpoint(run: Path, step: int, model: torch.nn.Module, optimizer, sch
             },
         }
         torch.save(state, tmp / "training_state.pt")
-        (tmp / "checkpoint.json").write_text(json.dumps({"step": step, "config": config}, indent=2))
+        record = {"step": step, "config": config, "base": base}
+        (tmp / "checkpoint.json").write_text(json.dumps(record, indent=2))
         if final.exists():  # moved aside, not deleted in place: a kill now leaves leftovers, not half a folder
             replaced = Path(tempfile.mkdtemp(dir=final.parent, prefix=f".{final.name}.replaced."))
             final.rename(replaced)  # onto the empty folder
@@ -126,7 +166,27 @@ def _read_weights(checkpoint: Path) -> dict[str, torch.Tensor]:
         raise UnusableCheckpoint(f"{path} does not read ({type(err).__name__}: {err})") from err
 
 
-def _fit(model: torch.nn.Module, weights: dict[str, torch.Tensor], checkpoint: Path, strict: bool = True) -> None:
+def _check_bases(model: torch.nn.Module, own: dict, weights: dict, base: dict, checkpoint: Path) -> set[str]:
+    """The keys that the checkpoint leaves out and the model's bases provide, each base checked against the
+    checkpoint's record of it (a ValueError naming the module and both sources when they differ)."""
+    provided = set()
+    for name, (source, keys) in frozen_bases(model).items():
+        absent = [key for key in keys if key not in weights]
+        if not absent or name not in base:
+            continue
+        ours, theirs = base_record(source, own, keys), base[name]
+        if {k: v for k, v in ours.items() if k != "source"} != {k: v for k, v in theirs.items() if k != "source"}:
+            raise ValueError(
+                f"checkpoint {checkpoint} was trained on another base for {name or 'the model'}: it records "
+                f"{theirs['source']} ({theirs['tensors']} tensors, sha256 {theirs['sha256'][:12]}), the model "
+                f"built from its config has {source} ({ours['tensors']} tensors, sha256 {ours['sha256'][:12]}); "
+                "build the model on the base it was trained on"
+            )
+        provided.update(absent)
+    return provided
+
+
+def _fit(model: torch.nn.Module, weights: dict[str, torch.Tensor], checkpoint: Path, base: dict, strict=True) -> None:
     own = model.state_dict()
     wrong = [
         f"{k} {tuple(v.shape)} (the model's: {tuple(own[k].shape)})"
@@ -135,13 +195,21 @@ def _fit(model: torch.nn.Module, weights: dict[str, torch.Tensor], checkpoint: P
     ]
     if wrong:
         raise ValueError(f"checkpoint {checkpoint} does not fit the model: shapes {_listed(wrong)}")
+    provided = _check_bases(model, own, weights, base, checkpoint)
     missing, unexpected = model.load_state_dict(weights, strict=False)
+    missing = [key for key in missing if key not in provided]
     if strict and (missing or unexpected):
         raise ValueError(f"checkpoint {checkpoint} does not fit the model: missing {missing}, unexpected {unexpected}")
 
 
+def _read_base(checkpoint: Path) -> dict:
+    meta = Path(checkpoint) / "checkpoint.json"
+    return json.loads(meta.read_text()).get("base", {}) if meta.is_file() else {}
+
+
 def load_weights(model: torch.nn.Module, checkpoint: Path, strict: bool = True) -> None:
-    _fit(model, _read_weights(checkpoint), checkpoint, strict)
+    """Load a checkpoint's weights into `model`, built from the checkpoint's config (so with its bases)."""
+    _fit(model, _read_weights(checkpoint), checkpoint, _read_base(checkpoint), strict)
 
 
 def read_checkpoint(checkpoint: Path) -> Checkpoint:
@@ -151,7 +219,7 @@ def read_checkpoint(checkpoint: Path) -> Checkpoint:
     meta = checkpoint / "checkpoint.json"
     try:
         record = json.loads(meta.read_text())
-        step, config = int(record["step"]), dict(record["config"])
+        step, config, base = int(record["step"]), dict(record["config"]), dict(record.get("base", {}))
     except (OSError, ValueError, KeyError, TypeError) as err:
         raise UnusableCheckpoint(f"{meta} does not read ({type(err).__name__}: {err})") from err
     try:
@@ -169,12 +237,12 @@ def read_checkpoint(checkpoint: Path) -> Checkpoint:
         raise UnusableCheckpoint(f"{path} does not read ({type(err).__name__}: {err})") from err
     if bad := non_finite(state["optimizer"].get("state", {}), "optimizer"):
         raise UnusableCheckpoint(f"{path} holds a non-finite optimizer state: {_listed(bad)}")
-    return Checkpoint(checkpoint, step, config, weights, state)
+    return Checkpoint(checkpoint, step, config, weights, state, base)
 
 
 def restore(checkpoint: Checkpoint, model: torch.nn.Module, optimizer, scheduler) -> int:
     """Put a read checkpoint back into the model, optimizer, scheduler and RNGs; returns its step."""
-    _fit(model, checkpoint.weights, checkpoint.path)
+    _fit(model, checkpoint.weights, checkpoint.path, checkpoint.base)
     state = checkpoint.state
     optimizer.load_state_dict(state["optimizer"])
     scheduler.load_state_dict(state["scheduler"])
