@@ -37,7 +37,8 @@ def test_a_hub_id_builds_offline_from_the_cache(tmp_path, monkeypatch, tiny_clip
     clip = CLIPModel.from_pretrained(source)
     q_proj = model.vision_encoder.clip.encoder.layers[0].self_attn.q_proj.base_layer.weight
     assert torch.equal(q_proj, clip.vision_model.encoder.layers[0].self_attn.q_proj.weight)
-    assert torch.equal(model.text_encoder.clip.get_input_embeddings().weight, clip.text_model.embeddings.token_embedding.weight)
+    embedding = clip.text_model.embeddings.token_embedding.weight
+    assert torch.equal(model.text_encoder.clip.get_input_embeddings().weight, embedding)
 
 
 def test_a_hub_id_not_cached_fails_naming_the_command(tmp_path, monkeypatch):

@@ -57,7 +57,7 @@ def clip(tmp_path, tiny_clip):
 def test_a_pretrain_checkpoint_leaves_the_frozen_towers_out_and_rebuilds_the_same_network(tmp_path, clip):
     torch.manual_seed(0)
     model = trained(VisualKinematicsTransformer(on_clip(clip)))
-    path, optimizer, scheduler = save(model, tmp_path / "run")
+    path, _, _ = save(model, tmp_path / "run")
     stored = load_file(path / "model.safetensors")
     full = model.state_dict()
     tower = [k for k in full if k.startswith(("vision_encoder.clip.", "text_encoder.clip."))]
