@@ -1,5 +1,6 @@
 """vkt: the pipeline's command line. `dvc repro` calls one subcommand per stage; every one reads params.yaml.
 
+    vkt weights                       copy the pretrained weights params.yaml's model names into weights/, once
     vkt prepare aloha                 record demonstrations into data/aloha/
     vkt import-dataset my_robot       import params.yaml's imports.my_robot (a real dataset): data/imported/my_robot/
     vkt import lerobot SOURCE my_robot --option robot=panda ...   the same without a params entry
@@ -58,6 +59,19 @@ def under_dvc() -> bool:
 def _resuming(args) -> dict:
     """The resume options of a stage: --fresh, and under DVC, start again rather than refuse (see above)."""
     return {"fresh": args.fresh, "restart_if_changed": under_dvc()}
+
+
+def _weights(args) -> None:
+    from vkt_model.weights import cache_weights
+
+    model = _params(args).model
+    ids = sorted({s for s in (model.vision.pretrained, model.text.pretrained) if s and not Path(s).is_dir()})
+    if args.source is not None and len(ids) != 1:
+        raise ValueError(f"--source {args.source}: copies one model, but params.yaml's model names the hub ids {ids}")
+    for hub_id in ids:
+        print(f"{hub_id}: {cache_weights(hub_id, args.source)}")
+    if not ids:
+        print("params.yaml's model loads no weights from the hub (none, or local folders): nothing to fetch")
 
 
 def _prepare(args) -> None:
@@ -215,6 +229,11 @@ def parser() -> argparse.ArgumentParser:
         command.set_defaults(function=function)
         if name in RESUMABLE:
             _fresh_option(command)
+    weights = commands.add_parser(
+        "weights", help="fill weights/ with the pretrained weights params.yaml's model names (hub reachable)"
+    )
+    weights.add_argument("--source", type=Path, help="copy them from this local model folder instead of the hub")
+    weights.set_defaults(function=_weights)
     evaluate = commands.add_parser("evaluate", help="evaluate a policy under its environment's protocol")
     evaluate.add_argument("policy")
     evaluate.add_argument("--workers", type=int, default=None, help="worker processes (default: every core)")
