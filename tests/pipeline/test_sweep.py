@@ -78,7 +78,32 @@ def captured(capture: Path) -> list[tuple[str, str]]:
     return [(p.stem, p.read_text()) for p in sorted(capture.glob("*.sh"), key=lambda p: int(p.stem))]
 
 
-def test_every_stage_is_one_array_after_the_arrays_it_reads(root, fake_slurm, tmp_path):
+def submitted_tasks(capture: Path, logs: Path) -> list[tuple[str, dict, list]]:
+    """(job id, sbatch flags, its pickled StageTasks) of every captured script, in submission order."""
+    found = []
+    for job_id, script in captured(capture):
+        flags = sbatch_flags(script)
+        n = int(flags["array"].split("-")[1].split("%")[0]) + 1 if "array" in flags else 1
+        task_ids = [f"{job_id}_{i}" for i in range(n)] if n > 1 else [job_id]
+        tasks = [DelayedSubmission.load(logs / t / f"{t}_submitted.pkl").function for t in task_ids]
+        found.append((job_id, flags, tasks))
+    return found
+
+
+def dvc_graph(root: Path) -> dict[str, set[str]]:
+    """DVC's own graph of the expanded pipeline: each entry -> the entries it reads."""
+    from dvc.repo import Repo
+
+    Repo.init(str(root), no_scm=True)
+    index = Repo(str(root)).index
+    reads = {stage.name: set() for stage in index.stages}
+    for stage, before in index.graph.edges:
+        reads[stage.name].add(before.name)
+    return reads
+
+
+@pytest.mark.filterwarnings("ignore::DeprecationWarning:dvc.*")
+def test_each_task_waits_for_exactly_the_tasks_it_reads(root, fake_slurm, tmp_path):
     shared = tmp_path / "shared" / "logs"
     cluster = write_profile(
         root,
@@ -86,65 +111,112 @@ def test_every_stage_is_one_array_after_the_arrays_it_reads(root, fake_slurm, tm
         {
             "partition": "gpu",
             "account": "vkt",
-            "gpus_per_node": {"default": 0, "pretrain": 2, "fit_head": 1},
+            "gpus_per_node": {"default": 0, "pretrain": 2, "fit_head": 1, "fit_head@bct_*": 0},
             "cpus_per_task": {"default": 2, "pretrain": 6},
             "mem_gb": {"default": 8, "pretrain": 32},
-            "timeout_min": {"default": 30, "pretrain": 600},
+            "timeout_min": {"default": 30, "pretrain": 600, "evaluate@*-calvin*": 90},
             "array_parallelism": CAP,
             "log_folder": f"{shared}/%j",
             "setup": ["module load cuda/12.4"],
         },
     )
     lines = sweep(cluster, root=root)
-    stages, scripts = pipeline(root), captured(fake_slurm)
-    assert len(scripts) == len(stages) and len(lines) == len(stages) + 1
-    raw = read_profile(SMOKE)  # the matrices, straight from the parameter file
-    sizes = {stage.name: len(stage.keys) for stage in stages}
-    assert sizes["prepare"] == len(raw["environments"]) and sizes["pretrain"] == len(raw["pretrain"]["runs"])
-    assert sizes["fit_head"] == sizes["evaluate"] == len(raw["policies"]) and sizes["aggregate"] == 1
-    ids = {stage.name: job_id for stage, (job_id, _) in zip(stages, scripts, strict=True)}
-    deps = {}
-    for stage, (job_id, script) in zip(stages, scripts, strict=True):
-        flags, n = sbatch_flags(script), len(stage.keys)
-        assert flags["job-name"] == f"vkt-{stage.name}" and flags["partition"] == "gpu" and flags["account"] == "vkt"
-        assert flags.get("array") == (f"0-{n - 1}%{min(n, CAP)}" if n > 1 else None), stage.name
-        assert flags.get("gpus-per-node") == {"pretrain": "2", "fit_head": "1"}.get(stage.name)  # CPU stages: none
-        assert flags["ntasks-per-node"] == ("2" if stage.name == "pretrain" else "1")  # DDP: a process per GPU
-        assert flags["cpus-per-task"] == ("6" if stage.name == "pretrain" else "2")
-        assert flags["mem"] == ("32GB" if stage.name == "pretrain" else "8GB")
-        assert flags["time"] == ("600" if stage.name == "pretrain" else "30")
+    jobs = submitted_tasks(fake_slurm, shared)
+    assert len(lines) == len(jobs) + 1 and all(
+        f"-> job {job_id}" in lines[i + 1] for i, (job_id, *_) in enumerate(jobs)
+    )
+    stages = {stage.name: stage for stage in pipeline(root)}
+    name = {command: task for s in stages.values() for task, command in zip(s.tasks, s.commands, strict=True)}
+    slurm_ids, members, waits = {}, {}, {}  # task -> its Slurm id; array id -> its tasks; task -> recorded waits
+    for job_id, flags, tasks in jobs:
+        members[job_id] = [name[t.command] for t in tasks]
+        slurm_ids |= {task: (f"{job_id}_{i}" if len(tasks) > 1 else job_id) for i, task in enumerate(members[job_id])}
+        ids = flags["dependency"].removeprefix("afterok:").split(":") if "dependency" in flags else []
+        by_id = {v: k for k, v in slurm_ids.items()}
+        after = {task for i in ids for task in (members[i] if i in members else [by_id[i]])}  # KeyError: unknown
+        stage = tasks[0].stage
+        for task in members[job_id]:
+            waits[task] = after
+            key = task.partition("@")[2]
+            bct = stage == "fit_head" and key.startswith("bct_")
+            assert flags.get("gpus-per-node") == {"pretrain": "2", "fit_head": None if bct else "1"}.get(stage), task
+            assert flags["ntasks-per-node"] == ("2" if stage == "pretrain" else "1")  # DDP: a process per GPU
+            assert flags["cpus-per-task"] == ("6" if stage == "pretrain" else "2")
+            assert flags["mem"] == ("32GB" if stage == "pretrain" else "8GB")
+            calvin = stage == "evaluate" and "-calvin" in key
+            assert flags["time"] == ("600" if stage == "pretrain" else "90" if calvin else "30"), task
+        assert flags["job-name"] == f"vkt-{stage}" and flags["partition"] == "gpu" and flags["account"] == "vkt"
         assert flags["requeue"] is True and flags["signal"] == "USR2@90"
-        deps[stage.name] = flags.get("dependency")
-        expected = ":".join(ids[before] for before in stage.after)
-        assert flags.get("dependency") == (f"afterok:{expected}" if expected else None), stage.name
+        n = len(tasks)
+        assert flags.get("array") == (f"0-{n - 1}%{min(n, CAP)}" if n > 1 else None)
         for log in ("output", "error"):
             assert flags[log].startswith(f"{shared}/%A_%a/" if n > 1 else f"{shared}/%j/"), flags[log]
-        assert "module load cuda/12.4" in script and f"-m submitit.core._submit {shared}/%j" in script
-        # one pickled task per foreach entry, in the parameter file's order
-        task_ids = [f"{job_id}_{i}" for i in range(n)] if n > 1 else [job_id]
-        tasks = [DelayedSubmission.load(shared / t / f"{t}_submitted.pkl").function for t in task_ids]
-        assert [t.command for t in tasks] == list(stage.commands)
+        assert "module load cuda/12.4" in script_of(fake_slurm, job_id) and f"-m submitit.core._submit {shared}/%j" in (
+            script_of(fake_slurm, job_id)
+        )
         assert all(t.root == root and t.params == root / "params.yaml" for t in tasks)
-        if stage.name == "pretrain":
-            assert [t.command for t in tasks] == [f"exec vkt pretrain {run}" for run in raw["pretrain"]["runs"]]
-    assert [t.command for t in tasks] == ["exec vkt report"]
-    assert deps["prepare"] is None and deps["pretrain"] == f"afterok:{ids['prepare']}"
-    assert deps["evaluate"] == f"afterok:{ids['fit_head']}" and ids["evaluate"] in deps["aggregate"]
-    assert f"job {ids['report']}" in lines[-1]
+    assert sorted(waits) == sorted(task for s in stages.values() for task in s.tasks)  # every task, once
+    reads = dvc_graph(root)
+    closure: dict[str, set[str]] = {}
+
+    def before(task: str, graph: dict[str, set[str]]) -> set[str]:
+        return set().union(*({b, *before(b, graph)} for b in graph[task]))
+
+    for task, after in waits.items():
+        # what it waits for is what it reads (DVC's graph), less what those already wait for, and nothing else
+        implied = set().union(*(before(b, reads) for b in reads[task]))
+        assert after == reads[task] - implied, task
+        closure[task] = before(task, waits)
+        assert closure[task] == before(task, reads), task
+    raw = read_profile(SMOKE)
+    for policy, entry in raw["policies"].items():  # a head fit waits for its own backbone's pretraining alone
+        assert waits[f"fit_head@{policy}"] == {f"pretrain@{entry['backbone']}"}
+        assert waits[f"evaluate@{policy}"] == {f"fit_head@{policy}"}
+    pretrain = {job_id: flags for job_id, flags, tasks in jobs if tasks[0].stage == "pretrain"}
+    ((pretrain_id, flags),) = pretrain.items()  # one array: every run reads every environment's data
+    (prepare_id,) = [job_id for job_id, _, tasks in jobs if tasks[0].stage == "prepare"]
+    assert flags["dependency"] == f"afterok:{prepare_id}" and len(members[pretrain_id]) == len(raw["pretrain"]["runs"])
+    assert members[pretrain_id] == [f"pretrain@{run}" for run in raw["pretrain"]["runs"]]
+    general = [job_id for job_id, t in members.items() if t[0] == "fit_head@vkt_general-aloha"]
+    assert [t for t in members[general[0]]] == [
+        f"fit_head@{p}" for p in raw["policies"] if p.startswith("vkt_general-")
+    ]
+    task = f"{pretrain_id}_{list(raw['pretrain']['runs']).index('vkt_general')}"  # an array task's own id
+    assert dict((job_id, flags) for job_id, flags, _ in jobs)[general[0]]["dependency"] == f"afterok:{task}"
+    assert members[jobs[-1][0]] == ["report"] and f"job {jobs[-1][0]}" in lines[-1]
+
+
+def script_of(capture: Path, job_id: str) -> str:
+    return (capture / f"{job_id}.sh").read_text()
 
 
 def test_dry_run_and_a_subset_of_stages(root, fake_slurm):
     cluster = write_profile(root, "test", {"partition": "gpu", "array_parallelism": CAP})
-    runs = len(read_profile(SMOKE)["pretrain"]["runs"])
+    raw = read_profile(SMOKE)
+    runs = len(raw["pretrain"]["runs"])
     lines = sweep(cluster, stages=["pretrain", "fit-head"], dry_run=True, root=root)
     assert not list(fake_slurm.iterdir())  # nothing submitted
     assert re.match(rf"pretrain +{runs} tasks, at most {CAP} at once: 1 GPU", lines[1]) and "after" not in lines[1]
-    assert lines[2].startswith("fit_head") and lines[2].endswith("after pretrain")
+    assert lines[1].endswith(f"[{', '.join(f'pretrain@{run}' for run in raw['pretrain']['runs'])}]")
+    general = [p for p in raw["policies"] if p.startswith("vkt_general-")]
+    assert lines[2].startswith("fit_head") and f"[{', '.join(f'fit_head@{p}' for p in general)}]" in lines[2]
+    assert lines[2].endswith("; after pretrain@vkt_general")
     sweep(cluster, stages=["fit_head", "pretrain"], root=root)
-    (pretrain_id, pretrain), (_, fit_head) = captured(fake_slurm)
+    (pretrain_id, pretrain), (_, fit_head), *_ = captured(fake_slurm)
     assert "dependency" not in sbatch_flags(pretrain)  # prepare is left out: its data is taken as there
-    assert sbatch_flags(fit_head)["dependency"] == f"afterok:{pretrain_id}"
+    index = list(raw["pretrain"]["runs"]).index("vkt_general")
+    assert sbatch_flags(fit_head)["dependency"] == f"afterok:{pretrain_id}_{index}"
     assert sbatch_flags(pretrain)["array"] == f"0-{runs - 1}%{CAP}"
+    for script in fake_slurm.iterdir():
+        script.unlink()
+    sweep(cluster, stages=["pretrain", "evaluate"], root=root)  # fit_head left out: evaluate waits for the backbone
+    (pretrain_id, _, _), *evaluate = submitted_tasks(fake_slurm, root / "slurm" / "logs")
+    backbone = {f"exec vkt evaluate {p}": entry["backbone"] for p, entry in raw["policies"].items()}
+    runs_index = {run: i for i, run in enumerate(raw["pretrain"]["runs"])}
+    assert sorted(t.command for _, _, tasks in evaluate for t in tasks) == sorted(backbone)
+    for _, flags, tasks in evaluate:  # an array of the evaluations of one backbone's policies
+        (waits,) = {f"afterok:{pretrain_id}_{runs_index[backbone[t.command]]}" for t in tasks}
+        assert flags["dependency"] == waits
     with pytest.raises(ValueError, match=r"--stages: no stage 'pretrian' in dvc\.yaml \(stages: \['prepare'"):
         sweep(cluster, stages=["pretrian"], dry_run=True, root=root)
 

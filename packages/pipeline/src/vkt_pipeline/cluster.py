@@ -10,6 +10,7 @@ misspelt one is a ClusterError naming the file and the closest known field.
 from __future__ import annotations
 
 import difflib
+import fnmatch
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -59,14 +60,18 @@ class Resources:
 
 def _per_stage(raw: Any, where: str, default: dict, stages: tuple[str, ...], ok, expected: str) -> dict[str, Any]:
     """A value for every stage: one value sets all of them; a mapping sets the stages it names and, with a
-    `default`, every other stage (without one, the others keep their built-in values)."""
+    `default`, every other stage (without one, the others keep their built-in values). A key `<stage>@<pattern>`
+    sets that stage's tasks whose foreach key matches the shell-style pattern (`fit_head@bct_*`), before the
+    stage's own value; kept as given, in the file's order (the first that matches a task sets it)."""
     values = dict(raw) if isinstance(raw, dict) else {"default": raw}
     for key, value in values.items():
-        _require(key in ("default", *stages), f"{where}.{key}", f"a stage of {list(stages)} or 'default'", key)
+        known = key == "default" or str(key).partition("@")[0] in stages
+        _require(known, f"{where}.{key}", f"a stage of {list(stages)}, '<stage>@<key pattern>' or 'default'", key)
         _require(ok(value), f"{where}.{key}", expected, value)
     if "default" not in values:
         values = {**default, **values}
-    return {stage: values.get(stage, values["default"]) for stage in stages}
+    tasks = {key: value for key, value in values.items() if "@" in str(key)}
+    return {**tasks, **{stage: values.get(stage, values["default"]) for stage in stages}}
 
 
 @dataclass(frozen=True)
@@ -142,13 +147,22 @@ class ClusterProfile:
         values["requeue"] = requeue
         return cls(**values)
 
-    def resources(self, stage: str) -> Resources:
-        gpus = self.gpus_per_node[stage]
+    def resources(self, stage: str, key: str | None = None) -> Resources:
+        """What a task of `stage` asks for; `key`: its foreach key, which `<stage>@<pattern>` entries match."""
+
+        def value(field: dict) -> Any:
+            for name, found in field.items():
+                owner, _, pattern = name.partition("@")
+                if pattern and owner == stage and key is not None and fnmatch.fnmatchcase(key, pattern):
+                    return found
+            return field[stage]
+
+        gpus = value(self.gpus_per_node)
         return Resources(
             gpus=gpus,
-            cpus=self.cpus_per_task[stage],
-            mem_gb=self.mem_gb[stage],
-            timeout_min=self.timeout_min[stage],
+            cpus=value(self.cpus_per_task),
+            mem_gb=value(self.mem_gb),
+            timeout_min=value(self.timeout_min),
             tasks=gpus if stage in DATA_PARALLEL and gpus > 1 else 1,
         )
 

@@ -71,9 +71,22 @@ class Stage:
     name: str
     keys: tuple[str | None, ...]  # the foreach keys; (None,) for a stage without foreach
     commands: tuple[str, ...]  # each task's cmd, interpolated
-    deps: tuple[PurePosixPath, ...]  # of all its tasks
-    outs: tuple[PurePosixPath, ...]
+    reads: tuple[tuple[PurePosixPath, ...], ...]  # each task's deps
+    writes: tuple[tuple[PurePosixPath, ...], ...]  # each task's outs and metrics
     after: tuple[str, ...] = ()  # the stages whose outputs it reads
+
+    @property
+    def tasks(self) -> tuple[str, ...]:
+        """Its tasks' names as DVC gives them: `<stage>@<key>`, or the stage's name without foreach."""
+        return tuple(self.name if key is None else f"{self.name}@{key}" for key in self.keys)
+
+    @property
+    def deps(self) -> tuple[PurePosixPath, ...]:  # of all its tasks
+        return tuple(path for paths in self.reads for path in paths)
+
+    @property
+    def outs(self) -> tuple[PurePosixPath, ...]:
+        return tuple(path for paths in self.writes for path in paths)
 
 
 def _reads(deps: tuple[PurePosixPath, ...], outs: tuple[PurePosixPath, ...]) -> bool:
@@ -106,9 +119,9 @@ def expand_pipeline(definitions: dict[str, dict], raw: dict) -> list[Stage]:
         for command in commands:
             vkt_arguments(command, where)
         produced = [*body.get("outs", []), *body.get("metrics", [])]
-        deps = tuple(path for _, scope in scopes for path in _paths(body.get("deps"), scope, where))
-        outs = tuple(path for _, scope in scopes for path in _paths(produced, scope, where))
-        stages.append(Stage(name, keys, commands, deps, outs))
+        reads = tuple(_paths(body.get("deps"), scope, where) for _, scope in scopes)
+        writes = tuple(_paths(produced, scope, where) for _, scope in scopes)
+        stages.append(Stage(name, keys, commands, reads, writes))
     stages = [replace(s, after=tuple(o.name for o in stages if o is not s and _reads(s.deps, o.outs))) for s in stages]
     ordered: list[Stage] = []
     while len(ordered) < len(stages):  # dvc.yaml's order, each stage after the ones it reads
@@ -143,18 +156,27 @@ def params_file(profile: str | None, params: str | Path = "params.yaml", root: s
 
 
 @dataclass(frozen=True)
-class StageArray:
-    """One stage's job array: its tasks, the resources of each, and the submitted stages it waits for."""
+class TaskArray:
+    """A job array of one stage's tasks that ask for the same resources and wait for the same tasks."""
 
     stage: Stage
+    indices: tuple[int, ...]  # its tasks, as indices of the stage's keys
     resources: Resources
-    after: tuple[str, ...]
+    after: tuple[str, ...]  # the submitted tasks it waits for, by name
+
+    @property
+    def tasks(self) -> tuple[str, ...]:
+        return tuple(self.stage.tasks[i] for i in self.indices)
+
+    @property
+    def commands(self) -> tuple[str, ...]:
+        return tuple(self.stage.commands[i] for i in self.indices)
 
     def describe(self, cluster: ClusterProfile) -> str:
-        n = len(self.stage.keys)
+        n = len(self.indices)
         tasks = f"{n} task{'s' if n > 1 else ''}" + (f", at most {cluster.array_parallelism} at once" if n > 1 else "")
         after = f"; after {', '.join(self.after)}" if self.after else ""
-        return f"{self.stage.name:<19} {tasks}: {self.resources}{after}"
+        return f"{self.stage.name:<19} {tasks}: {self.resources} [{', '.join(self.tasks)}]{after}"
 
 
 def select_stages(pipeline: list[Stage], names: list[str] | None) -> list[Stage]:
@@ -169,18 +191,47 @@ def select_stages(pipeline: list[Stage], names: list[str] | None) -> list[Stage]
     return [s for s in pipeline if s.name in chosen]
 
 
-def plan(cluster: ClusterProfile, pipeline: list[Stage], chosen: list[Stage]) -> list[StageArray]:
-    """An array per chosen stage, after the chosen stages it reads; for a stage left out (taken as done), after
-    the chosen ones that stage would have waited for."""
-    by_name, names = {s.name: s for s in pipeline}, {s.name for s in chosen}
+def task_graph(pipeline: list[Stage]) -> dict[str, tuple[str, ...]]:
+    """Each task (DVC's name) -> the tasks of other stages whose outputs it reads, in pipeline order."""
+    writers = [(s.name, task, outs) for s in pipeline for task, outs in zip(s.tasks, s.writes, strict=True)]
+    return {
+        task: tuple(w for stage, w, outs in writers if stage != s.name and _reads(deps, outs))
+        for s in pipeline
+        for task, deps in zip(s.tasks, s.reads, strict=True)
+    }
 
-    def waits_for(stage: Stage) -> list[str]:
-        found: list[str] = []
-        for before in stage.after:
-            found += [before] if before in names else waits_for(by_name[before])
-        return list(dict.fromkeys(found))
 
-    return [StageArray(s, cluster.resources(s.name), tuple(waits_for(s))) for s in chosen]
+def plan(cluster: ClusterProfile, pipeline: list[Stage], chosen: list[Stage]) -> list[TaskArray]:
+    """The chosen stages' tasks as job arrays, each task after the chosen tasks it reads (for a task left out,
+    taken as done, after the chosen ones it would have waited for), less those another of them already waits for;
+    a stage's tasks of the same resources and the same waits share an array."""
+    graph, chosen_tasks = task_graph(pipeline), {task for s in chosen for task in s.tasks}
+    waits: dict[str, set[str]] = {}
+    before: dict[str, set[str]] = {}  # every chosen task that must succeed first
+
+    def waits_for(task: str) -> set[str]:
+        if task not in waits:
+            waits[task] = set()
+            for read in graph[task]:
+                waits[task] |= {read} if read in chosen_tasks else waits_for(read)
+        return waits[task]
+
+    def ancestors(task: str) -> set[str]:
+        if task not in before:
+            before[task] = set().union(*({w, *ancestors(w)} for w in waits_for(task)))
+        return before[task]
+
+    order = {task: i for i, task in enumerate(graph)}
+    arrays = []
+    for stage in chosen:
+        groups: dict[tuple, list[int]] = {}
+        for i, task in enumerate(stage.tasks):
+            direct = waits_for(task)
+            needed = {w for w in direct if not any(w in ancestors(v) for v in direct - {w})}
+            resources = cluster.resources(stage.name, stage.keys[i])
+            groups.setdefault((resources, tuple(sorted(needed, key=order.get))), []).append(i)
+        arrays += [TaskArray(stage, tuple(ix), res, after) for (res, after), ix in groups.items()]
+    return arrays
 
 
 class StageTask(submitit.helpers.Checkpointable):
@@ -249,7 +300,7 @@ def _end_at_sigterm(signum: int, frame: Any) -> None:
 
 @dataclass(frozen=True)
 class SubmittedArray:
-    array: StageArray
+    array: TaskArray
     jobs: list  # submitit jobs, one per task
 
     @property
@@ -257,15 +308,15 @@ class SubmittedArray:
         return str(self.jobs[0].job_id).split("_")[0]  # an array's tasks are <id>_<index>
 
 
-def executor_parameters(cluster: ClusterProfile, array: StageArray, after: list[str]) -> dict:
-    """submitit's AutoExecutor parameters of one stage's array (None: not set); `after`: Slurm job ids."""
+def executor_parameters(cluster: ClusterProfile, array: TaskArray, after: list[str]) -> dict:
+    """submitit's AutoExecutor parameters of one job array (None: not set); `after`: Slurm job ids."""
     r = array.resources
     return {
         "name": f"vkt-{array.stage.name}",
         "timeout_min": r.timeout_min,
         "cpus_per_task": r.cpus,
         "mem_gb": r.mem_gb,
-        "gpus_per_node": r.gpus or None,  # no --gpus-per-node=0 line for CPU stages
+        "gpus_per_node": r.gpus or None,  # no --gpus-per-node=0 line for CPU tasks
         "tasks_per_node": r.tasks,
         "slurm_partition": cluster.partition,
         "slurm_account": cluster.account,
@@ -279,12 +330,22 @@ def executor_parameters(cluster: ClusterProfile, array: StageArray, after: list[
     }
 
 
-def submit(cluster: ClusterProfile, arrays: list[StageArray], params: Path, root: Path) -> list[SubmittedArray]:
-    """Slurm: queue every array now, each after those it waits for. Local: run them here, one stage at a time."""
+def dependency_ids(after: tuple[str, ...], submitted: list[SubmittedArray]) -> list[str]:
+    """The Slurm ids of the tasks `after` names: an array's id where it waits for all of that array's tasks, else
+    each task's own (`<array id>_<index>`; a job of one task has no index)."""
+    ids = []
+    for done in submitted:
+        mine = [(task, job) for task, job in zip(done.array.tasks, done.jobs, strict=True) if task in after]
+        ids += [done.job_id] if mine and len(mine) == len(done.jobs) else [str(job.job_id) for _, job in mine]
+    return ids
+
+
+def submit(cluster: ClusterProfile, arrays: list[TaskArray], params: Path, root: Path) -> list[SubmittedArray]:
+    """Slurm: queue every array now, each after the tasks it waits for. Local: run them here, one after another."""
     root = Path(root).absolute()
     if cluster.cluster == "slurm" and not (shutil.which("sbatch") and shutil.which("srun")):
         raise ValueError(f"{cluster.path}: cluster: slurm, but sbatch/srun are not on PATH (try --dry-run)")
-    submitted: dict[str, SubmittedArray] = {}
+    submitted: list[SubmittedArray] = []
     for array in arrays:
         executor = submitit.AutoExecutor(
             cluster.log_dir(root),
@@ -292,20 +353,20 @@ def submit(cluster: ClusterProfile, arrays: list[StageArray], params: Path, root
             slurm_max_num_timeout=cluster.max_retries,
             local_max_num_timeout=cluster.max_retries,
         )
-        after = [submitted[name].job_id for name in array.after] if cluster.cluster == "slurm" else []
+        after = dependency_ids(array.after, submitted) if cluster.cluster == "slurm" else []
         executor.update_parameters(**executor_parameters(cluster, array, after))
         r, name = array.resources, array.stage.name
-        tasks = [StageTask(name, command, params, root, r.cpus, r.tasks > 1) for command in array.stage.commands]
+        tasks = [StageTask(name, command, params, root, r.cpus, r.tasks > 1) for command in array.commands]
         if cluster.cluster == "local":
             jobs = _run_locally(executor, tasks, cluster.array_parallelism)
         else:
             try:
                 jobs = executor.submit_array(tasks)
             except FailedJobError as err:
-                queued = ", ".join(f"{s.array.stage.name} {s.job_id}" for s in submitted.values()) or "none"
+                queued = ", ".join(f"{s.array.stage.name} {s.job_id}" for s in submitted) or "none"
                 raise ValueError(f"sbatch refused stage {name} (already queued: {queued}): {err}") from err
-        submitted[name] = SubmittedArray(array, jobs)
-    return list(submitted.values())
+        submitted.append(SubmittedArray(array, jobs))
+    return submitted
 
 
 def _run_locally(executor, tasks: list[StageTask], cap: int) -> list:
