@@ -4,6 +4,7 @@ without an image the baseline solves the task whose goal is fixed and fails the 
 from __future__ import annotations
 
 import json
+import pickle
 import sys
 from pathlib import Path
 
@@ -98,3 +99,50 @@ def test_image_free_replicates_are_one_fit_per_seed_pooled_by_training_seed(toy_
     assert sorted(p.name for p in folder.glob("seed_*")) == ["seed_3"]  # a seed no longer listed is removed
     with pytest.raises(ValueError, match=r"image_free\.seeds: expected a list of distinct integers >= 0"):
         Params.parse({**raw, "image_free": {**raw["image_free"], "seeds": [1, 1]}})
+
+
+def test_a_run_stopped_midway_resumes_after_its_finished_episodes_to_the_same_record(toy_workspace, monkeypatch):
+    """A run writes its finished episodes as it goes (run_<k>.partial.pkl); an evaluate stopped in the middle of a
+    run (Ctrl-C here; SIGTERM's SystemExit alike) goes on from them to the records of an uninterrupted one, bytes
+    and all; other settings throw the episodes away with the runs."""
+    from vkt_envs import evaluation
+
+    params = toy_workspace
+    image_free(params, "toy")
+    folder = Path("results/eval/image_free-toy")
+    evaluate(params, "image_free-toy")
+    uninterrupted = {p.name: p.read_bytes() for p in folder.glob("run_*.json")}
+    assert sorted(uninterrupted) == ["run_0.json", "run_1.json"]
+    rollout, played = evaluation.rollout_job, []
+
+    def stopping_at(n: int):
+        def episode(env, policy, seed, *job):
+            if len(played) == n:
+                raise KeyboardInterrupt
+            played.append(seed)
+            return rollout(env, policy, seed, *job)
+
+        return episode
+
+    monkeypatch.setattr(evaluation, "rollout_job", stopping_at(16 + 5))  # run 1's sixth episode of 16
+    with pytest.raises(KeyboardInterrupt):
+        evaluate(params, "image_free-toy", fresh=True)
+    assert (folder / "run_0.json").read_bytes() == uninterrupted["run_0.json"] and not (folder / "run_1.json").exists()
+    assert len(pickle.loads((folder / "run_1.partial.pkl").read_bytes())["results"]) == 5
+    played.clear()
+    monkeypatch.setattr(evaluation, "rollout_job", stopping_at(10**6))
+    evaluate(params, "image_free-toy")
+    assert len(played) == 16 - 5  # only the episodes the run lacked
+    assert {p.name: p.read_bytes() for p in folder.glob("run_*.json")} == uninterrupted
+    assert sorted(p.name for p in folder.iterdir()) == ["evaluate.json", "run_0.json", "run_1.json"]
+
+    played.clear()
+    monkeypatch.setattr(evaluation, "rollout_job", stopping_at(5))
+    with pytest.raises(KeyboardInterrupt):
+        evaluate(params, "image_free-toy", fresh=True)
+    assert (folder / "run_0.partial.pkl").is_file()
+    played.clear()
+    monkeypatch.setattr(evaluation, "rollout_job", stopping_at(10**6))
+    changed = Params.parse({**params.raw, "execution": {"execute": 1}})
+    evaluate(changed, "image_free-toy", restart_if_changed=True)  # other settings: every episode again
+    assert len(played) == 2 * 16 and not list(folder.glob("*.partial.pkl"))

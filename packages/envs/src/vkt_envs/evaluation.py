@@ -4,6 +4,8 @@ Episode i of a run is seeded `start_seed + i` (as LeRobot's evaluation does). Wo
 (MuJoCo's and PyBullet's software renderers are not fork-safe); each builds its own environment and policy
 from picklable factories, once, and reuses them for the episodes it is handed. The policy factory receives the
 environment, so a scripted expert (which reads the simulator's state) is evaluated like any learned policy.
+Inside `episode_journal(path)` a run keeps its finished episodes in `path` as it goes, and a run started again
+on the same episodes runs only those it lacks (the evaluate stage's resume within a run).
 """
 
 from __future__ import annotations
@@ -13,6 +15,8 @@ import json
 import logging
 import math
 import os
+import pickle
+import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass
@@ -151,6 +155,49 @@ def _pool(workers: int) -> ProcessPoolExecutor:
     return ProcessPoolExecutor(workers, mp_context=get_context("spawn"), initializer=_share_cores, initargs=(workers,))
 
 
+_JOURNAL: list[Path] = []  # the partial record of the innermost `episode_journal` block
+JOURNAL_EVERY_S = 10.0  # at most this often, and when the run stops, the finished episodes are written
+
+
+@contextlib.contextmanager
+def episode_journal(path: str | Path):
+    """Inside the block, `run_in_workers` keeps the results of its finished jobs in `path` (pickled, written to a
+    temporary file and renamed, every JOURNAL_EVERY_S seconds and when it stops: an error, SIGTERM's SystemExit,
+    Ctrl-C), and a call on the same jobs, in the same order, runs only the jobs `path` lacks: its results are
+    those of a call never stopped. A journal of other jobs is ignored and written over."""
+    _JOURNAL.append(Path(path))
+    try:
+        yield
+    finally:
+        _JOURNAL.pop()
+
+
+class _Journal:
+    def __init__(self, path: Path, jobs: Sequence[tuple]):
+        self.path, self.jobs, self.written = path, list(jobs), time.monotonic()
+        self.results: dict[int, object] = {}
+        try:
+            saved = pickle.loads(path.read_bytes())
+        except FileNotFoundError:
+            return
+        except (pickle.UnpicklingError, EOFError, AttributeError, ImportError) as err:
+            log.warning("%s: not a journal of finished episodes (%s); running every episode", path, err)
+            return
+        if isinstance(saved, dict) and saved.get("jobs") == self.jobs:
+            self.results = dict(saved["results"])
+            log.info("%s: resuming after %d of %d finished episodes", path, len(self.results), len(self.jobs))
+        else:
+            log.info("%s: a journal of other episodes; running every episode", path)
+
+    def save(self, results: dict[int, object], now: bool = False) -> None:
+        if not now and time.monotonic() - self.written < JOURNAL_EVERY_S:
+            return
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        with atomic_path(self.path) as tmp:
+            tmp.write_bytes(pickle.dumps({"jobs": self.jobs, "results": results}))
+        self.written = time.monotonic()
+
+
 def run_in_workers(
     make_env: Callable[[], Env],
     make_policy: Callable[[Env], Policy],
@@ -167,26 +214,35 @@ def run_in_workers(
     if not jobs:
         raise ValueError(f"{description}: no episodes to run (episodes must be at least 1)")
     shared = _SHARED.get(workers or os.cpu_count() or 1)
-    workers = min(workers or os.cpu_count() or 1, len(jobs))
-    results: dict[int, object] = {}
-    with tqdm(total=len(jobs), desc=description, unit="episode") as progress:
-        if workers <= 1:
-            try:
-                for i, job in enumerate(jobs):
-                    results[i] = _in_worker(make_env, make_policy, episode_fn, job)
-                    progress.update()
-            finally:
-                if _Worker.env is not None:
-                    _Worker.env.close()
-                _Worker.env = _Worker.policy = None
-        else:
-            with contextlib.nullcontext(shared) if shared is not None else _pool(workers) as pool:
-                futures = {
-                    pool.submit(_in_worker, make_env, make_policy, episode_fn, job): i for i, job in enumerate(jobs)
-                }
-                for future in as_completed(futures):
-                    results[futures[future]] = future.result()
-                    progress.update()
+    journal = _Journal(_JOURNAL[-1], jobs) if _JOURNAL else None
+    results: dict[int, object] = dict(journal.results) if journal else {}
+    pending = [i for i in range(len(jobs)) if i not in results]
+    workers = min(workers or os.cpu_count() or 1, max(len(pending), 1))
+
+    def finished(i: int, result: object) -> None:
+        results[i] = result
+        progress.update()
+        if journal is not None:
+            journal.save(results)
+
+    with tqdm(total=len(jobs), initial=len(results), desc=description, unit="episode") as progress:
+        try:
+            if workers <= 1:
+                try:
+                    for i in pending:
+                        finished(i, _in_worker(make_env, make_policy, episode_fn, jobs[i]))
+                finally:
+                    if _Worker.env is not None:
+                        _Worker.env.close()
+                    _Worker.env = _Worker.policy = None
+            else:
+                with contextlib.nullcontext(shared) if shared is not None else _pool(workers) as pool:
+                    futures = {pool.submit(_in_worker, make_env, make_policy, episode_fn, jobs[i]): i for i in pending}
+                    for future in as_completed(futures):
+                        finished(futures[future], future.result())
+        finally:
+            if journal is not None and len(results) > len(journal.results):
+                journal.save(results, now=True)
     return [results[i] for i in range(len(jobs))]
 
 

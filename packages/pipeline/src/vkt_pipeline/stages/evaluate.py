@@ -5,10 +5,11 @@ count, outside DVC.
 
 Resumable: results/eval/<policy>/evaluate.json records the settings the runs are made with (params.execution, the
 environment's entry, a digest of the policy's files) and whether all runs finished. A start with the same settings
-keeps the finished runs (a killed stage resumes); runs made with other settings are refused, naming what changed,
-unless `fresh` (evaluate again from nothing) or `restart_if_changed`: what `dvc repro` runs (its output is
-persistent, so DVC no longer empties the folder), which starts fresh instead, and also when every run had
-finished, since DVC reruns a finished stage only when its code, inputs or parameters changed."""
+keeps the finished runs (a killed stage resumes), and a run under way keeps its finished episodes in
+run_<k>.partial.pkl (`vkt_envs.evaluation.episode_journal`) and goes on after them; runs made with other settings
+are refused, naming what changed, unless `fresh` (evaluate again from nothing) or `restart_if_changed`: what `dvc
+repro` runs (its output is persistent, so DVC no longer empties the folder), which starts fresh instead, and also
+when every run had finished, since DVC reruns a finished stage only when its code, inputs or parameters changed."""
 
 from __future__ import annotations
 
@@ -19,7 +20,7 @@ import subprocess
 from dataclasses import asdict
 from pathlib import Path
 
-from vkt_envs.evaluation import check_limits, read_record, shared_workers, write_json
+from vkt_envs.evaluation import check_limits, episode_journal, read_record, shared_workers, write_json
 from vkt_envs.registry import EnvFactory, environment
 from vkt_envs.seeds import EVALUATION, evaluation_seed
 from vkt_pipeline.params import Params
@@ -66,14 +67,21 @@ def evaluate(
             start = evaluation_seed(settings.eval_start_seed + 100_000 * run)  # every replicate: the same seeds
             evaluation_seed(start + settings.eval_episodes - 1)  # and the run's last seed
             replicate = replicate_policy(params, policy_name, seed)
-            result = run_protocol(params, env, replicate, settings.eval_episodes, start, workers)
+            with episode_journal(partial_record(path)):  # a run stopped midway resumes after its finished episodes
+                result = run_protocol(params, env, replicate, settings.eval_episodes, start, workers)
             record = {"policy": policy_name, "env": env, "run": index, "train_seed": seed, "start_seed": start}
             record |= {"git": git_revision(), **result}
             write_json(path, record)
+            partial_record(path).unlink(missing_ok=True)
             records.append(record)
             log.info("evaluate %s run %d: %s = %.3f", policy_name, index, result["metric"], result["value"])
     _output(policy_name, folder).write(wanted, finished=True)
     return records
+
+
+def partial_record(path: Path) -> Path:
+    """The finished episodes of the run whose record is `path`, while it is under way (`episode_journal`)."""
+    return path.with_name(f"{path.stem}.partial.pkl")
 
 
 def replicate_policy(params: Params, policy_name: str, seed: int) -> Path:
@@ -118,7 +126,7 @@ def _start(policy_name: str, folder: Path, wanted: dict, runs: int, fresh: bool,
         log.info("evaluate %s: evaluating %s again from the start: %s", policy_name, folder, reason)
         keep = set()
     else:
-        keep = {f"run_{run}.json" for run in range(runs)}
+        keep = {name for run in range(runs) for name in (f"run_{run}.json", f"run_{run}.partial.pkl")}
         if done:
             log.info("evaluate %s: resuming %s, keeping its %d finished runs", policy_name, folder, done)
     output.begin(wanted, keep)
