@@ -320,12 +320,12 @@ def tasks(ids: str) -> list[dict]:
     return found
 
 
-def sweep_lines(path: str) -> dict[str, tuple[str, list[str]]]:
-    """stage -> (array id, stages it waits for), from `vkt sweep`'s lines."""
+def sweep_lines(path: str) -> dict[str, tuple[list[str], list[str]]]:
+    """array id -> (its tasks, the tasks it waits for), DVC's names, from `vkt sweep`'s lines."""
     arrays = {}
     for line in Path(path).read_text().splitlines():
-        if match := re.match(r"(\w+) .*?(?:; after ([\w, ]+))? -> job (\d+)$", line):
-            arrays[match.group(1)] = (match.group(3), match.group(2).split(", ") if match.group(2) else [])
+        if match := re.match(r"\w+ .*? \[([^]]+)\](?:; after (.+?))? -> job (\d+)$", line):
+            arrays[match.group(3)] = (match.group(1).split(", "), match.group(2).split(", ") if match.group(2) else [])
     return arrays
 
 
@@ -336,7 +336,7 @@ def when(value: str) -> datetime:
 def completed(out: str, expected: str) -> int:
     """Every task of the arrays of a sweep COMPLETED, as many as expected (an int, or '-' for any)."""
     arrays = sweep_lines(out)
-    found = tasks(",".join(job for job, _ in arrays.values()))
+    found = tasks(",".join(arrays))
     bad = [f"{t['id']} ({t['name']}) {t['state']}" for t in found if t["state"] != "COMPLETED"]
     print(f"{len(found)} tasks in {len(arrays)} arrays, {len(found) - len(bad)} COMPLETED", file=sys.stderr)
     for line in bad:
@@ -345,30 +345,34 @@ def completed(out: str, expected: str) -> int:
 
 
 def ordered(out: str) -> int:
-    """Every array's first task started at or after the last task of each array it waits for ended, and each
-    array was queued with afterok on exactly those arrays (the dependencies recorded at submission)."""
+    """Every task started at or after each task it waits for ended, and each array was queued with afterok on
+    exactly those tasks (the dependencies recorded at submission): an array's id where it waits for all of that
+    array's tasks, else each task's <array id>_<index>."""
     arrays = sweep_lines(out)
-    every = tasks(",".join(job for job, _ in arrays.values()))
-    by_array: dict[str, list[dict]] = {}
-    for t in every:
-        by_array.setdefault(t["array"], []).append(t)
+    every = tasks(",".join(arrays))
+    where = {name: (job, i) for job, (names, _) in arrays.items() for i, name in enumerate(names)}
+    slurm = {(t["array"], int(t["task"]) if t["task"] is not None else 0): t for t in every}
     failures = 0
-    for stage, (job, after) in arrays.items():
-        start = min(when(t["start"]) for t in by_array[job])
+    for job, (names, after) in arrays.items():
+        start = min(when(slurm[job, i]["start"]) for i in range(len(names)))
         for before in after:
-            end = max(when(t["end"]) for t in by_array[arrays[before][0]])
+            end = when(slurm[where[before]]["end"])
             if start < end:
-                print(f"{stage} started {start} before {before} ended {end}", file=sys.stderr)
+                print(f"{job} ({names[0]}...) started {start} before {before} ended {end}", file=sys.stderr)
                 failures += 1
     recorded = Path(out + ".deps").read_text().split("\n") if Path(out + ".deps").is_file() else []
     dependencies = dict(line.split(" ", 1) for line in recorded if " " in line)
-    for stage, (job, after) in arrays.items():
-        wanted = sorted(arrays[b][0] for b in after)
+    for job, (names, after) in arrays.items():
+        wanted = set()
+        for other, (theirs, _) in arrays.items():
+            mine = [i for i, name in enumerate(theirs) if name in after]
+            whole = mine and len(mine) == len(theirs)
+            wanted |= {other} if whole else {f"{other}_{i}" if len(theirs) > 1 else other for i in mine}
         text = dependencies.get(job, "(null)")
-        got = sorted(set(re.findall(r"(\d+)(?:_\*)?\(", text)))
+        got = set(re.findall(r"(\d+(?:_\d+)?)(?:_\*)?\(", text))
         kinds = set(re.findall(r"(\w+):\d+", text))
         if got != wanted or (wanted and kinds != {"afterok"}):
-            print(f"{stage}: queued with {text}, expected afterok on {wanted}", file=sys.stderr)
+            print(f"{job} ({names[0]}...): queued with {text}, expected afterok on {sorted(wanted)}", file=sys.stderr)
             failures += 1
     return int(failures > 0)
 

@@ -320,7 +320,12 @@ def test_sigterm_ends_a_task_at_once(root, tmp_path, monkeypatch, sigterm, caplo
 def test_bad_cluster_profiles_name_the_file_and_field(root, monkeypatch, caplog):
     shipped = {path.stem: load_cluster(path.relative_to(ROOT), ROOT) for path in (ROOT / "slurm").glob("*.yaml")}
     assert shipped["example"].cluster == "slurm" and shipped["local"].cluster == "local"
-    assert shipped["example"].resources("pretrain").gpus == 1 and shipped["example"].resources("evaluate").gpus == 0
+    example = shipped["example"]
+    assert example.resources("pretrain").gpus == 1 and example.resources("evaluate").gpus == 0
+    assert example.resources("fit_head", "vkt_general-aloha").gpus == 1
+    assert example.resources("fit_head", "bct_general-aloha").gpus == 0  # a BCT policy's fit writes its policy.json
+    assert all(minutes <= 24 * 60 for minutes in example.timeout_min.values())  # many partitions' cap
+    assert example.timeout_min["evaluate_image_free"] > example.timeout_min["aggregate"]  # sized, not the default
     bad = write_profile(root, "bad", {"partiton": "gpu"})
     with pytest.raises(ClusterError, match=r"slurm/bad\.yaml: partiton: no such field; did you mean 'partition'\? "):
         load_cluster(bad, root)
