@@ -3,9 +3,10 @@
 `dvc repro` runs one stage entry after another on one machine; a cluster can run every entry of a matrix stage
 (one environment, one backbone, one policy) as its own job. The sweep reads dvc.yaml and expands each stage's
 `foreach` from the chosen parameter file, as DVC does (environments, pretrain.runs, policies, ...; a stage
-without one is a single task), then submits one job array per stage, each array waiting (`afterok`) for the
-arrays whose outputs it reads (a dependency is an output path, or a path inside or around one, as in DVC's own
-graph). So the whole pipeline is queued at once, and the scheduler starts a stage when those have succeeded.
+without one is a single task), then submits each task waiting (`afterok`) for the tasks whose outputs it reads
+(a dependency is an output path, or a path inside or around one, as in DVC's own graph); a stage's tasks of the
+same waits and resources share a job array. So the whole pipeline is queued at once, and the scheduler starts a
+task when those it reads have succeeded.
 
 Each task runs its entry's command (`exec vkt pretrain vkt_general`, less the exec) in the repository root, in the
 job's own process, with `--params` set to the sweep's parameter file. A task that is preempted or reaches its time limit
@@ -14,8 +15,9 @@ own from what it left on disk (finished episodes and annotations, the trainer's 
 evaluation runs). For the same reason a task ends at SIGTERM (`scancel`), which submitit's jobs ignore.
 
 The cluster profile (slurm/<name>.yaml) says where and with what: partition, GPUs, CPUs, memory and time limit
-per stage, the array parallelism cap, the shared log folder. `cluster: local` runs the same tasks on this
-machine through submitit's local executor, one stage after another (no scheduler to hold dependencies).
+per stage (or per task, `<stage>@<pattern>`), the array parallelism cap, the shared log folder. `cluster: local`
+runs the same tasks on this machine through submitit's local executor, one array after another (no scheduler to
+hold dependencies).
 The sweep does not write dvc.lock: `dvc commit -f` records its outputs afterwards (slurm/README.md).
 """
 
