@@ -68,6 +68,16 @@ pretrain:
   # paper gives no mixing odds; the release draws RLBench 0.7 and Calvin 0.3 (it has no ALOHA).
   runs:
     vkt_specialized_metaworld_targets: {targets: stride}  # vs keyframes (samples.targets)
+    # one training seed per Table 1 cell, as the paper reports: the default's second seed (its replicates) is
+    # dropped, about a third of the pretraining GPU time; `vkt profile paper-replicates` puts it back
+    vkt_general-seed1: null
+    bct_general-seed1: null
+    vkt_specialized_aloha-seed1: null
+    bct_specialized_aloha-seed1: null
+    vkt_specialized_metaworld-seed1: null
+    bct_specialized_metaworld-seed1: null
+    vkt_specialized_calvin-seed1: null
+    bct_specialized_calvin-seed1: null
 heads:
   train: {steps: 20000, batch_size: 96, lr: 0.0003, warmup_steps: 500, checkpoint_every: 1000, log_every: 50, workers: 8}
 policies:
@@ -87,10 +97,23 @@ policies:
   vkt_specialized-calvin-step5000: {backbone: vkt_specialized_calvin, env: calvin, backbone_step: 5000}
   vkt_specialized-calvin-step10000: {backbone: vkt_specialized_calvin, env: calvin, backbone_step: 10000}
   vkt_specialized-calvin-step25000: {backbone: vkt_specialized_calvin, env: calvin, backbone_step: 25000}
-execution: {execute: 10}
+  vkt_general-aloha-seed1: null  # the replicates' policies (pretrain.runs above)
+  vkt_general-metaworld-seed1: null
+  vkt_general-calvin-seed1: null
+  bct_general-aloha-seed1: null
+  bct_general-metaworld-seed1: null
+  bct_general-calvin-seed1: null
+  vkt_specialized-aloha-seed1: null
+  bct_specialized-aloha-seed1: null
+  vkt_specialized-metaworld-seed1: null
+  bct_specialized-metaworld-seed1: null
+  vkt_specialized-calvin-seed1: null
+  bct_specialized-calvin-seed1: null
+execution: {execute: 10}  # docs/paper-choices.md: the paper states no execution horizon
 
 image_free:  # not in the paper: the no-vision reference every report shows
   model: {hidden: 256, layers: 3}
+  seeds: null      # one fit, the profile's seed, as the one training seed of each cell
   train: {steps: 5000, checkpoint_every: 1000}
 
 openx:  # the paper: four datasets, 80 annotated videos; the whole network fine-tuned (VKT) or trained from scratch (BCT)

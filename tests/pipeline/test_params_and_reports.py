@@ -32,11 +32,29 @@ def test_every_profile_validates(path):
         assert policy.env in params.runs[policy.backbone].envs
 
 
-def test_profiles_run_the_same_stages_up_to_their_figure_variants():
+def test_profiles_run_the_same_stages_up_to_their_figure_variants_and_replicates():
     default, paper = load_params(ROOT / "params.yaml"), load_params(ROOT / "experiments" / "paper.yaml")
-    assert set(default.runs) == set(paper.runs) and set(default.environments) == set(paper.environments)
+    replicates = {run for run in default.runs if default.training_seed(run) != default.seed}
+    assert replicates and set(default.runs) - replicates == set(paper.runs)
+    assert set(default.environments) == set(paper.environments)
     assert paper.raw["model"] == {"preset": "paper"} and paper.model == preset("paper")  # its own sizes
     assert len(paper.environments["metaworld"].tasks) == 17
+
+
+def test_the_paper_profile_trains_one_seed_per_cell_and_its_replicates_are_the_defaults():
+    default, paper = load_params(ROOT / "params.yaml"), load_params(ROOT / "experiments" / "paper.yaml")
+    assert {paper.training_seed(run) for run in paper.runs} == {paper.seed}  # as the paper reports
+    assert {s for p in [*paper.policies, *paper.image_free_policies] for s in paper.replicates(p)} == {paper.seed}
+    assert paper.image_free_seeds == (paper.seed,)
+    replicates = {run for run in default.runs if default.training_seed(run) != default.seed}
+    with_replicates = load_params(ROOT / "experiments" / "paper-replicates.yaml")
+    runs = with_replicates.raw["pretrain"]["runs"]
+    assert set(runs) - set(paper.runs) == replicates  # the default's replicates, as the default has them
+    assert all(runs[run] == default.raw["pretrain"]["runs"][run] for run in replicates)
+    added = set(with_replicates.policies) - set(paper.policies)
+    assert added == {p for p in default.policies if default.replicates(p) != (default.seed,)}
+    assert all(with_replicates.raw["policies"][p] == default.raw["policies"][p] for p in added)
+    assert with_replicates.image_free_seeds == default.image_free_seeds
 
 
 def test_ablations_evaluate_fewer_runs_than_table_1s_cells_and_the_paper_all():

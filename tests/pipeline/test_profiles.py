@@ -36,10 +36,10 @@ def test_params_yaml_is_the_installed_default():
 
 
 @pytest.mark.parametrize("path", OVERRIDING, ids=lambda p: p.stem)
-def test_a_profile_holds_only_what_it_changes_of_the_default(path):
+def test_a_profile_holds_only_what_it_changes_of_the_profile_it_overrides(path):
     changes = yaml.safe_load(path.read_text())
-    assert changes[OVERRIDES] == "default" and changes["profile"] == path.stem
-    default = yaml.safe_load((EXPERIMENTS / "default.yaml").read_text())
+    assert changes["profile"] == path.stem
+    default = read_profile(EXPERIMENTS / f"{changes[OVERRIDES]}.yaml")
 
     def repeated(change, base, where):
         if isinstance(change, dict) and isinstance(base, dict):
@@ -47,7 +47,7 @@ def test_a_profile_holds_only_what_it_changes_of_the_default(path):
         return [where] if change == base and type(change) is type(base) else []
 
     copies = [r for k, v in changes.items() if k in default for r in repeated(v, default[k], k)]
-    assert not copies, f"{path.name} repeats the default's values at {copies}: leave them out"
+    assert not copies, f"{path.name} repeats the values of the profile it overrides at {copies}: leave them out"
     params = load_params(path)
     assert params.profile == path.stem and params.raw == read_profile(path) and OVERRIDES not in params.raw
 
@@ -104,10 +104,13 @@ def test_installing_writes_the_resolved_profile_and_the_default_restores_it(tmp_
         installed = yaml.safe_load((root / "params.yaml").read_text())
         assert installed == read_profile(path) and OVERRIDES not in installed  # complete: what DVC reads
         header = (root / "params.yaml").read_text().splitlines()[0]
-        assert f"`vkt profile {path.stem}`" in header and f"{path.name} merged onto experiments/default.yaml" in header
+        assert f"`vkt profile {path.stem}`" in header and f"{path.name} merged onto " in header
+        assert header.endswith("onto experiments/default.yaml.")
     install_profile("default", root)
     assert (root / "params.yaml").read_text() == (ROOT / "params.yaml").read_text()
-    with pytest.raises(FileNotFoundError, match=r"no profile 'papr'.*profiles: \['default', 'paper', 'smoke'\]"):
+    with pytest.raises(
+        FileNotFoundError, match=r"no profile 'papr'.*profiles: \['default', 'paper', 'paper-replicates', 'smoke'\]"
+    ):
         install_profile("papr", root)
 
 
