@@ -75,3 +75,18 @@ def test_colour_jitter_changes_pixels_but_not_the_chain():
 def test_bad_config_names_the_field():
     with pytest.raises(ValueError, match=r"AugmentConfig\.flip must be one of"):
         AugmentConfig(flip="sometimes")
+
+
+def test_the_photometric_part_keeps_the_colour_jitter_and_drops_every_move():
+    colour = AugmentConfig(flip="swap_words").photometric()
+    assert (colour.scale, colour.degrees, colour.translate, colour.perspective, colour.flip) == ((1, 1), 0, 0, 0, "off")
+    assert colour.brightness == AugmentConfig().brightness and colour.hue == AugmentConfig().hue
+    assert AugmentConfig(brightness=0, contrast=0, saturation=0, hue=0).photometric() is None  # nothing is left
+    images = torch.rand(2, 3, 16, 16)
+    sample = {"images": images, "chains": torch.zeros(2, 1, 1, 2), "chain_visible": torch.ones(2, 1, 1, dtype=bool)}
+    sample["intrinsics"], sample["instruction"] = torch.eye(3).expand(2, 3, 3), "left"
+    still = ChainAugmentation(AugmentConfig(brightness=0.5, contrast=0, saturation=0, hue=0).photometric())
+    out = still(sample, np.random.default_rng(0))
+    shift = out["images"] - images  # a brightness shift only: the same everywhere the clamp leaves it
+    inside = (out["images"] > 0) & (out["images"] < 1)
+    assert torch.allclose(shift[inside], shift[inside][0].expand_as(shift[inside]), atol=1e-5)

@@ -123,3 +123,13 @@ def test_deployed_bct_uses_its_own_head_and_undoes_the_normalisation():
     torch.testing.assert_close(actions, out.actions[..., :2] * torch.tensor([2.0, 4.0]) + torch.tensor([10.0, -5.0]))
     with pytest.raises(ValueError, match="DeployedBCT needs a BCT network"):
         DeployedBCT(VisualKinematicsTransformer(preset("smoke")), 0, normalisation)
+
+
+@pytest.mark.parametrize("name", ["paper", "default"])
+def test_bcts_heads_are_the_size_of_the_deployment_head(name):
+    """The paper: BCT shares VKT's architecture, the convolution head of each environment included."""
+    config = preset(name)
+    for action_dim in (7, 8, 14):  # Calvin and Meta-World's, the Kuka's, ALOHA's
+        bct = ConvActionHead(config.dim, action_dim, config.action_head_hidden, config.action_head_kernel)  # vkt.py
+        vkt = paper_head(config.dim, action_dim, config.horizon)
+        assert sum(p.numel() for p in bct.parameters()) == sum(p.numel() for p in vkt.parameters())

@@ -16,6 +16,7 @@ import yaml
 from vkt_model.config import preset
 from vkt_pipeline.params import Params, ParamsError
 from vkt_pipeline.profiles import install_profile, load_params, read_profile
+from vkt_pipeline.stages import pretrain as pretrain_stage
 from vkt_pipeline.stages.aggregate import aggregate, policy_columns, record_rows
 from vkt_pipeline.statistics import difference, summarize
 from vkt_pipeline.workspace import RESULTS_CSV, eval_record, pretrain_dir
@@ -367,3 +368,24 @@ def test_the_vision_towers_input_size_has_one_home_samples_image_size():
     raw["model"]["vision"]["image_size"] = 48
     with pytest.raises(ParamsError, match=r"model\.vision\.image_size: expected no value \(samples\.image_size"):
         Params.parse(raw)
+
+
+def test_a_run_that_learns_actions_gets_no_augmentation_that_moves_the_image(monkeypatch):
+    """The Kuka's 2D augmentation moves the image and its chains; BCT's targets (3D poses) it would not move."""
+    paper = load_params(ROOT / "experiments" / "paper.yaml")
+    augmentation = pretrain_stage.augmentation
+    chains = augmentation(paper, "kuka")
+    assert chains is not None and chains.config.degrees > 0  # VKT learns chains: the paper's augmentation
+    assert augmentation(paper, "kuka", learns_actions=True) is None  # its colour jitter is off: nothing is left
+    assert augmentation(paper, "metaworld", learns_actions=True) is None  # not augmented at all
+    asked = {}
+
+    def datasets(params, envs, seed, **options):
+        asked[envs] = options["learns_actions"]
+        raise StopIteration  # the samples are all this test needs of the stage
+
+    monkeypatch.setattr(pretrain_stage, "datasets", datasets)
+    for run in ("bct_specialized_kuka", "vkt_specialized_kuka"):
+        with pytest.raises(StopIteration):
+            pretrain_stage.pretrain(paper, run)
+        assert asked.pop(("kuka",)) is (run == "bct_specialized_kuka")

@@ -12,7 +12,7 @@ own generator, so a sample is the same however many workers load it.
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import kornia
 import numpy as np
@@ -43,6 +43,12 @@ class AugmentConfig:
         for name in ("degrees", "translate", "perspective", "brightness", "contrast", "saturation", "hue"):
             if getattr(self, name) < 0:
                 raise ValueError(f"AugmentConfig.{name} must be non-negative, got {getattr(self, name)}")
+
+    def photometric(self) -> AugmentConfig | None:
+        """Its colour jitter alone (no scaling, rotation, translation, perspective or flip), for samples whose
+        targets the homography would not move (actions, not chains); None when it has no colour jitter."""
+        colour = replace(self, scale=(1.0, 1.0), degrees=0.0, translate=0.0, perspective=0.0, flip="off")
+        return colour if any((self.brightness, self.contrast, self.saturation, self.hue)) else None
 
 
 def swap_sides(instruction: str) -> str:

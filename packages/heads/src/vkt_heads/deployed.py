@@ -15,13 +15,15 @@ from torch import nn
 
 from vkt_data import ActionNormalisation
 from vkt_model import ConvActionHead, VisualKinematicsTransformer, VKTOutput
+from vkt_model.config import PAPER_HEAD_HIDDEN
 
 
 def paper_head(dim: int, action_dim: int, horizon: int) -> ConvActionHead:
-    """The deployment head: conv (D -> 62, kernel 3) then conv (62 -> A, kernel 3) along T. At the paper's D=512
-    with 8-d actions that is 96.8K parameters, the paper's "about 96K (<0.1%)"."""
+    """The deployment head: conv (D -> 62, kernel 3) then conv (62 -> A, kernel 3) along T (PAPER_HEAD_HIDDEN:
+    BCT's heads are its size). At the paper's D=512 with 8-d actions that is 96.8K parameters, the paper's
+    "about 96K (<0.1%)"."""
     del horizon  # the convolutions keep the T axis: any horizon works
-    return ConvActionHead(dim, action_dim, hidden=62, kernel=3)
+    return ConvActionHead(dim, action_dim, hidden=PAPER_HEAD_HIDDEN, kernel=3)
 
 
 class DeployedVKT(nn.Module):

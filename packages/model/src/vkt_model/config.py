@@ -123,6 +123,13 @@ class LossConfig:
         _check(owner, "consistency_weight", self.consistency_weight >= 0, "a weight >= 0", self.consistency_weight)
 
 
+# The convolution head's width (Fig. A1): conv (D -> 62, kernel 3) then conv (62 -> A, kernel 3) along T, 96.8K
+# parameters at D=512 with 8-d actions, the paper's "96K (<0.1%)". VKT's deployment head (vkt_heads.paper_head)
+# and BCT's heads (action_head_hidden) both: the paper's BCT "shares the same neural architecture with VKT,
+# including the convolution head".
+PAPER_HEAD_HIDDEN = 62
+
+
 @dataclass(frozen=True)
 class VKTConfig:
     """The Visual Kinematics Transformer (and BCT, the same network trained on actions)."""
@@ -139,7 +146,7 @@ class VKTConfig:
     n_points: int = 50  # N, points predicted per chain
     point_head_hidden: int = 256  # width of the MLP that maps a kinematics token to N points
     action_dims: tuple[int, ...] = ()  # BCT: action size of each environment (env_id indexes it)
-    action_head_hidden: int = 64  # BCT's conv head (ConvActionHead), about 96K parameters at D=512
+    action_head_hidden: int = PAPER_HEAD_HIDDEN  # BCT's conv heads (ConvActionHead), VKT's deployment head's size
     action_head_kernel: int = 3
     vision: VisionConfig = field(default_factory=VisionConfig)
     text: TextConfig = field(default_factory=TextConfig)

@@ -42,9 +42,14 @@ def data_folder(params: Params, env: str) -> Path:
     return imported_dir(env) if env in params.imports else data_dir(env)
 
 
-def augmentation(params: Params, env: str) -> ChainAugmentation | None:
-    """The 2D image augmentation of pretrain.augment.<env>, or None when the environment is not augmented."""
+def augmentation(params: Params, env: str, learns_actions: bool = False) -> ChainAugmentation | None:
+    """The 2D image augmentation of pretrain.augment.<env>, or None when the environment is not augmented. For a
+    run that `learns_actions` (BCT) its colour jitter alone: a homography moves the image and the chains, not the
+    actions (the Kuka's 3D poses), so it would teach wrong targets (the paper: image-plane actions are what make
+    2D augmentation usable)."""
     config = params.augment.get(env)
+    if config is not None and learns_actions:
+        config = config.photometric()
     return ChainAugmentation(config) if config is not None else None
 
 
@@ -55,10 +60,11 @@ def datasets(
     chain: str = "full",
     augment: bool = True,
     targets: str | None = None,
+    learns_actions: bool = False,
 ) -> list[ChainSamples]:
     """The samples of each environment (env_id = its position), their random draws seeded by `seed` (the training
-    seed), augmented as it is configured unless `augment` is False (head fitting and the positive controls fit on
-    plain samples)."""
+    seed), augmented as it is configured (for a run that `learns_actions`, its colour jitter alone) unless
+    `augment` is False (head fitting and the positive controls fit on plain samples)."""
     tokens = InstructionTokens()
     stores = [EpisodeStore(data_folder(params, env)) for env in envs]
     return [
@@ -67,7 +73,7 @@ def datasets(
             sample_config(params, env, stored_without_robot(store, chain), targets),
             tokens,
             env_id=i,
-            augment=augmentation(params, env) if augment else None,
+            augment=augmentation(params, env, learns_actions) if augment else None,
             seed=seed,
         )
         for i, (env, store) in enumerate(zip(envs, stores, strict=True))
@@ -158,8 +164,9 @@ def pretrain(params: Params, run_name: str, fresh: bool = False, restart_if_chan
     if run_name not in params.runs:
         raise ValueError(f"unknown pretrain run {run_name!r}; params.yaml has {sorted(params.runs)}")
     run = params.runs[run_name]
-    samples = datasets(params, run.envs, params.training_seed(run_name), chain=run.chain, targets=run.targets)
-    if run.variant == "bct":
+    seed, bct = params.training_seed(run_name), run.variant == "bct"
+    samples = datasets(params, run.envs, seed, chain=run.chain, targets=run.targets, learns_actions=bct)
+    if bct:
         check_actions(params, run_name, samples)
     config = model_config(params, run, samples)
     probabilities = [params.mix_weights[env] for env in run.envs]  # every environment in each batch
