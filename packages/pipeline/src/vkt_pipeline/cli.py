@@ -182,6 +182,12 @@ def _sweep(args) -> None:
         print(line)
 
 
+def _plan(args) -> None:
+    from vkt_pipeline.plan import plan
+
+    print(plan(args.cluster, args.profile, args.params, args.gpus), end="")
+
+
 def _control(args) -> None:
     from vkt_pipeline.control import run_control, summary_lines
 
@@ -263,6 +269,11 @@ def parser() -> argparse.ArgumentParser:
     sweep.add_argument("--stages", nargs="+", help="submit only these stages (default: all, in dvc.yaml's order)")
     sweep.add_argument("--dry-run", action="store_true", help="print what would be submitted, submit nothing")
     sweep.set_defaults(function=_sweep)
+    estimate = commands.add_parser("plan", help="GPU-hours, core-hours, wall time and disk of a profile on a cluster")
+    estimate.add_argument("--cluster", required=True, help="cluster profile: slurm/NAME.yaml, or NAME")
+    estimate.add_argument("--profile", help="plan experiments/NAME.yaml instead of --params")
+    estimate.add_argument("--gpus", type=int, default=8, help="GPUs the sweep shares (default: 8)")
+    estimate.set_defaults(function=_plan)
     control = commands.add_parser("control", help="positive control: can a learned policy succeed in closed loop")
     control.add_argument("env")
     control.add_argument("--controls", type=Path, default=Path("controls.yaml"), help="control settings")
