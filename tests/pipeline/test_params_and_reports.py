@@ -16,6 +16,7 @@ import yaml
 from vkt_model.config import preset
 from vkt_pipeline.params import Params, ParamsError
 from vkt_pipeline.profiles import install_profile, load_params, read_profile
+from vkt_pipeline.stages import pretrain as pretrain_stage
 from vkt_pipeline.stages.aggregate import aggregate, policy_columns, record_rows
 from vkt_pipeline.statistics import difference, summarize
 from vkt_pipeline.workspace import RESULTS_CSV, eval_record, pretrain_dir
@@ -32,11 +33,29 @@ def test_every_profile_validates(path):
         assert policy.env in params.runs[policy.backbone].envs
 
 
-def test_profiles_run_the_same_stages_up_to_their_figure_variants():
+def test_profiles_run_the_same_stages_up_to_their_figure_variants_and_replicates():
     default, paper = load_params(ROOT / "params.yaml"), load_params(ROOT / "experiments" / "paper.yaml")
-    assert set(default.runs) == set(paper.runs) and set(default.environments) == set(paper.environments)
+    replicates = {run for run in default.runs if default.training_seed(run) != default.seed}
+    assert replicates and set(default.runs) - replicates == set(paper.runs)
+    assert set(default.environments) == set(paper.environments)
     assert paper.raw["model"] == {"preset": "paper"} and paper.model == preset("paper")  # its own sizes
     assert len(paper.environments["metaworld"].tasks) == 17
+
+
+def test_the_paper_profile_trains_one_seed_per_cell_and_its_replicates_are_the_defaults():
+    default, paper = load_params(ROOT / "params.yaml"), load_params(ROOT / "experiments" / "paper.yaml")
+    assert {paper.training_seed(run) for run in paper.runs} == {paper.seed}  # as the paper reports
+    assert {s for p in [*paper.policies, *paper.image_free_policies] for s in paper.replicates(p)} == {paper.seed}
+    assert paper.image_free_seeds == (paper.seed,)
+    replicates = {run for run in default.runs if default.training_seed(run) != default.seed}
+    with_replicates = load_params(ROOT / "experiments" / "paper-replicates.yaml")
+    runs = with_replicates.raw["pretrain"]["runs"]
+    assert set(runs) - set(paper.runs) == replicates  # the default's replicates, as the default has them
+    assert all(runs[run] == default.raw["pretrain"]["runs"][run] for run in replicates)
+    added = set(with_replicates.policies) - set(paper.policies)
+    assert added == {p for p in default.policies if default.replicates(p) != (default.seed,)}
+    assert all(with_replicates.raw["policies"][p] == default.raw["policies"][p] for p in added)
+    assert with_replicates.image_free_seeds == default.image_free_seeds
 
 
 def test_ablations_evaluate_fewer_runs_than_table_1s_cells_and_the_paper_all():
@@ -349,3 +368,24 @@ def test_the_vision_towers_input_size_has_one_home_samples_image_size():
     raw["model"]["vision"]["image_size"] = 48
     with pytest.raises(ParamsError, match=r"model\.vision\.image_size: expected no value \(samples\.image_size"):
         Params.parse(raw)
+
+
+def test_a_run_that_learns_actions_gets_no_augmentation_that_moves_the_image(monkeypatch):
+    """The Kuka's 2D augmentation moves the image and its chains; BCT's targets (3D poses) it would not move."""
+    paper = load_params(ROOT / "experiments" / "paper.yaml")
+    augmentation = pretrain_stage.augmentation
+    chains = augmentation(paper, "kuka")
+    assert chains is not None and chains.config.degrees > 0  # VKT learns chains: the paper's augmentation
+    assert augmentation(paper, "kuka", learns_actions=True) is None  # its colour jitter is off: nothing is left
+    assert augmentation(paper, "metaworld", learns_actions=True) is None  # not augmented at all
+    asked = {}
+
+    def datasets(params, envs, seed, **options):
+        asked[envs] = options["learns_actions"]
+        raise StopIteration  # the samples are all this test needs of the stage
+
+    monkeypatch.setattr(pretrain_stage, "datasets", datasets)
+    for run in ("bct_specialized_kuka", "vkt_specialized_kuka"):
+        with pytest.raises(StopIteration):
+            pretrain_stage.pretrain(paper, run)
+        assert asked.pop(("kuka",)) is (run == "bct_specialized_kuka")
