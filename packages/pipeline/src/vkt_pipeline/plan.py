@@ -29,7 +29,12 @@ RATES = {
     "loader_samples_per_core_s": (43.0, "measured (README): 43-47 samples/s a core, 224 px, 3 views, T=20"),
     "env_steps_per_core_s": (20.0, "measured (README): Meta-World 20-30 steps/s, ALOHA 100-150, Calvin 76-129"),
     "steps_per_episode": (300.0, "assumed: eval_max_steps, else Meta-World's limit of 300 (ALOHA's is 400)"),
-    "checkpoint_gb": ((118.5e6 + 2 * 32.3e6) * 4 / 1e9, "measured: 118.5M weights, AdamW's 2 x 32.3M, fp32"),
+    "checkpoint_gb": (
+        (32.7e6 + 2 * 32.7e6) * 4 / 1e9,
+        "measured (benchmarks/checkpoint_sizes.py): the 32.7M trained weights and AdamW's 2 x 32.7M, fp32; the "
+        "frozen CLIP base is not stored",
+    ),
+    "head_checkpoint_gb": (3 * 96.8e3 * 4 / 1e9, "measured: the head's 96.8K weights and AdamW's 2 x 96.8K, fp32"),
 }
 KEEP_LAST = 1  # vkt_train keeps its newest checkpoint besides keep_steps
 
@@ -75,7 +80,8 @@ def task_work(params: Params, stage: str, key: str | None, gpus: int = 1) -> Wor
         if params.runs[policy.backbone].variant == "bct":
             return Work()  # BCT's heads trained with it
         head = params.head_train
-        return _training(params, (policy.env,), head.steps, head.batch_size, rate("head_step_share"))
+        work = _training(params, (policy.env,), head.steps, head.batch_size, rate("head_step_share"))
+        return Work(work.gpu_h, work.cpu_h, (KEEP_LAST + len(head.keep_steps)) * rate("head_checkpoint_gb"))
     if stage == "evaluate":
         policy = params.policies[key]
         settings = params.environments[policy.env]
@@ -115,14 +121,15 @@ class Row:
 def plan_rows(params: Params, definitions: dict, cluster: ClusterProfile) -> list[Row]:
     rows = []
     for stage in expand_pipeline(definitions, params.raw):
-        resources = cluster.resources(stage.name)
-        works = [task_work(params, stage.name, key, resources.gpus) for key in stage.keys]
-        walls = [w.gpu_h / max(resources.gpus, 1) if resources.gpus else w.cpu_h / resources.cpus for w in works]
-        longest = max(walls)
+        asked = [cluster.resources(stage.name, key) for key in stage.keys]  # <stage>@<pattern> entries too
+        works = [task_work(params, stage.name, key, r.gpus) for key, r in zip(stage.keys, asked, strict=True)]
+        walls = [max(w.gpu_h / max(r.gpus, 1), w.cpu_h / r.cpus) for w, r in zip(works, asked, strict=True)]
+        longest = max(range(len(walls)), key=walls.__getitem__)
         total = Work(*(sum(getattr(w, f) for w in works) for f in ("gpu_h", "cpu_h", "disk_gb")))
-        timeout = resources.timeout_min / 60
-        legs = max(1, math.ceil(longest / timeout))
-        rows.append(Row(stage.name, len(works), resources.gpus, total, longest, timeout, legs, 1 + cluster.max_retries))
+        timeout = asked[longest].timeout_min / 60
+        legs = max(1, math.ceil(walls[longest] / timeout))
+        gpus = max(r.gpus for r in asked)
+        rows.append(Row(stage.name, len(works), gpus, total, walls[longest], timeout, legs, 1 + cluster.max_retries))
     return rows
 
 
