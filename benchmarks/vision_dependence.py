@@ -141,7 +141,9 @@ def measure(params: Params, env: str, folder: Path, label: str) -> dict:
         make_env = EnvFactory(settings.env, settings.options)
         tasks = list(settings.tasks) or list(_env_tasks(make_env))
         policies = {
-            "image_free": LoadPolicy(str(replicate_folders(policy_dir(f"{IMAGE_FREE}-{env}"))[0]), params.execution),
+            "image_free": LoadPolicy(
+                str(replicate_folders(policy_dir(f"{IMAGE_FREE}-{env}"))[0]), params.execution, params.device
+            ),
             "expert": entry.make_expert,
         }
         results = {}

@@ -5,6 +5,7 @@
 # a policy, or a field whose default then applies), any other value (a list too) replaces.
 overrides: default
 profile: paper
+device: cuda  # never the CPU by accident: a stage on a machine without a usable GPU stops at once
 environments:
   aloha:
     options: {width: 224, height: 224}

@@ -220,11 +220,12 @@ def fit_image_free(
     run_folder: str | Path,
     fresh: bool = False,
     record: dict | None = None,
+    device: str = "auto",
 ) -> ImageFreeModel:
-    """Train the baseline on every sample of `data` (`image_free_samples` with config.horizon) in `run_folder`;
-    deterministic given training.seed (on one machine and thread count). A killed fit resumes from its last
-    checkpoint; `fresh` starts it again, and a checkpoint made with other settings (the configs, the data's
-    description, `record`) is refused (vkt_train.train)."""
+    """Train the baseline on every sample of `data` (`image_free_samples` with config.horizon) in `run_folder`
+    on `device` (vkt_train.train), and return it on the CPU; deterministic given training.seed (on one machine
+    and thread count). A killed fit resumes from its last checkpoint; `fresh` starts it again, and a checkpoint
+    made with other settings (the configs, the data's description, `record`) is refused (vkt_train.train)."""
     if data.actions.shape[1] != config.horizon:
         raise ValueError(
             f"image-free baseline: the samples hold {data.actions.shape[1]} actions each, the config's horizon "
@@ -253,9 +254,11 @@ def fit_image_free(
         len(data.vocabulary),
     )
     record = {"image_free": description, **(record or {})}
-    train(model, image_free_loss, [data], [1.0], training, run_folder, collate, record=record, fresh=fresh)
+    train(
+        model, image_free_loss, [data], [1.0], training, run_folder, collate, record=record, fresh=fresh, device=device
+    )
     load_weights(model, latest_checkpoint(run_folder))  # a resumed fit that had finished trains no step
-    model.eval()
+    model.cpu().eval()
     with torch.no_grad():
         predicted = model.normalised(data.joints, data.instructions)
         final_loss = float(F.l1_loss(predicted, model.normalisation.normalise_actions(data.actions, 0)))
@@ -299,12 +302,15 @@ class ImageFreePolicy:
     """The baseline as a `Policy`: chunks of `execute` of the T actions (all by default), or ACT's temporal
     ensembling, as `DeployedPolicy` executes. Reads the observation's joint positions only, never its images."""
 
-    def __init__(self, model: ImageFreeModel, config: ExecutionConfig | None = None):
+    def __init__(
+        self, model: ImageFreeModel, config: ExecutionConfig | None = None, device: str | torch.device = "cpu"
+    ):
         config = config or ExecutionConfig()
         horizon = model.config.horizon
         if config.execute is not None and config.execute > horizon:
             raise ValueError(f"ImageFreePolicy: execute={config.execute} exceeds the model's horizon T={horizon}")
-        self.model, self.config, self.execution = model.eval(), config, ActionExecution(config)
+        self.model, self.config, self.execution = model.to(device).eval(), config, ActionExecution(config)
+        self.device = torch.device(device)
         self._instruction: int | None = None
 
     def reset(self, instruction: str) -> None:
@@ -322,8 +328,9 @@ class ImageFreePolicy:
                 f"ImageFreePolicy: the observation has joint positions of shape {q.shape}; the model was trained "
                 f"on ({self.model.joint_count},)"
             )
-        ids = torch.tensor([self._instruction], dtype=torch.int64)
-        return self.model(torch.from_numpy(q)[None], ids)[0].numpy().astype(np.float64)
+        ids = torch.tensor([self._instruction], dtype=torch.int64, device=self.device)
+        actions = self.model(torch.from_numpy(q)[None].to(self.device), ids)[0]
+        return actions.cpu().numpy().astype(np.float64)
 
     def act(self, observation: Observation) -> np.ndarray:
         return self.execution(self.predict(observation))

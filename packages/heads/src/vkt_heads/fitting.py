@@ -36,18 +36,21 @@ def head_loss(model: DeployedVKT, batch: Batch):
 
 @torch.no_grad()
 def validation_l1(model: DeployedVKT, dataset: Dataset, batch_size: int = 32) -> np.ndarray:
-    """Each validation sample's action L1 (mean over its T steps and action dimensions), in eval mode."""
+    """Each validation sample's action L1 (mean over its T steps and action dimensions), in eval mode, on the
+    model's device."""
     was_training = model.training
     model.eval()
+    device = next(model.parameters()).device
     errors = []
     for batch in DataLoader(dataset, batch_size=batch_size, collate_fn=collate):
+        batch = batch.to(device)
         actions, _ = model(batch.images, batch.view_mask, batch.text_mask, batch.text_tokens)
         width = actions.shape[-1]
         mask = batch.action_mask[:, None, :width].to(actions.dtype)
         error = ((actions - batch.actions[..., :width]).abs() * mask).sum((1, 2))
         errors.append(error / (mask.sum((1, 2)) * actions.shape[1]))
     model.train(was_training)
-    return torch.cat(errors).numpy()
+    return torch.cat(errors).cpu().numpy()
 
 
 def episode_fraction(samples: ChainSamples, fraction: float) -> Subset:
@@ -67,10 +70,12 @@ def fit_head(
     data_fraction: float = 1.0,
     record: dict | None = None,
     fresh: bool = False,
+    device: str = "auto",
 ) -> TrainResult:
-    """Train `model`'s head on the datasets' samples; its action normalisation is saved beside the checkpoints
-    once training is done (so a resume the trainer refuses, ResumeMismatch, leaves the run's own in place).
-    A run folder with checkpoints resumes from them; `fresh=True` deletes them first (see vkt_train.train)."""
+    """Train `model`'s head on the datasets' samples on `device` (vkt_train.train); its action normalisation is
+    saved beside the checkpoints once training is done (so a resume the trainer refuses, ResumeMismatch, leaves
+    the run's own in place). A run folder with checkpoints resumes from them; `fresh=True` deletes them first
+    (see vkt_train.train)."""
     subsets = [episode_fraction(d, data_fraction) for d in datasets]
     weights = [len(s) for s in subsets]  # one environment at a time in the paper; several mix by size
     result = train(
@@ -83,6 +88,7 @@ def fit_head(
         collate,
         record={"data_fraction": data_fraction, **(record or {})},
         fresh=fresh,
+        device=device,
     )
     model.normalisation.save(Path(run))
     return result

@@ -63,7 +63,8 @@ class ActionExecution:
 class DeployedPolicy:
     """A deployed network (VKT with its head, `DeployedVKT`, or BCT, `DeployedBCT`) as an environment's policy:
     it reads the cameras it was trained on, predicts T actions and executes them in chunks or ensembles them
-    (`ExecutionConfig`), and keeps the chains VKT forecast for overlays."""
+    (`ExecutionConfig`), and keeps the chains VKT forecast for overlays. The network runs on `device` (the
+    pipeline passes its run's); observations come in and actions go out on the CPU."""
 
     def __init__(
         self,
@@ -71,10 +72,10 @@ class DeployedPolicy:
         cameras: Sequence[str],
         tokens: InstructionTokens | None = None,
         config: ExecutionConfig = ExecutionConfig(),
-        device: str = "cpu",
+        device: str | torch.device = "cpu",
     ):
         self.model = model.to(device).eval()
-        self.cameras, self.config, self.device = tuple(cameras), config, device
+        self.cameras, self.config, self.device = tuple(cameras), config, torch.device(device)
         self.execution = ActionExecution(config)
         self.tokens = tokens or InstructionTokens()
         self.image_size = model.backbone.config.vision.image_size
@@ -87,11 +88,12 @@ class DeployedPolicy:
     @torch.no_grad()
     def predict(self, observation: Observation) -> np.ndarray:
         """The T actions (T, A) predicted from this observation; remembers the predicted chains."""
-        frames = [torch.from_numpy(observation.images[c]).permute(2, 0, 1).float() / 255 for c in self.cameras]
-        images = F.interpolate(torch.stack(frames), size=(self.image_size,) * 2, mode="bilinear", antialias=True)
+        frames = [torch.from_numpy(observation.images[c]).permute(2, 0, 1) for c in self.cameras]
+        frames = torch.stack(frames).to(self.device).float() / 255  # the bytes cross to the device, not floats
+        images = F.interpolate(frames, size=(self.image_size,) * 2, mode="bilinear", antialias=True)
         view_mask = torch.ones(1, len(self.cameras), dtype=torch.bool, device=self.device)
         text_mask = torch.ones_like(self._text, dtype=torch.bool)
-        actions, out = self.model(images[None].to(self.device), view_mask, text_mask, self._text)
+        actions, out = self.model(images[None], view_mask, text_mask, self._text)
         if out.chains is not None:
             for v, camera in enumerate(self.cameras):
                 height, width = observation.images[camera].shape[:2]

@@ -127,6 +127,7 @@ def run_control(
     """The control of `env` in `folder` (default controls/<env>); returns and writes its record."""
     from vkt_envs.evaluation import evaluate_tasks
     from vkt_envs.registry import EnvFactory, environment
+    from vkt_pipeline.device import run_device
     from vkt_pipeline.policies import LoadPolicy, replicate_folders
     from vkt_pipeline.stages.evaluate import write_json
     from vkt_pipeline.stages.fit_head import fit_head
@@ -137,6 +138,7 @@ def run_control(
 
     control = load_control(env, controls)
     params = control_params(load_params(params_file), env, control)
+    run_device(params)  # before any recording: the networks train and run on it
     folder = (folder or Path("controls") / env).resolve()
     settings = params.environments[env]
     policies = {"vkt": f"vkt_control-{env}", "bct": f"bct_control-{env}", "image_free": f"image_free-{env}"}
@@ -165,7 +167,7 @@ def run_control(
         results, started = {}, time.perf_counter()
         for method, name in policies.items():
             (replicate,) = replicate_folders(policy_dir(name))  # the control trains one seed of each
-            results[method] = protocol(LoadPolicy(str(replicate), params.execution))
+            results[method] = protocol(LoadPolicy(str(replicate), params.execution, params.device))
         results["expert"] = protocol(entry.make_expert)
         minutes["evaluate"] = (time.perf_counter() - started) / 60
         fit = {m: training_l1(params, env, policy_dir(policies[m])) for m in METHODS}
@@ -219,7 +221,7 @@ def film(params: Params, env: str, folder: Path, control: ControlParams, seed: i
     settings = params.environments[env]
     environment = EnvFactory(settings.env, settings.options)()
     try:
-        policy = LoadPolicy(str(folder), params.execution)(environment)
+        policy = LoadPolicy(str(folder), params.execution, params.device)(environment)
         video = strip.with_suffix(".mp4")
         result = rollout(environment, policy, seed, control.task, control.max_steps or environment.max_steps, video)
         frames = _read_video(video)

@@ -253,10 +253,18 @@ def _imports(raw: Any, environments: dict) -> dict[str, ImportParams]:
     return {name: ImportParams.parse(entry, f"imports.{name}") for name, entry in raw.items()}
 
 
+# the top level of params.yaml: any other key is refused (a misspelt `device:` must not leave the default in place)
+SECTIONS = (
+    "profile", "seed", "device", "environments", "imports", "samples", "model", "pretrain", "heads", "policies",
+    "execution", "image_free", "openx",
+)  # fmt: skip
+
+
 @dataclass(frozen=True)
 class Params:
     profile: str
     seed: int
+    device: str  # where every network trains and runs: "auto", "cuda" or "cpu" (vkt_train.distributed.DEVICES)
     environments: dict[str, EnvironmentParams]
     imports: dict[str, ImportParams]  # real datasets in data/imported/<name>: pretraining data, no simulator
     samples: SampleConfig  # samples: the layout of every sample (a run sets its chain, `targets` its targets)
@@ -318,10 +326,12 @@ class Params:
                 f"params {OVERRIDES}: {raw[OVERRIDES]!r} makes this a profile of changes to another one; "
                 "load_params(path) or read_profile(path) resolves it, Params.parse takes complete parameters"
             )
+        unknown_keys(raw, list(SECTIONS), "")
         for key in ("profile", "seed", "environments", "samples", "model", "pretrain", "heads", "policies"):
             require(key in raw, f"{key}", "a value (the section is required)", None)
         seed = raw["seed"]
         require(isinstance(seed, int) and not isinstance(seed, bool), "seed", "an integer", seed)
+        device = _device(raw.get("device", "auto"))
         require(isinstance(raw["environments"], dict), "environments", "a mapping of environments", raw["environments"])
         environments = {k: EnvironmentParams.parse(v, f"environments.{k}") for k, v in raw["environments"].items()}
         imports = _imports(raw.get("imports") or {}, environments)
@@ -346,6 +356,7 @@ class Params:
         params = cls(
             profile=str(raw["profile"]),
             seed=seed,
+            device=device,
             environments=environments,
             imports=imports,
             samples=samples,
@@ -366,6 +377,16 @@ class Params:
         )
         _named_values(params)
         return params
+
+
+# validates params only: no stage's output depends on the imports below (tests/pipeline/test_dvc_contract.py)
+def _device(raw: Any) -> str:
+    """device: one of vkt_train's DEVICES (whether this machine has the one asked for is the stages' check,
+    vkt_pipeline.device, not the parameters')."""
+    from vkt_train.distributed import DEVICES
+
+    require(isinstance(raw, str) and raw in DEVICES, "device", f"one of {DEVICES}", raw)
+    return raw
 
 
 _NAMED_VALUE = re.compile(r"(step|data|seed)(\d+)")  # a dash-separated part of a name that states a value

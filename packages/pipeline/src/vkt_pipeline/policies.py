@@ -24,6 +24,7 @@ from vkt_heads import (
 from vkt_model import VisualKinematicsTransformer, VKTConfig
 from vkt_pipeline.params import IMAGE_FREE
 from vkt_train import latest_checkpoint, load_weights
+from vkt_train.distributed import resolve_device
 
 POLICY_FILE = "policy.json"
 
@@ -78,17 +79,20 @@ def build_model(folder: Path):
 
 @dataclass(frozen=True)
 class LoadPolicy:
-    """A picklable policy factory for the evaluators' worker processes: `LoadPolicy(folder)(env)`."""
+    """A picklable policy factory for the evaluators' worker processes: `LoadPolicy(folder, execution,
+    device)(env)`. Each worker builds its policy on `device` (params' device, resolved in the worker: the workers
+    are spawned, so none inherits a CUDA context; several share one GPU)."""
 
     folder: str
     execution: ExecutionConfig
+    device: str  # "auto", "cuda" or "cpu" (vkt_train.distributed.DEVICES)
 
     def __call__(self, env) -> DeployedPolicy | ImageFreePolicy:
-        config, folder = self.execution, Path(self.folder)
+        config, folder, device = self.execution, Path(self.folder), resolve_device(self.device)
         description = json.loads((folder / POLICY_FILE).read_text())
         if "replicates" in description:
             names = [p.name for p in replicate_folders(folder)]
             raise ValueError(f"{folder} holds replicates, one policy per training seed: load one of {names}")
         if description["method"] == IMAGE_FREE:
-            return ImageFreePolicy(load_image_free(folder), config)
-        return DeployedPolicy(build_model(folder), env.camera_names, config=config)
+            return ImageFreePolicy(load_image_free(folder), config, device)
+        return DeployedPolicy(build_model(folder), env.camera_names, config=config, device=device)

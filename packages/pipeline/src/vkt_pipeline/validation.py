@@ -41,7 +41,8 @@ def unknown_keys(raw: dict, known: list[str], path: str) -> None:
         if key not in known:
             close = difflib.get_close_matches(str(key), known, n=1) or [k for k in known if str(key) in k][:1]
             hint = f"; did you mean {close[0]!r}?" if close else ""
-            raise ParamsError(f"params {path}.{key}: no such field{hint} (expected some of {known})")
+            name = f"{path}.{key}" if path else key  # path "": the file's top level
+            raise ParamsError(f"params {name}: no such field{hint} (expected some of {known})")
 
 
 def known_fields(cls, raw: Any, path: str, required: tuple[str, ...] = ()) -> dict:

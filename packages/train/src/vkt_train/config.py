@@ -9,6 +9,8 @@ WANDB_MODES = ("disabled", "offline", "online")
 # The fields a resumed run may change: they decide what is logged and which checkpoints are written and kept,
 # never an update, a draw or the schedule. Every other field refuses a resume: steps sets the cosine schedule
 # and the data stream, workers moves the samples' random draws into worker processes, bf16 changes the numbers.
+# The device is no field (train's `device` argument sets it), but its type is in the record and refuses a resume
+# as these do: a checkpoint made on the CPU continues on the CPU only, one made on a GPU on a GPU.
 RESUMABLE_CHANGES = ("checkpoint_every", "keep_steps", "log_every", "wandb")
 
 

@@ -41,9 +41,10 @@ def pretrain(
     record: dict | None = None,
     stop_after: int | None = None,
     fresh: bool = False,
+    device: str = "auto",
 ) -> tuple[VisualKinematicsTransformer, TrainResult]:
-    """Build the network from `config` (seeded by the train config), train it, return it with the result.
-    `fresh=True` starts again in a run folder that has checkpoints (see vkt_train.train)."""
+    """Build the network from `config` (seeded by the train config), train it on `device`, return it with the
+    result. `fresh=True` starts again in a run folder that has checkpoints (see vkt_train.train)."""
     run = Path(run)
     env_ids = sorted(d.env_id for d in datasets)
     if env_ids != list(range(len(datasets))):
@@ -69,6 +70,7 @@ def pretrain(
         record={"model": asdict(config), **(record or {})},
         stop_after=stop_after,
         fresh=fresh,
+        device=device,
     )
     if normalisation is not None:  # after training: a refused resume leaves the run's own normalisation in place
         normalisation.save(run)

@@ -8,7 +8,9 @@ data stream), so on the CPU a killed and resumed run ends with the same weights 
 Resuming never mixes two runs: a checkpoint made with another config (the record: the TrainConfig and whatever
 the caller adds, such as the model config) is refused with a ResumeMismatch naming every field that differs,
 unless `fresh=True` asks to delete the run's checkpoints and metrics and start again; only the fields in
-config.RESUMABLE_CHANGES may change. A run resumes from the newest intact, finite checkpoint (see
+config.RESUMABLE_CHANGES may change. The record holds the device's type ("cpu" or "cuda"; not its index, so a
+rank may resume on another GPU): a CUDA run's numbers are not the CPU's, so a run resumes on the kind of device
+it was made on only, and exactly so on the CPU. A run resumes from the newest intact, finite checkpoint (see
 checkpoint.resume_point), after removing what killed writes left behind; a run whose weights turn non-finite
 stops without writing them (NonFiniteWeights), as one whose loss does (NonFiniteLoss).
 """
@@ -98,20 +100,23 @@ def train(
     record: dict | None = None,
     stop_after: int | None = None,
     fresh: bool = False,
+    device: str = "auto",
 ) -> TrainResult:
-    """Train the parameters of `model` that require gradients; `record` (the run's config) goes into every
-    checkpoint. `stop_after` ends the loop early at that step, as a kill would (for tests and time limits).
-    A run folder with checkpoints resumes from the newest intact one if it was made with the same config (a
-    ResumeMismatch otherwise); `fresh=True` deletes its checkpoints and metrics first and starts at step 0."""
+    """Train the parameters of `model` that require gradients on `device` (vkt_train.distributed.DEVICES:
+    "cuda" stops with NoCudaDevice where there is none); `record` (the run's config) goes into every
+    checkpoint, with the device's type. `stop_after` ends the loop early at that step, as a kill would (for
+    tests and time limits). A run folder with checkpoints resumes from the newest intact one if it was made with
+    the same config (a ResumeMismatch otherwise); `fresh=True` deletes its checkpoints and metrics first and
+    starts at step 0."""
     run = Path(run)
-    context = init_distributed()
+    context = init_distributed(device)
     model.to(context.device)
     parameters = [p for p in model.parameters() if p.requires_grad]
     if not parameters:
         raise ValueError("train: the model has no parameter that requires gradients")
     optimizer = torch.optim.AdamW(parameters, lr=config.lr, weight_decay=config.weight_decay)
     scheduler = torch.optim.lr_scheduler.LambdaLR(optimizer, warmup_cosine(config))
-    record = {"train": asdict(config), **(record or {})}
+    record = {"train": asdict(config), "device": context.device.type, **(record or {})}
     start, checkpoint = 0, None
     if (resumed := _resume_point(run, context, fresh)) is not None:
         _check_unchanged(run, resumed, record)

@@ -22,6 +22,7 @@ from pathlib import Path
 from vkt_envs.evaluation import check_limits, read_record, shared_workers, write_json
 from vkt_envs.registry import EnvFactory, environment
 from vkt_envs.seeds import EVALUATION, evaluation_seed
+from vkt_pipeline.device import run_device
 from vkt_pipeline.params import Params
 from vkt_pipeline.persistence import PersistentOutput
 from vkt_pipeline.policies import POLICY_FILE, LoadPolicy, replicate_folder, replicate_folders
@@ -46,6 +47,7 @@ def evaluate(
     fresh: bool = False,
     restart_if_changed: bool = False,
 ) -> list[dict]:
+    run_device(params)  # the policies run on it, in every worker
     env = params.policy_env(policy_name)
     settings = params.environments[env]
     if not (policy_dir(policy_name) / POLICY_FILE).is_file():
@@ -153,7 +155,7 @@ def run_protocol(
         raise ValueError(f"{env}: unknown tasks {unknown}; expected some of {list(probe.tasks)}")
     return entry.protocol(
         make_env,
-        LoadPolicy(str(folder), params.execution),
+        LoadPolicy(str(folder), params.execution, params.device),
         list(tasks or known),
         episodes,
         start_seed,
@@ -176,6 +178,7 @@ def evaluate_adhoc(
     """`vkt eval`: any policy (a name of params.yaml or a policy folder) on seeds of your choosing, outside DVC;
     the default seeds are evaluation seeds far from those the pipeline's evaluate stage uses (seeds outside the
     evaluation range are run too, with a warning: demonstrations may have been recorded on them)."""
+    run_device(params)
     if not EVALUATION.start <= start_seed < EVALUATION.stop:
         log.warning("vkt eval: seed %d is no evaluation seed (vkt_envs.seeds); demonstrations may use it", start_seed)
     folder = Path(policy) if Path(policy, POLICY_FILE).is_file() else policy_dir(policy)

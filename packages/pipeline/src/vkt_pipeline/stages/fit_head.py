@@ -21,6 +21,7 @@ import torch
 from vkt_data import ActionNormalisation
 from vkt_heads import DeployedVKT, paper_head
 from vkt_heads import fit_head as fit
+from vkt_pipeline.device import run_device
 from vkt_pipeline.params import Params
 from vkt_pipeline.policies import POLICY_FILE, backbone_checkpoint, load_backbone, write_policy
 from vkt_pipeline.stages.pretrain import data_settings, datasets, resumable_training, train_config
@@ -29,6 +30,7 @@ from vkt_pipeline.workspace import policy_dir, pretrain_dir
 
 def fit_head(params: Params, policy_name: str, fresh: bool = False, restart_if_changed: bool = False) -> None:
     """runs/policies/<policy_name>/ (options: `stages.pretrain.resumable_training`)."""
+    run_device(params)
     if policy_name not in params.policies:
         raise ValueError(f"unknown policy {policy_name!r}; params.yaml has {sorted(params.policies)}")
     policy = params.policies[policy_name]
@@ -61,7 +63,8 @@ def fit_head(params: Params, policy_name: str, fresh: bool = False, restart_if_c
         def train(fresh: bool):
             if fresh:  # the policy is whole again only when this fit has finished
                 (folder / POLICY_FILE).unlink(missing_ok=True)
-            return fit(model, [samples], config, folder, data_fraction=policy.data_fraction, record=record, fresh=fresh)
+            fraction = policy.data_fraction
+            return fit(model, [samples], config, folder, fraction, record=record, fresh=fresh, device=params.device)
 
         finished = (folder / POLICY_FILE).is_file()
         resumable_training(f"fit_head {policy_name}", train, fresh, restart_if_changed, finished)

@@ -13,6 +13,7 @@ import shutil
 
 from vkt_baselines import fit_image_free, image_free_samples
 from vkt_data import EpisodeStore
+from vkt_pipeline.device import run_device
 from vkt_pipeline.params import IMAGE_FREE, Params
 from vkt_pipeline.policies import POLICY_FILE, replicate_folder, write_policy
 from vkt_pipeline.stages.pretrain import data_settings, resumable_training, train_config
@@ -22,6 +23,7 @@ from vkt_pipeline.workspace import data_dir, policy_dir
 def image_free(params: Params, env: str, fresh: bool = False, restart_if_changed: bool = False) -> None:
     """runs/policies/image_free-<env>/: one fit per seed of image_free.seeds in seed_<s>/ (each a policy folder
     of its own), then the policy.json that lists them (options: `stages.pretrain.resumable_training`)."""
+    run_device(params)
     if params.image_free is None:
         raise ValueError("params.yaml has no image_free section; the image-free baselines need one")
     if env not in params.environments:
@@ -39,7 +41,7 @@ def image_free(params: Params, env: str, fresh: bool = False, restart_if_changed
                 (folder / POLICY_FILE).unlink(missing_ok=True)
                 (replicate / POLICY_FILE).unlink(missing_ok=True)
             record = data_settings(params, (env,))
-            fit_image_free(data, params.image_free, training, replicate, fresh=fresh, record=record)
+            fit_image_free(data, params.image_free, training, replicate, fresh, record, params.device)
 
         finished = (replicate / POLICY_FILE).is_file()
         resumable_training(f"fit_image_free {name} (seed {seed})", train, fresh, restart_if_changed, finished)

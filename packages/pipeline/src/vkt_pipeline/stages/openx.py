@@ -30,6 +30,7 @@ from vkt_data.importers.keypoints import ANNOTATION
 from vkt_heads import DeployedVKT, paper_head, validation_l1
 from vkt_heads import fit_head as fit
 from vkt_model import VisualKinematicsTransformer
+from vkt_pipeline.device import run_device
 from vkt_pipeline.params import OpenXParams, Params, RunParams
 from vkt_pipeline.policies import backbone_checkpoint, load_backbone
 from vkt_pipeline.stages.pretrain import augmentation, model_config, sample_config, train_config
@@ -149,6 +150,7 @@ def openx_samples(params: Params, name: str, split: str, env_id: int = 0, augmen
 
 def openx_pretrain(params: Params) -> None:
     """One VKT on the training videos of every dataset, mixed in each batch, chains only (EMD)."""
+    run_device(params)
     names = tuple(_settings(params).datasets)
     samples = [openx_samples(params, name, "train", env_id=i, augment=True) for i, name in enumerate(names)]
     config = model_config(params, RunParams(variant="vkt", envs=names), samples)
@@ -159,12 +161,14 @@ def openx_pretrain(params: Params) -> None:
         train_config(_settings(params).pretrain, params.seed),
         openx_pretrain_dir(),
         record={"run": "openx", "datasets": list(names)},
+        device=params.device,
     )
 
 
 def openx_finetune(params: Params, name: str) -> dict:
     """Fine-tune VKT (from the Open-X backbone) and BCT (from scratch) on one dataset's actions; write and
     return results/openx/<name>.json with both validation L1s and the relative precision."""
+    run_device(params)
     settings, dataset = _settings(params), _dataset(params, name)
     train_samples = openx_samples(params, name, "train", augment=True)
     validation = openx_samples(params, name, "validation")
@@ -183,7 +187,8 @@ def openx_finetune(params: Params, name: str) -> dict:
         head = paper_head(backbone.config.dim, action_dim, backbone.config.horizon)
         model = DeployedVKT(backbone, head, ActionNormalisation.of([train_samples]), freeze=False)
         run = openx_finetune_dir(name, method)
-        fit(model, [train_samples], train_config(settings.finetune, params.seed), run, record={"openx": name})
+        training = train_config(settings.finetune, params.seed)
+        fit(model, [train_samples], training, run, record={"openx": name}, device=params.device)
         errors[method] = validation_l1(model, validation)
     l1 = {method: float(e.mean()) for method, e in errors.items()}
     record = {

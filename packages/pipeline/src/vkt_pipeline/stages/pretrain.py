@@ -21,6 +21,7 @@ from typing import TypeVar
 
 from vkt_data import ChainAugmentation, ChainSamples, EpisodeStore, InstructionTokens, SampleConfig
 from vkt_model import VKTConfig
+from vkt_pipeline.device import run_device
 from vkt_pipeline.params import Params, RunParams, run_model
 from vkt_pipeline.workspace import IMPORT_RECORD, data_dir, imported_dir, pretrain_dir
 from vkt_train import ResumeMismatch, TrainConfig, latest_checkpoint
@@ -155,6 +156,7 @@ def resumable_training(
 
 def pretrain(params: Params, run_name: str, fresh: bool = False, restart_if_changed: bool = False) -> None:
     """runs/pretrain/<run_name>/; resumes from its checkpoints (see `resumable_training` for the options)."""
+    run_device(params)  # before any data is read: a run meant for a GPU stops at once without one
     if run_name not in params.runs:
         raise ValueError(f"unknown pretrain run {run_name!r}; params.yaml has {sorted(params.runs)}")
     run = params.runs[run_name]
@@ -174,7 +176,9 @@ def pretrain(params: Params, run_name: str, fresh: bool = False, restart_if_chan
     }
     resumable_training(
         f"pretrain {run_name}",
-        lambda fresh: pretrain_backbone(config, samples, probabilities, training, folder, record=record, fresh=fresh),
+        lambda fresh: pretrain_backbone(
+            config, samples, probabilities, training, folder, record=record, fresh=fresh, device=params.device
+        ),
         fresh,
         restart_if_changed,
         finished=trained_steps(folder) >= training.steps,
