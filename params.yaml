@@ -11,6 +11,11 @@
 #   vkt profile paper        (installs it, resolved, as params.yaml; `vkt profile default` restores this one)
 profile: default
 seed: 0
+# where every network trains and runs (pretrain, fit-head, fit-image-free, the Open-X stages, evaluate, vkt eval,
+# vkt control): cuda (this process's GPU, cuda:LOCAL_RANK under torchrun; a stage that finds none stops at once,
+# naming what torch found), cpu, or auto (a GPU where there is one, else the CPU). A checkpoint resumes on the
+# kind of device it was trained on only (vkt_train.config)
+device: auto
 
 environments:  # each: how `prepare` records it and how `evaluate` runs it (vkt_envs registry names)
   aloha:
