@@ -48,6 +48,9 @@ BAD_SETTINGS = [  # (path, YAML value, the message's pattern)
      r"write 1\.0e-3\)"),
     ("pretrain.train.lr", "fast", r"pretrain\.train\.lr: expected a number, got 'fast'$"),
     ("seed", "zero", r"params seed: expected an integer, got 'zero'"),
+    ("device", "gpu", r"params device: expected one of \('auto', 'cuda', 'cpu'\), got 'gpu'"),
+    ("device", "null", r"params device: expected one of \('auto', 'cuda', 'cpu'\), got None"),
+    ("devcie", "cuda", r"params devcie: no such field; did you mean 'device'\?"),  # a misspelt key: no silent auto
     ("pretrain.train.stpes", "300", r"pretrain\.train\.stpes: no such field; did you mean 'steps'\?"),
     ("pretrain.train.steps", "0", r"pretrain\.train\.steps must be a positive integer, got 0"),
     ("pretrain.train.seed", "3", r"pretrain\.train\.seed: expected no value \(the top-level seed sets it\)"),
