@@ -76,6 +76,7 @@ stages:
         - packages/pipeline/src/vkt_pipeline/__init__.py
         - packages/pipeline/src/vkt_pipeline/cli.py
         - packages/pipeline/src/vkt_pipeline/params.py
+        - packages/pipeline/src/vkt_pipeline/device.py
         - packages/pipeline/src/vkt_pipeline/validation.py
         - packages/pipeline/src/vkt_pipeline/profiles.py
         - packages/pipeline/src/vkt_pipeline/workspace.py
@@ -112,6 +113,7 @@ stages:
         - packages/pipeline/src/vkt_pipeline/__init__.py
         - packages/pipeline/src/vkt_pipeline/cli.py
         - packages/pipeline/src/vkt_pipeline/params.py
+        - packages/pipeline/src/vkt_pipeline/device.py
         - packages/pipeline/src/vkt_pipeline/validation.py
         - packages/pipeline/src/vkt_pipeline/profiles.py
         - packages/pipeline/src/vkt_pipeline/workspace.py
@@ -145,6 +147,7 @@ stages:
         - packages/pipeline/src/vkt_pipeline/__init__.py
         - packages/pipeline/src/vkt_pipeline/cli.py
         - packages/pipeline/src/vkt_pipeline/params.py
+        - packages/pipeline/src/vkt_pipeline/device.py
         - packages/pipeline/src/vkt_pipeline/validation.py
         - packages/pipeline/src/vkt_pipeline/profiles.py
         - packages/pipeline/src/vkt_pipeline/workspace.py
@@ -178,6 +181,7 @@ stages:
         - packages/pipeline/src/vkt_pipeline/__init__.py
         - packages/pipeline/src/vkt_pipeline/cli.py
         - packages/pipeline/src/vkt_pipeline/params.py
+        - packages/pipeline/src/vkt_pipeline/device.py
         - packages/pipeline/src/vkt_pipeline/validation.py
         - packages/pipeline/src/vkt_pipeline/profiles.py
         - packages/pipeline/src/vkt_pipeline/workspace.py
@@ -208,6 +212,7 @@ stages:
         - packages/pipeline/src/vkt_pipeline/__init__.py
         - packages/pipeline/src/vkt_pipeline/cli.py
         - packages/pipeline/src/vkt_pipeline/params.py
+        - packages/pipeline/src/vkt_pipeline/device.py
         - packages/pipeline/src/vkt_pipeline/validation.py
         - packages/pipeline/src/vkt_pipeline/profiles.py
         - packages/pipeline/src/vkt_pipeline/workspace.py
@@ -240,6 +245,7 @@ stages:
         - packages/pipeline/src/vkt_pipeline/__init__.py
         - packages/pipeline/src/vkt_pipeline/cli.py
         - packages/pipeline/src/vkt_pipeline/params.py
+        - packages/pipeline/src/vkt_pipeline/device.py
         - packages/pipeline/src/vkt_pipeline/validation.py
         - packages/pipeline/src/vkt_pipeline/profiles.py
         - packages/pipeline/src/vkt_pipeline/workspace.py
@@ -274,6 +280,7 @@ stages:
       - packages/pipeline/src/vkt_pipeline/__init__.py
       - packages/pipeline/src/vkt_pipeline/cli.py
       - packages/pipeline/src/vkt_pipeline/params.py
+      - packages/pipeline/src/vkt_pipeline/device.py
       - packages/pipeline/src/vkt_pipeline/validation.py
       - packages/pipeline/src/vkt_pipeline/profiles.py
       - packages/pipeline/src/vkt_pipeline/workspace.py
@@ -310,6 +317,7 @@ stages:
         - packages/pipeline/src/vkt_pipeline/__init__.py
         - packages/pipeline/src/vkt_pipeline/cli.py
         - packages/pipeline/src/vkt_pipeline/params.py
+        - packages/pipeline/src/vkt_pipeline/device.py
         - packages/pipeline/src/vkt_pipeline/validation.py
         - packages/pipeline/src/vkt_pipeline/profiles.py
         - packages/pipeline/src/vkt_pipeline/workspace.py

@@ -326,6 +326,7 @@ class Params:
                 f"params {OVERRIDES}: {raw[OVERRIDES]!r} makes this a profile of changes to another one; "
                 "load_params(path) or read_profile(path) resolves it, Params.parse takes complete parameters"
             )
+        require("augment" not in raw, "augment", "no section (it is per environment: pretrain.augment)", raw)
         unknown_keys(raw, list(SECTIONS), "")
         for key in ("profile", "seed", "environments", "samples", "model", "pretrain", "heads", "policies"):
             require(key in raw, f"{key}", "a value (the section is required)", None)
@@ -344,7 +345,6 @@ class Params:
         policies = {
             k: PolicyParams.parse(v, f"policies.{k}", runs, environments, imports) for k, v in raw["policies"].items()
         }
-        require("augment" not in raw, "augment", "no section (it is per environment: pretrain.augment)", raw)
         require(isinstance(raw["samples"], dict), "samples", "a mapping of SampleConfig fields", raw["samples"])
         samples = dict(raw["samples"])
         targets = _targets(samples.pop("targets", "stride"), datasets)
