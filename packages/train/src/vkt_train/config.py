@@ -9,7 +9,9 @@ WANDB_MODES = ("disabled", "offline", "online")
 # The fields a resumed run may change: they decide what is logged, which checkpoints are written and kept and
 # how many processes load the data, never an update, a draw or the schedule (a sample's random draws follow its
 # position in the stream, vkt_data.mixing, not the process that loads it). Every other field refuses a resume:
-# steps sets the cosine schedule and the data stream, bf16 changes the numbers.
+# steps sets the cosine schedule and the data stream, bf16 changes the numbers. The device is no field (train's
+# `device` argument sets it), but its type is in the record and refuses a resume as these do: a checkpoint made
+# on the CPU continues on the CPU only, one made on a GPU on a GPU.
 RESUMABLE_CHANGES = ("checkpoint_every", "keep_steps", "log_every", "wandb", "workers")
 
 
