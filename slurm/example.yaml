@@ -17,10 +17,12 @@ constraint: null        # --constraint, e.g. "a100|h100"
 # openx_pretrain, openx_finetune, aggregate, report; `<stage>@<pattern>` sets the stage's tasks whose foreach key
 # matches the shell pattern (fit_head@bct_*: the BCT policies), before the stage's own value.
 gpus_per_node:  # pretrain and openx_pretrain with more than 1: one DDP process per GPU
-  # pretraining on two GPUs, as the paper's 22 h on a dual A6000 server; a policy evaluates on its GPU (device:
-  # cuda); a BCT policy's fit_head writes its policy.json (its heads were trained with the backbone): seconds, no
-  # GPU; the image-free baseline fits and evaluates on CPU (the default 0)
-  {default: 0, pretrain: 2, fit_head: 1, "fit_head@bct_*": 0, evaluate: 1, openx_pretrain: 2, openx_finetune: 1}
+  # pretraining on two GPUs, as the paper's 22 h on a dual A6000 server; every stage that runs a network gets
+  # one, as the paper profile's `device: cuda` asks (a task without stops at once), the image-free baseline's
+  # small MLP too; a BCT policy's fit_head writes its policy.json (its heads were trained with the backbone):
+  # seconds, no network, no GPU
+  {default: 0, pretrain: 2, fit_head: 1, "fit_head@bct_*": 0, evaluate: 1, fit_image_free: 1,
+   evaluate_image_free: 1, openx_pretrain: 2, openx_finetune: 1}
 cpus_per_task:  # evaluate and evaluate_image_free: their worker processes (where the environment sets no eval_workers)
   {default: 4, prepare: 8, pretrain: 16, fit_head: 8, "fit_head@bct_*": 1, evaluate: 16, evaluate_image_free: 16,
    openx_prepare: 8, openx_pretrain: 16, openx_finetune: 8}

@@ -85,6 +85,15 @@ def test_every_stage_that_runs_a_network_checks_the_device_before_anything_else(
     assert sorted(p.name for p in tmp_path.iterdir()) == ["params.yaml"]
 
 
+def test_a_bct_policys_fit_trains_nothing_and_needs_no_gpu(tmp_path, monkeypatch):
+    """fit_head of a BCT policy writes its policy.json only (slurm/example.yaml gives those tasks no GPU): with
+    device cuda and no GPU it goes on to look for its backbone, and says that is missing, not the GPU."""
+    fake_gpus(monkeypatch, 0)
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(FileNotFoundError, match="bct_general"):
+        fit_head(ON_CUDA, "bct_general-aloha")
+
+
 class Recorded(torch.nn.Module):
     """A stand-in network that records where it is moved to."""
 

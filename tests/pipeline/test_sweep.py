@@ -321,7 +321,9 @@ def test_bad_cluster_profiles_name_the_file_and_field(root, monkeypatch, caplog)
     shipped = {path.stem: load_cluster(path.relative_to(ROOT), ROOT) for path in (ROOT / "slurm").glob("*.yaml")}
     assert shipped["example"].cluster == "slurm" and shipped["local"].cluster == "local"
     example = shipped["example"]
-    assert example.resources("pretrain").gpus == 1 and example.resources("evaluate").gpus == 0
+    assert example.resources("pretrain").gpus == 2  # the paper's dual-GPU pretraining, through DDP
+    networks = ("evaluate", "fit_image_free", "evaluate_image_free", "openx_pretrain", "openx_finetune")
+    assert all(example.resources(stage).gpus >= 1 for stage in networks)  # the paper profile's device: cuda
     assert example.resources("fit_head", "vkt_general-aloha").gpus == 1
     assert example.resources("fit_head", "bct_general-aloha").gpus == 0  # a BCT policy's fit writes its policy.json
     assert all(minutes <= 24 * 60 for minutes in example.timeout_min.values())  # many partitions' cap

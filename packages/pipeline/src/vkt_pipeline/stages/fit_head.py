@@ -30,11 +30,12 @@ from vkt_pipeline.workspace import policy_dir, pretrain_dir
 
 def fit_head(params: Params, policy_name: str, fresh: bool = False, restart_if_changed: bool = False) -> None:
     """runs/policies/<policy_name>/ (options: `stages.pretrain.resumable_training`)."""
-    run_device(params)
     if policy_name not in params.policies:
         raise ValueError(f"unknown policy {policy_name!r}; params.yaml has {sorted(params.policies)}")
     policy = params.policies[policy_name]
     run = params.runs[policy.backbone]
+    if run.variant != "bct":  # a BCT policy trains nothing here (its heads were trained with it): any device
+        run_device(params)
     checkpoint = backbone_checkpoint(pretrain_dir(policy.backbone), policy.backbone_step)
     description = {
         "policy": policy_name,
