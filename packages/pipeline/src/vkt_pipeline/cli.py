@@ -342,6 +342,7 @@ def main(argv: list[str] | None = None) -> None:
         end_with_parent()
     args = parser().parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s", datefmt="%H:%M:%S")
+    logging.getLogger("OpenGL").setLevel(logging.WARNING)  # not its "No OpenGL_accelerate module" on every import
     try:
         args.function(args)
     # the user's mistake (settings, names, files: ParamsError, CorruptDataset, JSON records are ValueErrors) or what
