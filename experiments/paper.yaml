@@ -1,6 +1,7 @@
 # The paper profile (Implementation Details and protocols): CLIP ViT-B/16 at 224 px with LoRA, L=8, T=20, N=100,
 # D=512, batch 96, 50k steps, the paper's demonstration and evaluation counts. For a GPU cluster:
-#   vkt profile paper && dvc repro       (or `vkt sweep` on Slurm). CLIP weights load from the hub id or a path.
+#   vkt weights && vkt profile paper && vkt sweep ... (docs/gpu-cluster.md); CLIP's weights load from weights/,
+#   which `vkt weights` fills once where the model hub is reachable.
 # What follows is merged onto experiments/default.yaml: a mapping merges key by key, null deletes the key (a run,
 # a policy, or a field whose default then applies), any other value (a list too) replaces.
 overrides: default

@@ -557,7 +557,8 @@ phase_timelimit() {
     cluster_profile "$WORK/limited.yaml" "$WORK/logs/limited" "timeout_min: 60" "max_retries: 8"
     sweep "$LONG" "$WORK/limited.out" --cluster "$WORK/limited.yaml" --stages pretrain || die "vkt sweep failed"
     job=$SUBMITTED
-    task=${job}_0
+    task=$(squeue -h -r -j "$job" -o %i | head -n 1)  # submitit submits a lone task as a job, not an array
+    [ -n "$task" ] || die "job $job is not in the queue"
     # sized by the run's progress, not by seconds: the signal lands after its first checkpoint, mid-run
     for _ in $(seq 2400); do
         if [ "$(squeue -h -j "$task" -o %t 2>/dev/null)" = R ] && last_checkpoint >/dev/null; then break; fi
