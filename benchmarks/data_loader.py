@@ -49,13 +49,19 @@ def samples_per_second(dataset, workers: int, batches: int, batch_size: int = 32
     return batches * batch_size / (time.perf_counter() - start)
 
 
+def paper_samples(root: str, episodes: int) -> ChainSamples:
+    """The paper profile's samples (experiments/paper.yaml: 224 px renders, T=20, stride 1, N=100) of `episodes`
+    synthetic episodes written into `root`."""
+    for i in range(episodes):
+        write_episode(root, i, synthetic_episode(seed=i, steps=60, cameras=3, size=224, n_points=100))
+    config = SampleConfig(horizon=20, stride=1, image_size=224, n_points=100, chain="full")
+    return ChainSamples(EpisodeStore(root), config, InstructionTokens())
+
+
 def paper(batches: int, episodes: int, cores: int = 2) -> None:
-    """The paper profile's samples (experiments/paper.yaml: 224 px renders, T=20, stride 1, N=100) on `cores` cores."""
+    """The paper profile's samples on `cores` cores."""
     with tempfile.TemporaryDirectory() as root:
-        for i in range(episodes):
-            write_episode(root, i, synthetic_episode(seed=i, steps=60, cameras=3, size=224, n_points=100))
-        config = SampleConfig(horizon=20, stride=1, image_size=224, n_points=100, chain="full")
-        dataset = ChainSamples(EpisodeStore(root), config, InstructionTokens())
+        dataset = paper_samples(root, episodes)
         print(f"paper_dataset_samples: {len(dataset)}")
         rate = samples_per_second(dataset, cores, batches)
         print(f"paper_samples_per_second: {rate:.1f}")

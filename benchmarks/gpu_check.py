@@ -1,8 +1,10 @@
-"""The Python half of benchmarks/gpu_check.sh (read that file's header first). One subcommand per check:
+"""The Python half of benchmarks/gpu_check.sh (read that file's header first; benchmarks/gpu_confirm.py has the
+loader, precision and CLIP cache checks). One subcommand per check:
 
     bench      the model: training samples/s, peak memory, inference s/image, the loss backends and where they run
     workspace  a tiny synthetic workspace (params.yaml + data/synthetic/) that `vkt pretrain` trains on
-    ddp        under torchrun: a DDP step of the real pretraining (vkt_train.pretraining) on 2 ranks, weights compared
+    ddp        under torchrun: a DDP step of the real pretraining (vkt_train.pretraining) on 2 ranks, weights compared,
+               and an all-reduce of the process group (NCCL with a GPU per rank, else gloo) checked
     kill       start `vkt pretrain` in a workspace and SIGKILL it once a checkpoint of the given step exists
     compare    the final weights of two runs: does the killed and resumed run match the uninterrupted one?
 
@@ -179,24 +181,21 @@ def bench(args: argparse.Namespace) -> None:
 
 
 # ------------------------------------------------------------------------------------------------------ workspace
-def workspace(args: argparse.Namespace) -> None:
-    """params.yaml and data/synthetic/ (synthetic Panda episodes, 3 views, rendered chains) in each folder given."""
-    import yaml
+WORKSPACE_IMAGE_SIZE = 32  # the smoke preset's input size
 
-    from vkt_data import write_episode
 
-    episodes = _load("vkt_test_episodes", ROOT / "tests" / "conftest.py").synthetic_episode
-    gpu = args.mode == "gpu"
-    size = 32  # the smoke preset's input size
-    params = {
+def workspace_params(mode: str, steps: int) -> dict:
+    """The params.yaml of a tiny workspace: the smoke preset trained `steps` steps on data/synthetic/."""
+    gpu = mode == "gpu"
+    return {
         "profile": "gpu_check",
         "seed": 0,
         "environments": {"synthetic": {"env": "metaworld", "demos_per_task": 1}},  # data/synthetic is written here
-        "samples": {"horizon": 4, "stride": 1, "image_size": size, "n_points": 16},
+        "samples": {"horizon": 4, "stride": 1, "image_size": WORKSPACE_IMAGE_SIZE, "n_points": 16},
         "model": {"preset": "smoke", "loss": {"backend": "sinkhorn" if gpu else "exact"}},
         "pretrain": {
             "train": {
-                "steps": args.steps,
+                "steps": steps,
                 "batch_size": 8 if gpu else 4,
                 "lr": 1e-3,
                 "warmup_steps": 5,
@@ -212,6 +211,16 @@ def workspace(args: argparse.Namespace) -> None:
         "heads": {"train": {}},
         "policies": {},
     }
+
+
+def workspace(args: argparse.Namespace) -> None:
+    """params.yaml and data/synthetic/ (synthetic Panda episodes, 3 views, rendered chains) in each folder given."""
+    import yaml
+
+    from vkt_data import write_episode
+
+    episodes = _load("vkt_test_episodes", ROOT / "tests" / "conftest.py").synthetic_episode
+    params, size = workspace_params(args.mode, args.steps), WORKSPACE_IMAGE_SIZE
     for folder in args.folders:
         folder = Path(folder)
         data = folder / "data" / "synthetic"
@@ -265,6 +274,10 @@ def ddp(args: argparse.Namespace) -> None:
     gathered = [torch.zeros_like(fingerprint) for _ in range(context.world_size)]
     dist.all_gather(gathered, fingerprint)
     in_sync = all(torch.equal(g, gathered[0]) for g in gathered)
+    total = torch.tensor([context.rank + 1.0], device=fingerprint.device)  # the group's own all-reduce, checked
+    dist.all_reduce(total)
+    expected = context.world_size * (context.world_size + 1) / 2
+    reduced = float(total) == expected
     if context.main:
         show("ddp_world_size", context.world_size)
         show("ddp_backend", backend)
@@ -274,9 +287,15 @@ def ddp(args: argparse.Namespace) -> None:
         show("ddp_samples_per_s", result.samples_per_second)
         show("ddp_final_loss", result.final_loss)
         show("ddp_weights_in_sync", in_sync)
+        show("allreduce_sum", f"{float(total):g} (expected {expected:g})")
+        show(f"{dist.get_backend()}_allreduce", "ok" if reduced else "failed")
+        if dist.get_backend() != "nccl":
+            gpus = torch.cuda.device_count()
+            why = f"{gpus} GPU, NCCL needs one per rank" if torch.cuda.is_available() else "no GPU"
+            show("nccl_allreduce", f"skipped ({why}: the ranks all-reduce over gloo)")
     dist.barrier()
     dist.destroy_process_group()
-    if not in_sync or result.steps != steps:
+    if not in_sync or not reduced or result.steps != steps:
         sys.exit(1)
 
 

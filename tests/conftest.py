@@ -101,27 +101,30 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     items.sort(key=lambda item: order[item.path])
 
 
-@pytest.fixture
-def tiny_clip():
-    """`tiny_clip(folder, seed)`: a CLIP (both towers) the size of the smoke preset's, saved into `folder` the way a
-    downloaded model is laid out (config.json, model.safetensors); returns the folder. No hub: built at random."""
+def save_tiny_clip(folder, seed: int = 1):
+    """A CLIP (both towers) the size of the smoke preset's, saved into `folder` the way a downloaded model is laid
+    out (config.json, model.safetensors); returns the folder. No hub: built at random (benchmarks/gpu_confirm.py
+    caches one)."""
     from transformers import CLIPConfig, CLIPModel, CLIPTextConfig, CLIPVisionConfig
 
     from vkt_model import preset
 
-    def save(folder, seed: int = 1):
-        v, t = preset("smoke").vision, preset("smoke").text
-        vision = CLIPVisionConfig(
-            hidden_size=v.width, intermediate_size=v.mlp_dim, num_hidden_layers=v.layers,
-            num_attention_heads=v.heads, image_size=v.image_size, patch_size=v.patch_size,
-        )  # fmt: skip
-        text = CLIPTextConfig(
-            vocab_size=t.vocab_size, hidden_size=t.width, intermediate_size=t.mlp_dim, num_hidden_layers=t.layers,
-            num_attention_heads=t.heads, max_position_embeddings=t.max_length,
-        )  # fmt: skip
-        with torch.random.fork_rng(devices=[]):
-            torch.manual_seed(seed)
-            CLIPModel(CLIPConfig(vision_config=vision.to_dict(), text_config=text.to_dict())).save_pretrained(folder)
-        return folder
+    v, t = preset("smoke").vision, preset("smoke").text
+    vision = CLIPVisionConfig(
+        hidden_size=v.width, intermediate_size=v.mlp_dim, num_hidden_layers=v.layers,
+        num_attention_heads=v.heads, image_size=v.image_size, patch_size=v.patch_size,
+    )  # fmt: skip
+    text = CLIPTextConfig(
+        vocab_size=t.vocab_size, hidden_size=t.width, intermediate_size=t.mlp_dim, num_hidden_layers=t.layers,
+        num_attention_heads=t.heads, max_position_embeddings=t.max_length,
+    )  # fmt: skip
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(seed)
+        CLIPModel(CLIPConfig(vision_config=vision.to_dict(), text_config=text.to_dict())).save_pretrained(folder)
+    return folder
 
-    return save
+
+@pytest.fixture
+def tiny_clip():
+    """`tiny_clip(folder, seed)`: save_tiny_clip."""
+    return save_tiny_clip
