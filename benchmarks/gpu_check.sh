@@ -2,7 +2,7 @@
 # GPU acceptance check: is the reproduction fast and sound on one GPU? At most 5 minutes on one H100.
 #
 #   bash benchmarks/gpu_check.sh          on a machine with a GPU: paper size, bf16
-#   bash benchmarks/gpu_check.sh --cpu    anywhere: the same steps at toy size (smoke preset, 32 px), < 2 min on
+#   bash benchmarks/gpu_check.sh --cpu    anywhere: the same steps at toy size (smoke preset, 32 px), < 3 min on
 #                                         2 cores; tests/benchmarks/test_gpu_check.py runs it
 #
 # Steps, each printing `name: value` lines (benchmarks/gpu_check.py and benchmarks/gpu_confirm.py do the work):
@@ -110,12 +110,6 @@ loader() {  # beside the model's training rate that the bench step printed
   confirm loader --mode "$mode" ${rate:+--model-samples-per-s "$rate"}
 }
 
-clip() {  # the cache is weights/ of the folder a stage runs in: the workspace's here, so the repository's is untouched
-  confirm clip-source "$work/clip" --mode "$mode" &&
-    (cd "$work/clip" && HF_HUB_OFFLINE=1 "$PYTHON" -m vkt_pipeline.cli --params params.yaml weights --source source) &&
-    HF_HUB_OFFLINE=1 confirm clip-load "$work/clip" --mode "$mode"
-}
-
 ddp() {  # torchrun, as python -m torch.distributed.run
   check workspace "$work/ddp" --mode "$mode" &&
     "$PYTHON" -m torch.distributed.run --standalone --nproc_per_node 2 benchmarks/gpu_check.py ddp "$work/ddp"
@@ -126,7 +120,7 @@ step bench check bench --mode "$mode"
 step loader loader
 step precision confirm precision --mode "$mode"
 step ddp ddp
-step clip clip
+step clip env HF_HUB_OFFLINE=1 "$PYTHON" benchmarks/gpu_confirm.py clip "$work/clip" --mode "$mode"
 step pretrain resume
 echo "gpu_check_seconds: $SECONDS"
 if ((${#failed[@]})); then

@@ -2,9 +2,8 @@
 
     loader       the real data loader's samples/s at the paper's 224 px layout beside the model's training samples/s
     precision    the chain loss under bf16 autocast against float32 on the device: loss and gradient agree
-    clip-source  a workspace whose params.yaml names a tiny CLIP by a hub id, and that CLIP in a local folder
-    clip-load    (after `vkt weights --source` cached it, hub off) the model built from the cached id; the paper's
-                 CLIP ViT-B/16 too where the repository's weights/ holds it
+    clip         (hub off) a tiny CLIP cached by `vkt weights --source` and the model built from its hub id; the
+                 paper's CLIP ViT-B/16 too where the repository's weights/ holds it
 
 `--mode gpu` (paper size, CUDA) or `--mode cpu` (toy size). Figures are `name: value` lines; a failed check exits
 non-zero.
@@ -109,19 +108,6 @@ def precision(args: argparse.Namespace) -> None:
 
 
 # ----------------------------------------------------------------------------------------------------------- clip
-def clip_source(args: argparse.Namespace) -> None:
-    """In args.workspace: source/, a tiny CLIP saved as a downloaded one is, and a params.yaml whose model loads
-    both towers from the hub id TINY_CLIP (so `vkt weights --source source` caches it in weights/ there)."""
-    import yaml
-
-    folder = Path(args.workspace)
-    _load("vkt_test_episodes", ROOT / "tests" / "conftest.py").save_tiny_clip(folder / "source")
-    params = workspace_params(args.mode, steps=1)
-    params["model"] |= {"vision": {"pretrained": TINY_CLIP}, "text": {"pretrained": TINY_CLIP}}
-    (folder / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
-    show("clip_hub_id", TINY_CLIP)
-
-
 def _matching_weights(tower: torch.nn.Module, source: dict[str, torch.Tensor], prefix: str) -> bool:
     """Does the built tower hold the source CLIP's weights (its keys under `prefix`, every one present and equal)?"""
     state = tower.state_dict()
@@ -132,22 +118,33 @@ def _matching_weights(tower: torch.nn.Module, source: dict[str, torch.Tensor], p
     )
 
 
-def clip_load(args: argparse.Namespace) -> None:
-    """The model of args.workspace's params.yaml built from its cached hub id, with the hub switched off."""
+def clip(args: argparse.Namespace) -> None:
+    """In args.workspace (the cache weights/ is relative to the folder a stage runs in, so the repository's stays
+    untouched): a tiny CLIP saved into source/ as a downloaded one is laid out, a params.yaml whose model loads both
+    towers from the hub id TINY_CLIP, `vkt weights --source source` to cache it, and the model built from that id."""
+    import yaml
     from safetensors.torch import load_file
 
     from vkt_model import VisualKinematicsTransformer, preset
     from vkt_model.weights import cached_folder
+    from vkt_pipeline import cli
     from vkt_pipeline.profiles import load_params
 
     if os.environ.get("HF_HUB_OFFLINE") != "1":
-        raise SystemExit("gpu_confirm clip-load: run it with HF_HUB_OFFLINE=1 (the model must load with no hub)")
+        raise SystemExit("gpu_confirm clip: run it with HF_HUB_OFFLINE=1 (the model must load with no hub)")
     device = _device(args.mode)
-    os.chdir(args.workspace)  # the cache weights/ is relative to the folder a stage runs in
+    folder = Path(args.workspace).resolve()
+    _load("vkt_test_episodes", ROOT / "tests" / "conftest.py").save_tiny_clip(folder / "source")
+    params = workspace_params(args.mode, steps=1)
+    params["model"] |= {"vision": {"pretrained": TINY_CLIP}, "text": {"pretrained": TINY_CLIP}}
+    (folder / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    show("clip_hub_id", TINY_CLIP)
+    os.chdir(folder)
+    cli.main(["--params", "params.yaml", "weights", "--source", "source"])
     start = time.perf_counter()
     model = VisualKinematicsTransformer(load_params("params.yaml").model).to(device)
     seconds = time.perf_counter() - start
-    source = load_file(cached_folder(TINY_CLIP) / "model.safetensors")
+    source = load_file(folder / "source" / "model.safetensors")  # what was cached: source -> weights/ -> towers
     vision = _matching_weights(model.vision_encoder.clip, source, "vision_model.")
     text = _matching_weights(model.text_encoder.clip, source, "text_model.")
     show("clip_cached_in", cached_folder(TINY_CLIP))
@@ -176,15 +173,12 @@ def main() -> None:
     precise = commands.add_parser("precision")
     for command in (loading, precise):
         command.add_argument("--batch", type=int, default=0, help="samples per batch (default: 48 gpu, 4 cpu)")
-    source = commands.add_parser("clip-source")
-    load = commands.add_parser("clip-load")
-    for command in (source, load):
-        command.add_argument("workspace")
-    for command in (loading, precise, source, load):
+    cached = commands.add_parser("clip")
+    cached.add_argument("workspace", help="an empty folder")
+    for command in (loading, precise, cached):
         command.add_argument("--mode", choices=("gpu", "cpu"), required=True)
     args = parser.parse_args()
-    commands = {"loader": loader, "precision": precision, "clip-source": clip_source, "clip-load": clip_load}
-    commands[args.command](args)
+    {"loader": loader, "precision": precision, "clip": clip}[args.command](args)
 
 
 if __name__ == "__main__":
