@@ -6,7 +6,7 @@ import csv
 import json
 import subprocess
 import sys
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 
 import numpy as np
@@ -372,7 +372,7 @@ def test_the_vision_towers_input_size_has_one_home_samples_image_size():
 
 def test_a_run_that_learns_actions_gets_no_augmentation_that_moves_the_image(monkeypatch):
     """The Kuka's 2D augmentation moves the image and its chains; BCT's targets (3D poses) it would not move."""
-    paper = load_params(ROOT / "experiments" / "paper.yaml")
+    paper = replace(load_params(ROOT / "experiments" / "paper.yaml"), device="cpu")  # no GPU here; no network runs
     augmentation = pretrain_stage.augmentation
     chains = augmentation(paper, "kuka")
     assert chains is not None and chains.config.degrees > 0  # VKT learns chains: the paper's augmentation

@@ -3,6 +3,7 @@ environment with, for every profile and environment, collected without simulatin
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -98,7 +99,7 @@ def evaluation_seeds(params: Params, name: str, monkeypatch) -> set[int]:
 @pytest.mark.parametrize("path", PROFILES, ids=lambda p: p.name)
 def test_no_evaluation_starts_from_a_demonstration_layout(path, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    params = load_params(path)
+    params = replace(load_params(path), device="cpu")  # the paper's cuda: this test's stage runs no network
     for name in params.environments:
         demos = demonstration_seeds(params, name, monkeypatch)
         evals = evaluation_seeds(params, name, monkeypatch)
