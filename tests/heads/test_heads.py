@@ -81,6 +81,14 @@ def test_head_fitting_learns_a_token_to_action_mapping_and_leaves_the_backbone_u
         assert torch.equal(value, frozen[name]), f"the frozen backbone changed: {name}"
 
 
+def test_the_deployment_head_has_the_papers_96k_parameters():
+    """The paper: "about 96K (<0.1%)" at D = 512; two convs of kernel 3 along T, D -> 62 -> A, with 8-d actions."""
+    head = paper_head(512, 8, horizon=20)
+    count = sum(p.numel() for p in head.parameters())
+    assert count == (512 * 3 + 1) * 62 + (62 * 3 + 1) * 8 == 96_790
+    assert head(torch.zeros(2, 20, 512)).shape == (2, 20, 8)
+
+
 def test_data_fraction_keeps_the_first_episodes(samples):
     assert len(episode_fraction(samples, 0.25)) == 8  # one episode of four, 8 steps
     assert len(episode_fraction(samples, 0.01)) == 8  # never less than one episode

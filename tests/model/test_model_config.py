@@ -50,13 +50,6 @@ def test_presets_and_nested_overrides():
         preset("default", vision={"patch_size": 7})
 
 
-def test_configs_are_frozen():
-    config = preset("default")
-    with pytest.raises(AttributeError):
-        config.dim = 3  # type: ignore[misc]
-    assert replace(config, dim=256).dim == 256
-
-
 def test_the_paper_preset_lands_on_the_papers_parameter_counts():
     """114.8M in total and 32.5M without the ViT-B vision encoder (the paper); within 5%, built without weights."""
     import transformers

@@ -140,15 +140,6 @@ def test_bct_needs_env_ids(batch_factory):
         model(batch.images, batch.view_mask, batch.text_mask, text_tokens=batch.text_tokens, env_id=torch.tensor([1]))
 
 
-def test_conv_head_size_at_the_paper_width():
-    from vkt_model import ConvActionHead
-
-    head = ConvActionHead(512, 7, hidden=64, kernel=3)
-    params = sum(p.numel() for p in head.parameters())
-    assert 90_000 < params < 105_000  # the paper: about 96K
-    assert head(torch.zeros(2, 20, 512)).shape == (2, 20, 7)
-
-
 def test_full_vision_training_without_pretrained_weights(smoke, batch_factory):
     model = build(smoke).train()
     batch = batch_factory(smoke, batch_size=1, views=2)

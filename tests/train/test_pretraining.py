@@ -81,8 +81,14 @@ def test_bct_loss_on_a_batch_of_only_the_narrower_environment(environments):
 
     config = preset("smoke", variant="bct", action_dims=(8, 5))
     batch = collate([environments[1][i] for i in range(3)])  # 5-d actions only; the heads pad to 8
-    loss, logs = pretraining_loss(config)(VisualKinematicsTransformer(config), batch)
-    assert batch.actions.shape[-1] == 5 and torch.isfinite(loss) and "action_l1" in logs
+    model = VisualKinematicsTransformer(config).eval()
+    loss, logs = pretraining_loss(config)(model, batch)
+    with torch.no_grad():
+        out = model(batch.images, batch.view_mask, batch.text_mask, text_tokens=batch.text_tokens, env_id=batch.env_id)
+    assert batch.actions.shape[-1] == 5 and out.actions.shape[-1] == 8
+    # the L1 of the environment's own 5 dimensions: the 3 padded outputs are not part of the loss
+    torch.testing.assert_close(loss.detach(), (out.actions[..., :5] - batch.actions).abs().mean())
+    torch.testing.assert_close(logs["action_l1"], loss.detach())
 
 
 def test_resuming_with_other_model_widths_is_refused(environments, tmp_path):
