@@ -7,7 +7,7 @@ from dataclasses import replace
 import pytest
 import torch
 
-from vkt_model import TextEncoder, VisionConfig, VisionEncoder, VisualKinematicsTransformer, training_loss
+from vkt_model import TextEncoder, VisionEncoder, VisualKinematicsTransformer, training_loss
 
 
 def lora_config(config):
@@ -152,18 +152,16 @@ def test_text_mask_must_be_a_prefix(smoke):
 
 
 def test_the_paper_profile_asks_for_clip_vit_b16_with_lora():
+    """The preset's sizes against transformers' own description of CLIP's ViT-B (its CLIPVisionConfig defaults are
+    ViT-B/32's; ViT-B/16 differs in the patch alone), not against a copy of the preset."""
+    from transformers import CLIPVisionConfig
+
     from vkt_model import preset
 
-    paper = preset("paper")
-    assert paper.vision == VisionConfig(
-        pretrained="openai/clip-vit-base-patch16",
-        image_size=224,
-        patch_size=16,
-        width=768,
-        layers=12,
-        heads=12,
-        mlp_dim=3072,
-        finetune="lora",
-    )
-    assert (paper.depth, paper.horizon, paper.n_points, paper.dim) == (8, 20, 100, 512)
+    paper, vit_b16 = preset("paper"), CLIPVisionConfig(patch_size=16)
+    assert paper.vision.pretrained == "openai/clip-vit-base-patch16" and paper.vision.finetune == "lora"
+    ours = (paper.vision.image_size, paper.vision.patch_size, paper.vision.width, paper.vision.layers)
+    assert ours == (vit_b16.image_size, vit_b16.patch_size, vit_b16.hidden_size, vit_b16.num_hidden_layers)
+    assert (paper.vision.heads, paper.vision.mlp_dim) == (vit_b16.num_attention_heads, vit_b16.intermediate_size)
+    assert (paper.depth, paper.horizon, paper.n_points, paper.dim) == (8, 20, 100, 512)  # the paper's L, T, N, D
     assert preset("default").vision.pretrained is None and preset("default").vision.finetune == "full"

@@ -1,8 +1,8 @@
-"""A minimal 1D convolution head over the T kinematics tokens -> T actions, for BCT's end-to-end training.
+"""A minimal 1D convolution head over the T kinematics tokens -> T actions.
 
-The paper's deployment head (Fig. A1; about 96K parameters, <0.1% of the network) belongs to vkt_heads (issue 7).
-BCT needs one per environment inside the network, trained with it, so this small one lives here until vkt_heads
-can provide it; nothing else in vkt_model depends on its design.
+Two convolutions along T (D -> hidden -> A). BCT trains one per environment inside the network; the paper's
+deployment head on VKT's frozen backbone (Fig. A1; about 96K parameters, <0.1% of the network) is this head at
+the width `vkt_heads.paper_head` gives it.
 """
 
 from __future__ import annotations
