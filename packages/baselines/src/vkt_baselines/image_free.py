@@ -1,6 +1,6 @@
 """The image-free baseline: the robot's joint positions and the instruction, never an image, to the next T actions.
 
-At CPU scale an image-free policy can match small vision policies (README: the image-free reference and the
+At CPU scale an image-free policy can match small vision policies (docs/results.md: the image-free reference and the
 positive controls), so the reports show one beside every success rate: a vision policy that does no better has
 not used vision.
 

@@ -25,9 +25,12 @@ RATES = {
     "train_views_per_gpu_s": (50000 * 96 * (5 / 3) / (22 * 3600) / 2, "paper: 50k x 96 in ~22 h on 2 A6000s"),
     "head_step_share": (1 / 3, "assumed: a head step runs the frozen backbone forward only, 1/3 of a training step"),
     "inference_s_per_view": (0.02, "paper: 0.02 s per image on an NVIDIA 3060"),
-    "cpu_forward_s_per_view": (1.6, "measured (README): the paper-size network's CPU forward, 1.6 s a view"),
-    "loader_samples_per_core_s": (43.0, "measured (README): 43-47 samples/s a core, 224 px, 3 views, T=20"),
-    "env_steps_per_core_s": (20.0, "measured (README): Meta-World 20-30 steps/s, ALOHA 100-150, Calvin 76-129"),
+    "cpu_forward_s_per_view": (1.6, "measured (docs/results.md): the paper-size network's CPU forward, 1.6 s a view"),
+    "loader_samples_per_core_s": (43.0, "measured (docs/results.md): 43-47 samples/s a core, 224 px, 3 views, T=20"),
+    "env_steps_per_core_s": (
+        20.0,
+        "measured (docs/results.md): Meta-World 20-30 steps/s, ALOHA 100-150, Calvin 76-129",
+    ),
     "steps_per_episode": (300.0, "assumed: eval_max_steps, else Meta-World's limit of 300 (ALOHA's is 400)"),
     "checkpoint_gb": (
         (32.7e6 + 2 * 32.7e6) * 4 / 1e9,

@@ -11,7 +11,7 @@ every process. What a learner acts with (`MetaWorldConfig.actions`):
 The expert moves at most 1 cm per step, so consecutive absolute targets differ by 2-5 mm: a learner predicting
 targets to within 1 cm (the BCT of the push control reached 0.6-1.1 cm on its own training frames) gets the
 direction of every step wrong, while the same error on a delta is a fraction of the step. Measured on the push
-control: absolute targets 10% (BCT) and 5% (VKT) success; see README, positive controls. Success is the
+control: absolute targets 10% (BCT) and 5% (VKT) success; see docs/results.md, positive controls. Success is the
 environment's own `info["success"]`; the episode ends there (as RLBench's does) unless `terminate_on_success` is
 off, or after `max_steps`.
 

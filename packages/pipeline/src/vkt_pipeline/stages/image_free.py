@@ -1,7 +1,7 @@
 """Stage `fit_image_free`: the image-free baseline of one environment (joint positions and instruction to
 actions, never an image), so every success rate in the reports has a no-vision reference beside it.
 
-At CPU scale such a baseline can match small vision policies (README); a VKT or BCT number that is no better
+At CPU scale such a baseline can match small vision policies (docs/results.md); a VKT or BCT number that is no better
 than this one has not shown that the policy used its camera. One fit per training seed of image_free.seeds
 (replicates: the tables pool them, as they pool pretraining runs that differ in their seed alone). Resumable as
 every training stage (`stages.pretrain.resumable_training`): a killed fit continues from its last checkpoint.
