@@ -227,6 +227,75 @@ def test_xacro_arguments_are_checked(arm_package, tmp_path):
         RobotModel.from_file(model)
 
 
+# A vendor's description as franka_ros writes one (fr3.urdf.xacro with gazebo:=true): a Gazebo block and three
+# transmissions per joint make the compiled file some 12,700 characters. PyBullet reads a URDF in lines of at most
+# 8,191 characters and joins them with line breaks, so one long line is cut, here inside a tag's name.
+VENDOR_XACRO = """\
+<robot name="vendor_arm" xmlns:xacro="http://www.ros.org/wiki/xacro">
+  <xacro:macro name="joint_blocks" params="index">
+    <gazebo reference="vendor_arm_joint${index}"><provideFeedback>true</provideFeedback></gazebo>
+    <xacro:macro name="transmission" params="interface">
+      <transmission name="vendor_arm_joint${index}_${interface}">
+        <type>transmission_interface/SimpleTransmission</type>
+        <joint name="vendor_arm_joint${index}">
+          <hardwareInterface>hardware_interface/${interface}</hardwareInterface>
+        </joint>
+        <actuator name="vendor_arm_motor${index}">
+          <hardwareInterface>hardware_interface/${interface}</hardwareInterface>
+        </actuator>
+      </transmission>
+    </xacro:macro>
+    <xacro:transmission interface="PositionJointInterface"/>
+    <xacro:transmission interface="VelocityJointInterface"/>
+    <xacro:transmission interface="EffortJointInterface"/>
+  </xacro:macro>
+  <xacro:macro name="segment" params="index parent">
+    <link name="vendor_arm_link${index}">
+      <visual><origin xyz="0 0 0.06"/><geometry><cylinder radius="0.05" length="0.12"/></geometry></visual>
+      <inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
+    </link>
+    <joint name="vendor_arm_joint${index}" type="revolute">
+      <parent link="${parent}"/><child link="vendor_arm_link${index}"/>
+      <origin xyz="0 0 0.12"/><axis xyz="0 ${index % 2} ${1 - index % 2}"/>
+      <limit lower="-2.8973" upper="2.8973" effort="87.0" velocity="2.175"/>
+      <dynamics D="1" K="7000" damping="0.003" friction="0.0" mu_coulomb="0" mu_viscous="16"/>
+    </joint>
+    <xacro:joint_blocks index="${index}"/>
+  </xacro:macro>
+  <link name="vendor_arm_link0">
+    <visual><origin xyz="0 0 0.06"/><geometry><cylinder radius="0.05" length="0.12"/></geometry></visual>
+  </link>
+  <xacro:segment index="1" parent="vendor_arm_link0"/>
+  <xacro:segment index="2" parent="vendor_arm_link1"/>
+  <xacro:segment index="3" parent="vendor_arm_link2"/>
+  <xacro:segment index="4" parent="vendor_arm_link3"/>
+  <xacro:segment index="5" parent="vendor_arm_link4"/>
+  <xacro:segment index="6" parent="vendor_arm_link5"/>
+  <xacro:segment index="7" parent="vendor_arm_link6"/>
+</robot>
+"""
+
+
+@pytest.mark.sim
+def test_a_vendors_long_xacro_compiles_to_a_urdf_pybullet_reads(tmp_path, capsys, caplog):
+    model = tmp_path / "vendor_arm.urdf.xacro"
+    model.write_text(VENDOR_XACRO)
+    spec = write_spec(tmp_path, name="vendor_arm", model=str(model))
+    main(["chain-check", str(spec), "--out", str(tmp_path / "check.png")])
+    assert float(capsys.readouterr().out.split(": ")[1]) > 0.9
+    assert frame_errors(load_robot_spec(spec).load_model(), load_robot_spec(spec)) < 1e-5
+    compiled = standalone_urdf(model)
+    assert len(compiled) > 8191 and max(map(len, compiled.splitlines())) < 8191
+    one_line = tmp_path / "one_line.urdf"  # as some exporters write a URDF: ours reads it, PyBullet cannot
+    one_line.write_text(re.sub(r">\s+<", "><", compiled))
+    with pytest.raises(SystemExit) as stop:
+        main(["chain-check", str(write_spec(tmp_path, name="one_line", model=str(one_line)))])
+    assert stop.value.code == 2
+    assert f"vkt chain-check: PyBullet cannot load {one_line}: a line of {len(one_line.read_text())} characters" in (
+        caplog.text
+    )
+
+
 # --- what kinematics needs stays an error -------------------------------------------------------------------
 BROKEN = {
     "missing parent link": (

@@ -18,7 +18,7 @@ import numpy as np
 from vkt_chain.camera import Camera
 from vkt_chain.robot import MJCF_SUFFIXES, RobotModel
 from vkt_chain.spec import GalleryView, RobotSpec
-from vkt_chain.urdf import XACRO_SUFFIXES, standalone_urdf
+from vkt_chain.urdf import PYBULLET_LINE, XACRO_SUFFIXES, standalone_urdf
 
 
 class RobotScene(Protocol):
@@ -141,9 +141,9 @@ class PybulletScene:
             with tempfile.TemporaryDirectory(prefix="vkt-xacro-") as folder:
                 compiled = Path(folder) / f"{spec.model_path.stem}.urdf"
                 compiled.write_text(standalone_urdf(spec.model_path, spec.xacro_args))
-                self.body = pybullet.loadURDF(str(compiled), useFixedBase=True, physicsClientId=self.client)
+                self.body = self._load(compiled, f"the URDF compiled from {spec.model_path}")
         else:
-            self.body = pybullet.loadURDF(str(spec.model_path), useFixedBase=True, physicsClientId=self.client)
+            self.body = self._load(spec.model_path, str(spec.model_path))
         self._joint_index, self._link_index = {}, {}
         for i in range(pybullet.getNumJoints(self.body, physicsClientId=self.client)):
             info = pybullet.getJointInfo(self.body, i, physicsClientId=self.client)
@@ -153,6 +153,20 @@ class PybulletScene:
         if missing:
             raise ValueError(f"PyBullet loaded {spec.model_path} without joints {missing}")
         self.simulator_frames = [f for f in self.robot.frame_names if f in self._link_index]
+
+    def _load(self, urdf: Path, what: str) -> int:
+        try:
+            return self._pb.loadURDF(str(urdf), useFixedBase=True, physicsClientId=self.client)
+        except self._pb.error as err:  # it says only "Cannot load URDF file."; its reasons went to stderr
+            self.close()
+            longest = max(map(len, urdf.read_text().splitlines()), default=0)
+            why = (
+                f"a line of {longest} characters, longer than the {PYBULLET_LINE} it reads at once (break the "
+                "file into lines)"
+                if longest > PYBULLET_LINE
+                else "its b3Error lines above say why"
+            )
+            raise ValueError(f"PyBullet cannot load {what}: {why}") from err
 
     def set_joint_positions(self, q: np.ndarray) -> None:
         for name, value in zip(self.robot.joint_names, q, strict=True):

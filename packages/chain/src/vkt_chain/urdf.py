@@ -28,6 +28,7 @@ log = logging.getLogger(__name__)
 
 URDF_SUFFIXES = (".urdf",)
 XACRO_SUFFIXES = (".xacro",)
+PYBULLET_LINE = 8191  # PyBullet reads a URDF in lines of at most this many characters, joined by line breaks
 JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed")  # the ones pytorch-kinematics models
 _MOVING = ("revolute", "continuous", "prismatic")
 # Standard URDF (with PyBullet's <contact> and the old <joint_properties>) that has no part in the kinematics:
@@ -102,12 +103,14 @@ def kinematic_tree(path: Path, xacro_args: Mapping[str, str] | None = None) -> t
 
 def standalone_urdf(path: Path, xacro_args: Mapping[str, str] | None = None) -> str:
     """The whole URDF (compiled when `path` is a xacro) with every mesh that is found named by its absolute
-    path, so that a simulator loads it from any folder."""
+    path, so that a simulator loads it from any folder, one element a line: PyBullet cuts longer lines than
+    PYBULLET_LINE into pieces joined by line breaks, which break the tags they fall in."""
     document = _document(path, xacro_args)
     for mesh in document.iter("mesh"):
         found = _mesh_file(mesh.get("filename", ""), path.parent)
         if found is not None:
             mesh.set("filename", str(found))
+    ET.indent(document)
     return ET.tostring(document, encoding="unicode")
 
 
