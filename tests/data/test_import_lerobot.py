@@ -4,7 +4,9 @@ order, the second spanning two tasks), imported with a robot and cameras, and wi
 from __future__ import annotations
 
 import json
+import shutil
 
+import imageio_ffmpeg
 import numpy as np
 import pytest
 import torch
@@ -84,3 +86,53 @@ def test_missing_options_and_fields_are_named(dataset, tmp_path):
     (broken / "meta/info.json").write_text(json.dumps(info))
     with pytest.raises(SourceFormatError, match=r"info\.json: missing key 'fps'"):
         import_lerobot(broken, tmp_path / "b", **robot_options())
+
+
+# --- the videos as ffmpeg reads them ----------------------------------------------------------------------------
+KEYPOINT_OPTIONS = {"keypoints": LeRobotKeypoints(edges=EDGES, columns={KEY: "observation.keypoints"})}
+
+
+def test_videos_are_read_with_nostdin_to_the_same_frames(dataset, tmp_path, monkeypatch):
+    """ffmpeg's interactive prompt can split the stderr line imageio-ffmpeg parses; -nostdin stops it."""
+    root = dataset[0]
+    mp4 = str(root / f"videos/{KEY}/chunk-000/file-000.mp4")
+    without = np.stack([np.frombuffer(f, np.uint8) for f in list(imageio_ffmpeg.read_frames(mp4))[1:]])
+    calls = []
+    read_frames = imageio_ffmpeg.read_frames
+    monkeypatch.setattr(imageio_ffmpeg, "read_frames", lambda *a, **kw: calls.append(kw) or read_frames(*a, **kw))
+    assert import_lerobot(root, tmp_path, n_points=10, **KEYPOINT_OPTIONS) == 2
+    assert calls and all("-nostdin" in kw.get("input_params", []) for kw in calls)
+    store = EpisodeStore(tmp_path)
+    imported = np.concatenate([store.episode(i).images["front"] for i in range(2)])
+    np.testing.assert_array_equal(imported.reshape(len(without), -1), without)
+
+
+def test_a_video_ffmpeg_fails_to_open_is_tried_once_more(dataset, tmp_path, monkeypatch, caplog):
+    banner = "Could not load meta information\n=== stderr ===\nffmpeg version n9 " + "--enable-lib " * 250
+    read_frames, calls = imageio_ffmpeg.read_frames, []
+
+    def first_open_fails(*args, **kwargs):
+        calls.append(args[0])
+        if len(calls) == 1:
+            raise OSError(banner)  # as imageio-ffmpeg raises it at the first next()
+        yield from read_frames(*args, **kwargs)
+
+    monkeypatch.setattr(imageio_ffmpeg, "read_frames", first_open_fails)
+    assert import_lerobot(dataset[0], tmp_path, n_points=10, **KEYPOINT_OPTIONS) == 2
+    assert len(calls) == 2 and calls[0] == calls[1]
+    (warning,) = [r.getMessage() for r in caplog.records if "trying again" in r.getMessage()]
+    assert warning.startswith(f"{calls[0]}: ffmpeg cannot open it (Could not load meta information")
+    assert len(warning) < len(calls[0]) + 350  # the banner cut: 300 characters of it at most
+
+
+def test_a_broken_video_is_named_in_a_readable_line(dataset, tmp_path):
+    root = tmp_path / "truncated"
+    shutil.copytree(dataset[0], root)
+    mp4 = root / f"videos/{KEY}/chunk-000/file-000.mp4"
+    mp4.write_bytes(mp4.read_bytes()[:1500])  # a recording cut off before its index (moov atom) was written
+    with pytest.raises(SourceFormatError) as error:
+        import_lerobot(root, tmp_path / "out", n_points=10, **KEYPOINT_OPTIONS)
+    message = str(error.value)
+    assert message.startswith(f"{mp4}: ffmpeg cannot open it (Could not load meta information: ")
+    assert message.endswith("Error opening input files: Invalid data found when processing input), 2 times")
+    assert "\n" not in message and len(message) < 2 * len(str(mp4)) + 350  # ffmpeg's banner: some 2,900 characters

@@ -1,5 +1,6 @@
-"""What every importer shares: errors that name the source file and field, the resumable write loop, joint
-vectors by name, and the chain of an episode rendered through vkt_chain (never a projection of our own).
+"""What every importer shares: errors that name the source file and field (a tool's cut to a readable length),
+the resumable write loop, joint vectors by name, and the chain of an episode rendered through vkt_chain (never a
+projection of our own).
 
 Resuming: an importer lists its source episodes in a fixed order (sorted paths, annotation order), each with a
 source id that is stored as `metadata["source"]`. A second call skips the `finished_episodes(out_dir)` already
@@ -31,6 +32,16 @@ log = logging.getLogger(__name__)
 
 class SourceFormatError(ValueError):
     """A source file that lacks a field, or holds one of the wrong shape or type."""
+
+
+def tool_message(error: BaseException | str, limit: int = 300) -> str:
+    """A tool's error on one line of at most `limit` characters, its start and its end: ffmpeg puts its whole
+    banner (some 3,000 characters) between imageio's headline and its own last lines, which say what is wrong."""
+    flat = " ".join(str(error).split())
+    if len(flat) <= limit:
+        return flat
+    head = limit // 3
+    return f"{flat[:head]} ... {flat[-(limit - head - 5) :]}"
 
 
 def require_file(path: Path, what: str) -> Path:

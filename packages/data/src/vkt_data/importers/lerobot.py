@@ -49,6 +49,7 @@ from vkt_data.importers.common import (
     joint_matrix,
     render_episode_chain,
     require_file,
+    tool_message,
     write_episodes,
 )
 from vkt_data.importers.keypoints import keypoint_chain_arrays
@@ -56,6 +57,7 @@ from vkt_data.importers.keypoints import keypoint_chain_arrays
 log = logging.getLogger(__name__)
 IMAGE_PREFIX = "observation.images."
 STATE_CONVERSIONS = {"aloha_act": act_to_aloha_joints}  # state_to_joints by name, as a params file gives it
+OPEN_TRIES = 2  # a video that ffmpeg fails to open is tried once more
 
 
 @dataclass(frozen=True)
@@ -336,7 +338,11 @@ class _Videos:
 
 
 class _VideoFrames:
-    """Frames of one mp4 decoded forward once; reopened only when an earlier frame is asked for."""
+    """Frames of one mp4 decoded forward once; reopened only when an earlier frame is asked for.
+
+    imageio-ffmpeg learns the stream's size by parsing ffmpeg's stderr, where ffmpeg's interactive prompt (it reads
+    keys from stdin) can split the line it parses: `-nostdin` stops the prompt (the frames are the same). An open
+    that fails all the same (once, under load) is tried again once."""
 
     def __init__(self, path: Path):
         self.path = path
@@ -348,8 +354,18 @@ class _VideoFrames:
         import imageio_ffmpeg
 
         self.close()
-        self._reader = imageio_ffmpeg.read_frames(str(self.path), pix_fmt="rgb24")
-        self.width, self.height = next(self._reader)["size"]
+        for attempt in range(1, OPEN_TRIES + 1):
+            reader = imageio_ffmpeg.read_frames(str(self.path), pix_fmt="rgb24", input_params=["-nostdin"])
+            try:
+                self.width, self.height = next(reader)["size"]
+                break
+            except (OSError, RuntimeError) as err:
+                reader.close()
+                message = f"{self.path}: ffmpeg cannot open it ({tool_message(err)})"
+                if attempt == OPEN_TRIES:
+                    raise SourceFormatError(f"{message}, {OPEN_TRIES} times") from err
+                log.warning("%s; trying again", message)
+        self._reader = reader
         self._next, self._last = 0, None
 
     def frames(self, indices: Sequence[int]) -> np.ndarray:
@@ -368,6 +384,8 @@ class _VideoFrames:
                     raise SourceFormatError(
                         f"{self.path}: has {self._next} frames, but frame {indices[k]} was asked for"
                     ) from None
+                except RuntimeError as err:
+                    raise SourceFormatError(f"{self.path}: ffmpeg stopped ({tool_message(err)})") from err
                 self._last = np.frombuffer(raw, dtype=np.uint8).reshape(self.height, self.width, 3)
                 self._next += 1
             out[k] = self._last
