@@ -67,3 +67,17 @@ def write_act_episodes(folder: Path) -> tuple[list[np.ndarray], list[np.ndarray]
             actions_all.append(actions)
             masks_all.append(np.stack(masks))
     return qpos_all, actions_all, masks_all
+
+
+REAL_CAMERAS = ("cam_high", "cam_low", "cam_left_wrist", "cam_right_wrist")
+
+
+def write_real_robot_episode(path: Path, steps: int = 2) -> None:
+    """An episode as ALOHA's real-robot recorder writes one: `sim` False, four cameras of its own, joint efforts."""
+    with h5py.File(path, "w") as f:
+        f.attrs["sim"] = False
+        for name in ("qpos", "qvel", "effort"):
+            f.create_dataset(f"observations/{name}", data=np.zeros((steps, 14)))
+        for camera in REAL_CAMERAS:
+            f.create_dataset(f"observations/images/{camera}", data=np.zeros((steps, 48, 64, 3), np.uint8))
+        f.create_dataset("action", data=np.zeros((steps, 14)))

@@ -12,7 +12,7 @@ import h5py
 import numpy as np
 import pytest
 import torch
-from aloha_act_files import HEIGHT, STEPS, WIDTH, physics_qpos, write_act_episodes
+from aloha_act_files import HEIGHT, STEPS, WIDTH, physics_qpos, write_act_episodes, write_real_robot_episode
 
 from vkt_chain import Camera, load_robot_spec, render_chain
 from vkt_data.importers import SourceFormatError, import_aloha_act
@@ -98,5 +98,23 @@ def test_a_missing_key_or_camera_names_the_file(tmp_path):
     with h5py.File(folder / "episode_0.hdf5", "a") as f:
         del f["action"]
         f.create_dataset("action", data=np.zeros((2, 14)))
-    with pytest.raises(SourceFormatError, match=r"missing key 'observations/images/angle'"):
+    with pytest.raises(
+        SourceFormatError, match=r"episode_0\.hdf5: no camera \['angle'\] in observations/images; it has \['top'\]$"
+    ):
         import_aloha_act(folder, tmp_path / "out", cameras=("angle",))
+
+
+def test_a_real_robot_recording_names_its_cameras_and_what_it_needs(tmp_path):
+    folder = tmp_path / "aloha_real"
+    folder.mkdir()
+    write_real_robot_episode(folder / "episode_0.hdf5")
+    with pytest.raises(SourceFormatError) as error:
+        import_aloha_act(folder, tmp_path / "out")
+    message = str(error.value)
+    assert message.startswith(
+        f"{folder / 'episode_0.hdf5'}: a real-robot recording (sim: False) with cameras "
+        "['cam_high', 'cam_left_wrist', 'cam_low', 'cam_right_wrist']"
+    )
+    assert (
+        "lerobot format's cameras option, each camera's intrinsics and world_to_camera from your calibration" in message
+    )

@@ -1,10 +1,10 @@
 """ALOHA episodes in ACT's HDF5 format (`episode_<n>.hdf5`, as ACT's scripted and human sim data ship).
 
 Per file: `/observations/qpos` (S, 14), `/observations/images/<cam>` (S, H, W, 3) uint8 (480 x 640 in ACT),
-`/action` (S, 14); `/observations/qvel` and the `sim` attribute are not needed. The 14 numbers are, per arm (left
-first): waist, shoulder, elbow, forearm_roll, wrist_angle, wrist_rotate, and the gripper normalised to [0, 1]
-(0 closed, 1 open). The action (the same layout, absolute joint targets) is stored unchanged as the episode's
-actions.
+`/action` (S, 14); `/observations/qvel` is not needed, and the `sim` attribute, where present, must be true. The
+14 numbers are, per arm (left first): waist, shoulder, elbow, forearm_roll, wrist_angle, wrist_rotate, and the
+gripper normalised to [0, 1] (0 closed, 1 open). The action (the same layout, absolute joint targets) is stored
+unchanged as the episode's actions.
 
 Joints: vkt_chain's `aloha` robot (gym_aloha's MJCF) has 16: per arm the 6 above, then `left_finger` and
 `right_finger`. ACT's sim (and gym_aloha's, `tasks/sim.py`) normalises the gripper from the *left_finger* joint
@@ -16,7 +16,9 @@ right_finger = -pos (not pos / 2: each finger joint is a slide of its own, left 
 Cameras: the named cameras of the MJCF (`top` by default; `angle`, `left_pillar`, ... and the moving
 `left_wrist`/`right_wrist`), placed by MuJoCo at each step's joint positions, at the image size of the file.
 Extrinsics are in the MJCF's world frame, which is the robot model's root frame. This matches sim data recorded
-in gym_aloha's or ACT's scene; a real ALOHA's cameras are not these, and its compressed (JPEG) images are refused.
+in gym_aloha's or ACT's scene. A real ALOHA's recording (`sim` False; cameras cam_high, cam_low, cam_left_wrist,
+cam_right_wrist, often JPEG-compressed) is refused, naming its cameras: its chains need calibrated cameras, which the
+LeRobot importer takes (convert the episodes to a LeRobotDataset first).
 """
 
 from __future__ import annotations
@@ -97,9 +99,10 @@ def import_aloha_act(
             qpos = check_shape(field(f, "observations/qpos", path)[()], (None, 14), path, "observations/qpos")
             steps = len(qpos)
             action = check_shape(field(f, "action", path)[()], (steps, 14), path, "action")
+            _check_cameras(f, cameras, path)
             images = {}
             for camera in cameras:
-                frames = field(f, f"observations/images/{camera}", path)
+                frames = f[f"observations/images/{camera}"]
                 if frames.ndim == 2:
                     raise SourceFormatError(
                         f"{path}: observations/images/{camera} holds compressed frames "
@@ -133,3 +136,17 @@ def import_aloha_act(
         )
 
     return write_episodes(out_dir, [p.name for p in files], load, f"aloha_act {folder.name}")
+
+
+def _check_cameras(f: h5py.File, cameras: tuple[str, ...], path: Path) -> None:
+    """The file's cameras are the MJCF's, each in observations/images; a real robot's (sim: False) are not."""
+    available = sorted(field(f, "observations/images", path))
+    if not bool(f.attrs.get("sim", True)):
+        raise SourceFormatError(
+            f"{path}: a real-robot recording (sim: False) with cameras {available}; this importer places gym_aloha's "
+            "MJCF cameras, which a real ALOHA's are not: convert it to a LeRobotDataset and import that with the "
+            "lerobot format's cameras option, each camera's intrinsics and world_to_camera from your calibration"
+        )
+    missing = [camera for camera in cameras if camera not in available]
+    if missing:
+        raise SourceFormatError(f"{path}: no camera {missing} in observations/images; it has {available}")
