@@ -1,10 +1,13 @@
 """A tiny LeRobotDataset v3.0 as LeRobot lays one out: meta/info.json, meta/tasks.parquet, meta/episodes/ and data/
 parquet files, one mp4 per video key. Two episodes of a Panda share one parquet file and one mp4, meta/episodes
-lists them out of order, and the second spans two tasks; a data column holds 2D keypoints. The LeRobot importer's
-tests (test_import_lerobot.py) and the import stage's (tests/pipeline/test_import_stage.py) read it."""
+lists them out of order, and the second spans two tasks; a data column holds 2D keypoints. Written with
+`videos=False`, as LeRobot records with `use_videos=False`: the camera is an image feature, each frame's PNG in its
+row of the data file (Hugging Face datasets' Image struct {bytes, path}), and there is no mp4. The LeRobot
+importer's tests (test_import_lerobot.py) and the import stage's (tests/pipeline/test_import_stage.py) read it."""
 
 from __future__ import annotations
 
+import io
 import json
 from pathlib import Path
 
@@ -13,12 +16,14 @@ import numpy as np
 import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
+from PIL import Image
 
 from vkt_chain import Camera, load_robot_spec
 
 FPS, FRAMES, SIZE = 10, 10, 64
 KEY = "observation.images.front"
 EDGES = ((0, 1), (1, 2))
+VIDEO_PATH = "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4"
 
 
 def frame_image(k: int) -> np.ndarray:
@@ -29,14 +34,24 @@ def frame_image(k: int) -> np.ndarray:
     return image
 
 
-def write_lerobot_dataset(root: Path) -> tuple[np.ndarray, np.ndarray]:
+def png(image: np.ndarray) -> bytes:
+    buffer = io.BytesIO()
+    Image.fromarray(image).save(buffer, format="PNG")
+    return buffer.getvalue()
+
+
+def write_lerobot_dataset(root: Path, videos: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """The dataset in the folder `root`; returns the Panda's states (20, 8) and the keypoint column (20, 9)."""
-    for folder in ("meta/episodes/chunk-000", "data/chunk-000", f"videos/{KEY}/chunk-000"):
+    for folder in ("meta/episodes/chunk-000", "data/chunk-000", *([f"videos/{KEY}/chunk-000"] if videos else [])):
         (root / folder).mkdir(parents=True)
     features = {
         "observation.state": {"dtype": "float32", "shape": [8]},
         "action": {"dtype": "float32", "shape": [8]},
-        KEY: {"dtype": "video", "shape": [SIZE, SIZE, 3], "names": ["height", "width", "channels"]},
+        KEY: {
+            "dtype": "video" if videos else "image",
+            "shape": [SIZE, SIZE, 3],
+            "names": ["height", "width", "channels"],
+        },
         "observation.keypoints": {"dtype": "float32", "shape": [9]},
     }
     for name in ("timestamp", "frame_index", "episode_index", "index", "task_index"):
@@ -50,7 +65,7 @@ def write_lerobot_dataset(root: Path) -> tuple[np.ndarray, np.ndarray]:
                 "total_episodes": 2,
                 "chunks_size": 1000,
                 "data_path": "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet",
-                "video_path": "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4",
+                "video_path": VIDEO_PATH if videos else None,
             }
         )
     )
@@ -66,8 +81,10 @@ def write_lerobot_dataset(root: Path) -> tuple[np.ndarray, np.ndarray]:
     ]
     keypoints[4, 8] = 0.0  # one unannotated keypoint
     frames = np.tile(np.arange(FRAMES), 2)
+    pictures = [{"bytes": png(frame_image(k)), "path": f"frame-{k:06d}.png"} for k in range(2 * FRAMES)]
     table = pa.table(
         {
+            **({} if videos else {KEY: pictures}),
             "observation.state": list(state),
             "action": list(state + 0.01),
             "observation.keypoints": list(keypoints.astype(np.float32)),
@@ -79,6 +96,12 @@ def write_lerobot_dataset(root: Path) -> tuple[np.ndarray, np.ndarray]:
         }
     )
     pq.write_table(table, root / "data/chunk-000/file-000.parquet")
+    video = {
+        f"videos/{KEY}/chunk_index": [0, 0],
+        f"videos/{KEY}/file_index": [0, 0],
+        f"videos/{KEY}/from_timestamp": [FRAMES / FPS, 0.0],
+        f"videos/{KEY}/to_timestamp": [2 * FRAMES / FPS, FRAMES / FPS],
+    }
     episodes = pa.table(
         {
             "episode_index": [1, 0],
@@ -88,26 +111,24 @@ def write_lerobot_dataset(root: Path) -> tuple[np.ndarray, np.ndarray]:
             "data/file_index": [0, 0],
             "dataset_from_index": [FRAMES, 0],
             "dataset_to_index": [2 * FRAMES, FRAMES],
-            f"videos/{KEY}/chunk_index": [0, 0],
-            f"videos/{KEY}/file_index": [0, 0],
-            f"videos/{KEY}/from_timestamp": [FRAMES / FPS, 0.0],
-            f"videos/{KEY}/to_timestamp": [2 * FRAMES / FPS, FRAMES / FPS],
+            **(video if videos else {}),
             "stats/action/mean": [[0.0] * 8, [0.0] * 8],
         }
     )
     pq.write_table(episodes, root / "meta/episodes/chunk-000/file-000.parquet")
-    writer = imageio_ffmpeg.write_frames(
-        str(root / f"videos/{KEY}/chunk-000/file-000.mp4"),
-        (SIZE, SIZE),
-        fps=FPS,
-        codec="libx264",
-        quality=None,
-        output_params=["-crf", "12"],
-    )
-    writer.send(None)
-    for k in range(2 * FRAMES):
-        writer.send(frame_image(k))
-    writer.close()
+    if videos:
+        writer = imageio_ffmpeg.write_frames(
+            str(root / f"videos/{KEY}/chunk-000/file-000.mp4"),
+            (SIZE, SIZE),
+            fps=FPS,
+            codec="libx264",
+            quality=None,
+            output_params=["-crf", "12"],
+        )
+        writer.send(None)
+        for k in range(2 * FRAMES):
+            writer.send(frame_image(k))
+        writer.close()
     return state, keypoints
 
 

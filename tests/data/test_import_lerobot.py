@@ -71,6 +71,20 @@ def test_keypoint_import_builds_chains_from_the_keypoint_column(dataset, tmp_pat
     np.testing.assert_allclose(episode.chains[4, 0, -1], keypoints[4, 3:5], atol=1e-4)  # keypoint 2 is not annotated
 
 
+def test_a_dataset_recorded_without_videos_imports_its_parquet_images(tmp_path):
+    root = tmp_path / "panda_reach_images"
+    state, _ = write_lerobot_dataset(root, videos=False)
+    assert not (root / "videos").exists()
+    assert import_lerobot(root, tmp_path / "out", n_points=40, **robot_options()) == 2
+    store = EpisodeStore(tmp_path / "out")
+    for index in range(2):
+        episode = store.episode(index)
+        np.testing.assert_array_equal(episode.images["front"], [frame_image(index * FRAMES + t) for t in range(FRAMES)])
+        np.testing.assert_array_equal(episode.actions, state[index * FRAMES :][:FRAMES] + np.float32(0.01))
+        assert episode.chain_visible.mean() > 0.8
+    assert store.episode(1).segments[1] == Segment(4, 10, "lift the cup", "lift the cup")
+
+
 def test_missing_options_and_fields_are_named(dataset, tmp_path):
     root = dataset[0]
     with pytest.raises(ValueError, match=r"cameras=.*keypoints="):

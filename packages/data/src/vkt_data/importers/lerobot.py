@@ -11,7 +11,9 @@ Source layout:
                                             timestamp, frame_index, episode_index, index, task_index
     videos/<key>/chunk-XXX/file-YYY.mp4     the frames of several episodes, one after another
 A frame's picture is the mp4 frame at time from_timestamp + timestamp, i.e. frame round((from + t) * fps); the
-mp4s are read forward with imageio-ffmpeg's ffmpeg (h264, hevc or LeRobot's default AV1).
+mp4s are read forward with imageio-ffmpeg's ffmpeg (h264, hevc or LeRobot's default AV1). A dataset recorded
+without videos (`use_videos=False`) has image features (dtype "image") instead: each frame's picture is in its
+row of the data file, and meta/episodes has no videos/ columns (lerobot_frames.py reads both kinds).
 
 LeRobot stores no camera parameters, so the caller supplies the geometry, one of two ways:
   * a robot: `robot` (a vkt_chain name), the joints from observation.state (`joint_map` {joint: state
@@ -32,7 +34,6 @@ from __future__ import annotations
 
 import itertools
 import json
-import logging
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -49,15 +50,13 @@ from vkt_data.importers.common import (
     joint_matrix,
     render_episode_chain,
     require_file,
-    tool_message,
     write_episodes,
 )
 from vkt_data.importers.keypoints import keypoint_chain_arrays
+from vkt_data.importers.lerobot_frames import PICTURE_TYPES, Videos, parquet_images
 
-log = logging.getLogger(__name__)
 IMAGE_PREFIX = "observation.images."
 STATE_CONVERSIONS = {"aloha_act": act_to_aloha_joints}  # state_to_joints by name, as a params file gives it
-OPEN_TRIES = 2  # a video that ffmpeg fails to open is tried once more
 
 
 @dataclass(frozen=True)
@@ -137,13 +136,16 @@ def import_lerobot(
     info, info_path = read_info(root)
     fps, features = float(field(info, "fps", info_path)), field(info, "features", info_path)
     video_keys = list(cameras if cameras is not None else keypoints.columns)
-    for key in video_keys:
-        if field(features, key, f"{info_path} features").get("dtype") != "video":
-            raise SourceFormatError(f"{info_path}: feature {key!r} is not a video (dtype 'video')")
+    kinds = {key: field(features, key, f"{info_path} features").get("dtype") for key in video_keys}
+    for key, kind in kinds.items():
+        if kind not in PICTURE_TYPES:
+            raise SourceFormatError(
+                f"{info_path}: feature {key!r} has dtype {kind!r}; expected one of {PICTURE_TYPES} (pictures)"
+            )
     episodes = read_episodes(root)
     tasks = read_tasks(root)
     spec = load_robot_spec(robot) if cameras is not None else None
-    data, videos = _ParquetFiles(root, info, info_path), _Videos(root, info, info_path)
+    data, videos = _ParquetFiles(root, info, info_path), Videos(root, info.get("video_path"), info_path)
     ids = [f"episode_{int(e['episode_index']):06d}" for e in episodes]
     views = tuple(_view(key) for key in video_keys)
 
@@ -153,6 +155,9 @@ def import_lerobot(
         steps = len(rows["timestamp"])
         images = {}
         for key, view in zip(video_keys, views, strict=True):
+            if kinds[key] == "image":  # recorded without videos: each frame's picture is in its row
+                images[view] = parquet_images(field(rows, key, path), path, key)
+                continue
             start = float(field(meta, f"videos/{key}/from_timestamp", "meta/episodes"))
             frames = np.rint((start + rows["timestamp"]) * fps).astype(np.int64)
             images[view] = videos.frames(key, meta, frames)
@@ -270,7 +275,7 @@ def _joints(state, joint_map, fixed_joints, state_to_joints, spec) -> dict[str, 
     return columns | {joint: np.full(len(state), float(v)) for joint, v in (fixed_joints or {}).items()}
 
 
-# --- frames -----------------------------------------------------------------------------------------------------
+# --- rows -------------------------------------------------------------------------------------------------------
 def _matrix(rows: dict[str, np.ndarray], key: str, path: Path) -> np.ndarray:
     values = field(rows, key, path)
     return values.reshape(len(values), -1)
@@ -314,84 +319,3 @@ def _numpy(column) -> np.ndarray:
         flat = column.flatten().to_numpy(zero_copy_only=False)
         return flat.reshape(len(column), -1) if len(column) else flat.reshape(0, 0)
     return column.to_numpy(zero_copy_only=False)
-
-
-class _Videos:
-    """One forward reader per video key; a key's reader moves on when its episodes reach another file."""
-
-    def __init__(self, root: Path, info: dict, info_path: Path):
-        self.root, self.template = root, info.get("video_path")
-        if not self.template:
-            raise SourceFormatError(f"{info_path}: no video_path template, but video features were asked for")
-        self._readers: dict[str, _VideoFrames] = {}
-
-    def frames(self, key: str, meta: dict, indices: np.ndarray) -> np.ndarray:
-        chunk = int(field(meta, f"videos/{key}/chunk_index", "meta/episodes"))
-        file = int(field(meta, f"videos/{key}/file_index", "meta/episodes"))
-        path = self.root / self.template.format(video_key=key, chunk_index=chunk, file_index=file)
-        reader = self._readers.get(key)
-        if reader is None or reader.path != path:
-            if reader is not None:
-                reader.close()
-            reader = self._readers[key] = _VideoFrames(require_file(path, f"LeRobot video for {key!r}"))
-        return reader.frames(indices)
-
-
-class _VideoFrames:
-    """Frames of one mp4 decoded forward once; reopened only when an earlier frame is asked for.
-
-    imageio-ffmpeg learns the stream's size by parsing ffmpeg's stderr, where ffmpeg's interactive prompt (it reads
-    keys from stdin) can split the line it parses: `-nostdin` stops the prompt (the frames are the same). An open
-    that fails all the same (once, under load) is tried again once."""
-
-    def __init__(self, path: Path):
-        self.path = path
-        self._reader = None
-        self._next = 0  # index of the next frame the decoder yields
-        self._last: np.ndarray | None = None
-
-    def _open(self) -> None:
-        import imageio_ffmpeg
-
-        self.close()
-        for attempt in range(1, OPEN_TRIES + 1):
-            reader = imageio_ffmpeg.read_frames(str(self.path), pix_fmt="rgb24", input_params=["-nostdin"])
-            try:
-                self.width, self.height = next(reader)["size"]
-                break
-            except (OSError, RuntimeError) as err:
-                reader.close()
-                message = f"{self.path}: ffmpeg cannot open it ({tool_message(err)})"
-                if attempt == OPEN_TRIES:
-                    raise SourceFormatError(f"{message}, {OPEN_TRIES} times") from err
-                log.warning("%s; trying again", message)
-        self._reader = reader
-        self._next, self._last = 0, None
-
-    def frames(self, indices: Sequence[int]) -> np.ndarray:
-        indices = np.asarray(indices, dtype=np.int64)
-        if indices.min() < 0:
-            raise SourceFormatError(f"{self.path}: frame {indices.min()} was asked for (a negative timestamp)")
-        order = np.argsort(indices, kind="stable")
-        if self._reader is None or indices[order[0]] < self._next - 1:
-            self._open()
-        out = np.empty((len(indices), self.height, self.width, 3), dtype=np.uint8)
-        for k in order:
-            while self._next <= indices[k]:
-                try:
-                    raw = next(self._reader)
-                except StopIteration:
-                    raise SourceFormatError(
-                        f"{self.path}: has {self._next} frames, but frame {indices[k]} was asked for"
-                    ) from None
-                except RuntimeError as err:
-                    raise SourceFormatError(f"{self.path}: ffmpeg stopped ({tool_message(err)})") from err
-                self._last = np.frombuffer(raw, dtype=np.uint8).reshape(self.height, self.width, 3)
-                self._next += 1
-            out[k] = self._last
-        return out
-
-    def close(self) -> None:
-        if self._reader is not None:
-            self._reader.close()
-            self._reader = None
