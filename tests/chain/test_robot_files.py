@@ -282,7 +282,7 @@ def test_a_vendors_long_xacro_compiles_to_a_urdf_pybullet_reads(tmp_path, capsys
     model.write_text(VENDOR_XACRO)
     spec = write_spec(tmp_path, name="vendor_arm", model=str(model))
     main(["chain-check", str(spec), "--out", str(tmp_path / "check.png")])
-    assert float(capsys.readouterr().out.split(": ")[1]) > 0.9
+    assert float(re.match(r"gallery: (\d\.\d+);", capsys.readouterr().out)[1]) > 0.9
     assert frame_errors(load_robot_spec(spec).load_model(), load_robot_spec(spec)) < 1e-5
     compiled = standalone_urdf(model)
     assert len(compiled) > 8191 and max(map(len, compiled.splitlines())) < 8191
@@ -383,9 +383,58 @@ def test_chain_check_flags_a_spec_with_a_wrong_extra_frame(tmp_path, capsys):
     picture = tmp_path / "check.png"
     main(["chain-check", str(spec), "--out", str(picture)])
     line = capsys.readouterr().out.strip()
-    assert re.fullmatch(r"gallery: \d\.\d{3}", line)
-    assert float(line.split(": ")[1]) < 0.2
+    found = re.fullmatch(r"gallery: (\d\.\d{3}); frames on the robot 8/9 \(off: lbr_iiwa_flange\)", line)
+    assert found, line
+    assert float(found[1]) < 0.2
     assert picture.is_file()
+
+
+# A UR-type arm, built by hand to UR5's sizes: each joint frame lies on its axis inside the joint's housing, but the
+# upper arm runs 14 cm beside the line from the shoulder's frame to the elbow's, as in Universal Robots' own
+# description (its kinematics is Denavit-Hartenberg's; the offsets along the axes are in the visuals).
+def housing(y: float, z: float = 0.0, length: float = 0.14) -> str:
+    """A joint housing: a cylinder along y (the joint's axis) from y - length / 2 to y + length / 2."""
+    origin = f'<origin xyz="0 {y} {z}" rpy="1.5707963 0 0"/>'
+    return f'<visual>{origin}<geometry><cylinder radius="0.055" length="{length}"/></geometry></visual>'
+
+
+def tube(y: float, length: float, radius: float = 0.045) -> str:
+    """A link along z from the frame up to `length`, `y` to the side."""
+    origin = f'<origin xyz="0 {y} {length / 2}"/>'
+    return f'<visual>{origin}<geometry><cylinder radius="{radius}" length="{length}"/></geometry></visual>'
+
+
+def joint(name: str, parent: str, child: str, z: float, axis: str = "0 1 0") -> str:
+    return (
+        f'<joint name="{name}" type="revolute"><parent link="{parent}"/><child link="{child}"/>'
+        f'<origin xyz="0 0 {z}"/><axis xyz="{axis}"/><limit lower="-3" upper="3" effort="1" velocity="1"/></joint>'
+    )
+
+
+UR_LIKE_URDF = f"""<robot name="ur_like">
+  <link name="base_link">{tube(0.0, 0.09, 0.06)}</link>
+  <link name="shoulder_link">{housing(0.07)}</link>
+  <link name="upper_arm_link">{tube(0.14, 0.425)}{housing(0.07, 0.425)}</link>
+  <link name="forearm_link">{tube(0.0, 0.39, 0.04)}</link>
+  <link name="wrist_1_link">{housing(0.055, length=0.11)}</link>
+  <link name="tool0">{tube(0.0, 0.08, 0.04)}</link>
+  {joint("shoulder_pan_joint", "base_link", "shoulder_link", 0.09, "0 0 1")}
+  {joint("shoulder_lift_joint", "shoulder_link", "upper_arm_link", 0.0)}
+  {joint("elbow_joint", "upper_arm_link", "forearm_link", 0.425)}
+  {joint("wrist_1_joint", "forearm_link", "wrist_1_link", 0.39)}
+  <joint name="flange" type="fixed"><parent link="wrist_1_link"/><child link="tool0"/><origin xyz="0 0 0"/></joint>
+</robot>
+"""
+
+
+@pytest.mark.sim
+def test_chain_check_of_an_arm_whose_links_are_offset_counts_its_frames_on_the_robot(tmp_path, capsys):
+    model = tmp_path / "ur_like.urdf"
+    model.write_text(UR_LIKE_URDF)
+    gallery = {"eye": [1.6, 0.6, 0.5], "target": [0.0, 0.07, 0.5]}
+    main(["chain-check", str(write_spec(tmp_path, name="ur_like", model=str(model), gallery=gallery))])
+    found = re.fullmatch(r"gallery: (\d\.\d{3}); frames on the robot 6/6", capsys.readouterr().out.strip())
+    assert found and 0.5 < float(found[1]) < 0.9  # the points beside the upper arm miss, the frames do not
 
 
 def test_chain_check_names_the_cameras_a_urdf_scene_has(caplog):
