@@ -4,10 +4,13 @@ order, the second spanning two tasks), imported with a robot and cameras, and wi
 from __future__ import annotations
 
 import json
+import os
 import shutil
+import subprocess
 
 import imageio_ffmpeg
 import numpy as np
+import pyarrow.parquet as pq
 import pytest
 import torch
 from lerobot_v3 import EDGES, FRAMES, KEY, SIZE, frame_image, robot_options, write_lerobot_dataset
@@ -83,6 +86,35 @@ def test_a_dataset_recorded_without_videos_imports_its_parquet_images(tmp_path):
         np.testing.assert_array_equal(episode.actions, state[index * FRAMES :][:FRAMES] + np.float32(0.01))
         assert episode.chain_visible.mean() > 0.8
     assert store.episode(1).segments[1] == Segment(4, 10, "lift the cup", "lift the cup")
+
+
+# the data file's image column rewritten by Hugging Face datasets, LeRobot's parquet writer: its Image feature,
+# the bytes embedded (datasets.table.embed_table_storage) as LeRobot's writer embeds them
+HF_REWRITE = """
+import io, sys
+import datasets, pyarrow.parquet as pq
+from datasets.table import embed_table_storage
+from PIL import Image
+path, key = sys.argv[1:]
+rows = pq.read_table(path).to_pydict()
+rows[key] = [Image.open(io.BytesIO(cell["bytes"])) for cell in rows[key]]
+features = datasets.Features({**datasets.Features.from_arrow_schema(pq.read_schema(path)), key: datasets.Image()})
+written = datasets.Dataset.from_dict(rows, features=features).with_format("arrow")
+written.map(embed_table_storage, batched=False).to_parquet(path)
+"""
+HF_PYTHON = os.environ.get("VKT_HF_DATASETS_PYTHON")
+
+
+@pytest.mark.skipif(not HF_PYTHON, reason="opt-in: VKT_HF_DATASETS_PYTHON names a Python with Hugging Face datasets")
+def test_image_columns_as_hugging_face_datasets_writes_them_import(tmp_path):
+    root = tmp_path / "panda_reach_images"
+    write_lerobot_dataset(root, videos=False)
+    data = root / "data/chunk-000/file-000.parquet"
+    subprocess.run([HF_PYTHON, "-c", HF_REWRITE, str(data), KEY], check=True)
+    assert b"huggingface" in pq.read_schema(data).metadata  # datasets' own schema: the column is its Image
+    assert import_lerobot(root, tmp_path / "out", n_points=10, **robot_options()) == 2
+    images = EpisodeStore(tmp_path / "out").episode(1).images["front"]
+    np.testing.assert_array_equal(images, [frame_image(FRAMES + t) for t in range(FRAMES)])
 
 
 def test_missing_options_and_fields_are_named(dataset, tmp_path):
