@@ -10,6 +10,7 @@ import subprocess
 
 import imageio_ffmpeg
 import numpy as np
+import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 import torch
@@ -86,6 +87,22 @@ def test_a_dataset_recorded_without_videos_imports_its_parquet_images(tmp_path):
         np.testing.assert_array_equal(episode.actions, state[index * FRAMES :][:FRAMES] + np.float32(0.01))
         assert episode.chain_visible.mean() > 0.8
     assert store.episode(1).segments[1] == Segment(4, 10, "lift the cup", "lift the cup")
+
+
+def test_an_image_column_without_images_is_named(tmp_path):
+    root = tmp_path / "broken_images"
+    write_lerobot_dataset(root, videos=False)
+    data = root / "data/chunk-000/file-000.parquet"
+    table = pq.read_table(data)
+    cells = table[KEY].to_pylist()
+    for damage, message in (
+        ({"bytes": b"not a png", "path": "frame-000003.png"}, r"of frame 3 is not an image \(cannot identify image"),
+        ({"bytes": None, "path": "/home/me/frame-000003.png"}, r"of frame 3 holds no image bytes \(got \{'bytes'"),
+    ):
+        damaged = table.set_column(table.schema.get_field_index(KEY), KEY, pa.array([*cells[:3], damage, *cells[4:]]))
+        pq.write_table(damaged, data)
+        with pytest.raises(SourceFormatError, match=rf"file-000\.parquet: observation\.images\.front {message}"):
+            import_lerobot(root, tmp_path / "out", n_points=10, **robot_options())
 
 
 # the data file's image column rewritten by Hugging Face datasets, LeRobot's parquet writer: its Image feature,

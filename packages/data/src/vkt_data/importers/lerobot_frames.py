@@ -30,7 +30,8 @@ def parquet_images(column: np.ndarray, path: Path, key: str) -> np.ndarray:
         data = cell.get("bytes") if isinstance(cell, dict) else None
         if not data:
             raise SourceFormatError(
-                f"{path}: {key} of frame {frame} holds no image bytes (got {_shown(cell)}); LeRobot embeds them"
+                f"{path}: {key} of frame {frame} holds no image bytes (got {tool_message(repr(cell), 80)}); "
+                "LeRobot embeds them"
             )
         try:
             with Image.open(io.BytesIO(data)) as image:
@@ -40,10 +41,6 @@ def parquet_images(column: np.ndarray, path: Path, key: str) -> np.ndarray:
     if len({p.shape for p in pictures}) > 1:
         raise SourceFormatError(f"{path}: {key} holds images of sizes {sorted({p.shape for p in pictures})}")
     return np.stack(pictures)
-
-
-def _shown(cell) -> str:
-    return tool_message(repr(cell), 80)
 
 
 class Videos:
