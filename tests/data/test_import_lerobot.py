@@ -188,6 +188,23 @@ def test_a_video_ffmpeg_fails_to_open_is_tried_once_more(dataset, tmp_path, monk
     assert len(warning) < len(calls[0]) + 350  # the banner cut: 300 characters of it at most
 
 
+def test_a_video_ffmpeg_stops_in_is_named_in_a_readable_line(dataset, tmp_path, monkeypatch):
+    read_frames = imageio_ffmpeg.read_frames
+
+    def stops_after_the_header(*args, **kwargs):
+        frames = read_frames(*args, **kwargs)
+        yield next(frames)  # the header; imageio-ffmpeg raises so when ffmpeg's output ends inside a frame
+        frames.close()
+        raise RuntimeError("Could not read frame 1:\n=== stderr ===\nffmpeg version n9 " + "--enable-lib " * 250)
+
+    monkeypatch.setattr(imageio_ffmpeg, "read_frames", stops_after_the_header)
+    with pytest.raises(SourceFormatError) as error:
+        import_lerobot(dataset[0], tmp_path, n_points=10, **KEYPOINT_OPTIONS)
+    mp4 = str(dataset[0] / f"videos/{KEY}/chunk-000/file-000.mp4")
+    assert str(error.value).startswith(f"{mp4}: ffmpeg stopped (Could not read frame 1: === stderr === ffmpeg")
+    assert len(str(error.value)) < len(mp4) + 330
+
+
 def test_a_broken_video_is_named_in_a_readable_line(dataset, tmp_path):
     root = tmp_path / "truncated"
     shutil.copytree(dataset[0], root)
