@@ -281,7 +281,8 @@ def test_a_vendors_long_xacro_compiles_to_a_urdf_pybullet_reads(tmp_path, capsys
     model = tmp_path / "vendor_arm.urdf.xacro"
     model.write_text(VENDOR_XACRO)
     spec = write_spec(tmp_path, name="vendor_arm", model=str(model))
-    main(["chain-check", str(spec), "--out", str(tmp_path / "check.png")])
+    picture = tmp_path / "check.png"
+    main(["chain-check", str(spec), "--out", str(picture)])
     assert float(re.match(r"gallery: (\d\.\d+);", capsys.readouterr().out)[1]) > 0.9
     assert frame_errors(load_robot_spec(spec).load_model(), load_robot_spec(spec)) < 1e-5
     compiled = standalone_urdf(model)
@@ -289,7 +290,7 @@ def test_a_vendors_long_xacro_compiles_to_a_urdf_pybullet_reads(tmp_path, capsys
     one_line = tmp_path / "one_line.urdf"  # as some exporters write a URDF: ours reads it, PyBullet cannot
     one_line.write_text(re.sub(r">\s+<", "><", compiled))
     with pytest.raises(SystemExit) as stop:
-        main(["chain-check", str(write_spec(tmp_path, name="one_line", model=str(one_line)))])
+        main(["chain-check", str(write_spec(tmp_path, name="one_line", model=str(one_line))), "--out", str(picture)])
     assert stop.value.code == 2
     assert f"vkt chain-check: PyBullet cannot load {one_line}: a line of {len(one_line.read_text())} characters" in (
         caplog.text
@@ -432,7 +433,8 @@ def test_chain_check_of_an_arm_whose_links_are_offset_counts_its_frames_on_the_r
     model = tmp_path / "ur_like.urdf"
     model.write_text(UR_LIKE_URDF)
     gallery = {"eye": [1.6, 0.6, 0.5], "target": [0.0, 0.07, 0.5]}
-    main(["chain-check", str(write_spec(tmp_path, name="ur_like", model=str(model), gallery=gallery))])
+    spec = write_spec(tmp_path, name="ur_like", model=str(model), gallery=gallery)
+    main(["chain-check", str(spec), "--out", str(tmp_path / "check.png")])
     found = re.fullmatch(r"gallery: (\d\.\d{3}); frames on the robot 6/6", capsys.readouterr().out.strip())
     assert found and 0.5 < float(found[1]) < 0.9  # the points beside the upper arm miss, the frames do not
 
