@@ -142,6 +142,11 @@ def test_missing_options_and_fields_are_named(dataset, tmp_path):
         import_lerobot(root, tmp_path / "a", cameras=robot_options()["cameras"])
     with pytest.raises(SourceFormatError, match=r"data/chunk-000/file-000\.parquet: missing key 'observation\.joints'"):
         import_lerobot(root, tmp_path / "a", state_key="observation.joints", **robot_options())
+    not_pictures = LeRobotKeypoints(edges=EDGES, columns={"observation.state": "observation.keypoints"})
+    with pytest.raises(
+        SourceFormatError, match=r"feature 'observation\.state' has dtype 'float32'; expected 'video' or"
+    ):
+        import_lerobot(root, tmp_path / "a", keypoints=not_pictures)
     broken = tmp_path / "broken"
     (broken / "meta").mkdir(parents=True)
     info = json.loads((root / "meta/info.json").read_text())

@@ -15,7 +15,7 @@ forward kinematics lives.
     calvin     Calvin split folders: episode_XXXXXXX.npz + lang_annotations/auto_lang_ann.npy   (calvin.py)
     rlbench    RLBench episode folders: low_dim_obs.pkl + <cam>_rgb/<i>.png                      (rlbench.py)
     aloha_act  ACT's episode_<n>.hdf5 (sim ALOHA, gym_aloha's MJCF cameras)                      (aloha_act.py)
-    lerobot    LeRobotDataset v3.0: parquet + mp4; the caller gives cameras or keypoints        (lerobot.py)
+    lerobot    LeRobotDataset v3.0: parquet + mp4 (or images in the parquet); cameras or keypoints (lerobot.py)
     keypoints  our annotation.json per video: 2D keypoints and edges, no robot model            (keypoints.py)
 """
 

@@ -139,9 +139,7 @@ def import_lerobot(
     kinds = {key: field(features, key, f"{info_path} features").get("dtype") for key in video_keys}
     for key, kind in kinds.items():
         if kind not in PICTURE_TYPES:
-            raise SourceFormatError(
-                f"{info_path}: feature {key!r} has dtype {kind!r}; expected one of {PICTURE_TYPES} (pictures)"
-            )
+            raise SourceFormatError(f"{info_path}: feature {key!r} has dtype {kind!r}; expected 'video' or 'image'")
     episodes = read_episodes(root)
     tasks = read_tasks(root)
     spec = load_robot_spec(robot) if cameras is not None else None
