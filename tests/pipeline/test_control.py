@@ -4,6 +4,7 @@ are named."""
 from __future__ import annotations
 
 import json
+import re
 import sys
 from pathlib import Path
 
@@ -11,6 +12,7 @@ import imageio.v2 as imageio
 import pytest
 
 from vkt_envs.seeds import EVALUATION
+from vkt_pipeline.cli import main
 from vkt_pipeline.control import control_params, load_control, run_control, summary_lines
 from vkt_pipeline.params import ParamsError
 from vkt_pipeline.profiles import load_params
@@ -52,6 +54,36 @@ def test_bad_control_settings_are_named(tmp_path):
         load_control("metaworld", controls)
     with pytest.raises(FileNotFoundError, match=r"missing\.yaml"):
         load_control("metaworld", tmp_path / "missing.yaml")
+
+
+KUKA = "kuka: {task: cup_into_blue_box, demos: 150, episodes: 20, pretrain_steps: 30, head_steps: 10, target: 0.7}"
+
+
+@pytest.mark.parametrize(
+    "edit, message",
+    [
+        (("demos: 150", "demos: 0"), r"controls\.yaml:kuka\.demos: expected a positive integer, got 0$"),
+        (("target: 0.7", "target: 1.5"), r"kuka\.target: expected a success rate in \[0, 1\], got 1\.5$"),
+        (("head_steps: 10", "head_steps: '10'"), r"kuka\.head_steps: expected a positive integer, got '10'$"),
+        (("demos: 150, ", "demos: [150, "), r"controls\.yaml: not valid YAML at line 1, column \d+: "),
+    ],
+)
+def test_a_bad_controls_file_is_named_by_the_key_it_holds(tmp_path, edit, message):
+    controls = tmp_path / "controls.yaml"
+    controls.write_text(KUKA.replace(*edit) + "\n")
+    with pytest.raises(ParamsError, match=message):
+        load_control("kuka", controls)
+
+
+def test_vkt_control_answers_a_bad_controls_file_with_one_line(tmp_path, caplog):
+    controls = tmp_path / "controls.yaml"
+    controls.write_text(KUKA.replace("demos: 150", "demos: 0") + "\n")
+    out = str(tmp_path / "work")
+    with pytest.raises(SystemExit) as end:
+        main(["--params", str(ROOT / "params.yaml"), "control", "kuka", "--controls", str(controls), "--out", out])
+    assert end.value.code == 2
+    [line] = [r.getMessage() for r in caplog.records if r.levelname == "ERROR"]
+    assert re.fullmatch(r"vkt control: \S*controls\.yaml:kuka\.demos: expected a positive integer, got 0", line), line
 
 
 def test_a_control_of_an_environment_params_lack_is_refused():

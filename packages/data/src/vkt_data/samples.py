@@ -54,7 +54,7 @@ class SampleConfig:
     n_points: int = 50
 
     def __post_init__(self) -> None:
-        for name in ("horizon", "stride", "image_size"):
+        for name in ("horizon", "stride", "image_size", "n_points"):
             if getattr(self, name) < 1:
                 raise ValueError(f"SampleConfig.{name} must be at least 1, got {getattr(self, name)}")
         if self.targets not in TARGETS:

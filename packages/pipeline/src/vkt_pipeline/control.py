@@ -65,16 +65,35 @@ class ControlParams:
             raise ParamsError(f"{path}.{missing[0]}: a value is required")
         if raw.get("protocol", "episodes") not in ("episodes", "environment"):
             raise ParamsError(f"{path}.protocol: expected 'episodes' or 'environment', got {raw['protocol']!r}")
+        for name in COUNTS:
+            value = raw.get(name)
+            if name in raw and not (name in OPTIONAL and value is None) and not _positive_integer(value):
+                expected = "a positive integer" + (" or null" if name in OPTIONAL else "")
+                raise ParamsError(f"{path}.{name}: expected {expected}, got {value!r}")
+        target = raw["target"]
+        if not (isinstance(target, int | float) and not isinstance(target, bool) and 0 <= target <= 1):
+            raise ParamsError(f"{path}.target: expected a success rate in [0, 1], got {target!r}")
         return cls(**raw)
 
 
 REQUIRED = ("task", "demos", "episodes", "pretrain_steps", "head_steps", "target")
+COUNTS = ("demos", "episodes", "pretrain_steps", "head_steps", "max_steps", "batch_size")
+OPTIONAL = ("max_steps", "batch_size")  # null: params.yaml's
+
+
+def _positive_integer(value) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and value > 0
 
 
 def load_control(env: str, controls: Path = CONTROLS) -> ControlParams:
     if not controls.is_file():
         raise FileNotFoundError(f"{controls} not found: it holds every environment's control settings")
-    raw = yaml.safe_load(controls.read_text()) or {}
+    try:
+        raw = yaml.safe_load(controls.read_text()) or {}
+    except yaml.YAMLError as err:
+        mark = getattr(err, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        raise ParamsError(f"{controls}: not valid YAML{where}: {getattr(err, 'problem', None) or err}") from err
     if env not in raw:
         raise ValueError(f"no control for environment {env!r} in {controls} (it has {sorted(raw)})")
     return ControlParams.parse(raw[env], f"{controls}:{env}")

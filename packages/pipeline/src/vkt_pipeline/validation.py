@@ -14,6 +14,8 @@ import typing
 from dataclasses import fields, is_dataclass
 from typing import Any
 
+import yaml
+
 if typing.TYPE_CHECKING:
     from vkt_train.config import TrainConfig
 
@@ -55,6 +57,7 @@ def known_fields(cls, raw: Any, path: str, required: tuple[str, ...] = ()) -> di
 
 
 # --- types: every value against the annotation of the dataclass field it sets -----------------------------------
+FLOAT32_MAX = 3.4028234663852886e38
 _NUMBER_STRING = re.compile(r"\s*([+-]?(?:\d+\.?\d*|\.\d+))([eE][+-]?\d+)?\s*")
 
 
@@ -106,22 +109,31 @@ def _conforms(value: Any, annotation: Any) -> bool:
         return isinstance(value, bool)
     if annotation is int:
         return isinstance(value, int) and not isinstance(value, bool)
-    if annotation is float:  # an integer is a number too; NaN and infinity are no setting
-        return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+    if annotation is float:  # an integer is a number too; NaN, infinity and what float32 cannot hold are no setting
+        return isinstance(value, int | float) and not isinstance(value, bool) and _float32(value)
     if annotation is str:
         return isinstance(value, str)
     return True  # an annotation this check does not know: the dataclass's own validation decides
 
 
+def _float32(value: int | float) -> bool:
+    """Whether a number is finite in float32, as the models and optimizers compute with it."""
+    return math.isfinite(value) and abs(value) <= FLOAT32_MAX
+
+
 def _hint(value: Any) -> str:
-    """Why a value YAML read as a string may look like a number to its author."""
+    """Why a value YAML read as a string may look like a number to its author, or why a number is none."""
+    if isinstance(value, float) and not _float32(value):
+        return f" (not finite in float32, whose largest is {FLOAT32_MAX:.4g})"
     match = _NUMBER_STRING.fullmatch(value) if isinstance(value, str) else None
     if match is None:
         return ""
-    mantissa, exponent = match.groups()
-    if exponent and "." not in mantissa:
-        return f" (YAML reads {value.strip()} as a string: write {mantissa}.0{exponent})"
-    return " (a string: write the number without quotes)"
+    if not isinstance(yaml.safe_load(value), str):  # a number once unquoted
+        return " (a string: write the number without quotes)"
+    mantissa, exponent = match.groups()  # YAML 1.1 floats need a point and a signed exponent
+    mantissa = mantissa if "." in mantissa else f"{mantissa}.0"
+    sign = "" if exponent[1] in "+-" else "+"
+    return f" (YAML reads {value.strip()} as a string: write {mantissa}{exponent[0]}{sign}{exponent[1:]})"
 
 
 def check_value(value: Any, annotation: Any, path: str) -> None:
