@@ -349,8 +349,18 @@ def main(argv: list[str] | None = None) -> None:
     # the run met (a missing, unreadable or full file: OSError; a diverged training: FloatingPointError): one line
     # naming the command, no traceback. Anything else (KeyError, TypeError, ...) is a bug: its traceback shows.
     except (ValueError, OSError, FloatingPointError) as err:
-        logging.getLogger("vkt").error("vkt %s: %s", args.command, " ".join(str(err).split()) or type(err).__name__)
+        logging.getLogger("vkt").error("vkt %s: %s", args.command, " ".join(_message(err).split()))
         sys.exit(2)
+
+
+def _message(err: Exception) -> str:
+    """What went wrong, in words: a folder the command makes or writes in that is a file is named as such (not
+    "[Errno 17] File exists", "[Errno 20] Not a directory")."""
+    if isinstance(err, FileExistsError | NotADirectoryError) and err.filename is not None:
+        found = next((p for p in (Path(err.filename), *Path(err.filename).parents) if p.is_file()), None)
+        if found is not None:
+            return f"expected a folder, found a file: {found}"
+    return str(err) or type(err).__name__
 
 
 if __name__ == "__main__":

@@ -32,8 +32,8 @@ POLICY_FILE = "policy.json"
 def backbone_checkpoint(run: Path, step: int | None = None) -> Path:
     checkpoint = latest_checkpoint(run) if step is None else run / "checkpoints" / f"step_{step:06d}"
     if checkpoint is None or not checkpoint.is_dir():
-        which = "any checkpoint" if step is None else f"a checkpoint at step {step} (list it in keep_steps)"
-        raise FileNotFoundError(f"pretraining run {run} has no {which}; run its pretrain stage first")
+        which = "no checkpoint" if step is None else f"no checkpoint at step {step} (list it in keep_steps)"
+        raise FileNotFoundError(f"pretraining run {run} has {which}; run its pretrain stage first")
     return checkpoint
 
 

@@ -22,7 +22,7 @@ from pathlib import Path
 
 from vkt_envs.evaluation import check_limits, episode_journal, read_record, shared_workers, write_json
 from vkt_envs.registry import EnvFactory, environment
-from vkt_envs.seeds import EVALUATION, evaluation_seed
+from vkt_envs.seeds import DEMONSTRATION, EVALUATION, evaluation_seed
 from vkt_pipeline.device import run_device
 from vkt_pipeline.params import Params
 from vkt_pipeline.persistence import PersistentOutput
@@ -185,21 +185,29 @@ def evaluate_adhoc(
 ) -> dict:
     """`vkt eval`: any policy (a name of params.yaml or a policy folder) on seeds of your choosing, outside DVC;
     the default seeds are evaluation seeds far from those the pipeline's evaluate stage uses (seeds outside the
-    evaluation range are run too, with a warning: demonstrations may have been recorded on them)."""
+    evaluation range are run too, with a warning saying whether demonstrations may have been recorded on them)."""
     run_device(params)
-    if not EVALUATION.start <= start_seed < EVALUATION.stop:
-        log.warning("vkt eval: seed %d is no evaluation seed (vkt_envs.seeds); demonstrations may use it", start_seed)
+    if start_seed < DEMONSTRATION.stop:
+        log.warning("vkt eval: seed %d is a demonstration seed (vkt_envs.seeds): the policy may have been shown "
+                    "its layout", start_seed)  # fmt: skip
+    elif start_seed >= EVALUATION.stop:
+        log.warning("vkt eval: seed %d lies beyond the evaluation seeds [%d, %d) (vkt_envs.seeds): no demonstration "
+                    "used it, nor does the evaluate stage", start_seed, EVALUATION.start, EVALUATION.stop)  # fmt: skip
     folder = Path(policy) if Path(policy, POLICY_FILE).is_file() else policy_dir(policy)
     if not (folder / POLICY_FILE).is_file():
         raise FileNotFoundError(f"no policy {policy!r}: neither a policy folder nor a built policy of params.yaml")
-    if env is None:
-        env = json.loads((folder / POLICY_FILE).read_text())["env"]
+    fitted = json.loads((folder / POLICY_FILE).read_text())["env"]
+    env = fitted if env is None else env
     named = folder
     folder, *others = replicate_folders(named)
     if others:
         log.info("vkt eval: %s holds %d replicates; evaluating the first, %s", policy, 1 + len(others), folder)
     if env not in params.environments:
         raise ValueError(f"unknown environment {env!r}; params.yaml has {sorted(params.environments)}")
+    own = params.environments.get(fitted)
+    if env != fitted and (own is None or own.env != params.environments[env].env):  # another simulator's actions
+        raise ValueError(f"policy {policy} was fitted for environment {fitted!r}, not {env!r}: it acts in "
+                         f"{fitted}'s action space (--env {fitted}, or one of the same simulator)")  # fmt: skip
     result = run_protocol(params, env, folder, episodes, start_seed, workers, tasks, max_steps)
     record = {"policy": str(named), "env": env, "start_seed": start_seed, "git": git_revision(), **result}
     if out is not None:
