@@ -120,6 +120,16 @@ def test_malformed_input_is_refused_in_one_line_naming_file_and_field(repo, lero
     )
 
 
+def test_an_option_of_the_wrong_form_is_named_with_the_form_expected(repo, lerobot, caplog):
+    options = [f"--option={key}={json.dumps(value)}" for key, value in plain_options().items() if key != "joint_map"]
+    with pytest.raises(SystemExit) as exit_:  # was: an AttributeError in lerobot.py, a list has no items()
+        main(["import", "lerobot", str(lerobot), "x", *options, "--option", "joint_map=[0, 1, 2]"])
+    [line] = [r.getMessage() for r in caplog.records if r.levelname == "ERROR"]
+    assert exit_.value.code == 2 and line == (
+        "vkt import: params imports.x.joint_map: expected a mapping of strings to integers or null, got [0, 1, 2]"
+    )
+
+
 @pytest.mark.parametrize(
     ("change", "message"),
     [

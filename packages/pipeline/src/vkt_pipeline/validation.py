@@ -11,6 +11,7 @@ import math
 import re
 import types
 import typing
+from collections.abc import Mapping
 from dataclasses import fields, is_dataclass
 from typing import Any
 
@@ -76,6 +77,8 @@ def _describe(annotation: Any) -> str:
         return f"a list of {len(args)} {_plural(args[0])}" if len(set(args)) == 1 else "a list"
     if list in (origin, annotation):
         return "a list"
+    if origin in (dict, Mapping) and args:
+        return f"a mapping of {_plural(args[0])} to {_plural(args[1])}"
     if dict in (origin, annotation) or is_dataclass(annotation):
         return "a mapping"
     return {bool: "true or false", int: "an integer", float: "a number", str: "a string"}.get(annotation, "a value")
@@ -103,6 +106,9 @@ def _conforms(value: Any, annotation: Any) -> bool:
         return len(value) == len(args) and all(_conforms(v, a) for v, a in zip(value, args, strict=True))
     if list in (origin, annotation):
         return isinstance(value, list)
+    if origin in (dict, Mapping) and args:
+        items = value.items() if isinstance(value, dict) else None
+        return items is not None and all(_conforms(k, args[0]) and _conforms(v, args[1]) for k, v in items)
     if dict in (origin, annotation) or is_dataclass(annotation):
         return isinstance(value, dict)
     if annotation is bool:
