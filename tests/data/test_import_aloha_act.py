@@ -118,3 +118,12 @@ def test_a_real_robot_recording_names_its_cameras_and_what_it_needs(tmp_path):
     assert (
         "lerobot format's cameras option, each camera's intrinsics and world_to_camera from your calibration" in message
     )
+
+
+def test_an_episode_file_that_is_not_hdf5_is_named(tmp_path):
+    folder = tmp_path / "act"
+    folder.mkdir()
+    (folder / "episode_1.hdf5").write_text("qpos,action\n0,0\n")  # a CSV under ACT's name
+    with pytest.raises(SourceFormatError, match=r"episode_1\.hdf5: not a readable ACT episode \(HDF5\): Unable to"):
+        import_aloha_act(folder, tmp_path / "out")
+    assert not (tmp_path / "out").exists() or not any((tmp_path / "out").glob("episode_*"))

@@ -116,6 +116,18 @@ def test_a_missing_key_names_the_file_and_the_key(tmp_path):
         import_calvin(split, tmp_path / "out")
 
 
+def test_a_truncated_frame_names_its_file(tmp_path):
+    split = tmp_path / "validation"
+    (split / "lang_annotations").mkdir(parents=True)
+    language = {"info": {"indx": [(0, 0)]}, "language": {"ann": ["lift the block"], "task": ["lift"]}}
+    np.save(split / "lang_annotations" / "auto_lang_ann.npy", language, allow_pickle=True)
+    frame = split / "episode_0000000.npz"
+    np.savez(frame, rgb_static=np.zeros((SIZE, SIZE, 3), np.uint8), actions=np.zeros(7), robot_obs=np.zeros(15))
+    frame.write_bytes(frame.read_bytes()[:1000])  # a download cut short
+    with pytest.raises(SourceFormatError, match=rf"^{frame}: not a readable Calvin frame \(npz\): File is not a zip"):
+        import_calvin(split, tmp_path / "out")
+
+
 def test_the_recorded_hydra_config_overrides_camera_and_base(tmp_path):
     (tmp_path / ".hydra").mkdir()
     (tmp_path / ".hydra" / "merged_config.yaml").write_text(

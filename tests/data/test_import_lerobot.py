@@ -221,3 +221,11 @@ def test_a_broken_video_is_named_in_a_readable_line(dataset, tmp_path):
     assert message.startswith(f"{mp4}: ffmpeg cannot open it (Could not load meta information: ")
     assert message.endswith("Error opening input files: Invalid data found when processing input), 2 times")
     assert "\n" not in message and len(message) < 2 * len(str(mp4)) + 350  # ffmpeg's banner: some 2,900 characters
+
+
+def test_a_truncated_info_json_is_named(dataset, tmp_path):
+    broken = tmp_path / "broken"
+    (broken / "meta").mkdir(parents=True)
+    (broken / "meta/info.json").write_text((dataset[0] / "meta/info.json").read_text()[:40])
+    with pytest.raises(SourceFormatError, match=rf"^{broken}/meta/info\.json: not a readable LeRobot info\.json "):
+        import_lerobot(broken, tmp_path / "out", **robot_options())

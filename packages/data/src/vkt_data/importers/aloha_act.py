@@ -36,6 +36,7 @@ from vkt_data.importers.common import (
     check_shape,
     field,
     joint_matrix,
+    reading,
     render_episode_chain,
     write_episodes,
 )
@@ -95,7 +96,7 @@ def import_aloha_act(
 
     def load(i: int) -> Episode:
         path = files[i]
-        with h5py.File(path, "r") as f:
+        with reading(path, "ACT episode (HDF5)"), h5py.File(path, "r") as f:
             qpos = check_shape(field(f, "observations/qpos", path)[()], (None, 14), path, "observations/qpos")
             steps = len(qpos)
             action = check_shape(field(f, "action", path)[()], (steps, 14), path, "action")

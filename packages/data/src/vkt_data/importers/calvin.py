@@ -48,6 +48,7 @@ from vkt_data.importers.common import (
     check_shape,
     field,
     joint_matrix,
+    reading,
     render_episode_chain,
     require_file,
     write_episodes,
@@ -163,10 +164,8 @@ def calvin_config(config: CalvinConfig | Mapping | None) -> CalvinConfig:
 def read_language(path: Path) -> tuple[list[tuple[int, int]], list[str], list[str]]:
     """The annotated windows (start, end), their instructions and task names."""
     require_file(path, "Calvin language annotations")
-    try:
+    with reading(path, "pickled annotation dict"):
         data = np.load(path, allow_pickle=True).item()
-    except (ValueError, OSError) as err:
-        raise SourceFormatError(f"{path}: not a pickled annotation dict: {err}") from err
     info, language = field(data, "info", path), field(data, "language", path)
     windows = [(int(a), int(b)) for a, b in check_shape(field(info, "indx", path), (None, 2), path, "info.indx")]
     annotations = [str(a) for a in field(language, "ann", path)]
@@ -184,7 +183,7 @@ def read_language(path: Path) -> tuple[list[tuple[int, int]], list[str], list[st
 
 def read_frame(path: Path, camera: CalvinStaticCamera) -> dict[str, np.ndarray]:
     require_file(path, "Calvin frame")
-    with np.load(path) as frame:
+    with reading(path, "Calvin frame (npz)"), np.load(path) as frame:
         return {
             "rgb_static": check_shape(
                 field(frame, "rgb_static", path), (camera.height, camera.width, 3), path, "rgb_static"

@@ -12,7 +12,10 @@ from __future__ import annotations
 
 import json
 import logging
-from collections.abc import Callable, Mapping, Sequence
+import pickle
+import zipfile
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -48,6 +51,18 @@ def require_file(path: Path, what: str) -> Path:
     if not Path(path).is_file():
         raise FileNotFoundError(f"{what} not found: {path}")
     return Path(path)
+
+
+@contextmanager
+def reading(path: Path, what: str) -> Iterator[None]:
+    """A library's error while reading `path` (a truncated archive, a file of another format, broken JSON) as a
+    SourceFormatError naming the file and what it should be; a missing file stays a FileNotFoundError."""
+    try:
+        yield
+    except (SourceFormatError, FileNotFoundError):
+        raise
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, pickle.UnpicklingError) as err:
+        raise SourceFormatError(f"{path}: not a readable {what}: {err}") from err
 
 
 def field(container: Any, key: str, source: Path | str) -> Any:

@@ -48,6 +48,7 @@ from vkt_data.importers.common import (
     SourceFormatError,
     field,
     joint_matrix,
+    reading,
     render_episode_chain,
     require_file,
     write_episodes,
@@ -199,7 +200,8 @@ def import_lerobot(
 # --- metadata ---------------------------------------------------------------------------------------------------
 def read_info(root: Path) -> tuple[dict, Path]:
     path = require_file(root / "meta" / "info.json", "LeRobot info.json")
-    info = json.loads(path.read_text())
+    with reading(path, "LeRobot info.json (JSON)"):
+        info = json.loads(path.read_text())
     version = str(info.get("codebase_version", ""))
     if not version.startswith("v3"):
         raise SourceFormatError(f"{path}: codebase_version is {version!r}; this importer reads LeRobotDataset v3.0")
