@@ -67,6 +67,16 @@ def test_non_positive_focal_length_and_bad_extrinsics():
         Camera.from_opencv(K, np.eye(3), np.zeros(3), 20, 20).project(torch.zeros(4, 2))
 
 
+def test_a_non_finite_camera_entry_is_named_by_row_and_column():
+    K = np.array([[100.0, 0, 10], [0, 100, np.nan], [0, 0, 1]])
+    with pytest.raises(ValueError, match=r"^camera 'front': intrinsics must be finite, got nan at row 1, column 2$"):
+        Camera.from_opencv(K, np.eye(3), np.zeros(3), 20, 20, name="front")
+    with pytest.raises(ValueError, match=r"^camera: world_to_camera must be finite, got inf at row 0, column 3$"):
+        Camera.from_opencv(np.nan_to_num(K), np.eye(3), [np.inf, 0, 0], 20, 20)
+    with pytest.raises(ValueError, match=r"intrinsics must be a finite 3x3 matrix, got shape \(2, 3\)"):
+        Camera(K[:2], np.eye(4), 20, 20)
+
+
 def test_sampling_arguments():
     start = end = torch.zeros(2, 3)
     with pytest.raises(ValueError, match="exactly one of n_points"):

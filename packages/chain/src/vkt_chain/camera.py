@@ -32,6 +32,16 @@ class Projection:
         return ~(self.behind | self.outside)
 
 
+def _finite_matrix(matrix: np.ndarray, size: int, what: str) -> None:
+    """`matrix` is size x size and finite, or an error naming the first entry that is not (row, column)."""
+    if matrix.shape != (size, size):
+        raise ValueError(f"{what} must be a finite {size}x{size} matrix, got shape {matrix.shape}")
+    bad = np.argwhere(~np.isfinite(matrix))
+    if len(bad):
+        row, col = bad[0]
+        raise ValueError(f"{what} must be finite, got {matrix[row, col]} at row {row}, column {col}")
+
+
 @dataclass(frozen=True, eq=False)
 class Camera:
     """Intrinsics K (3x3), world-to-camera extrinsics (4x4, OpenCV axes) and image size in pixels."""
@@ -46,12 +56,10 @@ class Camera:
         K = np.asarray(self.intrinsics, dtype=np.float64)
         E = np.asarray(self.world_to_camera, dtype=np.float64)
         label = f"camera {self.name!r}" if self.name else "camera"
-        if K.shape != (3, 3) or not np.all(np.isfinite(K)):
-            raise ValueError(f"{label}: intrinsics must be a finite 3x3 matrix, got shape {K.shape}")
+        _finite_matrix(K, 3, f"{label}: intrinsics")
         if K[0, 0] <= 0 or K[1, 1] <= 0:
             raise ValueError(f"{label}: focal lengths must be positive, got fx={K[0, 0]}, fy={K[1, 1]}")
-        if E.shape != (4, 4) or not np.all(np.isfinite(E)):
-            raise ValueError(f"{label}: world_to_camera must be a finite 4x4 matrix, got shape {E.shape}")
+        _finite_matrix(E, 4, f"{label}: world_to_camera")
         R = E[:3, :3]
         if not np.allclose(R @ R.T, np.eye(3), atol=1e-5) or np.linalg.det(R) < 0:
             raise ValueError(f"{label}: world_to_camera[:3, :3] must be a rotation matrix")
