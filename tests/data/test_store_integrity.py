@@ -46,6 +46,16 @@ def test_non_finite_chains_are_refused_at_visible_points_only(episodes):
     assert np.isnan(masked.chains[step, camera, point]).all()
 
 
+def test_cameras_of_two_sizes_are_refused_naming_both(episodes, tmp_path):
+    episode = episodes[0]
+    first, other = episode.camera_names[:2]
+    (_, h, w, _), half = episode.images[first].shape, episode.images[other][:, ::2, ::2]
+    message = rf"synthetic/reach: camera '{other}' has {w // 2}x{h // 2}-pixel images, camera '{first}' {w}x{h}: "
+    with pytest.raises(ValueError, match=message):  # was: written, then a numpy shape error at sampling
+        write_episode(tmp_path, 0, replace(episode, images={**episode.images, other: half}))
+    assert not list(tmp_path.iterdir())
+
+
 def _damage(path, offset: int, length: int) -> None:
     with open(path, "r+b") as f:
         f.seek(offset)

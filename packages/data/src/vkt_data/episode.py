@@ -63,6 +63,14 @@ class Episode:
                 raise ValueError(
                     f"episode images[{camera!r}] must be (S, H, W, 3) uint8, got {image.shape} {image.dtype}"
                 )
+        first, *others = self.camera_names
+        for camera in others:  # one image size per episode: a sample stacks its views
+            if self.images[camera].shape[1:3] != self.images[first].shape[1:3]:
+                (h, w), (h0, w0) = self.images[camera].shape[1:3], self.images[first].shape[1:3]
+                raise ValueError(
+                    f"episode of {self.env}/{self.task}: camera {camera!r} has {w}x{h}-pixel images, camera "
+                    f"{first!r} {w0}x{h0}: all cameras of an episode share one image size"
+                )
         for segment in self.segments:
             if not 0 <= segment.start < segment.end <= S:
                 raise ValueError(f"segment [{segment.start}, {segment.end}) lies outside the episode's {S} steps")
