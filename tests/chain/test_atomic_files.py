@@ -3,13 +3,16 @@ the target's own folder; a write that raises leaves the old target as it was and
 
 from __future__ import annotations
 
+import errno
 import os
 import stat
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
 
-from vkt_chain.atomic_files import atomic_path, atomic_write
+from vkt_chain.atomic_files import NoSpaceError, atomic_path, atomic_write
 
 
 def test_the_content_lands_from_a_temporary_file_beside_the_target(tmp_path):
@@ -73,3 +76,42 @@ def test_the_target_gets_the_permissions_open_gives(tmp_path):
     finally:
         os.umask(umask)
     assert stat.S_IMODE((tmp_path / "shared.txt").stat().st_mode) == 0o644
+
+
+def test_a_full_disk_is_named_with_the_file_and_its_size_so_far(tmp_path):
+    target = tmp_path / "record.json"
+    with pytest.raises(NoSpaceError) as raised, atomic_write(target) as f:
+        f.write("x" * 100)
+        f.flush()
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))  # what a write on a full file system raises
+    message = f"cannot write {target}: No space left on device; 100 bytes written when it failed, none kept"
+    assert str(raised.value) == message
+    assert list(tmp_path.iterdir()) == []
+
+
+WRITER = """
+import resource, sys
+from vkt_chain.atomic_files import atomic_bytes, atomic_path
+resource.setrlimit(resource.RLIMIT_FSIZE, (4096, resource.getrlimit(resource.RLIMIT_FSIZE)[1]))
+if sys.argv[1] == "bytes":
+    atomic_bytes(sys.argv[2], b"x" * 10000)
+else:  # a library that writes up to the limit and then raises naming no cause (torch.save)
+    with atomic_path(sys.argv[2]) as tmp, open(tmp, "wb") as f:
+        try:
+            f.write(b"x" * 10000)
+        except OSError:
+            raise RuntimeError("unexpected pos 576 vs 534") from None
+"""
+
+
+@pytest.mark.parametrize(
+    ("how", "size"), [("bytes", "it needs 10000 bytes"), ("library", "4096 bytes written when it failed")]
+)
+def test_the_file_size_limit_is_named_with_the_space_needed_or_taken(tmp_path, how, size):
+    target = tmp_path / "episode.h5"
+    done = subprocess.run([sys.executable, "-c", WRITER, how, str(target)], capture_output=True, text=True)
+    assert done.returncode == 1 and done.stderr.strip().splitlines()[-1] == (
+        f"vkt_chain.atomic_files.NoSpaceError: cannot write {target}: File too large (the file size limit, ulimit -f, "
+        f"is 4096 bytes); {size}, none kept"
+    ), done.stderr  # Python ignores SIGXFSZ: the write fails instead of killing the process
+    assert list(tmp_path.iterdir()) == []

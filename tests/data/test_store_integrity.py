@@ -4,7 +4,10 @@ folder (a resume with other image sizes or point counts is refused)."""
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from dataclasses import replace
+from pathlib import Path
 
 import h5py
 import numpy as np
@@ -54,6 +57,32 @@ def test_cameras_of_two_sizes_are_refused_naming_both(episodes, tmp_path):
     with pytest.raises(ValueError, match=message):  # was: written, then a numpy shape error at sampling
         write_episode(tmp_path, 0, replace(episode, images={**episode.images, other: half}))
     assert not list(tmp_path.iterdir())
+
+
+WRITER = """
+import resource, sys
+sys.path.insert(0, sys.argv[1])
+from conftest import synthetic_episode
+from vkt_data.store import write_episode
+episode = synthetic_episode()
+resource.setrlimit(resource.RLIMIT_FSIZE, (8192, resource.getrlimit(resource.RLIMIT_FSIZE)[1]))
+write_episode(sys.argv[2], 0, episode)
+"""
+
+
+def test_an_episode_that_does_not_fit_is_named_and_hdf5_closes_cleanly(tmp_path):
+    tests = str(Path(__file__).parents[1])
+    done = subprocess.run([sys.executable, "-c", WRITER, tests, str(tmp_path)], capture_output=True, text=True)
+    assert done.returncode == 1 and "Exception ignored" not in done.stderr, done.stderr  # was: a crash, rc -11
+    assert (
+        done.stderr.strip()
+        .splitlines()[-1]
+        .startswith(
+            f"vkt_chain.atomic_files.NoSpaceError: cannot write {tmp_path}/episode_000000.h5: File too large (the file "
+            "size limit, ulimit -f, is 8192 bytes); it needs "
+        )
+    ), done.stderr
+    assert list(tmp_path.iterdir()) == []
 
 
 def _damage(path, offset: int, length: int) -> None:

@@ -24,6 +24,7 @@ reaches the limit all the same gets a `TooManyOpenFiles` naming `ulimit -n`, not
 from __future__ import annotations
 
 import errno
+import io
 import json
 import os
 import re
@@ -35,7 +36,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from vkt_chain.atomic_files import atomic_path
+from vkt_chain.atomic_files import atomic_bytes
 from vkt_data.episode import Episode, Segment
 
 SCHEMA_VERSION = 1
@@ -293,7 +294,7 @@ def _folder_layout(root: Path, skip: Path) -> tuple[Path, dict] | None:
 
 
 def write_episode(root: str | Path, index: int, episode: Episode, compression: int = 4) -> Path:
-    """Write `episode` as `root/episode_<index>.h5`, atomically."""
+    """Write `episode` as `root/episode_<index>.h5`, atomically (built in memory, then written whole)."""
     root = Path(root)
     root.mkdir(parents=True, exist_ok=True)
     path = root / f"episode_{index:06d}.h5"
@@ -302,7 +303,8 @@ def write_episode(root: str | Path, index: int, episode: Episode, compression: i
         shapes = {f"images/{c}": episode.images[c].shape for c in episode.camera_names}
         shapes |= {name: np.shape(getattr(episode, name)) for name in ("chains", "actions")}
         _same_layout(path, _layout(episode.camera_names, shapes), *folder)
-    with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
+    buffer = io.BytesIO()  # HDF5 never writes to the disk itself: it cannot close a file whose writes failed
+    with h5py.File(buffer, "w") as f:
         f.attrs.update(
             schema_version=SCHEMA_VERSION,
             env=episode.env,
@@ -328,7 +330,7 @@ def write_episode(root: str | Path, index: int, episode: Episode, compression: i
             data = np.asarray(getattr(episode, name))
             chunked = data.size > 0  # an empty array cannot be chunked, and so carries no checksum
             f.create_dataset(name, data=data, chunks=data.shape if chunked else None, fletcher32=chunked)
-    return path
+    return atomic_bytes(path, buffer.getbuffer())
 
 
 def finished_episodes(root: str | Path, verify: bool = False) -> int:

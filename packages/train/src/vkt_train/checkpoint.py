@@ -32,6 +32,8 @@ import numpy as np
 import torch
 from safetensors.torch import load_file, save_file
 
+from vkt_chain.atomic_files import space_error
+
 log = logging.getLogger(__name__)
 _STEP = re.compile(r"step_(\d{6,})")
 _TEMPORARY = re.compile(r"\.step_\d{6,}\..+")  # save_checkpoint's temporary and replaced folders
@@ -145,8 +147,11 @@ def save_checkpoint(run: Path, step: int, model: torch.nn.Module, optimizer, sch
             shutil.rmtree(replaced)
         else:
             tmp.rename(final)
-    except BaseException:
+    except BaseException as err:
+        full = space_error(err, final, tmp) if isinstance(err, Exception) else None
         shutil.rmtree(tmp, ignore_errors=True)
+        if full is not None:
+            raise full from err
         raise
     return final
 
