@@ -51,6 +51,7 @@ def _one_line(done: subprocess.CompletedProcess, command: str) -> str:
     return lines[0].split(f" vkt: vkt {command}: ", 1)[1]
 
 
+@pytest.mark.slow  # about 8 seconds: a process of its own
 def test_prepare_out_of_space_names_the_episode_and_leaves_no_half_file(toy):
     limit = 8192
     done = _vkt(toy, (["prepare", "toy"], limit))  # was: 14 h5py "Exception ignored" blocks, then rc 139
@@ -60,6 +61,7 @@ def test_prepare_out_of_space_names_the_episode_and_leaves_no_half_file(toy):
     assert not [p.name for p in (toy / "data" / "toy").iterdir() if p.name.startswith(".episode_")]
 
 
+@pytest.mark.slow  # about 20 seconds (once numba has cached the assignment): prepares, trains two steps
 def test_pretrain_out_of_space_names_the_checkpoint_and_leaves_no_half_folder(toy):
     limit = 1 << 20  # above the numba cache files the assignment writes, below the weights
     done = _vkt(toy, ["prepare", "toy"], (["pretrain", "vkt_toy"], limit))  # was: a SafetensorError traceback
@@ -67,4 +69,3 @@ def test_pretrain_out_of_space_names_the_checkpoint_and_leaves_no_half_folder(to
     assert message.startswith("cannot write runs/pretrain/vkt_toy/checkpoints/step_000002: File too large (the file "
                               f"size limit, ulimit -f, is {limit} bytes); "), message  # fmt: skip
     assert not list((toy / "runs" / "pretrain" / "vkt_toy" / "checkpoints").glob(".step_*"))
-
