@@ -94,6 +94,17 @@ def test_missing_keys_and_bad_shapes_are_named(videos, tmp_path):
         import_keypoints(tmp_path, tmp_path / "out")
 
 
+@pytest.mark.parametrize("mark", [[float("nan"), 20.0, 1], [30.0, float("inf"), 0], [30.0, 20.0, float("nan")]])
+def test_a_keypoint_that_is_not_finite_is_refused_naming_its_frame_and_index(videos, tmp_path, mark):
+    """JSON reads NaN and Infinity: a NaN keypoint marked visible made a collapsed chain that counted as seen."""
+    keypoints = videos[1].copy()
+    keypoints[2, 1] = mark
+    write_video(tmp_path / "clip", keypoints, None)
+    with pytest.raises(SourceFormatError, match=r"clip/annotation\.json: frames\[2\]\.keypoints\[1\] is \["):
+        import_keypoints(tmp_path, tmp_path / "out")
+    assert not list((tmp_path / "out").glob("episode_*.h5"))
+
+
 def test_written_annotation_reads_back_through_the_importer(tmp_path):
     from vkt_data.importers import write_annotation
 

@@ -105,6 +105,12 @@ def import_keypoints(source: str | Path, out_dir: str | Path, n_points: int = 10
                 for s, f in enumerate(frames)
             ]
         )  # (S, K, 3)
+        if not np.isfinite(marks).all():
+            s, k = np.argwhere(~np.isfinite(marks).all(-1))[0]
+            raise SourceFormatError(
+                f"{path}: frames[{s}].keypoints[{k}] is {marks[s, k].tolist()}: expected finite u, v and visible "
+                "(an unannotated keypoint is visible 0 with any finite u and v)"
+            )
         arrays = keypoint_chain_arrays(
             annotation["edges"], marks[:, None, :, :2], marks[:, None, :, 2] > 0.5, width, height, n_points
         )
