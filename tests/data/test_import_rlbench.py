@@ -7,6 +7,8 @@ from __future__ import annotations
 import json
 import os
 import pickle
+import re
+import shutil
 import sys
 
 import numpy as np
@@ -87,6 +89,18 @@ def test_a_second_import_resumes_and_writes_nothing(rlbench_root, imported):
     before = {p.name: p.stat().st_mtime_ns for p in out.iterdir()}
     assert import_rlbench(rlbench_root[0], out, n_points=50) == 0
     assert {p.name: p.stat().st_mtime_ns for p in out.iterdir()} == before
+
+
+def test_an_episode_folder_without_its_observations_is_named_not_skipped(rlbench_root, tmp_path):
+    """An episode whose low_dim_obs.pkl is missing was left out, and the others reported as the dataset."""
+    source = tmp_path / "rlbench"
+    shutil.copytree(rlbench_root[0], source)
+    episode = source / "reach_target" / "variation0" / "episodes" / "episode1"
+    (episode / "low_dim_obs.pkl").unlink()
+    missing = rf"{re.escape(str(episode))}: an episode folder without low_dim_obs\.pkl, its observations \(1 of 2"
+    with pytest.raises(SourceFormatError, match=missing):
+        import_rlbench(source, tmp_path / "out", n_points=50)
+    assert not list((tmp_path / "out").glob("episode_*.h5"))
 
 
 def test_missing_keys_and_foreign_classes_are_named(rlbench_root, tmp_path):

@@ -59,6 +59,7 @@ DESCRIPTIONS = "variation_descriptions.pkl"
 ARM_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
 FINGER_JOINTS = ("panda_finger_joint1", "panda_finger_joint2")
 _VARIATION = re.compile(r"variation(\d+)")
+_EPISODE = re.compile(r"episode\d+")  # RLBench's episode folders: episode0, episode1, ...
 
 
 @dataclass(frozen=True)
@@ -79,9 +80,14 @@ def import_rlbench(
     config = rlbench_config(config)
     if not root.is_dir():
         raise FileNotFoundError(f"RLBench folder not found: {root}")
-    folders = sorted((p.parent for p in root.rglob(LOW_DIM)), key=lambda p: _natural(p.relative_to(root)))
+    folders = sorted(episode_folders(root, config.cameras), key=lambda p: _natural(p.relative_to(root)))
     if not folders:
         raise FileNotFoundError(f"no {LOW_DIM} below {root}")
+    if missing := [folder for folder in folders if not (folder / LOW_DIM).is_file()]:
+        raise SourceFormatError(
+            f"{missing[0]}: an episode folder without {LOW_DIM}, its observations ({len(missing)} of "
+            f"{len(folders)} episode folders lack it); restore it, or move the folder out of {root}"
+        )
     spec = load_robot_spec(config.robot)
     chain, robot = spec.chain(), spec.load_model()
     ids = [root.name if p == root else p.relative_to(root).as_posix() for p in folders]
@@ -133,6 +139,14 @@ def import_rlbench(
         )
 
     return write_episodes(out_dir, ids, load, f"rlbench {root.name}")
+
+
+def episode_folders(root: Path, cameras: Sequence[str]) -> set[Path]:
+    """The episode folders below `root`: those holding low_dim_obs.pkl, named episode<n>, or holding a camera's
+    <cam>_rgb folder."""
+    folders = {p.parent for p in root.rglob(LOW_DIM)}
+    folders |= {p for p in root.rglob("episode*") if p.is_dir() and _EPISODE.fullmatch(p.name)}
+    return folders | {p.parent for c in cameras for p in root.rglob(f"{c}_rgb") if p.is_dir()}
 
 
 def rlbench_config(config: RLBenchConfig | Mapping | None) -> RLBenchConfig:
