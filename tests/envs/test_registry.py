@@ -9,7 +9,7 @@ import sys
 import types
 
 import pytest
-from toy_env import GoalExpert, MakeToy, StandStill, write_robot
+from toy_env import GoalExpert, MakeToy, StandStill, ToyOptions, write_robot
 
 from vkt_envs import registry
 from vkt_envs.evaluation import evaluate_tasks, run_in_workers
@@ -50,7 +50,7 @@ def toy(tmp_path, monkeypatch):
     """A registered toy environment (simulator-free), its entry in a module of its own."""
     spec = str(write_robot(tmp_path / "robot"))
     module = types.ModuleType("toy_environment")
-    module.ENVIRONMENT = Environment("toy", make_env=lambda **options: MakeToy(spec)(), make_expert=GoalExpert)
+    module.ENVIRONMENT = Environment("toy", lambda **options: MakeToy(spec)(), GoalExpert, ToyOptions)
     monkeypatch.setitem(sys.modules, "toy_environment", module)
     monkeypatch.setitem(ENVIRONMENTS, "toy", "toy_environment")
     return module

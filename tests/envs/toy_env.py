@@ -119,6 +119,11 @@ class StandStill:
 
 
 @dataclass(frozen=True)
+class ToyOptions:
+    """The toy's options: none (its robot is fixed when it is registered)."""
+
+
+@dataclass(frozen=True)
 class MakeToy:
     """A picklable factory, as the evaluator's worker processes need."""
 
@@ -134,7 +139,7 @@ def register_toy(monkeypatch, folder: Path) -> Callable[..., ToyReach]:
     spec = str(write_robot(folder))
     module = types.ModuleType("toy_registry")
     module.make_env = lambda **options: MakeToy(spec)()
-    module.ENVIRONMENT = registry.Environment("toy", make_env=module.make_env, make_expert=GoalExpert)
+    module.ENVIRONMENT = registry.Environment("toy", module.make_env, GoalExpert, ToyOptions)
     monkeypatch.setitem(sys.modules, "toy_registry", module)
     monkeypatch.setitem(registry.ENVIRONMENTS, "toy", "toy_registry")
     return module.make_env

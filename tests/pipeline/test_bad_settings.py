@@ -73,6 +73,15 @@ BAD_SETTINGS = [  # (path, YAML value, the message's pattern)
     ("environments.metaworld.eval_max_steps", "-3", r"environments\.metaworld\.eval_max_steps: expected a positive "
      r"integer or null, got -3"),
     ("environments.aloha.eval_workers", "0", r"environments\.aloha\.eval_workers: expected a positive integer or null"),
+    ("environments.aloha.options.camras", "[top]", r"environments\.aloha\.options\.camras: no such field; did you "
+     r"mean 'cameras'\?"),  # was refused only when prepare made the environment, after --fresh deleted data/aloha
+    ("environments.kuka.record_options.record_frame", "true", r"environments\.kuka\.record_options\.record_frame: "
+     r"no such field; did you mean 'record_frames'\?"),
+    ("environments.aloha.options.width", "0", r"environments\.aloha\.options\.width must be a positive integer"),
+    ("environments.aloha.env", "alhoa", r"environments\.aloha\.env: unknown environment 'alhoa'; did you mean "
+     r"'aloha'\?"),
+    ("environments.metaworld.tasks", "[push, basketball, push]", r"environments\.metaworld\.tasks: expected a list "
+     r"of distinct task names"),
     ("policies.vkt_general-aloha.data_fraction", "'0.5'", r"policies\.vkt_general-aloha\.data_fraction: expected a "
      r"number, got '0\.5'"),
 ]  # fmt: skip
@@ -141,6 +150,13 @@ def test_vkt_eval_with_no_episodes_fails_with_one_line(toy, caplog):
         main(["eval", str(toy.policy), "--episodes", "0"])  # was: `success_rate = nan`, exit status 0
     assert exit_.value.code == 2
     assert "vkt eval: episodes must be an integer of at least 1, got 0" in caplog.text
+
+
+def test_vkt_eval_refuses_a_task_named_twice(toy, caplog):
+    with caplog.at_level(logging.ERROR, logger="vkt"), pytest.raises(SystemExit) as exit_:
+        main(["eval", str(toy.policy), "--tasks", "reach", "fold", "reach"])  # was: reach's seeds counted twice
+    assert exit_.value.code == 2
+    assert "vkt eval: toy: tasks ['reach'] given more than once; name each task once" in caplog.text
 
 
 def test_a_record_never_holds_nan_or_infinity(tmp_path):

@@ -4,6 +4,7 @@ them. Packages are imported only when asked for, so naming one never loads the o
 
     from vkt_envs.registry import EnvFactory, environment
     entry = environment("calvin")                      # the Environment of vkt_envs.calvin
+    entry.config(width=200, height=200)                # its options, checked (CalvinConfig)
     results = entry.protocol(EnvFactory("calvin", {"render": False}), entry.make_expert, tasks, 10, start_seed)
 """
 
@@ -66,8 +67,9 @@ class Environment:
     """What an environment package provides, its `ENVIRONMENT`."""
 
     name: str  # its name in ENVIRONMENTS, and its environments' `Env.name`
-    make_env: Callable[..., Env]  # options (the fields of the package's config) -> an environment
+    make_env: Callable[..., Env]  # options (the fields of `config`) -> an environment
     make_expert: ExpertFactory  # an environment -> its scripted expert
+    config: type  # the dataclass of its options: params check them at load (vkt_pipeline.params)
     evaluate_protocol: EvaluateProtocol | None = None  # None: `vkt_envs.evaluation.evaluate_tasks` (per task)
     record_dataset: RecordDataset | None = None  # None: demonstrations of the expert, `recording.record_tasks`
 

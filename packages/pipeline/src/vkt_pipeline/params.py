@@ -79,6 +79,9 @@ class EnvironmentParams:
     def parse(cls, raw: Any, path: str) -> EnvironmentParams:
         raw = known_fields(cls, raw, path, ("env",))
         values = dict(raw, tasks=tuple(raw.get("tasks", ())))
+        tasks = values["tasks"]
+        require(len(set(tasks)) == len(tasks), f"{path}.tasks", "a list of distinct task names", list(tasks))
+        _environment_options(values, path)
         positive_integers(values, ("demos_per_task", "eval_runs", "eval_episodes"), path)
         positive_integers(values, ("eval_max_steps", "eval_workers"), path, optional=True)
         recordings = ("environment", "per_task")
@@ -87,6 +90,21 @@ class EnvironmentParams:
         seeds = f"an evaluation seed in [{EVALUATION.start}, {EVALUATION.stop}) (demonstrations use those below)"
         require(isinstance(start, int) and start in EVALUATION, f"{path}.eval_start_seed", seeds, start)
         return cls(**values)
+
+
+# validates params only: no stage's output depends on the imports below (tests/pipeline/test_dvc_contract.py)
+def _environment_options(values: dict, path: str) -> None:
+    """An environment's options and record_options (over them): the fields of its config class, checked by
+    building it, so a misspelt option is named at load, not when a stage that may have deleted work makes it."""
+    from vkt_envs.registry import environment
+
+    try:
+        config = environment(values["env"]).config
+    except ValueError as err:
+        raise ParamsError(f"params {path}.env: {err}") from err
+    options = values.get("options", {})
+    build(config, options, f"{path}.options")
+    build(config, {**options, **values.get("record_options", {})}, f"{path}.record_options")
 
 
 @dataclass(frozen=True)

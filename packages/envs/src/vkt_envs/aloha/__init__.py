@@ -37,4 +37,5 @@ def make_expert(env: AlohaTransferCube) -> ScriptedTransferExpert:
     return ScriptedTransferExpert(env)
 
 
-ENVIRONMENT = Environment("aloha", make_env, make_expert)  # evaluated per task (evaluate_tasks)
+# evaluated per task (evaluate_tasks)
+ENVIRONMENT = Environment("aloha", make_env, make_expert, AlohaConfig)

@@ -83,4 +83,4 @@ def evaluate_protocol(make_env, make_policy, tasks, episodes: int, start_seed: i
     }
 
 
-ENVIRONMENT = Environment("calvin", make_env, make_expert, evaluate_protocol, record_dataset)
+ENVIRONMENT = Environment("calvin", make_env, make_expert, CalvinConfig, evaluate_protocol, record_dataset)

@@ -72,4 +72,4 @@ def evaluate_protocol(make_env, make_policy, tasks, episodes: int, start_seed: i
     }
 
 
-ENVIRONMENT = Environment("kuka", make_env, make_expert, evaluate_protocol, record_dataset)
+ENVIRONMENT = Environment("kuka", make_env, make_expert, KukaConfig, evaluate_protocol, record_dataset)

@@ -42,4 +42,5 @@ def make_expert(env: MetaWorldSuite) -> MetaWorldExpert:
     return MetaWorldExpert(env)
 
 
-ENVIRONMENT = Environment("metaworld", make_env, make_expert)  # evaluated per task (evaluate_tasks)
+# evaluated per task (evaluate_tasks)
+ENVIRONMENT = Environment("metaworld", make_env, make_expert, MetaWorldConfig)

@@ -150,6 +150,8 @@ def run_protocol(
 ) -> dict:
     """The policy in `folder` under environment `env`'s protocol: `episodes` per task from `start_seed` on."""
     check_limits(episodes, max_steps, workers)
+    if twice := sorted({task for task in tasks or () if list(tasks).count(task) > 1}):
+        raise ValueError(f"{env}: tasks {twice} given more than once; name each task once (each runs the same seeds)")
     settings = params.environments[env]
     if not (folder / POLICY_FILE).is_file():
         raise FileNotFoundError(f"{folder / POLICY_FILE} not found: not a policy folder (run its fit stage first)")
