@@ -120,6 +120,38 @@ def test_malformed_input_is_refused_in_one_line_naming_file_and_field(repo, lero
     )
 
 
+def test_vkt_import_refuses_a_name_params_refuse(repo, caplog):
+    """`vkt import keypoints SRC aloha` wrote data/imported/aloha, which no params could use (a run's envs entry
+    `aloha` is the environment)."""
+    rng = np.random.default_rng(0)
+    write_annotation(repo / "videos" / "a", dataset="bridge", instruction="wipe", keypoint_names=["x", "y"],
+                     edges=[[0, 1]], images=rng.integers(0, 255, (2, 24, 32, 3), dtype=np.uint8),
+                     keypoints=rng.uniform(2, 20, (2, 2, 2)), visible=np.ones((2, 2)))  # fmt: skip
+    with caplog.at_level(logging.ERROR, logger="vkt"), pytest.raises(SystemExit) as exit_:
+        main(["import", "keypoints", "videos", "aloha"])
+    assert exit_.value.code == 2
+    assert "vkt import: params imports.aloha: expected a name that is no environment's, got 'aloha'" in caplog.text
+    assert not Path("data/imported/aloha").exists()
+
+
+def test_a_failed_import_of_a_folder_without_episodes_leaves_nothing(repo, lerobot, caplog):
+    """A failed import of an empty folder left import.json (finished: false); with --fresh it had deleted the
+    import before it, too."""
+    main(["import", "lerobot", str(lerobot), "wipes", "--option", "keypoints={edges: [[0, 1]], columns: {"
+          "observation.images.front: observation.keypoints}}"])  # fmt: skip
+    before = episodes(Path("data/imported/wipes"))
+    (repo / "empty").mkdir()
+    with caplog.at_level(logging.ERROR, logger="vkt"), pytest.raises(SystemExit) as exit_:
+        main(["import", "keypoints", "empty", "wipes", "--fresh"])
+    assert exit_.value.code == 2 and "vkt import: empty: an empty folder: nothing to import" in caplog.text
+    assert episodes(Path("data/imported/wipes")) == before  # checked before anything was deleted
+    (repo / "empty" / "notes.txt").write_text("no annotation here")
+    with pytest.raises(SystemExit) as exit_:
+        main(["import", "keypoints", "empty", "notes"])
+    assert exit_.value.code == 2 and "vkt import: no annotation.json below empty" in caplog.text
+    assert not Path("data/imported/notes").exists()
+
+
 @pytest.mark.parametrize(
     ("change", "message"),
     [

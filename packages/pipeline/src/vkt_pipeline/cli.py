@@ -89,7 +89,7 @@ def _import_dataset(args) -> None:
 def _import(args) -> None:
     import yaml
 
-    from vkt_pipeline.params import ImportParams
+    from vkt_pipeline.params import parse_import
     from vkt_pipeline.stages.imports import import_entry
 
     options = {}
@@ -98,8 +98,9 @@ def _import(args) -> None:
         if not equals or not key:
             raise ValueError(f"--option {option!r}: expected KEY=VALUE (VALUE in YAML)")
         options[key] = yaml.safe_load(value)
-    entry = ImportParams.parse({"format": args.format, "source": args.source, **options}, f"imports.{args.name}")
-    import_entry(entry, args.name, _params(args).samples.n_points, **_resuming(args))
+    params = _params(args)
+    entry = parse_import(args.name, {"format": args.format, "source": args.source, **options}, params.environments)
+    import_entry(entry, args.name, params.samples.n_points, **_resuming(args))
 
 
 def _pretrain(args) -> None:

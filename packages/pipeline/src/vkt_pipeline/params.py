@@ -262,13 +262,18 @@ def _importer_options(format: Any, options: dict, path: str) -> None:
             raise ParamsError(f"params {path}.{name}: {err}") from err
 
 
+def parse_import(name: Any, raw: Any, environments: dict) -> ImportParams:
+    """The imported dataset `name` (imports.<name>, or `vkt import`'s): a folder name, data/imported/<name>, and
+    no environment's, since a run's envs names either; then its entry."""
+    ok = isinstance(name, str) and IMPORT_NAME.fullmatch(name) is not None
+    require(ok, "imports", f"names of folders ({IMPORT_NAME.pattern})", name)
+    require(name not in environments, f"imports.{name}", "a name that is no environment's", name)
+    return ImportParams.parse(raw, f"imports.{name}")
+
+
 def _imports(raw: Any, environments: dict) -> dict[str, ImportParams]:
     require(isinstance(raw, dict), "imports", "a mapping name -> dataset", raw)
-    for name in raw:
-        ok = isinstance(name, str) and IMPORT_NAME.fullmatch(name) is not None
-        require(ok, "imports", f"names of folders ({IMPORT_NAME.pattern})", name)
-        require(name not in environments, f"imports.{name}", "a name that is no environment's", name)
-    return {name: ImportParams.parse(entry, f"imports.{name}") for name, entry in raw.items()}
+    return {name: parse_import(name, entry, environments) for name, entry in raw.items()}
 
 
 # the top level of params.yaml: any other key is refused (a misspelt `device:` must not leave the default in place)

@@ -12,11 +12,13 @@ from __future__ import annotations
 
 import json
 import logging
+import shutil
 from dataclasses import asdict
+from pathlib import Path
 
 from vkt_data.importers import import_dataset
 from vkt_data.store import finished_episodes
-from vkt_pipeline.params import IMPORT_NAME, ImportParams, Params
+from vkt_pipeline.params import ImportParams, Params
 from vkt_pipeline.persistence import PersistentOutput
 from vkt_pipeline.workspace import IMPORT_RECORD, imported_dir
 
@@ -38,14 +40,21 @@ def import_named(params: Params, name: str, fresh: bool = False, restart_if_chan
 def import_entry(
     entry: ImportParams, name: str, n_points: int, fresh: bool = False, restart_if_changed: bool = False
 ) -> int:
-    """Import `entry` into data/imported/<name>/ (resuming: see the module); returns the episodes it holds."""
-    if not IMPORT_NAME.fullmatch(name):
-        raise ValueError(f"imported dataset name {name!r}: expected a folder name ({IMPORT_NAME.pattern})")
+    """Import `entry`, named as `params.parse_import` checks, into data/imported/<name>/ (resuming: see the
+    module); returns the episodes it holds."""
+    source = Path(entry.source)
+    if not source.is_dir() or not any(source.iterdir()):  # before anything of an earlier import is deleted
+        raise FileNotFoundError(f"{source}: {'an empty folder' if source.is_dir() else 'no folder'}: nothing to import")
     out = imported_dir(name)
     wanted = import_settings(entry, n_points)
     output = PersistentOutput(out, IMPORT_RECORD, f"import {name}", "episodes", "imported")
     done = output.start_episodes(wanted, fresh, restart_if_changed, "importing")
-    import_dataset(entry.format, entry.source, out, n_points=n_points, **entry.options)
+    try:
+        import_dataset(entry.format, entry.source, out, n_points=n_points, **entry.options)
+    except BaseException:
+        if not finished_episodes(out):  # none imported: leave no folder that looks like an import begun
+            shutil.rmtree(out, ignore_errors=True)
+        raise
     output.write(wanted, finished=True)
     total = finished_episodes(out)
     log.info("import %s: %d episodes in %s (%d were already there)", name, total, out, done)
