@@ -84,6 +84,17 @@ def test_resolving_a_profile_refuses_what_it_cannot_resolve(tmp_path):
     write("nameless", {OVERRIDES: "default", "seed": 1})
     with pytest.raises(ParamsError, match=r"nameless\.yaml profile: expected the profile's own name"):
         load_params(root / "experiments" / "nameless.yaml")
+    write("mine", {OVERRIDES: "default", "profile": "smoke", "seed": 1})  # its results would be labelled smoke
+    with pytest.raises(ParamsError, match=r"mine\.yaml profile: expected the profile's own name 'mine'.*got 'smoke'"):
+        load_params(root / "experiments" / "mine.yaml")
+    write("default", {**yaml.safe_load((EXPERIMENTS / "default.yaml").read_text()), "profile": "smoke"})
+    with pytest.raises(ParamsError, match=r"default\.yaml profile: expected the profile's own name 'default'"):
+        install_profile("default", root)
+    write("default", yaml.safe_load((EXPERIMENTS / "default.yaml").read_text()))
+    (root / "params.yaml").write_text((EXPERIMENTS / "default.yaml").read_text())
+    write("outside", {OVERRIDES: "../params", "profile": "outside"})  # merged onto whatever params.yaml holds
+    with pytest.raises(ParamsError, match=r"outside\.yaml overrides: expected the name of a profile beside it in "):
+        load_params(root / "experiments" / "outside.yaml")
     write("orphan", {OVERRIDES: "defualt", "profile": "orphan"})
     with pytest.raises(FileNotFoundError, match=r"overrides 'defualt', but there is no .*defualt\.yaml"):
         load_params(root / "experiments" / "orphan.yaml")

@@ -64,16 +64,19 @@ def _sources(path: Path) -> list[tuple[Path, Any]]:
         file, raw = chain[-1]
         name = raw[OVERRIDES]
         where = f"{file} {OVERRIDES}"
-        if not isinstance(name, str) or name == "":
-            raise ParamsError(f"params {where}: expected the name of a profile beside it, got {name!r}")
+        if not isinstance(name, str) or name in ("", ".", "..") or Path(name).name != name:
+            raise ParamsError(
+                f"params {where}: expected the name of a profile beside it in {file.parent}/, got {name!r}"
+            )
         if file.name == INSTALLED:
             raise ParamsError(
                 f"{file}: DVC reads params.yaml as it is, so it cannot override a profile ({OVERRIDES}: {name}): "
                 f"`vkt profile NAME` installs a profile there complete"
             )
-        if "profile" not in raw:
+        if raw.get("profile") != file.stem:
             raise ParamsError(
-                f"params {file} profile: expected the profile's own name (else it is the overridden one's)"
+                f"params {file} profile: expected the profile's own name {file.stem!r} (its results are labelled "
+                f"with it), got {raw.get('profile')!r}"
             )
         base = file.parent / f"{name}.yaml"
         if not base.is_file():
@@ -120,6 +123,9 @@ def render_profile(name: str, root: str | Path = ".") -> str:
         raise FileNotFoundError(f"no profile {name!r}: {source} does not exist (profiles: {known})")
     chain = _sources(source)
     raw = _resolve(chain)
+    if isinstance(raw, dict) and raw.get("profile") != name:  # a complete profile: its own label too
+        label = raw.get("profile")
+        raise ParamsError(f"params {source} profile: expected the profile's own name {name!r}, got {label!r}")
     Params.parse(raw, str(source))
     files = [str(p.relative_to(root)) for p, _ in chain]
     how = f"{files[0]}, copied verbatim" if len(files) == 1 else f"{files[0]} merged onto {' onto '.join(files[1:])}"
