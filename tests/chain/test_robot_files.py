@@ -319,6 +319,17 @@ def test_chain_check_flags_a_spec_with_a_wrong_extra_frame(tmp_path, capsys):
     assert picture.is_file()
 
 
+def test_chain_check_refuses_a_picture_name_that_is_not_png(tmp_path, caplog, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit) as stop:  # was: PNG bytes written into x.txt
+        main(["chain-check", "panda", "--out", "x.txt"])
+    assert stop.value.code == 2
+    assert "vkt chain-check: x.txt: a picture is written as PNG, so its name must end in .png, got '.txt'" in (
+        caplog.text
+    )
+    assert not list(tmp_path.iterdir())
+
+
 def test_chain_check_names_the_cameras_a_urdf_scene_has(caplog):
     with pytest.raises(SystemExit) as stop:
         main(["chain-check", "panda", "--camera", "top"])

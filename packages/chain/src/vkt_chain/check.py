@@ -30,7 +30,7 @@ import torch
 import torch.nn.functional as F
 
 from vkt_chain.chain import render_chain
-from vkt_chain.draw import CURRENT, OFF_ROBOT, draw_point_sets, save_png, side_by_side
+from vkt_chain.draw import CURRENT, OFF_ROBOT, draw_point_sets, png_path, save_png, side_by_side
 from vkt_chain.point_set import PointSet
 from vkt_chain.robot import MJCF_SUFFIXES
 from vkt_chain.scenes import open_scene
@@ -105,7 +105,8 @@ def run_check(
     """`check_chain` for a shipped robot's name or a spec file: writes the picture (default
     chain-check-ROBOT.png) and returns one `camera: fraction` line per camera."""
     robot = load_robot_spec(spec)
+    out = png_path(out or Path(f"chain-check-{robot.name}.png"))  # before the renders
     checks = check_chain(robot, cameras, n_points, tolerance)
-    written = save_png(side_by_side([c.overlay for c in checks]), out or Path(f"chain-check-{robot.name}.png"))
+    written = save_png(side_by_side([c.overlay for c in checks]), out)
     log.info("wrote %s", written)
     return [f"{c.camera}: {c.on_robot:.3f}" for c in checks]

@@ -65,9 +65,17 @@ def side_by_side(images: Sequence[np.ndarray], gap: int = 4) -> np.ndarray:
     return np.concatenate(padded, axis=1)
 
 
+def png_path(path: str | Path) -> Path:
+    """`path` if its name ends in .png, what `save_png` writes; else a ValueError naming it."""
+    path = Path(path)
+    if path.suffix.lower() != ".png":
+        raise ValueError(f"{path}: a picture is written as PNG, so its name must end in .png, got {path.suffix!r}")
+    return path
+
+
 def save_png(image: np.ndarray, path: str | Path) -> Path:
     """Write `image` as a PNG atomically (a temporary file in the same folder, then a rename)."""
-    path = Path(path)
+    path = png_path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".png")
     try:
