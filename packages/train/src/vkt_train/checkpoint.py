@@ -161,9 +161,12 @@ def _read_weights(checkpoint: Path) -> dict[str, torch.Tensor]:
     if not path.is_file():
         raise FileNotFoundError(f"checkpoint weights not found: {path}")
     try:
-        return load_file(path)
+        weights = load_file(path)
     except Exception as err:  # SafetensorError, OSError, ...: any failure means the file is unusable
         raise UnusableCheckpoint(f"{path} does not read ({type(err).__name__}: {err})") from err
+    if bad := non_finite(weights):  # never resumed from, nor loaded into a model (a head fitted on it)
+        raise UnusableCheckpoint(f"{path} holds non-finite weights: {_listed(bad)}")
+    return weights
 
 
 def _check_bases(model: torch.nn.Module, own: dict, weights: dict, base: dict, checkpoint: Path) -> set[str]:
@@ -208,7 +211,8 @@ def _read_base(checkpoint: Path) -> dict:
 
 
 def load_weights(model: torch.nn.Module, checkpoint: Path, strict: bool = True) -> None:
-    """Load a checkpoint's weights into `model`, built from the checkpoint's config (so with its bases)."""
+    """Load a checkpoint's weights into `model`, built from the checkpoint's config (so with its bases); an
+    UnusableCheckpoint naming the file when they do not read or are not finite."""
     _fit(model, _read_weights(checkpoint), checkpoint, _read_base(checkpoint), strict)
 
 
@@ -226,8 +230,6 @@ def read_checkpoint(checkpoint: Path) -> Checkpoint:
         weights = _read_weights(checkpoint)
     except FileNotFoundError as err:
         raise UnusableCheckpoint(str(err)) from err
-    if bad := non_finite(weights):
-        raise UnusableCheckpoint(f"{checkpoint / 'model.safetensors'} holds non-finite weights: {_listed(bad)}")
     path = checkpoint / "training_state.pt"
     try:
         state = torch.load(path, weights_only=False, map_location="cpu")
