@@ -89,3 +89,24 @@ def test_keypoint_chain_samples_between_annotated_keypoints_only():
 def test_a_spec_inside_an_installed_package_loads_by_package_path():
     spec = load_robot_spec("vkt_chain:robots/panda.yaml")
     assert spec.model_path.is_file() and spec.chain().edges == load_robot_spec("panda").chain().edges
+
+
+def test_a_joint_far_outside_its_limits_is_warned_about_once_a_call(caplog):
+    """Joints at home + 1e6 drew a chain without a word: wrong units or a wrong joint order look like this."""
+    spec = load_robot_spec("panda")
+    robot, chain = spec.load_model(), spec.chain()
+    home = torch.as_tensor(spec.home_posture())
+    (lower, upper), name = robot.joint_limits[1], robot.joint_names[1]
+    q = home.repeat(5, 1)
+    q[:, 1] += 1e6
+    q[:, 3] = torch.as_tensor(robot.joint_limits[3, 1] + 0.01)  # a little beyond: what soft limits give
+    with caplog.at_level("WARNING", logger="vkt_chain.robot"):
+        chain.points_3d(q, n_points=20)
+        chain.points_3d(home, n_points=20)  # within the limits: no word
+    assert len(caplog.records) == 1, caplog.text  # one for the joint, not one a frame
+    far = f"robot 'panda': joint {name!r} at {float(home[1]) + 1e6:.6g} lies far outside its limits"
+    assert f"{far} [{lower:.6g}, {upper:.6g}] (5 of 5 positions)" in caplog.text
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="vkt_chain.robot"):
+        chain.points_3d(q, n_points=20, check_limits=False)  # training's samples: checked when the chains were made
+    assert not caplog.records

@@ -53,10 +53,17 @@ class KinematicChain:
         return positions[..., start, :], positions[..., end, :]
 
     def points_3d(
-        self, q: torch.Tensor, n_points: int | None = 100, points_per_edge: int | None = None
+        self,
+        q: torch.Tensor,
+        n_points: int | None = 100,
+        points_per_edge: int | None = None,
+        check_limits: bool = True,
     ) -> torch.Tensor:
         """World points (..., N, 3) along the links: N spread uniformly by arc length (the paper's rule), or
-        `points_per_edge` per edge whatever its length (the authors' release)."""
+        `points_per_edge` per edge whatever its length (the authors' release). A joint far outside its limits is
+        warned about once a call (`RobotModel.warn_outside_limits`) unless `check_limits` is False."""
+        if check_limits:
+            self.robot.warn_outside_limits(torch.as_tensor(q))
         start, end = self.links(q)
         return sample_along_links(start, end, n_points=n_points, points_per_edge=points_per_edge)
 

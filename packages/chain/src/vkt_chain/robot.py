@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import copy
 import difflib
+import logging
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,6 +21,8 @@ from vkt_chain.mjcf import build_mjcf_kinematics
 from vkt_chain.urdf import URDF_SUFFIXES, XACRO_SUFFIXES, build_urdf_kinematics
 
 MJCF_SUFFIXES = (".xml", ".mjcf")
+LIMIT_MARGIN = 0.1  # of a joint's range: positions beyond a limit by more are warned about (`warn_outside_limits`)
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -53,7 +56,7 @@ class RobotModel:
             if len(extra.offset) != 3:
                 raise ValueError(f"robot {name!r}: offset of extra frame {frame!r} must be 3 numbers")
             self._parent[frame] = extra.parent
-        self.joint_limits = _joint_limits(kinematics, len(self.joint_names))
+        self.joint_limits, self.limited = _joint_limits(kinematics, len(self.joint_names))
 
     # --- loading ------------------------------------------------------------------------------------------
     @classmethod
@@ -139,6 +142,22 @@ class RobotModel:
         if not torch.isfinite(q).all():
             raise ValueError(f"robot {self.name!r}: joint positions contain NaN or infinity")
 
+    def warn_outside_limits(self, q: torch.Tensor) -> None:
+        """One warning for each limited joint whose positions in q (..., J) lie far outside its limits (beyond
+        them by more than LIMIT_MARGIN of its range: more than a simulator's soft limits give, as wrong units or
+        a wrong joint order make), with how many of the positions do and the farthest."""
+        values = q.detach().reshape(-1, q.shape[-1]).double().cpu().numpy()
+        lower, upper = self.joint_limits.T
+        margin = LIMIT_MARGIN * (upper - lower)
+        outside = ((values < lower - margin) | (values > upper + margin)) & self.limited  # (B, J)
+        for j in np.flatnonzero(outside.any(0)):
+            far = values[outside[:, j], j]
+            log.warning(
+                "robot %r: joint %r at %.6g lies far outside its limits [%.6g, %.6g] (%d of %d positions); are the "
+                "joint positions in the robot's order and units (radians, metres)?", self.name, self.joint_names[j],
+                far[np.argmax(np.abs(far))], lower[j], upper[j], len(far), len(values),
+            )  # fmt: skip
+
     # --- forward kinematics -------------------------------------------------------------------------------
     def frame_positions(self, q: torch.Tensor | np.ndarray, frames: Sequence[str]) -> torch.Tensor:
         """World positions (..., F, 3) of `frames` for joint positions q (..., J); dtype and device follow q."""
@@ -185,14 +204,14 @@ def _parent_map(kinematics: pk.Chain) -> dict[str, str | None]:
     return parent
 
 
-def _joint_limits(kinematics: pk.Chain, n_joints: int) -> np.ndarray:
-    """(J, 2) lower and upper limits; a joint without limits gets (-pi, pi)."""
-    limits = np.tile([-np.pi, np.pi], (n_joints, 1))
+def _joint_limits(kinematics: pk.Chain, n_joints: int) -> tuple[np.ndarray, np.ndarray]:
+    """(J, 2) lower and upper limits, and (J,) whether the model gives them: a joint without gets (-pi, pi)."""
+    limits, limited = np.tile([-np.pi, np.pi], (n_joints, 1)), np.zeros(n_joints, dtype=bool)
     try:
         lower, upper = kinematics.get_joint_limits()
     except (TypeError, ValueError):
-        return limits
+        return limits, limited
     for j, (lo, hi) in enumerate(zip(lower, upper, strict=True)):
         if np.isfinite(lo) and np.isfinite(hi) and hi > lo:
-            limits[j] = (lo, hi)
-    return limits
+            limits[j], limited[j] = (lo, hi), True
+    return limits, limited

@@ -253,7 +253,9 @@ def _visible_at(visible: np.ndarray, steps: np.ndarray) -> np.ndarray:
 def _render_in_current_view(chain, q: np.ndarray, intrinsics, extrinsics, width: int, height: int, n_points: int):
     """Chains of joint positions q (T, J), all drawn in the cameras of the current step: (V, T, N, 2), (V, T, N)."""
     cameras = [Camera(K, E, width, height) for K, E in zip(intrinsics, extrinsics, strict=True)]
-    projected = project_points(chain.points_3d(torch.from_numpy(q), n_points=n_points), cameras)  # (T, V, N, 2)
+    # a stored episode's joints were checked against the limits when its chains were made: no warning per sample
+    points = chain.points_3d(torch.from_numpy(q), n_points=n_points, check_limits=False)
+    projected = project_points(points, cameras)  # (T, V, N, 2)
     return projected.pixels.transpose(0, 1), projected.visible.transpose(0, 1)
 
 
