@@ -14,6 +14,7 @@ stages:
         - packages/envs/src/vkt_envs
         - packages/pipeline/src/vkt_pipeline/__init__.py
         - packages/pipeline/src/vkt_pipeline/cli.py
+        - packages/pipeline/src/vkt_pipeline/locks.py
         - packages/pipeline/src/vkt_pipeline/params.py
         - packages/pipeline/src/vkt_pipeline/validation.py
         - packages/pipeline/src/vkt_pipeline/profiles.py
@@ -43,6 +44,7 @@ stages:
         - packages/envs/src/vkt_envs/seeds.py
         - packages/pipeline/src/vkt_pipeline/__init__.py
         - packages/pipeline/src/vkt_pipeline/cli.py
+        - packages/pipeline/src/vkt_pipeline/locks.py
         - packages/pipeline/src/vkt_pipeline/params.py
         - packages/pipeline/src/vkt_pipeline/validation.py
         - packages/pipeline/src/vkt_pipeline/profiles.py
@@ -75,6 +77,7 @@ stages:
         - packages/envs/src/vkt_envs/seeds.py
         - packages/pipeline/src/vkt_pipeline/__init__.py
         - packages/pipeline/src/vkt_pipeline/cli.py
+        - packages/pipeline/src/vkt_pipeline/locks.py
         - packages/pipeline/src/vkt_pipeline/params.py
         - packages/pipeline/src/vkt_pipeline/device.py
         - packages/pipeline/src/vkt_pipeline/validation.py
@@ -112,6 +115,7 @@ stages:
         - packages/envs/src/vkt_envs/seeds.py
         - packages/pipeline/src/vkt_pipeline/__init__.py
         - packages/pipeline/src/vkt_pipeline/cli.py
+        - packages/pipeline/src/vkt_pipeline/locks.py
         - packages/pipeline/src/vkt_pipeline/params.py
         - packages/pipeline/src/vkt_pipeline/device.py
         - packages/pipeline/src/vkt_pipeline/validation.py
@@ -146,6 +150,7 @@ stages:
         - packages/baselines/src/vkt_baselines
         - packages/pipeline/src/vkt_pipeline/__init__.py
         - packages/pipeline/src/vkt_pipeline/cli.py
+        - packages/pipeline/src/vkt_pipeline/locks.py
         - packages/pipeline/src/vkt_pipeline/params.py
         - packages/pipeline/src/vkt_pipeline/device.py
         - packages/pipeline/src/vkt_pipeline/validation.py
@@ -180,6 +185,7 @@ stages:
         - packages/envs/src/vkt_envs/seeds.py
         - packages/pipeline/src/vkt_pipeline/__init__.py
         - packages/pipeline/src/vkt_pipeline/cli.py
+        - packages/pipeline/src/vkt_pipeline/locks.py
         - packages/pipeline/src/vkt_pipeline/params.py
         - packages/pipeline/src/vkt_pipeline/device.py
         - packages/pipeline/src/vkt_pipeline/validation.py
@@ -211,6 +217,7 @@ stages:
         - packages/baselines/src/vkt_baselines
         - packages/pipeline/src/vkt_pipeline/__init__.py
         - packages/pipeline/src/vkt_pipeline/cli.py
+        - packages/pipeline/src/vkt_pipeline/locks.py
         - packages/pipeline/src/vkt_pipeline/params.py
         - packages/pipeline/src/vkt_pipeline/device.py
         - packages/pipeline/src/vkt_pipeline/validation.py

@@ -30,6 +30,9 @@ DVC_STAGE for the commands it runs; their outputs are persistent, so DVC no long
 started again instead of refused, and so is a finished stage's, since DVC reruns one only when its code, inputs or
 parameters changed: only an interrupted run with the same settings is resumed. A command that DVC runs also ends
 when DVC does (Linux: the parent-death signal), so a killed `dvc repro` leaves no stage running.
+
+One run at a time: each of these commands holds the lock of its output folder while it runs (vkt_pipeline.locks), so
+a second one on the same folder refuses, naming the first; the lock of a run that died is taken over.
 """
 
 from __future__ import annotations
@@ -61,6 +64,13 @@ def _resuming(args) -> dict:
     return {"fresh": args.fresh, "restart_if_changed": under_dvc()}
 
 
+def _locked(folder: Path, args, *words: str):
+    """The lock of a stage's output folder, held while the stage runs (vkt_pipeline.locks): one run at a time."""
+    from vkt_pipeline.locks import output_lock
+
+    return output_lock(folder, " ".join(["vkt", args.command, *words]))
+
+
 def _weights(args) -> None:
     from vkt_model.weights import cache_weights
 
@@ -76,14 +86,18 @@ def _weights(args) -> None:
 
 def _prepare(args) -> None:
     from vkt_pipeline.stages.prepare import prepare
+    from vkt_pipeline.workspace import data_dir
 
-    prepare(_params(args), args.env, **_resuming(args))
+    with _locked(data_dir(args.env), args, args.env):
+        prepare(_params(args), args.env, **_resuming(args))
 
 
 def _import_dataset(args) -> None:
     from vkt_pipeline.stages.imports import import_named
+    from vkt_pipeline.workspace import imported_dir
 
-    import_named(_params(args), args.name, **_resuming(args))
+    with _locked(imported_dir(args.name), args, args.name):
+        import_named(_params(args), args.name, **_resuming(args))
 
 
 def _import(args) -> None:
@@ -91,6 +105,7 @@ def _import(args) -> None:
 
     from vkt_pipeline.params import parse_import
     from vkt_pipeline.stages.imports import import_entry
+    from vkt_pipeline.workspace import imported_dir
 
     options = {}
     for option in args.option:
@@ -100,31 +115,41 @@ def _import(args) -> None:
         options[key] = yaml.safe_load(value)
     params = _params(args)
     entry = parse_import(args.name, {"format": args.format, "source": args.source, **options}, params.environments)
-    import_entry(entry, args.name, params.samples.n_points, **_resuming(args))
+    with _locked(imported_dir(args.name), args, args.format, args.source, args.name):
+        import_entry(entry, args.name, params.samples.n_points, **_resuming(args))
 
 
 def _pretrain(args) -> None:
     from vkt_pipeline.stages.pretrain import pretrain
+    from vkt_pipeline.workspace import pretrain_dir
 
-    pretrain(_params(args), args.run, **_resuming(args))
+    with _locked(pretrain_dir(args.run), args, args.run):
+        pretrain(_params(args), args.run, **_resuming(args))
 
 
 def _fit_head(args) -> None:
     from vkt_pipeline.stages.fit_head import fit_head
+    from vkt_pipeline.workspace import policy_dir
 
-    fit_head(_params(args), args.policy, **_resuming(args))
+    with _locked(policy_dir(args.policy), args, args.policy):
+        fit_head(_params(args), args.policy, **_resuming(args))
 
 
 def _image_free(args) -> None:
+    from vkt_pipeline.params import IMAGE_FREE
     from vkt_pipeline.stages.image_free import image_free
+    from vkt_pipeline.workspace import policy_dir
 
-    image_free(_params(args), args.env, **_resuming(args))
+    with _locked(policy_dir(f"{IMAGE_FREE}-{args.env}"), args, args.env):
+        image_free(_params(args), args.env, **_resuming(args))
 
 
 def _evaluate(args) -> None:
     from vkt_pipeline.stages.evaluate import evaluate
+    from vkt_pipeline.workspace import eval_record
 
-    evaluate(_params(args), args.policy, workers=args.workers, **_resuming(args))
+    with _locked(eval_record(args.policy, 0).parent, args, args.policy):
+        evaluate(_params(args), args.policy, workers=args.workers, **_resuming(args))
 
 
 def _openx_prepare(args) -> None:
