@@ -227,6 +227,76 @@ def test_xacro_arguments_are_checked(arm_package, tmp_path):
         RobotModel.from_file(model)
 
 
+# A vendor's description as franka_ros writes one (fr3.urdf.xacro with gazebo:=true): a Gazebo block and three
+# transmissions per joint make the compiled file some 12,700 characters. PyBullet reads a URDF in lines of at most
+# 8,191 characters and joins them with line breaks, so one long line is cut, here inside a tag's name.
+VENDOR_XACRO = """\
+<robot name="vendor_arm" xmlns:xacro="http://www.ros.org/wiki/xacro">
+  <xacro:macro name="joint_blocks" params="index">
+    <gazebo reference="vendor_arm_joint${index}"><provideFeedback>true</provideFeedback></gazebo>
+    <xacro:macro name="transmission" params="interface">
+      <transmission name="vendor_arm_joint${index}_${interface}">
+        <type>transmission_interface/SimpleTransmission</type>
+        <joint name="vendor_arm_joint${index}">
+          <hardwareInterface>hardware_interface/${interface}</hardwareInterface>
+        </joint>
+        <actuator name="vendor_arm_motor${index}">
+          <hardwareInterface>hardware_interface/${interface}</hardwareInterface>
+        </actuator>
+      </transmission>
+    </xacro:macro>
+    <xacro:transmission interface="PositionJointInterface"/>
+    <xacro:transmission interface="VelocityJointInterface"/>
+    <xacro:transmission interface="EffortJointInterface"/>
+  </xacro:macro>
+  <xacro:macro name="segment" params="index parent">
+    <link name="vendor_arm_link${index}">
+      <visual><origin xyz="0 0 0.06"/><geometry><cylinder radius="0.05" length="0.12"/></geometry></visual>
+      <inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
+    </link>
+    <joint name="vendor_arm_joint${index}" type="revolute">
+      <parent link="${parent}"/><child link="vendor_arm_link${index}"/>
+      <origin xyz="0 0 0.12"/><axis xyz="0 ${index % 2} ${1 - index % 2}"/>
+      <limit lower="-2.8973" upper="2.8973" effort="87.0" velocity="2.175"/>
+      <dynamics D="1" K="7000" damping="0.003" friction="0.0" mu_coulomb="0" mu_viscous="16"/>
+    </joint>
+    <xacro:joint_blocks index="${index}"/>
+  </xacro:macro>
+  <link name="vendor_arm_link0">
+    <visual><origin xyz="0 0 0.06"/><geometry><cylinder radius="0.05" length="0.12"/></geometry></visual>
+  </link>
+  <xacro:segment index="1" parent="vendor_arm_link0"/>
+  <xacro:segment index="2" parent="vendor_arm_link1"/>
+  <xacro:segment index="3" parent="vendor_arm_link2"/>
+  <xacro:segment index="4" parent="vendor_arm_link3"/>
+  <xacro:segment index="5" parent="vendor_arm_link4"/>
+  <xacro:segment index="6" parent="vendor_arm_link5"/>
+  <xacro:segment index="7" parent="vendor_arm_link6"/>
+</robot>
+"""
+
+
+@pytest.mark.sim
+def test_a_vendors_long_xacro_compiles_to_a_urdf_pybullet_reads(tmp_path, capsys, caplog):
+    model = tmp_path / "vendor_arm.urdf.xacro"
+    model.write_text(VENDOR_XACRO)
+    spec = write_spec(tmp_path, name="vendor_arm", model=str(model))
+    picture = tmp_path / "check.png"
+    main(["chain-check", str(spec), "--out", str(picture)])
+    assert float(re.match(r"gallery: (\d\.\d+);", capsys.readouterr().out)[1]) > 0.9
+    assert frame_errors(load_robot_spec(spec).load_model(), load_robot_spec(spec)) < 1e-5
+    compiled = standalone_urdf(model)
+    assert len(compiled) > 8191 and max(map(len, compiled.splitlines())) < 8191
+    one_line = tmp_path / "one_line.urdf"  # as some exporters write a URDF: ours reads it, PyBullet cannot
+    one_line.write_text(re.sub(r">\s+<", "><", compiled))
+    with pytest.raises(SystemExit) as stop:
+        main(["chain-check", str(write_spec(tmp_path, name="one_line", model=str(one_line))), "--out", str(picture)])
+    assert stop.value.code == 2
+    assert f"vkt chain-check: PyBullet cannot load {one_line}: a line of {len(one_line.read_text())} characters" in (
+        caplog.text
+    )
+
+
 # --- what kinematics needs stays an error -------------------------------------------------------------------
 BROKEN = {
     "missing parent link": (
@@ -314,8 +384,9 @@ def test_chain_check_flags_a_spec_with_a_wrong_extra_frame(tmp_path, capsys):
     picture = tmp_path / "check.png"
     main(["chain-check", str(spec), "--out", str(picture)])
     line = capsys.readouterr().out.strip()
-    assert re.fullmatch(r"gallery: \d\.\d{3}", line)
-    assert float(line.split(": ")[1]) < 0.2
+    found = re.fullmatch(r"gallery: (\d\.\d{3}); frames on the robot 8/9 \(off: lbr_iiwa_flange\)", line)
+    assert found, line
+    assert float(found[1]) < 0.2
     assert picture.is_file()
 
 
@@ -328,6 +399,55 @@ def test_chain_check_refuses_a_picture_name_that_is_not_png(tmp_path, caplog, mo
         caplog.text
     )
     assert not list(tmp_path.iterdir())
+
+
+# A UR-type arm, built by hand to UR5's sizes: each joint frame lies on its axis inside the joint's housing, but the
+# upper arm runs 14 cm beside the line from the shoulder's frame to the elbow's, as in Universal Robots' own
+# description (its kinematics is Denavit-Hartenberg's; the offsets along the axes are in the visuals).
+def housing(y: float, z: float = 0.0, length: float = 0.14) -> str:
+    """A joint housing: a cylinder along y (the joint's axis) from y - length / 2 to y + length / 2."""
+    origin = f'<origin xyz="0 {y} {z}" rpy="1.5707963 0 0"/>'
+    return f'<visual>{origin}<geometry><cylinder radius="0.055" length="{length}"/></geometry></visual>'
+
+
+def tube(y: float, length: float, radius: float = 0.045) -> str:
+    """A link along z from the frame up to `length`, `y` to the side."""
+    origin = f'<origin xyz="0 {y} {length / 2}"/>'
+    return f'<visual>{origin}<geometry><cylinder radius="{radius}" length="{length}"/></geometry></visual>'
+
+
+def joint(name: str, parent: str, child: str, z: float, axis: str = "0 1 0") -> str:
+    return (
+        f'<joint name="{name}" type="revolute"><parent link="{parent}"/><child link="{child}"/>'
+        f'<origin xyz="0 0 {z}"/><axis xyz="{axis}"/><limit lower="-3" upper="3" effort="1" velocity="1"/></joint>'
+    )
+
+
+UR_LIKE_URDF = f"""<robot name="ur_like">
+  <link name="base_link">{tube(0.0, 0.09, 0.06)}</link>
+  <link name="shoulder_link">{housing(0.07)}</link>
+  <link name="upper_arm_link">{tube(0.14, 0.425)}{housing(0.07, 0.425)}</link>
+  <link name="forearm_link">{tube(0.0, 0.39, 0.04)}</link>
+  <link name="wrist_1_link">{housing(0.055, length=0.11)}</link>
+  <link name="tool0">{tube(0.0, 0.08, 0.04)}</link>
+  {joint("shoulder_pan_joint", "base_link", "shoulder_link", 0.09, "0 0 1")}
+  {joint("shoulder_lift_joint", "shoulder_link", "upper_arm_link", 0.0)}
+  {joint("elbow_joint", "upper_arm_link", "forearm_link", 0.425)}
+  {joint("wrist_1_joint", "forearm_link", "wrist_1_link", 0.39)}
+  <joint name="flange" type="fixed"><parent link="wrist_1_link"/><child link="tool0"/><origin xyz="0 0 0"/></joint>
+</robot>
+"""
+
+
+@pytest.mark.sim
+def test_chain_check_of_an_arm_whose_links_are_offset_counts_its_frames_on_the_robot(tmp_path, capsys):
+    model = tmp_path / "ur_like.urdf"
+    model.write_text(UR_LIKE_URDF)
+    gallery = {"eye": [1.6, 0.6, 0.5], "target": [0.0, 0.07, 0.5]}
+    spec = write_spec(tmp_path, name="ur_like", model=str(model), gallery=gallery)
+    main(["chain-check", str(spec), "--out", str(tmp_path / "check.png")])
+    found = re.fullmatch(r"gallery: (\d\.\d{3}); frames on the robot 6/6", capsys.readouterr().out.strip())
+    assert found and 0.5 < float(found[1]) < 0.9  # the points beside the upper arm miss, the frames do not
 
 
 def test_chain_check_names_the_cameras_a_urdf_scene_has(caplog):
