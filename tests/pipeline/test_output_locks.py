@@ -113,7 +113,7 @@ def test_the_lock_of_a_killed_run_is_taken_over_and_a_finished_run_leaves_none(w
     with caplog.at_level(logging.INFO, logger="vkt_pipeline.locks"), output_lock(folder, "vkt pretrain vkt_general"):
         assert json.loads(path.read_text())["pid"] == os.getpid()
     assert f"taking over the lock of pid {holder.pid} on host {socket.gethostname()} since " in caplog.text
-    assert not path.exists()
+    assert not path.parent.exists()  # the last run to end leaves no .locks/
 
 
 def test_torchrun_ranks_leave_the_lock_to_rank_0(workspace, monkeypatch):

@@ -5,13 +5,15 @@ refuses at once, in one line naming the holder (pid, host, start time, command).
 The lock is a file of LOCKS at the repository root, named after the folder (`.locks/runs+pretrain+vkt_general.lock`):
 outside every DVC output, so it never becomes part of one's hash, and gitignored and dvcignored. Its process holds
 flock(2) on it and writes who it is into it. The kernel drops a flock when its process ends, however it ends
-(SIGKILL, a killed `dvc repro`'s stage, a Slurm task requeued after its time limit or its node's failure), so the
-next run takes a dead run's lock over, saying whose it was; a run that ends removes its lock file. Under torchrun or
-a Slurm task array's ranks, rank 0 holds the lock for all of them.
+(SIGKILL, a killed `dvc repro`'s stage, a Slurm task that reached its time limit and is requeued), so the next run
+takes a dead run's lock over, saying whose it was; a run that ends removes its lock file (and .locks/ when it was
+the last). Under torchrun, or the distributed tasks of a Slurm job (which set RANK alike), rank 0 holds the lock for
+every rank.
 """
 
 from __future__ import annotations
 
+import contextlib
 import fcntl
 import json
 import logging
@@ -42,7 +44,6 @@ def output_lock(folder: Path, command: str) -> Iterator[None]:
         yield
         return
     path = lock_path(folder)
-    path.parent.mkdir(exist_ok=True)
     fd = _acquire(path, folder)
     try:
         if previous := _holder(fd):
@@ -54,12 +55,18 @@ def output_lock(folder: Path, command: str) -> Iterator[None]:
     finally:
         path.unlink(missing_ok=True)  # before the flock is dropped: a run that opens the file after gets a new one
         os.close(fd)
+        with contextlib.suppress(OSError):  # the last run leaves no .locks/ (others' locks keep it)
+            path.parent.rmdir()
 
 
 def _acquire(path: Path, folder: Path) -> int:
     """A descriptor of `path` holding its flock; OutputInUse, naming the holder, when another process holds it."""
     while True:
-        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        path.parent.mkdir(exist_ok=True)
+        try:
+            fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        except FileNotFoundError:  # .locks/ removed by a run that ended between our mkdir and our open
+            continue
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
