@@ -390,6 +390,17 @@ def test_chain_check_flags_a_spec_with_a_wrong_extra_frame(tmp_path, capsys):
     assert picture.is_file()
 
 
+def test_chain_check_refuses_a_picture_name_that_is_not_png(tmp_path, caplog, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit) as stop:  # was: PNG bytes written into x.txt
+        main(["chain-check", "panda", "--out", "x.txt"])
+    assert stop.value.code == 2
+    assert "vkt chain-check: x.txt: a picture is written as PNG, so its name must end in .png, got '.txt'" in (
+        caplog.text
+    )
+    assert not list(tmp_path.iterdir())
+
+
 # A UR-type arm, built by hand to UR5's sizes: each joint frame lies on its axis inside the joint's housing, but the
 # upper arm runs 14 cm beside the line from the shoulder's frame to the elbow's, as in Universal Robots' own
 # description (its kinematics is Denavit-Hartenberg's; the offsets along the axes are in the visuals).

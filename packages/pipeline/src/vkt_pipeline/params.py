@@ -79,6 +79,9 @@ class EnvironmentParams:
     def parse(cls, raw: Any, path: str) -> EnvironmentParams:
         raw = known_fields(cls, raw, path, ("env",))
         values = dict(raw, tasks=tuple(raw.get("tasks", ())))
+        tasks = values["tasks"]
+        require(len(set(tasks)) == len(tasks), f"{path}.tasks", "a list of distinct task names", list(tasks))
+        _environment_options(values, path)
         positive_integers(values, ("demos_per_task", "eval_runs", "eval_episodes"), path)
         positive_integers(values, ("eval_max_steps", "eval_workers"), path, optional=True)
         recordings = ("environment", "per_task")
@@ -87,6 +90,21 @@ class EnvironmentParams:
         seeds = f"an evaluation seed in [{EVALUATION.start}, {EVALUATION.stop}) (demonstrations use those below)"
         require(isinstance(start, int) and start in EVALUATION, f"{path}.eval_start_seed", seeds, start)
         return cls(**values)
+
+
+# validates params only: no stage's output depends on the imports below (tests/pipeline/test_dvc_contract.py)
+def _environment_options(values: dict, path: str) -> None:
+    """An environment's options and record_options (over them): the fields of its config class, checked by
+    building it, so a misspelt option is named at load, not when a stage that may have deleted work makes it."""
+    from vkt_envs.registry import environment
+
+    try:
+        config = environment(values["env"]).config
+    except ValueError as err:
+        raise ParamsError(f"params {path}.env: {err}") from err
+    options = values.get("options", {})
+    build(config, options, f"{path}.options")
+    build(config, {**options, **values.get("record_options", {})}, f"{path}.record_options")
 
 
 @dataclass(frozen=True)
@@ -244,13 +262,18 @@ def _importer_options(format: Any, options: dict, path: str) -> None:
             raise ParamsError(f"params {path}.{name}: {err}") from err
 
 
+def parse_import(name: Any, raw: Any, environments: dict) -> ImportParams:
+    """The imported dataset `name` (imports.<name>, or `vkt import`'s): a folder name, data/imported/<name>, and
+    no environment's, since a run's envs names either; then its entry."""
+    ok = isinstance(name, str) and IMPORT_NAME.fullmatch(name) is not None
+    require(ok, "imports", f"names of folders ({IMPORT_NAME.pattern})", name)
+    require(name not in environments, f"imports.{name}", "a name that is no environment's", name)
+    return ImportParams.parse(raw, f"imports.{name}")
+
+
 def _imports(raw: Any, environments: dict) -> dict[str, ImportParams]:
     require(isinstance(raw, dict), "imports", "a mapping name -> dataset", raw)
-    for name in raw:
-        ok = isinstance(name, str) and IMPORT_NAME.fullmatch(name) is not None
-        require(ok, "imports", f"names of folders ({IMPORT_NAME.pattern})", name)
-        require(name not in environments, f"imports.{name}", "a name that is no environment's", name)
-    return {name: ImportParams.parse(entry, f"imports.{name}") for name, entry in raw.items()}
+    return {name: parse_import(name, entry, environments) for name, entry in raw.items()}
 
 
 # the top level of params.yaml: any other key is refused (a misspelt `device:` must not leave the default in place)
