@@ -148,3 +148,21 @@ def test_the_locks_lie_outside_every_output_and_git_and_dvc_ignore_them():
     assert lock_path(Path("data/aloha")).parts[0] == str(LOCKS) == ".locks"  # not in data/aloha, which DVC hashes
     for ignore in (".gitignore", ".dvcignore"):
         assert "/.locks/" in (ROOT / ignore).read_text().splitlines(), ignore
+
+
+def test_a_file_system_without_flock_warns_and_the_run_goes_on(workspace, monkeypatch, caplog):
+    """Lustre mounted without its flock option answers flock(2) with ENOSYS: every stage would stop there."""
+    import errno
+    import fcntl
+
+    from vkt_pipeline.locks import lock_path, output_lock
+
+    def no_flock(fd, operation):
+        raise OSError(errno.ENOSYS, os.strerror(errno.ENOSYS))
+
+    monkeypatch.setattr(fcntl, "flock", no_flock)
+    ran = False
+    with caplog.at_level(logging.WARNING), output_lock(Path("runs/pretrain/x"), "vkt pretrain x"):
+        ran = True
+    assert ran and "takes no locks (Function not implemented" in caplog.text
+    assert not lock_path(Path("runs/pretrain/x")).exists()

@@ -8,12 +8,14 @@ flock(2) on it and writes who it is into it. The kernel drops a flock when its p
 (SIGKILL, a killed `dvc repro`'s stage, a Slurm task that reached its time limit and is requeued), so the next run
 takes a dead run's lock over, saying whose it was; a run that ends removes its lock file (and .locks/ when it was
 the last). Under torchrun, or the distributed tasks of a Slurm job (which set RANK alike), rank 0 holds the lock for
-every rank.
+every rank. A file system that supports no flock (ENOSYS, EOPNOTSUPP, ENOLCK: Lustre mounted without `flock`,
+some FUSE mounts) gets a warning and the run goes on unguarded, rather than no run at all.
 """
 
 from __future__ import annotations
 
 import contextlib
+import errno
 import fcntl
 import json
 import logging
@@ -26,6 +28,7 @@ from pathlib import Path
 
 log = logging.getLogger(__name__)
 LOCKS = Path(".locks")
+UNSUPPORTED = (errno.ENOSYS, errno.EOPNOTSUPP, errno.ENOLCK)  # flock(2) on a file system that has none
 
 
 class OutputInUse(OSError):
@@ -45,6 +48,9 @@ def output_lock(folder: Path, command: str) -> Iterator[None]:
         return
     path = lock_path(folder)
     fd = _acquire(path, folder)
+    if fd is None:
+        yield
+        return
     try:
         if previous := _holder(fd):
             log.info("%s: taking over the lock of %s, which ended without releasing it", folder, _describe(previous))
@@ -59,8 +65,9 @@ def output_lock(folder: Path, command: str) -> Iterator[None]:
             path.parent.rmdir()
 
 
-def _acquire(path: Path, folder: Path) -> int:
-    """A descriptor of `path` holding its flock; OutputInUse, naming the holder, when another process holds it."""
+def _acquire(path: Path, folder: Path) -> int | None:
+    """A descriptor of `path` holding its flock; OutputInUse, naming the holder, when another process holds it;
+    None, with a warning, where the file system supports no flock (the run goes on unguarded)."""
     while True:
         path.parent.mkdir(exist_ok=True)
         try:
@@ -76,6 +83,19 @@ def _acquire(path: Path, folder: Path) -> int:
                 f"{folder} is in use by another run: {_describe(holder) if holder else 'one starting up'}; it holds "
                 f"{path} until it ends (wait for it, or end it)"
             ) from None
+        except OSError as err:
+            if err.errno not in UNSUPPORTED:
+                raise
+            os.close(fd)
+            path.unlink(missing_ok=True)
+            log.warning(
+                "%s: the file system of %s takes no locks (%s; Lustre mounted without flock is one): a second run "
+                "on it at the same time would not be refused",
+                folder,
+                path,
+                os.strerror(err.errno),
+            )
+            return None
         try:
             if os.stat(path).st_ino == os.fstat(fd).st_ino:
                 return fd
