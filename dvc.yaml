@@ -28,6 +28,8 @@ stages:
       outs:
         - data/${key}:
             persist: true  # DVC keeps it when it reruns the stage: the stage resumes or starts again (cli.py)
+        - data/validation/${key}:  # the held-out demonstrations: nothing trains on them
+            persist: true
 
   import:  # a real dataset (params.yaml imports; the default has none) -> data/imported/<name>, for pretraining
     foreach: ${imports}

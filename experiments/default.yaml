@@ -13,6 +13,8 @@ seed: 0
 device: auto
 
 environments:  # each: how `prepare` records it and how `evaluate` runs it (vkt_envs registry names)
+  # validation_demos_per_task: held-out demonstrations (data/validation/<env>, seeds of their own; nothing trains on
+  # them), validation_steps: the evenly spaced steps of each where the held-out errors are measured (docs/results.md)
   aloha:
     env: aloha
     options: {cameras: [top], width: 64, height: 48}
@@ -20,6 +22,8 @@ environments:  # each: how `prepare` records it and how `evaluate` runs it (vkt_
     eval_runs: 2          # the paper: 3 runs x 100 episodes
     eval_episodes: 10     # 2 runs x 10 episodes a training seed: 40 for each Table 1 cell over its two seeds
     eval_max_steps: 350   # the expert's successes: 276-296 steps on 32 evaluation seeds; the environment's limit is 400
+    validation_demos_per_task: 2
+    validation_steps: 16
   metaworld:  # RLBench's stand-in; the paper profile runs all 17 tasks
     env: metaworld
     options: {cameras: [front, left, right], width: 64, height: 64}
@@ -31,12 +35,16 @@ environments:  # each: how `prepare` records it and how `evaluate` runs it (vkt_
     eval_runs: 2          # the paper: 5 runs x 25 episodes per task
     eval_episodes: 2      # 2 runs x 2 episodes x 5 tasks a training seed: 40 for each Table 1 cell
     eval_max_steps: 150   # the experts' longest successes: 59-126 steps; the environment's own limit is 300
+    validation_demos_per_task: 2
+    validation_steps: 16
   calvin:  # Calvin D's stand-in: play data, 5-task evaluation sequences
     env: calvin
     options: {width: 64, height: 64}
     demos_per_task: 12    # play episodes of 5 subtasks
     eval_runs: 2          # the paper: 3 runs x 1000 evaluation sequences
     eval_episodes: 10     # as ALOHA's: 40 sequences for each Table 1 cell
+    validation_demos_per_task: 3  # play episodes
+    validation_steps: 16
   kuka:  # the real Kuka's stand-in
     env: kuka
     options: {width: 64, height: 64}
@@ -45,6 +53,8 @@ environments:  # each: how `prepare` records it and how `evaluate` runs it (vkt_
     demos_per_task: 3     # the paper: 5 per pair, 18 pairs
     eval_runs: 1
     eval_episodes: 6      # the paper: 65 trials
+    validation_demos_per_task: 1
+    validation_steps: 4   # a pick-and-place demonstration is a few frames of one macro action
 
 # Real datasets (none ship): name -> {format, source, and the options of its importer}, imported into
 # data/imported/<name> by the import stage; a pretrain run lists the name in its envs. docs/your-data.md

@@ -4,8 +4,16 @@
 # a policy, or a field whose default then applies), any other value (a list too) replaces.
 overrides: default
 profile: smoke
-environments:  # one or two tasks, two demonstrations, one short evaluation episode, inline (no worker processes)
-  aloha: {demos_per_task: 2, eval_runs: 1, eval_episodes: 1, eval_max_steps: 12, eval_workers: 1}
+environments:  # one or two tasks, two demonstrations, one short evaluation episode, inline (no worker
+  # processes), one held-out demonstration per task
+  aloha:
+    demos_per_task: 2
+    eval_runs: 1
+    eval_episodes: 1
+    eval_max_steps: 12
+    eval_workers: 1
+    validation_demos_per_task: 1
+    validation_steps: 4
   metaworld:
     tasks: [button-press, drawer-open]
     demos_per_task: 2
@@ -13,13 +21,23 @@ environments:  # one or two tasks, two demonstrations, one short evaluation epis
     eval_episodes: 1
     eval_max_steps: 12
     eval_workers: 1
-  calvin: {demos_per_task: 2, eval_runs: 1, eval_episodes: 1, eval_max_steps: 12, eval_workers: 1}
+    validation_demos_per_task: 1
+    validation_steps: 4
+  calvin:
+    demos_per_task: 2
+    eval_runs: 1
+    eval_episodes: 1
+    eval_max_steps: 12
+    eval_workers: 1
+    validation_demos_per_task: 1
+    validation_steps: 4
   kuka:
     tasks: [cup_into_blue_box]
     demos_per_task: 2
     eval_episodes: 2
     eval_max_steps: 12
     eval_workers: 1
+    validation_steps: 2
 samples: {horizon: 4, image_size: 32, n_points: 16, targets: null}  # targets: the fixed stride everywhere
 model:  # the smoke preset as it is: the default's overrides of its preset are dropped
   preset: smoke

@@ -1,5 +1,6 @@
-"""Demonstrations and evaluations never share a layout: every seed that `prepare` and `evaluate` would reset an
-environment with, for every profile and environment, collected without simulating anything."""
+"""Demonstrations, held-out demonstrations and evaluations never share a layout: every seed that `prepare` (its
+training episodes and its validation split) and `evaluate` would reset an environment with, for every profile and
+environment, collected without simulating anything."""
 
 from __future__ import annotations
 
@@ -19,7 +20,7 @@ from vkt_envs.kuka.env import KukaEnv
 from vkt_envs.metaworld.env import MetaWorldSuite
 from vkt_envs.protocols import Observation, StepResult
 from vkt_envs.recording import ATTEMPTS, task_seed
-from vkt_envs.seeds import DEMONSTRATION, EVALUATION, demonstration_seed, evaluation_seed
+from vkt_envs.seeds import DEMONSTRATION, EVALUATION, VALIDATION, demonstration_seed, evaluation_seed
 from vkt_pipeline.params import Params, ParamsError
 from vkt_pipeline.policies import POLICY_FILE
 from vkt_pipeline.profiles import load_params, read_profile
@@ -35,20 +36,24 @@ PROFILES = [  # complete parameter files (experiments/ also holds other settings
 ENV_TASKS = {env.name: env.tasks for env in (AlohaTransferCube, MetaWorldSuite, CalvinEnv, KukaEnv)}
 
 
-def demonstration_seeds(params: Params, name: str, monkeypatch) -> set[int]:
-    """Every seed `prepare` may record environment `name` from, retries included, from the seed functions its
-    recorders call (Calvin's play: every scene seed it may draw, with the expert's part stubbed out)."""
+def demonstration_seeds(params: Params, name: str, monkeypatch, held_out: bool = False) -> set[int]:
+    """Every seed `prepare` may record environment `name` from (`held_out`: its validation split), retries
+    included, from the seed functions its recorders call (Calvin's play: every scene seed it may draw, with the
+    expert's part stubbed out)."""
     settings = params.environments[name]
-    tasks, demos = settings.tasks or ENV_TASKS[settings.env], settings.demos_per_task
+    tasks = settings.tasks or ENV_TASKS[settings.env]
+    demos = settings.validation_demos_per_task if held_out else settings.demos_per_task
+    seeds = VALIDATION if held_out else DEMONSTRATION
     if settings.env == "kuka":
-        return {demo_seed(params.seed, p, a) for p in range(len(tasks)) for a in range(MAX_ATTEMPTS * demos)}
+        return {demo_seed(params.seed, p, a, seeds) for p in range(len(tasks)) for a in range(MAX_ATTEMPTS * demos)}
     if settings.env == "calvin":  # every play episode fails: record_play draws all the scene seeds it may draw
         drawn = []
         monkeypatch.setattr(play, "play_sequence", lambda env, scene_seed, *rest: drawn.append(scene_seed))
         with pytest.raises(RuntimeError, match="play episodes succeeded"):
-            list(play.record_play(SimpleNamespace(robot=CalvinEnv.robot), demos, params.seed))
+            list(play.record_play(SimpleNamespace(robot=CalvinEnv.robot), demos, params.seed, seeds=seeds))
         return set(drawn)
-    return {task_seed(params.seed, t, d, a) for t in range(len(tasks)) for d in range(demos) for a in range(ATTEMPTS)}
+    attempts = range(ATTEMPTS)
+    return {task_seed(params.seed, t, d, a, seeds) for t in range(len(tasks)) for d in range(demos) for a in attempts}
 
 
 class ResetRecorder:
@@ -104,8 +109,11 @@ def test_no_evaluation_starts_from_a_demonstration_layout(path, tmp_path, monkey
         demos = demonstration_seeds(params, name, monkeypatch)
         evals = evaluation_seeds(params, name, monkeypatch)
         assert demos and evals
+        held_out = demonstration_seeds(params, name, monkeypatch, held_out=True)
         assert max(demos) < min(evals), f"{path.name}: {name} evaluates on seeds its demonstrations use"
         assert DEMONSTRATION.start <= min(demos) and max(evals) < EVALUATION.stop
+        assert held_out and not held_out & (demos | evals), f"{path.name}: {name}'s validation split shares seeds"
+        assert min(held_out) >= VALIDATION.start and max(held_out) < VALIDATION.stop
 
 
 def test_a_seed_outside_its_range_is_refused():
@@ -114,6 +122,8 @@ def test_a_seed_outside_its_range_is_refused():
         task_seed(EVALUATION.start - 9_990, 1, 0)  # a demonstration would reach the evaluation range
     with pytest.raises(ValueError, match=r"demonstration seed"):
         demo_seed(EVALUATION.start - 1, 0, 1)
+    with pytest.raises(ValueError, match=r"validation seed 4294967296 is outside \[2147483648, 4294967296\)"):
+        task_seed(VALIDATION.stop - VALIDATION.start, 0, 0, seeds=VALIDATION)  # past the end of the range
     with pytest.raises(ValueError, match=r"evaluation seed 1000 is outside \[1073741824, 2147483648\)"):
         evaluation_seed(1000)
     raw = read_profile(ROOT / "experiments" / "paper.yaml")

@@ -13,7 +13,7 @@ from tqdm import tqdm
 from vkt_chain import load_robot_spec, project_points
 from vkt_data import Episode
 from vkt_envs.protocols import Env, ExpertFactory, Observation
-from vkt_envs.seeds import demonstration_seed
+from vkt_envs.seeds import DEMONSTRATION, checked, demonstration_seed
 
 log = logging.getLogger(__name__)
 
@@ -53,9 +53,10 @@ def record(
 ATTEMPTS = 3  # seeds a demo of `record_tasks` tries before it gives up
 
 
-def task_seed(seed: int, task_index: int, demo: int, attempt: int = 0) -> int:
-    """The seed of attempt `attempt` (< ATTEMPTS) at demo `demo` of task `task_index`: a demonstration seed."""
-    return demonstration_seed(seed + 10_000 * task_index + 50 * demo + attempt)
+def task_seed(seed: int, task_index: int, demo: int, attempt: int = 0, seeds: range = DEMONSTRATION) -> int:
+    """The seed of attempt `attempt` (< ATTEMPTS) at demo `demo` of task `task_index`: a seed of `seeds`
+    (`vkt_envs.seeds`: DEMONSTRATION, or VALIDATION for held-out demonstrations), offset from its start."""
+    return checked(seeds.start + seed + 10_000 * task_index + 50 * demo + attempt, seeds)
 
 
 def record_tasks(
@@ -66,9 +67,11 @@ def record_tasks(
     seed: int = 0,
     n_points: int = 100,
     skip: int = 0,
+    seeds: range = DEMONSTRATION,
 ) -> Iterator[tuple[int, Episode]]:
-    """(index, episode) for `demos_per_task` successful demonstrations of each task, indexed task-major; the
-    first `skip` are not simulated at all (a resumed `prepare`), since every demo has seeds of its own."""
+    """(index, episode) for `demos_per_task` successful demonstrations of each task, indexed task-major, from
+    seeds of `seeds` (`task_seed`); the first `skip` are not simulated at all (a resumed `prepare`), since every
+    demo has seeds of its own."""
     chain = load_robot_spec(env.robot).chain()
     total = len(tasks) * demos_per_task
     with tqdm(total=total, initial=min(skip, total), desc=f"record {env.name}", unit="episode") as progress:
@@ -77,9 +80,10 @@ def record_tasks(
                 index = t * demos_per_task + d
                 if index < skip:
                     continue
-                first = task_seed(seed, t, d)
+                first = task_seed(seed, t, d, seeds=seeds)
                 for attempt in range(ATTEMPTS):
-                    episode = rollout_expert(env, make_expert, task_seed(seed, t, d, attempt), task, chain, n_points)
+                    attempt_seed = task_seed(seed, t, d, attempt, seeds)
+                    episode = rollout_expert(env, make_expert, attempt_seed, task, chain, n_points)
                     if episode.metadata["success"]:
                         break
                 else:

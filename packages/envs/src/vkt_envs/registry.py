@@ -48,7 +48,7 @@ class EvaluateProtocol(Protocol):
 
 class RecordDataset(Protocol):
     """An environment's own demonstrations (play data, macro actions): (index, episode) pairs, the first `skip`
-    left out (a resumed recording)."""
+    left out (a resumed recording), from seeds of `seeds` (vkt_envs.seeds: DEMONSTRATION or VALIDATION)."""
 
     def __call__(
         self,
@@ -58,6 +58,7 @@ class RecordDataset(Protocol):
         seed: int = 0,
         n_points: int = 100,
         skip: int = 0,
+        seeds: range = ...,
     ) -> Iterator[tuple[int, Episode]]: ...
 
 

@@ -1,12 +1,14 @@
-"""Seeds of demonstrations and of evaluations, from two disjoint ranges, so that no policy is evaluated on a
-layout it was shown.
+"""Seeds of demonstrations, of held-out validation demonstrations and of evaluations, from three disjoint ranges,
+so that no policy is evaluated on a layout it was shown, and no held-out error is measured on one it trained on.
 
 Demonstrations reset only with seeds in DEMONSTRATION: every recorder (`recording.record` and `record_tasks`,
 Kuka's `record_demos`) passes each seed it derives from its `seed` through `demonstration_seed`, and Calvin's play
 draws its scene seeds from the range. Evaluations use seeds in EVALUATION: the pipeline's `evaluate` stage passes
 every run's through `evaluation_seed` (and params refuse an `eval_start_seed` outside it), Calvin's evaluation
 sequences draw their scene seeds from it, and the default start seed of every evaluator and of `vkt eval` lies in
-it. A checked seed outside its range is a ValueError, so no profile value can make the two meet.
+it. Held-out demonstrations (`prepare`'s validation split, on which nothing trains) use seeds in VALIDATION: the
+recorders take the range to draw from (`seeds`) and derive the same offsets from its start. A checked seed outside
+its range is a ValueError, so no profile value can make two of them meet.
 """
 
 from __future__ import annotations
@@ -19,6 +21,8 @@ if TYPE_CHECKING:  # importing this module stays instant (the command line reads
 
 DEMONSTRATION = range(0, 2**30)
 EVALUATION = range(2**30, 2**31)  # ends below 2**32, which NumPy's legacy RandomState (gym-aloha's cube) needs
+VALIDATION = range(2**31, 2**32)  # held-out demonstrations; below 2**32 as well
+KINDS = {DEMONSTRATION: "demonstration", EVALUATION: "evaluation", VALIDATION: "validation"}
 
 
 def demonstration_seed(seed: int) -> int:
@@ -29,6 +33,11 @@ def demonstration_seed(seed: int) -> int:
 def evaluation_seed(seed: int) -> int:
     """`seed`, checked to lie in EVALUATION."""
     return _check(seed, EVALUATION, "evaluation")
+
+
+def checked(seed: int, seeds: range) -> int:
+    """`seed`, checked to lie in `seeds` (DEMONSTRATION, VALIDATION or EVALUATION)."""
+    return _check(seed, seeds, KINDS[seeds])
 
 
 def draw(rng: np.random.Generator, seeds: range) -> int:
@@ -42,6 +51,7 @@ def _check(seed: int, seeds: range, kind: str) -> int:
         raise ValueError(
             f"{kind} seed {seed} is outside [{seeds.start}, {seeds.stop}): demonstrations use seeds in "
             f"[{DEMONSTRATION.start}, {DEMONSTRATION.stop}), evaluations seeds in [{EVALUATION.start}, "
-            f"{EVALUATION.stop}), so that no evaluation repeats a demonstration's layout"
+            f"{EVALUATION.stop}), held-out validation demonstrations seeds in [{VALIDATION.start}, "
+            f"{VALIDATION.stop}), so that no evaluation repeats a demonstration's layout"
         )
     return seed

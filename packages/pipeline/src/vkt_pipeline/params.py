@@ -41,6 +41,7 @@ from vkt_pipeline.validation import (
     train_section,
     unknown_keys,
 )
+from vkt_pipeline.workspace import VALIDATION
 
 if typing.TYPE_CHECKING:
     from vkt_baselines.image_free import ImageFreeConfig
@@ -74,12 +75,17 @@ class EnvironmentParams:
     eval_start_seed: int = EVALUATION.start  # an evaluation seed (vkt_envs.seeds): never a demonstration's
     eval_max_steps: int | None = None
     eval_workers: int | None = None  # worker processes; None: one per usable CPU (1 runs inline, no process start-up)
+    # held-out demonstrations per task (Calvin: play episodes), recorded by prepare into data/validation/<env> from
+    # seeds of their own (vkt_envs.seeds.VALIDATION); nothing trains on them, the held-out errors are measured there
+    validation_demos_per_task: int = 1
+    validation_steps: int = 16  # steps of each held-out episode the errors are measured at, evenly spaced
 
     @classmethod
     def parse(cls, raw: Any, path: str) -> EnvironmentParams:
         raw = known_fields(cls, raw, path, ("env",))
         values = dict(raw, tasks=tuple(raw.get("tasks", ())))
-        positive_integers(values, ("demos_per_task", "eval_runs", "eval_episodes"), path)
+        counts = ("demos_per_task", "eval_runs", "eval_episodes", "validation_demos_per_task", "validation_steps")
+        positive_integers(values, counts, path)
         positive_integers(values, ("eval_max_steps", "eval_workers"), path, optional=True)
         recordings = ("environment", "per_task")
         require(values.get("recording", "environment") in recordings, f"{path}.recording", f"one of {recordings}", raw)
@@ -335,6 +341,8 @@ class Params:
         device = _device(raw.get("device", "auto"))
         require(isinstance(raw["environments"], dict), "environments", "a mapping of environments", raw["environments"])
         environments = {k: EnvironmentParams.parse(v, f"environments.{k}") for k, v in raw["environments"].items()}
+        why = f"no environment named {VALIDATION!r} (data/{VALIDATION} holds every environment's held-out split)"
+        require(VALIDATION not in environments, f"environments.{VALIDATION}", why, VALIDATION)
         imports = _imports(raw.get("imports") or {}, environments)
         datasets = {**environments, **imports}  # what a pretraining run may mix
         pretrain = raw["pretrain"]

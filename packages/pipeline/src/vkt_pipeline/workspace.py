@@ -15,6 +15,15 @@ def data_dir(env: str) -> Path:
     return DATA / env
 
 
+def validation_dir(env: str) -> Path:
+    """An environment's held-out demonstrations (prepare's validation split, from seeds of their own): what the
+    held-out errors are measured on; no stage trains on them."""
+    return DATA / VALIDATION / env
+
+
+VALIDATION = "validation"  # data/validation/<env>: so no environment may be named so (params check it)
+
+
 def imported_dir(name: str) -> Path:
     """An imported dataset's episodes (params imports.<name>). The pretrain stage depends on data/imported, the
     folder of every import, which the repository keeps (its README) so that the dependency exists with none."""
@@ -34,6 +43,11 @@ def policy_dir(policy: str) -> Path:
 
 def eval_record(policy: str, run: int) -> Path:
     return RESULTS / "eval" / policy / f"run_{run}.json"
+
+
+def held_out_record(policy: str) -> Path:
+    """The held-out errors of every replicate of a policy, beside its evaluation runs (`vkt_pipeline.held_out`)."""
+    return RESULTS / "eval" / policy / "held_out.json"
 
 
 def openx_data_dir(dataset: str) -> Path:

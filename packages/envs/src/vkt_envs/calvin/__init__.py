@@ -35,6 +35,7 @@ from typing import Any
 from vkt_envs.calvin.config import CalvinConfig
 from vkt_envs.protocols import config_from_options
 from vkt_envs.registry import Environment
+from vkt_envs.seeds import DEMONSTRATION
 
 __all__ = ["ENVIRONMENT", "CalvinConfig", "evaluate_protocol", "make_env", "make_expert", "record_dataset"]
 
@@ -53,12 +54,16 @@ def make_expert(env):
     return CalvinExpert(env)
 
 
-def record_dataset(env, tasks=(), demos_per_task: int = 10, seed: int = 0, n_points: int = 100, skip: int = 0):
+def record_dataset(
+    env, tasks=(), demos_per_task: int = 10, seed: int = 0, n_points: int = 100, skip: int = 0, seeds=DEMONSTRATION
+):
     """(index, episode) for `demos_per_task` play episodes (Calvin's data is play, not per-task demos; `tasks`
-    is unused). The episodes come from one seeded stream, so the first `skip` are simulated but not returned."""
+    is unused), their scene seeds from `seeds`. The episodes come from one seeded stream, so the first `skip` are
+    simulated but not returned."""
     from vkt_envs.calvin.play import record_play
 
-    yield from islice(enumerate(record_play(env, episodes=demos_per_task, seed=seed, n_points=n_points)), skip, None)
+    episodes = record_play(env, episodes=demos_per_task, seed=seed, n_points=n_points, seeds=seeds)
+    yield from islice(enumerate(episodes), skip, None)
 
 
 def evaluate_protocol(make_env, make_policy, tasks, episodes: int, start_seed: int, workers=None, max_steps=None):

@@ -40,10 +40,11 @@ def record_play(
     subtasks: int = 5,
     n_points: int = 100,
     max_attempts: int | None = None,
+    seeds: range = DEMONSTRATION,
 ) -> Iterator[Episode]:
-    """`episodes` play episodes of up to `subtasks` segments each; episode e's scene seed (a demonstration seed,
-    `vkt_envs.seeds`) and sequence come from one generator seeded with `seed`, so the same call gives the same
-    episodes."""
+    """`episodes` play episodes of up to `subtasks` segments each; episode e's scene seed (drawn from `seeds`,
+    `vkt_envs.seeds`: DEMONSTRATION, or VALIDATION for held-out ones) and sequence come from one generator seeded
+    with `seed`, so the same call gives the same episodes."""
     if episodes < 1 or subtasks < 1:
         raise ValueError(f"calvin: record_play needs episodes >= 1 and subtasks >= 1, got {episodes}, {subtasks}")
     chain_model = load_robot_spec(env.robot).chain()
@@ -53,7 +54,7 @@ def record_play(
         for _ in range(max_attempts or 3 * episodes):
             if kept == episodes:
                 return
-            scene_seed = draw(rng, DEMONSTRATION)
+            scene_seed = draw(rng, seeds)
             tasks = sample_sequence(rng, from_initial(layout.initial_state(scene_seed)), subtasks)
             if tasks is None:
                 continue

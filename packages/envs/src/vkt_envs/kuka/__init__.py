@@ -27,6 +27,7 @@ from typing import Any
 from vkt_envs.kuka.config import KukaConfig
 from vkt_envs.protocols import config_from_options
 from vkt_envs.registry import Environment
+from vkt_envs.seeds import DEMONSTRATION
 
 __all__ = ["ENVIRONMENT", "KukaConfig", "evaluate_protocol", "make_env", "make_expert", "record_dataset"]
 
@@ -45,14 +46,17 @@ def make_expert(env):
     return KukaExpert(env)
 
 
-def record_dataset(env, tasks=(), demos_per_task: int = 5, seed: int = 0, n_points: int = 100, skip: int = 0):
+def record_dataset(
+    env, tasks=(), demos_per_task: int = 5, seed: int = 0, n_points: int = 100, skip: int = 0, seeds=DEMONSTRATION
+):
     """(index, episode): `demos_per_task` successful demonstrations of each object-container pair (the
-    paper: 5 per pair, 90 in all). The environment must record frames (`record_frames=True`)."""
+    paper: 5 per pair, 90 in all), from seeds of `seeds`. The environment must record frames
+    (`record_frames=True`)."""
     from vkt_envs.kuka.demos import record_demos
     from vkt_envs.kuka.objects import TASKS
 
     pairs = tuple(tasks) or TASKS
-    yield from islice(enumerate(record_demos(env, demos_per_task, seed, n_points, pairs)), skip, None)
+    yield from islice(enumerate(record_demos(env, demos_per_task, seed, n_points, pairs, seeds=seeds)), skip, None)
 
 
 def evaluate_protocol(make_env, make_policy, tasks, episodes: int, start_seed: int, workers=None, max_steps=None):

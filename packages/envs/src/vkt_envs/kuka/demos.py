@@ -19,17 +19,17 @@ from vkt_envs.kuka.env import KukaEnv
 from vkt_envs.kuka.expert import KukaExpert
 from vkt_envs.kuka.objects import TASKS
 from vkt_envs.recording import to_episode
-from vkt_envs.seeds import demonstration_seed
+from vkt_envs.seeds import DEMONSTRATION, checked
 
 log = logging.getLogger(__name__)
 PER_PAIR = 5  # the paper's 90 demonstrations = 9 objects x 2 containers x 5
 MAX_ATTEMPTS = 4  # seeds tried per demonstration asked for
 
 
-def demo_seed(seed: int, pair: int, attempt: int) -> int:
-    """The seed of attempt `attempt` at the demonstrations of pair `pair`: seed + 1000 pair + attempt, checked to
-    be a demonstration seed (`vkt_envs.seeds`)."""
-    return demonstration_seed(seed + 1000 * pair + attempt)
+def demo_seed(seed: int, pair: int, attempt: int, seeds: range = DEMONSTRATION) -> int:
+    """The seed of attempt `attempt` at the demonstrations of pair `pair`: seed + 1000 pair + attempt from the
+    start of `seeds` (`vkt_envs.seeds`: DEMONSTRATION, or VALIDATION for held-out ones), checked to lie in it."""
+    return checked(seeds.start + seed + 1000 * pair + attempt, seeds)
 
 
 def record_demos(
@@ -39,9 +39,10 @@ def record_demos(
     n_points: int = 100,
     tasks: tuple[str, ...] = TASKS,
     max_attempts: int = MAX_ATTEMPTS,
+    seeds: range = DEMONSTRATION,
 ) -> Iterator[Episode]:
-    """`per_pair` successful demonstrations of every task; pair p tries seeds seed + 1000 p, + 1, ... (`demo_seed`,
-    at most `max_attempts` x per_pair of them), skipping the expert's failures."""
+    """`per_pair` successful demonstrations of every task; pair p tries seeds seed + 1000 p, + 1, ... of `seeds`
+    (`demo_seed`, at most `max_attempts` x per_pair of them), skipping the expert's failures."""
     if not env.config.record_frames:
         raise ValueError("kuka: record_demos needs an environment made with record_frames=True")
     chain = load_robot_spec(env.robot).chain()
@@ -52,7 +53,7 @@ def record_demos(
             for attempt in range(max_attempts * per_pair):
                 if kept == per_pair:
                     break
-                episode_seed = demo_seed(seed, p, attempt)
+                episode_seed = demo_seed(seed, p, attempt, seeds)
                 observation = env.reset(episode_seed, task)
                 expert.reset(observation.instruction)
                 action = expert.act(observation)[0]

@@ -7,6 +7,10 @@ half-written). Episodes recorded with other settings are refused, naming what ch
 from nothing) or `restart_if_changed`: what `dvc repro` runs (its output is persistent, so DVC no longer empties
 the folder), which starts fresh instead, and also when the recording had finished, since DVC reruns a finished
 stage only when its code, inputs or parameters changed.
+
+Beside them, data/validation/<env> holds the held-out demonstrations (validation_demos_per_task per task), recorded
+the same way from seeds of their own (`vkt_envs.seeds.VALIDATION`: no training or evaluation seed), resumable the
+same way with a record of their own. No stage trains on them; the evaluate stages measure held-out errors there.
 """
 
 from __future__ import annotations
@@ -19,51 +23,65 @@ from pathlib import Path
 from vkt_data.store import finished_episodes, write_episode
 from vkt_envs.recording import record_tasks
 from vkt_envs.registry import environment
+from vkt_envs.seeds import DEMONSTRATION, VALIDATION
 from vkt_pipeline.params import Params
 from vkt_pipeline.persistence import PersistentOutput
-from vkt_pipeline.workspace import data_dir
+from vkt_pipeline.workspace import data_dir, validation_dir
 
 log = logging.getLogger(__name__)
 RECORD = "prepare.json"  # beside the episodes: {"settings": recording_settings(...), "finished": bool}
 
 
-def recording_settings(params: Params, env_name: str) -> dict:
-    """What the episodes of data/<env_name> are made from, as JSON gives it back: the seed, the chain's points and
-    the environment's entry but its eval_* fields. (A changed evaluation setting then records the same episodes
-    and the same record, so DVC sees data/<env> unchanged and trains nothing again.)"""
-    environment = {k: v for k, v in asdict(params.environments[env_name]).items() if not k.startswith("eval_")}
+def recording_settings(params: Params, env_name: str, held_out: bool = False) -> dict:
+    """What the episodes of data/<env_name> (`held_out`: of data/validation/<env_name>) are made from, as JSON gives
+    it back: the seed, the chain's points and the environment's entry but its eval_* and validation_* fields (a
+    changed evaluation setting then records the same episodes and the same record, so DVC sees data/<env>
+    unchanged and trains nothing again); the held-out split's demos_per_task is its validation_demos_per_task."""
+    entry = asdict(params.environments[env_name])
+    environment = {k: v for k, v in entry.items() if not k.startswith(("eval_", "validation_"))}
     settings = {"seed": params.seed, "n_points": params.samples.n_points, "environment": environment}
+    if held_out:
+        settings |= {"seeds": "validation"}
+        environment["demos_per_task"] = entry["validation_demos_per_task"]
     return json.loads(json.dumps(settings))
 
 
 def prepare(params: Params, env_name: str, fresh: bool = False, restart_if_changed: bool = False) -> int:
-    """Record data/<env_name>/; returns the number of episodes it holds."""
+    """Record data/<env_name>/ and its held-out split data/validation/<env_name>/; returns the number of episodes
+    the former holds."""
     if env_name not in params.environments:
         raise ValueError(f"unknown environment {env_name!r}; params.yaml has {sorted(params.environments)}")
+    total = _record(params, env_name, False, fresh, restart_if_changed)
+    _record(params, env_name, True, fresh, restart_if_changed)
+    return total
+
+
+def _record(params: Params, env_name: str, held_out: bool, fresh: bool, restart_if_changed: bool) -> int:
+    """The demonstrations of data/<env_name> (`held_out`: data/validation/<env_name>, from VALIDATION seeds)."""
     settings = params.environments[env_name]
-    out = data_dir(env_name)
-    wanted = recording_settings(params, env_name)
-    done = _output(env_name, out).start_episodes(wanted, fresh, restart_if_changed, "recording")
+    out = validation_dir(env_name) if held_out else data_dir(env_name)
+    wanted = recording_settings(params, env_name, held_out)
+    demos, seeds = wanted["environment"]["demos_per_task"], VALIDATION if held_out else DEMONSTRATION
+    done = _output(env_name, out, held_out).start_episodes(wanted, fresh, restart_if_changed, "recording")
     entry = environment(settings.env)
     env = entry.make_env(**{**settings.options, **settings.record_options})
     tasks = settings.tasks or env.tasks
     n_points = wanted["n_points"]
     try:
         if entry.record_dataset is not None and settings.recording == "environment":  # play, macro actions
-            episodes = entry.record_dataset(env, tasks, settings.demos_per_task, params.seed, n_points, skip=done)
+            episodes = entry.record_dataset(env, tasks, demos, params.seed, n_points, skip=done, seeds=seeds)
         else:
-            episodes = record_tasks(
-                env, entry.make_expert, tasks, settings.demos_per_task, params.seed, n_points, skip=done
-            )
+            episodes = record_tasks(env, entry.make_expert, tasks, demos, params.seed, n_points, done, seeds)
         for index, episode in episodes:
             write_episode(out, index, episode)
     finally:
         env.close()
-    _output(env_name, out).write(wanted, finished=True)
+    _output(env_name, out, held_out).write(wanted, finished=True)
     total = finished_episodes(out)
     log.info("prepare %s: %d episodes in %s (%d were already there)", env_name, total, out, done)
     return total
 
 
-def _output(env_name: str, out: Path) -> PersistentOutput:
-    return PersistentOutput(out, RECORD, f"prepare {env_name}", "episodes", "recorded")
+def _output(env_name: str, out: Path, held_out: bool) -> PersistentOutput:
+    stage = f"prepare {env_name}" + (" (held-out split)" if held_out else "")
+    return PersistentOutput(out, RECORD, stage, "episodes", "recorded")
