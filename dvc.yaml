@@ -139,6 +139,8 @@ stages:
       cmd: exec vkt evaluate ${key}
       deps:
         - runs/policies/${key}
+        - data/${item.env}  # its action normalisation, for the held-out action L1
+        - data/validation/${item.env}  # the held-out errors' episodes
         - packages/chain/src/vkt_chain
         - packages/data/src/vkt_data
         - packages/envs/src/vkt_envs
@@ -156,10 +158,14 @@ stages:
         - packages/pipeline/src/vkt_pipeline/stages/__init__.py
         - packages/pipeline/src/vkt_pipeline/policies.py
         - packages/pipeline/src/vkt_pipeline/persistence.py
+        - packages/pipeline/src/vkt_pipeline/held_out.py
+        - packages/pipeline/src/vkt_pipeline/stages/pretrain.py  # sample_config
         - packages/pipeline/src/vkt_pipeline/stages/evaluate.py
       params:
         - execution
+        - samples  # the held-out samples' layout
         - environments.${item.env}
+        - pretrain.runs.${item.backbone}  # its forecast targets and chain
         - policies.${key}  # its eval_runs
       outs:
         - results/eval/${key}:
@@ -204,6 +210,8 @@ stages:
       cmd: exec vkt evaluate image_free-${key}
       deps:
         - runs/policies/image_free-${key}
+        - data/${key}  # its action normalisation, for the held-out action L1
+        - data/validation/${key}  # the held-out errors' episodes
         - packages/chain/src/vkt_chain
         - packages/data/src/vkt_data
         - packages/envs/src/vkt_envs
@@ -221,6 +229,8 @@ stages:
         - packages/pipeline/src/vkt_pipeline/stages/__init__.py
         - packages/pipeline/src/vkt_pipeline/policies.py
         - packages/pipeline/src/vkt_pipeline/persistence.py
+        - packages/pipeline/src/vkt_pipeline/held_out.py
+        - packages/pipeline/src/vkt_pipeline/stages/pretrain.py  # sample_config
         - packages/pipeline/src/vkt_pipeline/stages/evaluate.py
       params:
         - execution
@@ -355,6 +365,7 @@ stages:
       - packages/pipeline/src/vkt_pipeline/profiles.py
       - packages/pipeline/src/vkt_pipeline/workspace.py
       - packages/pipeline/src/vkt_pipeline/stages/__init__.py
+      - packages/pipeline/src/vkt_pipeline/metrics.py
       - packages/pipeline/src/vkt_pipeline/stages/aggregate.py
     params:
       - policies
@@ -391,6 +402,8 @@ stages:
       - packages/pipeline/src/vkt_pipeline/workspace.py
       - packages/pipeline/src/vkt_pipeline/stages/__init__.py
       - packages/pipeline/src/vkt_pipeline/figures.py
+      - packages/pipeline/src/vkt_pipeline/metrics.py
+      - packages/pipeline/src/vkt_pipeline/offline.py
       - packages/pipeline/src/vkt_pipeline/paper_results.yaml
       - packages/pipeline/src/vkt_pipeline/policies.py
       - packages/pipeline/src/vkt_pipeline/statistics.py
@@ -399,6 +412,7 @@ stages:
       - packages/pipeline/src/vkt_pipeline/stages/report.py
     params:
       - profile
+      - samples.horizon  # the held-out chain EMD's forecast steps
       - policies  # which predicted-chain figures and head curves
       - pretrain.runs
       - pretrain.train.steps

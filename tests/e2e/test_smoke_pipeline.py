@@ -1,5 +1,6 @@
 """End to end: the smoke profile's `dvc repro` in a temporary copy produces every table and figure, and Table 1's
-numbers are the evaluation records' all the way through (records -> results.csv -> table1.tex and SUMMARY.md)."""
+numbers are the evaluation records' all the way through (records -> results.csv -> table1.tex and SUMMARY.md), its
+held-out errors too (held_out.json -> results.csv -> table1_held_out.tex and SUMMARY.md)."""
 
 from __future__ import annotations
 
@@ -17,6 +18,9 @@ import pytest
 ROOT = Path(__file__).resolve().parents[2]
 TABLE_1_ENVS = {"calvin": (1.0, 2), "metaworld": (100.0, 1), "aloha": (100.0, 1)}  # paper's order: scale, digits
 TABLES = ["table1", "table_a1", "table_a2", "table_a3", "table_a4", "table_a5", "table_real_robot", "table_openx"]
+METHODS = [(m, a) for a in ("specialized", "general") for m in ("bct", "vkt")]  # Table 1's rows, in its order
+COMPANIONS = ("table1", "table_a1", "table_a2", "table_chamfer", "table_forecast_targets", "table_real_robot")
+HELD_OUT_TABLES = [*(f"{t}_held_out" for t in COMPANIONS), "table_held_out_emd_steps"]
 
 
 @pytest.mark.slow
@@ -41,7 +45,7 @@ def test_smoke_profile_regenerates_every_table_and_figure(tmp_path):
         run("dvc", "repro")
     except subprocess.CalledProcessError as err:
         pytest.fail(f"dvc repro failed:\n{err.stdout[-4000:]}\n{err.stderr[-4000:]}")
-    for table in TABLES:
+    for table in TABLES + HELD_OUT_TABLES:
         text = (tmp_path / "reports" / "tables" / f"{table}.tex").read_text()
         assert "\\toprule" in text and "\\bottomrule" in text
     summary = (tmp_path / "reports" / "SUMMARY.md").read_text()
@@ -56,6 +60,7 @@ def test_smoke_profile_regenerates_every_table_and_figure(tmp_path):
     assert any(name.startswith("chains_vkt_general") for name in figures)
     assert (tmp_path / "results" / "results.csv").read_text().count("\n") > 20
     check_table_1_numbers(tmp_path)
+    check_table_1_held_out_numbers(tmp_path)
     status = run("dvc", "status").stdout
     assert "changed" not in status  # everything is up to date after one repro
 
@@ -92,3 +97,48 @@ def check_table_1_numbers(root: Path) -> None:
             cells = line.split(" | ")  # environment, agent, method, mean ± std, interval, seeds × runs, paper
             assert cells[3] == f"{mean:.{digits}f}" + spread.replace(" $\\pm$", " ±"), (policy, line)
             assert cells[4].endswith("(one seed)") and cells[5] == f"1 × {len(values)}", (policy, line)
+
+
+def check_table_1_held_out_numbers(root: Path) -> None:
+    """Each Table 1 cell's held-out errors, computed here from results/eval/POLICY/held_out.json: the mean over the
+    held-out episodes of their action L1 (and, for VKT, of their chain EMD's mean over forecast steps) is
+    results.csv's environment row and what table1_held_out.tex and SUMMARY.md print; episodes.csv holds each
+    episode's; the comparisons on held-out error are listed."""
+    with open(root / "results" / "results.csv", newline="") as f:
+        rows = [r for r in csv.DictReader(f) if r["task"] == ""]
+    with open(root / "results" / "episodes.csv", newline="") as f:
+        episode_rows = list(csv.DictReader(f))
+    tex = (root / "reports" / "tables" / "table1_held_out.tex").read_text()
+    body = tex.split("\\midrule", 1)[1].split("\\bottomrule", 1)[0]
+    tex_rows = [[cell.strip() for cell in line.rstrip(" \\").split(" & ")] for line in body.strip().splitlines()]
+    summary = (root / "reports" / "SUMMARY.md").read_text()
+    beside = summary.split("### Beside Table 1", 1)[1].split("###", 1)[0]
+    titles = [f"{a.capitalize()} {m.upper()}" for a in ("specialized", "general") for m in ("bct", "vkt")]
+    policies = [(f"{m}_{a}", title) for (m, a), title in zip(METHODS, titles, strict=True)]
+    for row, (prefix, title) in enumerate([*policies, ("image_free", "Image-free (joints + instruction)")]):
+        for column, env in enumerate(TABLE_1_ENVS):
+            policy = f"{prefix}-{env}"
+            (replicate,) = json.loads((root / "results" / "eval" / policy / "held_out.json").read_text())["replicates"]
+            episodes = replicate["episodes"]
+            assert episodes, policy
+            per_episode = {"held_out_action_l1": [e["action_l1"] for e in episodes]}
+            if prefix.startswith("vkt"):
+                per_episode["held_out_chain_emd"] = [np.nanmean(e["chain_emd"]) for e in episodes]
+            else:
+                assert all("chain_emd" not in e for e in episodes), policy  # BCT and the reference forecast none
+            (line,) = [line for line in beside.splitlines() if line.startswith(f"| {title} | {env} |")]
+            cells = line.split(" | ")  # row, environment, action L1 [CI] (one seed), chain EMD [CI] (one seed)
+            for k, (metric, values) in enumerate(per_episode.items()):
+                value = np.mean(values)
+                (listed,) = [float(r["value"]) for r in rows if (r["policy"], r["metric"]) == (policy, metric)]
+                assert np.isclose(listed, value), (policy, metric, listed, value)
+                episode_values = [
+                    float(r["value"]) for r in episode_rows if (r["policy"], r["metric"]) == (policy, metric)
+                ]
+                assert np.allclose(sorted(episode_values), sorted(values)), (policy, metric)
+                assert tex_rows[row][1 + 2 * column + k] == f"{value:.3f}$^\\dagger$", (policy, tex_rows[row])
+                assert cells[2 + k].startswith(f"{value:.3f} [") and cells[2 + k].endswith("(one seed)"), (policy, line)
+            if not prefix.startswith("vkt"):
+                assert tex_rows[row][2 + 2 * column] == "--" and cells[3].startswith("not run"), (policy, line)
+    comparisons = summary.split("### The same comparisons on held-out error", 1)[1].split("##", 1)[0]
+    assert "| VKT vs BCT (specialized) | calvin (calvin) | action L1 |" in comparisons

@@ -22,6 +22,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass
 from multiprocessing import get_context
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 import torch
@@ -150,6 +151,16 @@ def shared_workers(workers: int | None = None):
             yield
         finally:
             del _SHARED[count]
+
+
+T = TypeVar("T")
+
+
+def in_shared_worker(fn: Callable[..., T], *args, workers: int | None = None) -> T:
+    """fn(*args) in a worker of the enclosing `shared_workers(workers)` block's pool, whose workers have already
+    imported and built what a policy needs (fn and its arguments are pickled), else in this process."""
+    pool = _SHARED.get(workers or usable_cpus())
+    return fn(*args) if pool is None else pool.submit(fn, *args).result()
 
 
 def _pool(workers: int) -> ProcessPoolExecutor:

@@ -9,8 +9,9 @@ stands beside every success rate.
 
 from __future__ import annotations
 
+from vkt_pipeline.offline import held_out_comparisons, summary_sections
 from vkt_pipeline.statistics import Summary, difference, summarize
-from vkt_pipeline.tables import PAPER_ENVS, SCALE, Results, headline, image_free, on, plain
+from vkt_pipeline.tables import PAPER_ENVS, SCALE, Results, comparison_pairs, headline, image_free, on, plain
 
 STAND_INS = """| paper | here |
 | --- | --- |
@@ -211,22 +212,8 @@ def openx(records: list[dict]) -> list[str]:
 def comparisons(results: Results) -> list[str]:
     """Each comparison the paper makes, per environment where both sides were evaluated: which way it went
     (a - b of the headline metric) and whether the 95% hierarchical bootstrap interval of the gap excludes 0."""
-    vkt, bct = plain("vkt", "specialized"), plain("bct", "specialized")
-    general = {"VKT": plain("vkt", "general"), "BCT": plain("bct", "general")}
-    pairs = [  # (a, b, what both are), a's select, b's select
-        (("VKT", "BCT", "specialized"), vkt, bct),
-        (("VKT", "BCT", "general"), general["VKT"], general["BCT"]),
-        (("general", "specialized", "VKT"), general["VKT"], vkt),
-        (("general", "specialized", "BCT"), general["BCT"], bct),
-        (("full chain", "end effector", "general VKT"), general["VKT"], plain("vkt", "general", chain="end_effector")),
-        (("multi-view", "single view", "specialized VKT"), vkt, plain("vkt", "specialized", variant="single_view")),
-        (("EMD", "Chamfer", "general VKT"), general["VKT"], plain("vkt", "general", chamfer=True)),
-        *(((name, "image-free", "the no-vision reference"), select, image_free) for name, select in
-          (("specialized VKT", vkt), ("specialized BCT", bct), ("general VKT", general["VKT"]),
-           ("general BCT", general["BCT"]))),
-    ]  # fmt: skip
     rows = []
-    for (first, second, both), a, b in pairs:
+    for (first, second, both), a, b in comparison_pairs():
         for env in ("calvin", "rlbench", "aloha"):
             ours, scale = PAPER_ENVS[env], SCALE[env]
             gap = difference(*(results.samples(on(ours, side), headline(ours)) for side in (a, b)))
@@ -251,8 +238,16 @@ def comparisons(results: Results) -> list[str]:
 
 
 def summary_markdown(
-    results: Results, paper: dict, profile: str, tasks: list[str], objects: list[str], openx_records: list[dict]
+    results: Results,
+    paper: dict,
+    profile: str,
+    tasks: list[str],
+    objects: list[str],
+    openx_records: list[dict],
+    horizon: int,
 ) -> str:
+    """Success first (the headline), each table's held-out companion after them (`vkt_pipeline.offline`); T =
+    `horizon` forecast steps."""
     lines = [
         f"# Reproduction summary ({profile} profile)",
         "",
@@ -265,6 +260,7 @@ def summary_markdown(
         "",
         *table_1(results, paper),
         *comparisons(results),
+        *held_out_comparisons(results),
         *table_a1(results, paper),
         *table_a2(results, paper),
         *table_a3(results, paper),
@@ -272,6 +268,7 @@ def summary_markdown(
         *table_a5(results, paper),
         *table_real_robot(results, paper, objects),
         *openx(openx_records),
+        *summary_sections(results, horizon),
         "## Which environment stood in for which",
         "",
         STAND_INS,

@@ -98,6 +98,25 @@ def image_free(r: dict) -> bool:
 IMAGE_FREE_TITLE = "Image-free (joints + instruction)"
 
 
+def comparison_pairs() -> list[tuple[tuple[str, str, str], Callable, Callable]]:
+    """The comparisons the paper makes: ((a, b, what both are), a's rows, b's rows)."""
+    vkt, bct = plain("vkt", "specialized"), plain("bct", "specialized")
+    general = {"VKT": plain("vkt", "general"), "BCT": plain("bct", "general")}
+    pairs = [  # (a, b, what both are), a's select, b's select
+        (("VKT", "BCT", "specialized"), vkt, bct),
+        (("VKT", "BCT", "general"), general["VKT"], general["BCT"]),
+        (("general", "specialized", "VKT"), general["VKT"], vkt),
+        (("general", "specialized", "BCT"), general["BCT"], bct),
+        (("full chain", "end effector", "general VKT"), general["VKT"], plain("vkt", "general", chain="end_effector")),
+        (("multi-view", "single view", "specialized VKT"), vkt, plain("vkt", "specialized", variant="single_view")),
+        (("EMD", "Chamfer", "general VKT"), general["VKT"], plain("vkt", "general", chamfer=True)),
+        *(((name, "image-free", "the no-vision reference"), select, image_free) for name, select in
+          (("specialized VKT", vkt), ("specialized BCT", bct), ("general VKT", general["VKT"]),
+           ("general BCT", general["BCT"]))),
+    ]  # fmt: skip
+    return pairs
+
+
 def on(env: str, select):
     return lambda r: r["env"] == env and select(r)
 

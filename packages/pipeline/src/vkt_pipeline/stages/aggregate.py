@@ -9,6 +9,11 @@ samples.targets (the forecast-target ablation), "" where it forecasts what sampl
 alone are replicates of one cell). Task "" is the environment's headline metric;
 Calvin adds `success_step_k` rows (k = 1..5), Kuka per-object rows.
 
+Beside them, the held-out errors (results/eval/<policy>/held_out.json, `vkt_pipeline.held_out`): per replicate
+(`run`: its index among the training seeds) `held_out_action_l1` and, for VKT, `held_out_chain_emd` (the mean over
+forecast steps) and `held_out_chain_emd_step_t` (t = 0..T-1), each for the environment (task "", the mean over its
+held-out episodes) and per task; episodes.csv holds every held-out episode's, the unit the intervals resample.
+
 `loss` is what the backbone trained with: "l1 (actions)" for BCT, which regresses actions and has no point loss,
 else the chain loss backend ("exact", "sinkhorn", "pot", "chamfer"), read from the pretraining record (the model
 config in its checkpoint's checkpoint.json) and, where no checkpoint is on disk, resolved from params as
@@ -23,8 +28,9 @@ from pathlib import Path
 
 from vkt_chain.atomic_files import atomic_write
 from vkt_envs.evaluation import read_record
+from vkt_pipeline.metrics import ACTION_L1, CHAIN_EMD, HELD_OUT, chain_emd_step
 from vkt_pipeline.params import IMAGE_FREE, Params, PolicyParams
-from vkt_pipeline.workspace import EPISODES_CSV, RESULTS_CSV, eval_record, pretrain_dir
+from vkt_pipeline.workspace import EPISODES_CSV, RESULTS_CSV, eval_record, held_out_record, pretrain_dir
 
 COLUMNS = (
     "policy", "method", "variant", "agent", "chain", "loss", "targets", "backbone_step", "data_fraction", "train_seed",
@@ -109,6 +115,34 @@ def episode_rows(record: dict, columns: dict) -> list[dict]:
     ]
 
 
+def held_out_values(episode: dict) -> dict[str, float]:
+    """metric -> value of one held-out episode: its action L1 and, for VKT, its chain EMD (the mean over forecast
+    steps, and each step's); a step no view saw (NaN) is left out."""
+    values = {ACTION_L1: episode["action_l1"]}
+    if "chain_emd" in episode:
+        steps = [v for v in episode["chain_emd"] if v == v]
+        values |= {CHAIN_EMD: sum(steps) / len(steps)} if steps else {}
+        values |= {chain_emd_step(t): v for t, v in enumerate(episode["chain_emd"]) if v == v}
+    return values
+
+
+def held_out_rows(record: dict, columns: dict) -> tuple[list[dict], list[dict]]:
+    """results.csv rows (per replicate: the environment's mean and each task's) and episodes.csv rows of a policy's
+    held-out errors (results/eval/<policy>/held_out.json)."""
+    rows, episodes = [], []
+    for run, replicate in enumerate(record["replicates"]):
+        base = {**columns, "train_seed": replicate["train_seed"], "run": run}
+        per_task: dict[tuple[str, str], list[float]] = {}
+        for episode in replicate["episodes"]:
+            for metric, value in held_out_values(episode).items():
+                episodes.append({**base, "metric": metric, "task": episode["task"], "value": value})
+                per_task.setdefault((metric, ""), []).append(value)
+                per_task.setdefault((metric, episode["task"]), []).append(value)
+        for (metric, task), values in per_task.items():
+            rows.append({**base, "metric": metric, "task": task, "value": sum(values) / len(values)})
+    return rows, episodes
+
+
 def _write_csv(path: Path, rows: list[dict]) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_write(path, newline="") as f:
@@ -133,11 +167,20 @@ def aggregate(params: Params) -> int:
                 episodes.extend(episode_rows(record, seeded))
             except (KeyError, TypeError, ValueError) as err:
                 raise ValueError(f"{path}: not an evaluation record ({type(err).__name__}: {err})") from err
+        path = held_out_record(name)
+        if not path.is_file():
+            raise FileNotFoundError(f"held-out errors missing: {path} (run `vkt evaluate {name}`)")
+        try:
+            held_out, held_out_episodes = held_out_rows(read_record(path), columns)
+        except (KeyError, TypeError, ValueError) as err:
+            raise ValueError(f"{path}: not a held-out record ({type(err).__name__}: {err})") from err
+        rows.extend(held_out)
+        episodes.extend(held_out_episodes)
     _write_csv(RESULTS_CSV, rows)
     _write_csv(EPISODES_CSV, episodes)
     headline = {}
     for row in rows:
-        if row["task"] == "" and not row["metric"].startswith("success_step"):
+        if row["task"] == "" and not row["metric"].startswith(("success_step", HELD_OUT)):
             headline.setdefault(row["policy"], []).append(float(row["value"]))
     metrics = {policy: {"mean": sum(v) / len(v), "runs": len(v)} for policy, v in headline.items()}
     with atomic_write(RESULTS_CSV.parent / "metrics.json") as f:

@@ -9,7 +9,11 @@ keeps the finished runs (a killed stage resumes), and a run under way keeps its 
 run_<k>.partial.pkl (`vkt_envs.evaluation.episode_journal`) and goes on after them; runs made with other settings
 are refused, naming what changed, unless `fresh` (evaluate again from nothing) or `restart_if_changed`: what `dvc
 repro` runs (its output is persistent, so DVC no longer empties the folder), which starts fresh instead, and also
-when every run had finished, since DVC reruns a finished stage only when its code, inputs or parameters changed."""
+when every run had finished, since DVC reruns a finished stage only when its code, inputs or parameters changed.
+
+After the runs, the held-out errors of every replicate on the environment's validation split (`vkt_pipeline.
+held_out`: action L1, and VKT's forecast chain EMD per step) go to results/eval/<policy>/held_out.json, measured
+again at every start (they take seconds and draw nothing at random)."""
 
 from __future__ import annotations
 
@@ -20,14 +24,22 @@ import subprocess
 from dataclasses import asdict
 from pathlib import Path
 
-from vkt_envs.evaluation import check_limits, episode_journal, read_record, shared_workers, write_json
+from vkt_envs.evaluation import (
+    check_limits,
+    episode_journal,
+    in_shared_worker,
+    read_record,
+    shared_workers,
+    write_json,
+)
 from vkt_envs.registry import EnvFactory, environment
 from vkt_envs.seeds import EVALUATION, evaluation_seed
 from vkt_pipeline.device import run_device
+from vkt_pipeline.held_out import held_out_errors
 from vkt_pipeline.params import Params
 from vkt_pipeline.persistence import PersistentOutput
 from vkt_pipeline.policies import POLICY_FILE, LoadPolicy, replicate_folder, replicate_folders
-from vkt_pipeline.workspace import eval_record, policy_dir
+from vkt_pipeline.workspace import eval_record, held_out_record, policy_dir
 
 log = logging.getLogger(__name__)
 ADHOC_START_SEED = EVALUATION.start + 5_000_000  # `vkt eval`'s default: far from the evaluate stage's
@@ -77,6 +89,11 @@ def evaluate(
             partial_record(path).unlink(missing_ok=True)
             records.append(record)
             log.info("evaluate %s run %d: %s = %.3f", policy_name, index, result["metric"], result["value"])
+        count = workers or settings.eval_workers  # in a worker of the runs' pool: it has imported what a policy needs
+        folders = [replicate_policy(params, policy_name, s) for s in seeds]
+        errors = [in_shared_worker(held_out_errors, params, f, env, workers=count) for f in folders]
+    replicates = [{"train_seed": s, **e} for s, e in zip(seeds, errors, strict=True)]
+    write_json(held_out_record(policy_name), {"policy": policy_name, "env": env, "replicates": replicates})
     _output(policy_name, folder).write(wanted, finished=True)
     return records
 

@@ -9,7 +9,7 @@ from pathlib import Path
 import yaml
 
 from vkt_chain.atomic_files import atomic_write
-from vkt_pipeline import figures, tables
+from vkt_pipeline import figures, offline, tables
 from vkt_pipeline.params import Params
 from vkt_pipeline.summary import summary_markdown
 from vkt_pipeline.tables import Results
@@ -61,8 +61,12 @@ def report(
         _write(out / "table_openx.tex", tables.table_openx(openx)),
         _write(
             REPORTS / "SUMMARY.md",
-            summary_markdown(results, paper, params.profile, tasks_of_rlbench, kuka_objects, openx),
+            summary_markdown(
+                results, paper, params.profile, tasks_of_rlbench, kuka_objects, openx, params.samples.horizon
+            ),
         ),
+        *(_write(out / f"{name}_held_out.tex", offline.held_out_table(results, name)) for name in offline.SPECS),
+        _write(out / "table_held_out_emd_steps.tex", offline.emd_steps_table(results, params.samples.horizon)),
     ]
     figure_dir = REPORTS / "figures"
     made = (
