@@ -69,6 +69,7 @@ stages:
         - data/calvin
         - data/kuka
         - data/imported  # in the repository (its README, which .dvcignore leaves out), so it exists with no import
+        - data/validation  # the held-out errors of its learning curve (nothing trains on them)
         - packages/chain/src/vkt_chain
         - packages/data/src/vkt_data
         - packages/model/src/vkt_model
@@ -83,11 +84,17 @@ stages:
         - packages/pipeline/src/vkt_pipeline/profiles.py
         - packages/pipeline/src/vkt_pipeline/workspace.py
         - packages/pipeline/src/vkt_pipeline/stages/__init__.py
+        - packages/pipeline/src/vkt_pipeline/metrics.py
+        - packages/pipeline/src/vkt_pipeline/held_out.py
         - packages/pipeline/src/vkt_pipeline/stages/pretrain.py
       params:
         - seed
         - samples
         - model
+        - environments.aloha.validation_steps  # its learning curve's held-out steps (as its data deps, all four)
+        - environments.metaworld.validation_steps
+        - environments.calvin.validation_steps
+        - environments.kuka.validation_steps
         - pretrain.train
         - pretrain.augment
         - pretrain.mix_weights
@@ -103,6 +110,7 @@ stages:
       deps:
         - runs/pretrain/${item.backbone}
         - data/${item.env}
+        - data/validation/${item.env}  # the held-out errors of its learning curve
         - packages/chain/src/vkt_chain
         - packages/data/src/vkt_data
         - packages/model/src/vkt_model
@@ -121,11 +129,14 @@ stages:
         - packages/pipeline/src/vkt_pipeline/workspace.py
         - packages/pipeline/src/vkt_pipeline/stages/__init__.py
         - packages/pipeline/src/vkt_pipeline/policies.py
+        - packages/pipeline/src/vkt_pipeline/metrics.py
+        - packages/pipeline/src/vkt_pipeline/held_out.py
         - packages/pipeline/src/vkt_pipeline/stages/fit_head.py
         - packages/pipeline/src/vkt_pipeline/stages/pretrain.py
       params:
         - seed
         - samples
+        - environments.${item.env}.validation_steps  # its learning curve's held-out steps
         - heads.train
         - pretrain.runs.${item.backbone}  # its forecast targets and chain
         - policies.${key}
@@ -158,7 +169,9 @@ stages:
         - packages/pipeline/src/vkt_pipeline/stages/__init__.py
         - packages/pipeline/src/vkt_pipeline/policies.py
         - packages/pipeline/src/vkt_pipeline/persistence.py
+        - packages/pipeline/src/vkt_pipeline/metrics.py
         - packages/pipeline/src/vkt_pipeline/held_out.py
+        - packages/pipeline/src/vkt_pipeline/held_out_policies.py
         - packages/pipeline/src/vkt_pipeline/stages/pretrain.py  # sample_config
         - packages/pipeline/src/vkt_pipeline/stages/evaluate.py
       params:
@@ -195,6 +208,8 @@ stages:
         - packages/pipeline/src/vkt_pipeline/workspace.py
         - packages/pipeline/src/vkt_pipeline/stages/__init__.py
         - packages/pipeline/src/vkt_pipeline/policies.py
+        - packages/pipeline/src/vkt_pipeline/metrics.py
+        - packages/pipeline/src/vkt_pipeline/held_out.py  # stages/pretrain.py's learning curve
         - packages/pipeline/src/vkt_pipeline/stages/pretrain.py  # train_config, resumable_training
         - packages/pipeline/src/vkt_pipeline/stages/image_free.py
       params:
@@ -229,7 +244,9 @@ stages:
         - packages/pipeline/src/vkt_pipeline/stages/__init__.py
         - packages/pipeline/src/vkt_pipeline/policies.py
         - packages/pipeline/src/vkt_pipeline/persistence.py
+        - packages/pipeline/src/vkt_pipeline/metrics.py
         - packages/pipeline/src/vkt_pipeline/held_out.py
+        - packages/pipeline/src/vkt_pipeline/held_out_policies.py
         - packages/pipeline/src/vkt_pipeline/stages/pretrain.py  # sample_config
         - packages/pipeline/src/vkt_pipeline/stages/evaluate.py
       params:
@@ -263,6 +280,8 @@ stages:
         - packages/pipeline/src/vkt_pipeline/workspace.py
         - packages/pipeline/src/vkt_pipeline/stages/__init__.py
         - packages/pipeline/src/vkt_pipeline/policies.py
+        - packages/pipeline/src/vkt_pipeline/metrics.py
+        - packages/pipeline/src/vkt_pipeline/held_out.py  # stages/pretrain.py's learning curve
         - packages/pipeline/src/vkt_pipeline/stages/openx.py
         - packages/pipeline/src/vkt_pipeline/stages/pretrain.py
       params:
@@ -298,6 +317,8 @@ stages:
       - packages/pipeline/src/vkt_pipeline/workspace.py
       - packages/pipeline/src/vkt_pipeline/stages/__init__.py
       - packages/pipeline/src/vkt_pipeline/policies.py
+      - packages/pipeline/src/vkt_pipeline/metrics.py
+      - packages/pipeline/src/vkt_pipeline/held_out.py  # stages/pretrain.py's learning curve
       - packages/pipeline/src/vkt_pipeline/stages/openx.py
       - packages/pipeline/src/vkt_pipeline/stages/pretrain.py
     params:
@@ -335,6 +356,8 @@ stages:
         - packages/pipeline/src/vkt_pipeline/workspace.py
         - packages/pipeline/src/vkt_pipeline/stages/__init__.py
         - packages/pipeline/src/vkt_pipeline/policies.py
+        - packages/pipeline/src/vkt_pipeline/metrics.py
+        - packages/pipeline/src/vkt_pipeline/held_out.py  # stages/pretrain.py's learning curve
         - packages/pipeline/src/vkt_pipeline/stages/openx.py
         - packages/pipeline/src/vkt_pipeline/stages/pretrain.py
       params:
@@ -423,13 +446,13 @@ stages:
       - reports/figures
       - reports/SUMMARY.md
 
-plots:
+plots:  # training loss and, at each checkpoint, held-out error (docs/results.md); report draws every run's
   - runs/pretrain/vkt_general/metrics.json:
       x: step
-      y: chain
+      y: [chain, held_out_chain_emd_aloha, held_out_chain_emd_metaworld, held_out_chain_emd_calvin]
   - runs/pretrain/bct_general/metrics.json:
       x: step
-      y: action_l1
+      y: [action_l1, held_out_action_l1_aloha, held_out_action_l1_metaworld, held_out_action_l1_calvin]
   - runs/policies/vkt_specialized-calvin/metrics.json:
       x: step
-      y: head_l1
+      y: [head_l1, held_out_action_l1]

@@ -23,7 +23,7 @@ environments:  # each: how `prepare` records it and how `evaluate` runs it (vkt_
     eval_episodes: 10     # 2 runs x 10 episodes a training seed: 40 for each Table 1 cell over its two seeds
     eval_max_steps: 350   # the expert's successes: 276-296 steps on 32 evaluation seeds; the environment's limit is 400
     validation_demos_per_task: 2
-    validation_steps: 16
+    validation_steps: 8
   metaworld:  # RLBench's stand-in; the paper profile runs all 17 tasks
     env: metaworld
     options: {cameras: [front, left, right], width: 64, height: 64}
@@ -36,7 +36,7 @@ environments:  # each: how `prepare` records it and how `evaluate` runs it (vkt_
     eval_episodes: 2      # 2 runs x 2 episodes x 5 tasks a training seed: 40 for each Table 1 cell
     eval_max_steps: 150   # the experts' longest successes: 59-126 steps; the environment's own limit is 300
     validation_demos_per_task: 2
-    validation_steps: 16
+    validation_steps: 8
   calvin:  # Calvin D's stand-in: play data, 5-task evaluation sequences
     env: calvin
     options: {width: 64, height: 64}
@@ -44,7 +44,7 @@ environments:  # each: how `prepare` records it and how `evaluate` runs it (vkt_
     eval_runs: 2          # the paper: 3 runs x 1000 evaluation sequences
     eval_episodes: 10     # as ALOHA's: 40 sequences for each Table 1 cell
     validation_demos_per_task: 3  # play episodes
-    validation_steps: 16
+    validation_steps: 8
   kuka:  # the real Kuka's stand-in
     env: kuka
     options: {width: 64, height: 64}

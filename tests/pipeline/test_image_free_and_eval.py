@@ -12,6 +12,7 @@ import pytest
 
 from vkt_data.store import write_episode
 from vkt_envs.recording import record_tasks
+from vkt_envs.seeds import VALIDATION
 from vkt_pipeline.cli import main
 from vkt_pipeline.params import Params
 from vkt_pipeline.stages.aggregate import aggregate
@@ -29,6 +30,8 @@ def toy_workspace(tmp_path, monkeypatch):
     env = register_toy(monkeypatch, tmp_path / "robot")()
     for index, episode in record_tasks(env, GoalExpert, env.tasks, 6, seed=0, n_points=20):
         write_episode(Path("data/toy"), index, episode)
+    for index, episode in record_tasks(env, GoalExpert, env.tasks, 1, seed=0, n_points=20, seeds=VALIDATION):
+        write_episode(Path("data/validation/toy"), index, episode)  # the held-out split
     raw = toy_params(
         {"eval_runs": 2, "eval_episodes": 8, "eval_workers": 1},
         execution={"execute": 2},
@@ -52,7 +55,7 @@ def test_image_free_baseline_solves_what_needs_no_vision_and_no_more(toy_workspa
     with pytest.raises(FileNotFoundError, match="vkt-toy"):  # the VKT policy was never fitted
         aggregate(params)
     params = Params.parse({**params.raw, "policies": {}})
-    assert aggregate(params) == 2 * 3  # 2 runs x (headline + 2 tasks)
+    assert aggregate(params) == 2 * 3 + 3  # 2 runs x (headline + 2 tasks), held-out action L1 (env + 2 tasks)
     rows = Results(Path("results/results.csv")).rows
     assert {r["method"] for r in rows} == {"image_free"} and {r["env"] for r in rows} == {"toy"}
 
@@ -94,7 +97,11 @@ def test_image_free_replicates_are_one_fit_per_seed_pooled_by_training_seed(toy_
     aggregate(params)
     results = Results(Path("results/results.csv"))
     assert sorted(results.values(image_free_rows, "success_rate")) == ["0", "3"]
-    assert results.summary(image_free_rows, "success_rate").seeds == 2 and len(results.episode_rows) == 2 * 2 * 4
+    assert results.summary(image_free_rows, "success_rate").seeds == 2
+    evaluated = [r for r in results.episode_rows if r["metric"] == "success_rate"]
+    held_out = [r for r in results.episode_rows if r["metric"] == "held_out_action_l1"]
+    assert len(evaluated) == 2 * 2 * 4 and len(held_out) == 2 * 2  # per seed: 2 held-out episodes (one a task)
+    assert results.summary(image_free_rows, "held_out_action_l1").seeds == 2
     image_free(Params.parse({**raw, "image_free": {**raw["image_free"], "seeds": [3]}}), "toy")
     assert sorted(p.name for p in folder.glob("seed_*")) == ["seed_3"]  # a seed no longer listed is removed
     with pytest.raises(ValueError, match=r"image_free\.seeds: expected a list of distinct integers >= 0"):
@@ -134,7 +141,7 @@ def test_a_run_stopped_midway_resumes_after_its_finished_episodes_to_the_same_re
     evaluate(params, "image_free-toy")
     assert len(played) == 16 - 5  # only the episodes the run lacked
     assert {p.name: p.read_bytes() for p in folder.glob("run_*.json")} == uninterrupted
-    assert sorted(p.name for p in folder.iterdir()) == ["evaluate.json", "run_0.json", "run_1.json"]
+    assert sorted(p.name for p in folder.iterdir()) == ["evaluate.json", "held_out.json", "run_0.json", "run_1.json"]
 
     played.clear()
     monkeypatch.setattr(evaluation, "rollout_job", stopping_at(5))

@@ -19,7 +19,7 @@ from vkt_pipeline.profiles import install_profile, load_params, read_profile
 from vkt_pipeline.stages import pretrain as pretrain_stage
 from vkt_pipeline.stages.aggregate import aggregate, policy_columns, record_rows
 from vkt_pipeline.statistics import difference, summarize
-from vkt_pipeline.workspace import RESULTS_CSV, eval_record, pretrain_dir
+from vkt_pipeline.workspace import RESULTS_CSV, eval_record, held_out_record, pretrain_dir
 
 ROOT = Path(__file__).resolve().parents[2]
 PROFILES = [ROOT / "params.yaml", *sorted((ROOT / "experiments").glob("*.yaml"))]
@@ -124,6 +124,7 @@ def test_a_general_run_draws_its_environments_by_their_mix_weights(tmp_path, mon
     params = Params.parse(raw)
     for env in ("aloha", "metaworld", "calvin"):
         write_episode(Path("data") / env, 0, make_episode(env=env))
+        write_episode(Path("data") / "validation" / env, 0, make_episode(env=env))  # its learning curve's
     seen = {}
     monkeypatch.setattr(stage, "pretrain_backbone", lambda config, samples, probabilities, *a, **k: seen.update(
         probabilities=probabilities, augment=[s.augment is not None for s in samples]))  # fmt: skip
@@ -322,6 +323,8 @@ def test_the_loss_column_says_what_each_backbone_trained_with(tmp_path, monkeypa
             record = {"run": run, "train_seed": seed, "metric": "success_rate", "value": 0.5}
             eval_record(name, run).parent.mkdir(parents=True, exist_ok=True)
             eval_record(name, run).write_text(json.dumps(record))
+        replicates = [{"train_seed": seed, "episodes": []} for seed in params.replicates(name)]
+        held_out_record(name).write_text(json.dumps({"replicates": replicates}))
     aggregate(params)
     with RESULTS_CSV.open() as f:
         loss = {row["policy"]: row["loss"] for row in csv.DictReader(f)}

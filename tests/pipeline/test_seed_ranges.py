@@ -94,6 +94,7 @@ def evaluation_seeds(params: Params, name: str, monkeypatch) -> set[int]:
     env = ResetRecorder(ENV_TASKS[settings.env])
     monkeypatch.setattr(evaluate_stage, "EnvFactory", lambda *args: lambda: env)
     monkeypatch.setattr(evaluate_stage, "LoadPolicy", lambda *args: StandStill)
+    monkeypatch.setattr(evaluate_stage, "held_out_errors", lambda *args: {"episodes": []})  # no network to measure
     policy = next(p for p in [*params.policies, *params.image_free_policies] if params.policy_env(p) == name)
     policy_dir(policy).mkdir(parents=True, exist_ok=True)
     (policy_dir(policy) / POLICY_FILE).write_text("{}")

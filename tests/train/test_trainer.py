@@ -72,6 +72,32 @@ def test_training_reduces_the_loss_and_logs_metrics(tmp_path):
     assert result.steps == 100 and result.checkpoint.name == "step_000100"
 
 
+def test_held_out_errors_at_checkpoints_join_the_metrics_and_leave_training_as_it_was(tmp_path):
+    """`validate` runs at every checkpoint in eval mode; though it draws from torch's RNG (as dropout would), the
+    weights are those of a run without it, and a killed run resumed with it too."""
+    held_out = Regression(n=32, seed=7)
+    seen_modes = []
+
+    def validate(model):
+        seen_modes.append(model.training)
+        torch.rand(100)  # a draw that must not move the run's RNG
+        return {"held_out": torch.nn.functional.l1_loss(model(held_out.x), held_out.y)}
+
+    plain = network()
+    train(plain, mse, [Regression()], [1.0], CONFIG, tmp_path / "plain", collate)
+    curve = network()
+    train(curve, mse, [Regression()], [1.0], CONFIG, tmp_path / "curve", collate, stop_after=17, validate=validate)
+    train(network(seed=3), mse, [Regression()], [1.0], CONFIG, tmp_path / "curve", collate, validate=validate)
+    resumed = network(seed=4)
+    load_weights(resumed, latest_checkpoint(tmp_path / "curve"))
+    for p, q in zip(plain.state_dict().values(), resumed.state_dict().values(), strict=True):
+        assert torch.equal(p, q)
+    rows = json.loads((tmp_path / "curve" / "metrics.json").read_text())
+    assert [r["step"] for r in rows if "held_out" in r] == [10, 20, 30]  # the checkpoints, in the logged rows
+    assert all("loss" in r for r in rows) and seen_modes == [False, False, False]
+    assert all(isinstance(r["held_out"], float) for r in rows if "held_out" in r)
+
+
 def test_a_killed_run_resumes_to_the_same_weights(tmp_path):
     uninterrupted = network()
     train(uninterrupted, mse, [Regression()], [1.0], CONFIG, tmp_path / "a", collate)

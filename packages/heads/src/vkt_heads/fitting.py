@@ -71,8 +71,10 @@ def fit_head(
     record: dict | None = None,
     fresh: bool = False,
     device: str = "auto",
+    validate=None,
 ) -> TrainResult:
-    """Train `model`'s head on the datasets' samples on `device` (vkt_train.train); its action normalisation is
+    """Train `model`'s head on the datasets' samples on `device` (vkt_train.train; `validate`: its held-out
+    errors at each checkpoint); its action normalisation is
     saved beside the checkpoints once training is done (so a resume the trainer refuses, ResumeMismatch, leaves
     the run's own in place). A run folder with checkpoints resumes from them; `fresh=True` deletes them first
     (see vkt_train.train)."""
@@ -89,6 +91,7 @@ def fit_head(
         record={"data_fraction": data_fraction, **(record or {})},
         fresh=fresh,
         device=device,
+        validate=validate,
     )
     model.normalisation.save(Path(run))
     return result

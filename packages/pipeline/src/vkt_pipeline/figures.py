@@ -1,5 +1,6 @@
 """The paper's figures from our runs: head loss against pretraining steps (A2), average length against head
-data fraction (A3), and predicted chains on frames of every environment (Fig. 5; EMD vs Chamfer side by side)."""
+data fraction (A3), and predicted chains on frames of every environment (Fig. 5; EMD vs Chamfer side by side);
+and ours: learning curves, training loss and held-out error against steps, per environment."""
 
 from __future__ import annotations
 
@@ -17,10 +18,11 @@ import torch
 from vkt_chain import PointSet
 from vkt_chain.atomic_files import atomic_path
 from vkt_data import EpisodeStore, InstructionTokens
+from vkt_pipeline.metrics import ACTION_L1, CHAIN_EMD, curve
 from vkt_pipeline.params import Params
 from vkt_pipeline.policies import build_model
 from vkt_pipeline.tables import Results
-from vkt_pipeline.workspace import data_dir, policy_dir
+from vkt_pipeline.workspace import data_dir, policy_dir, pretrain_dir
 
 
 def _save(figure, path: Path) -> Path:
@@ -187,3 +189,54 @@ def openx_relative_precision(records: list[dict], out: Path) -> Path | None:
     right.axhline(0, color="black", linewidth=0.8)
     right.set(xticks=x, xticklabels=names, ylabel="(L_bct - L_vkt) / L_vkt", title="relative precision of VKT")
     return _save(figure, out / "openx_relative_precision.png")
+
+
+# the columns of a learning-curve figure: (title, training loss key, held-out key, held-out unit)
+CURVES = {
+    "vkt": ("VKT pretraining", "chain", CHAIN_EMD, "chain EMD (px)"),
+    "bct": ("BCT pretraining", "action_l1", ACTION_L1, "action L1 (z)"),
+    "head": ("VKT head fitting", "head_l1", ACTION_L1, "action L1 (z)"),
+}
+
+
+def _curves(params: Params, env: str) -> dict[str, list[tuple[str, list[dict]]]]:
+    """Per column of CURVES, (run, its metrics.json rows) of every unablated run on `env`: pretraining runs of
+    VKT and BCT, general and specialized, each seed, and the heads fitted on env (whole data, last backbone)."""
+    found: dict[str, list[tuple[str, list[dict]]]] = {kind: [] for kind in CURVES}
+    for name, run in params.runs.items():
+        plain = run.variant in ("vkt", "bct") and run.chain == "full" and run.loss is None and run.targets is None
+        if plain and env in run.envs and (pretrain_dir(name) / "metrics.json").is_file():
+            found[run.variant].append((name, json.loads((pretrain_dir(name) / "metrics.json").read_text())))
+    for name, policy in params.policies.items():
+        run, metrics = params.runs[policy.backbone], policy_dir(name) / "metrics.json"
+        plain = run.variant == "vkt" and policy.data_fraction == 1.0 and policy.backbone_step is None
+        if plain and run.chain == "full" and run.loss is None and policy.env == env and metrics.is_file():
+            found["head"].append((name, json.loads(metrics.read_text())))
+    return found
+
+
+def learning_curves(params: Params, out: Path) -> list[Path]:
+    """Per environment: training loss (top) and held-out error at each checkpoint (bottom) against steps, for
+    VKT's and BCT's pretraining runs and VKT's heads (one line per run, each seed its own)."""
+    written = []
+    for env in params.environments:
+        found = _curves(params, env)
+        if not any(found.values()):
+            continue
+        figure, axes = plt.subplots(2, len(CURVES), figsize=(4.5 * len(CURVES), 6.4), squeeze=False)
+        for column, (kind, (title, loss, held_out, unit)) in enumerate(CURVES.items()):
+            key = curve(held_out, None if kind == "head" else env)
+            for name, rows in found[kind]:
+                for axis, field in ((axes[0][column], loss), (axes[1][column], key)):
+                    points = [(r["step"], r[field]) for r in rows if field in r]
+                    if points:
+                        axis.plot(*zip(*points, strict=True), marker="o" if axis is axes[1][column] else None,
+                                  markersize=3, label=name)  # fmt: skip
+            axes[0][column].set(title=f"{title} on {env}", ylabel=f"training loss ({loss})")
+            axes[1][column].set(xlabel="step", ylabel=f"held-out {unit}, lower better")
+            for axis in axes[:, column]:
+                if axis.lines:
+                    axis.legend(fontsize=6)
+        figure.tight_layout()
+        written.append(_save(figure, out / f"learning_curves_{env}.png"))
+    return written

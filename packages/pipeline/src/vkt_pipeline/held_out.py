@@ -15,23 +15,21 @@ better, and not the paper's metric but on Open-X (Sec. 4.4: validation action L1
 
 from __future__ import annotations
 
-import json
-from pathlib import Path
+from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 import torch
 
-from vkt_baselines import load_image_free
-from vkt_data import ActionNormalisation, ChainSamples, EpisodeStore, InstructionTokens, collate
-from vkt_data.episode import instruction_at
-from vkt_data.samples import action_steps
+from vkt_data import ActionNormalisation, Batch, ChainSamples, EpisodeStore, InstructionTokens, collate
 from vkt_model.losses import emd_exact, resample_targets
-from vkt_pipeline.params import IMAGE_FREE, Params
-from vkt_pipeline.policies import POLICY_FILE, build_model
+from vkt_pipeline.metrics import ACTION_L1, CHAIN_EMD, curve
+from vkt_pipeline.params import Params, RunParams
 from vkt_pipeline.stages.pretrain import sample_config
 from vkt_pipeline.workspace import data_dir, validation_dir
 
 BATCH = 32  # held-out samples per forward pass
+Forward = Callable[[Batch], tuple]  # a batch -> (actions in the environment's units or None, chains or None)
 
 
 def chain_emd(pred: torch.Tensor, target: torch.Tensor, visible: torch.Tensor, size: int) -> torch.Tensor:
@@ -58,77 +56,109 @@ def normalisation(env: str) -> ActionNormalisation:
     return ActionNormalisation.fit([[store.array(e, "actions").astype(np.float32) for e in range(len(store))]])
 
 
-def _episode_means(episodes: np.ndarray, values: np.ndarray) -> list:
+def episode_means(episodes: np.ndarray, values: np.ndarray) -> list:
     """Per held-out episode (in index order), the mean of its steps' values (rows of `values`)."""
     return [np.nanmean(values[episodes == e], axis=0) for e in np.unique(episodes)]
 
 
-def network_errors(params: Params, folder: Path, env: str, steps: int) -> dict:
-    """A VKT or BCT policy (`folder`) on env's held-out episodes: per episode its action L1 and, for VKT, its
-    chains' EMD per forecast step."""
-    description = json.loads((folder / POLICY_FILE).read_text())
-    run = params.runs[description["backbone"]]
-    model = build_model(folder).eval()
-    config = sample_config(params, env, run.chain, run.targets)
-    store = EpisodeStore(validation_dir(env))
-    samples = ChainSamples(store, config, InstructionTokens(), env_id=description["env_id"])
-    kept = [set(held_out_steps(len(a), steps).tolist()) for a in samples.actions_per_episode]
-    chosen = [i for i, (e, t) in enumerate(samples.index) if int(t) in kept[e]]
-    norm, size = normalisation(env), model.backbone.config.vision.image_size
-    l1, emd = [], []
-    with torch.no_grad():
-        for start in range(0, len(chosen), BATCH):
-            batch = collate([samples.draw(i, 0) for i in chosen[start : start + BATCH]])
-            actions, out = model(batch.images, batch.view_mask, batch.text_mask, batch.text_tokens)
-            a = batch.actions.shape[-1]
-            gap = norm.normalise_actions(actions[..., :a], 0) - norm.normalise_actions(batch.actions, 0)
-            l1.append(gap.abs().mean((1, 2)).double())
-            if out.chains is not None:
-                B, V, T = out.chains.shape[:3]
-                per_set = chain_emd(out.chains.flatten(0, 2), batch.chains.flatten(0, 2),
+@dataclass(frozen=True)
+class HeldOutSamples:
+    """The held-out samples of one environment in a run's sample layout: `validation_steps` evenly spaced steps of
+    every episode of data/validation/<env>, each drawn as training draws it, without augmentation."""
+
+    samples: ChainSamples
+    chosen: list[int]  # indices of samples.index
+    norm: ActionNormalisation  # the environment's (`normalisation`)
+
+    @classmethod
+    def of(cls, params: Params, env: str, run: RunParams, env_id: int = 0) -> HeldOutSamples:
+        store = EpisodeStore(validation_dir(env))
+        config = sample_config(params, env, run.chain, run.targets)
+        samples = ChainSamples(store, config, InstructionTokens(), env_id=env_id)
+        steps = params.environments[env].validation_steps
+        kept = [set(held_out_steps(len(a), steps).tolist()) for a in samples.actions_per_episode]
+        chosen = [i for i, (e, t) in enumerate(samples.index) if int(t) in kept[e]]
+        return cls(samples, chosen, normalisation(env))
+
+    def errors(self, forward: Forward, size: int) -> list[dict]:
+        """Per held-out episode: its action L1 where `forward` predicts actions, its chains' EMD per forecast step
+        (in pixels of a `size` input) where it forecasts chains. forward(batch) -> (actions in the environment's
+        units, or None; chains, or None)."""
+        l1, emd = [], []
+        for start in range(0, len(self.chosen), BATCH):
+            batch = collate([self.samples.draw(i, 0) for i in self.chosen[start : start + BATCH]])
+            actions, chains = forward(batch)
+            if actions is not None:
+                a = batch.actions.shape[-1]
+                gap = self.norm.normalise_actions(actions[..., :a], 0) - self.norm.normalise_actions(batch.actions, 0)
+                l1.append(gap.abs().mean((1, 2)).double())
+            if chains is not None:
+                B, V, T = chains.shape[:3]
+                per_set = chain_emd(chains.flatten(0, 2), batch.chains.flatten(0, 2),
                                     batch.chain_visible.flatten(0, 2), size).view(B, V, T)  # fmt: skip
                 per_set[~batch.view_mask] = float("nan")
                 emd.append(per_set.nanmean(1))  # (B, T): over the views that see the chain
-    episodes = samples.index[chosen, 0]
-    rows = _rows(store, episodes, torch.cat(l1).numpy())
-    if emd:
-        for row, steps_emd in zip(rows, _episode_means(episodes, torch.cat(emd).numpy()), strict=True):
-            row["chain_emd"] = [float(v) for v in steps_emd]
-    return {"episodes": rows}
+        episodes = self.samples.index[self.chosen, 0]
+        rows = [{"episode": int(e), "task": self.samples.store.attributes(int(e))["task"]} for e in np.unique(episodes)]
+        for key, values in (("action_l1", l1), ("chain_emd", emd)):
+            for row, mean in zip(
+                rows, episode_means(episodes, torch.cat(values).numpy()) if values else [], strict=False
+            ):
+                row[key] = float(mean) if key == "action_l1" else [float(v) for v in mean]
+        return rows
 
 
-def image_free_errors(folder: Path, env: str, steps: int) -> dict:
-    """An image-free replicate (`folder`) on env's held-out episodes: per episode its action L1."""
-    model = load_image_free(folder).eval()
-    store, norm = EpisodeStore(validation_dir(env)), normalisation(env)
-    episodes, l1 = [], []
-    with torch.no_grad():
-        for e in range(len(store)):
-            attrs = store.attributes(e)
-            joints = torch.from_numpy(store.array(e, "joint_positions").astype(np.float32))
-            actions = torch.from_numpy(store.array(e, "actions").astype(np.float32))
-            for t in held_out_steps(len(actions), steps):
-                text = instruction_at(attrs["segments"], attrs["instruction"], int(t))
-                ids = torch.tensor([model.instruction_id(text)])
-                predicted = model(joints[t][None], ids)[0]
-                target = actions[action_steps(int(t), len(actions), model.config.horizon)]
-                gap = norm.normalise_actions(predicted, 0) - norm.normalise_actions(target, 0)
-                episodes.append(e)
-                l1.append(float(gap.abs().mean()))
-    return {"episodes": _rows(store, np.asarray(episodes), np.asarray(l1))}
+def _mean(rows: list[dict], key: str) -> float:
+    values = [np.nanmean(r[key]) for r in rows if key in r]
+    return float(np.mean(values)) if values else float("nan")
 
 
-def _rows(store: EpisodeStore, episodes: np.ndarray, l1: np.ndarray) -> list[dict]:
-    return [
-        {"episode": int(e), "task": store.attributes(int(e))["task"], "action_l1": float(value)}
-        for e, value in zip(np.unique(episodes), _episode_means(episodes, l1), strict=True)
-    ]
+def backbone_validation(params: Params, run_name: str) -> Callable[[torch.nn.Module], dict[str, float]]:
+    """The held-out errors of a pretraining run's network, for its learning curve: on each of its environments
+    with a validation split (imported datasets have none), VKT's chain EMD (pixels, the mean over forecast steps
+    and episodes) or BCT's action L1 (z units)."""
+    run = params.runs[run_name]
+    held_out = {
+        env: HeldOutSamples.of(params, env, run, i) for i, env in enumerate(run.envs) if env in params.environments
+    }
+
+    def validate(model: torch.nn.Module) -> dict[str, float]:
+        values = {}
+        for env, samples in held_out.items():
+            env_id = samples.samples.env_id
+
+            def forward(batch: Batch, env_id=env_id, samples=samples):
+                ids = torch.full((len(batch.images),), env_id, dtype=torch.int64)
+                out = model(*_on(model, batch), env_id=ids.to(next(model.parameters()).device))
+                if out.actions is None:
+                    return None, out.chains.cpu()
+                return samples.norm.denormalise(out.actions.cpu(), 0), None
+
+            rows = samples.errors(forward, model.config.vision.image_size)
+            key = ACTION_L1 if run.variant == "bct" else CHAIN_EMD
+            values[curve(key, env)] = _mean(rows, "action_l1" if run.variant == "bct" else "chain_emd")
+        return values
+
+    return validate
 
 
-def held_out_errors(params: Params, folder: Path, env: str) -> dict:
-    """The held-out errors of one policy replicate (its policy folder) on environment `env`."""
-    steps = params.environments[env].validation_steps
-    description = json.loads((folder / POLICY_FILE).read_text())
-    if description["method"] == IMAGE_FREE:
-        return image_free_errors(folder, env, steps)
-    return network_errors(params, folder, env, steps)
+def head_validation(params: Params, policy_name: str) -> Callable[[torch.nn.Module], dict[str, float]]:
+    """The held-out action L1 of a VKT policy's model (its backbone and the head being fitted), for the head's
+    learning curve."""
+    policy = params.policies[policy_name]
+    held_out = HeldOutSamples.of(params, policy.env, params.runs[policy.backbone])
+
+    def validate(model: torch.nn.Module) -> dict[str, float]:
+        def forward(batch: Batch):
+            actions, _ = model(*_on(model, batch))
+            return actions.cpu(), None
+
+        return {ACTION_L1: _mean(held_out.errors(forward, model.backbone.config.vision.image_size), "action_l1")}
+
+    return validate
+
+
+def _on(model: torch.nn.Module, batch: Batch) -> tuple[torch.Tensor, ...]:
+    """The network's inputs of `batch` (images, view mask, text mask, text tokens) on the model's device."""
+    device = next(model.parameters()).device
+    return tuple(x.to(device) for x in (batch.images, batch.view_mask, batch.text_mask, batch.text_tokens))

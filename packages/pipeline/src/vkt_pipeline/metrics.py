@@ -11,3 +11,9 @@ CHAIN_EMD = f"{HELD_OUT}_chain_emd"  # every VKT backbone: the mean over forecas
 def chain_emd_step(t: int) -> str:
     """The metric of the forecast chains' EMD at forecast step t (0-based)."""
     return f"{CHAIN_EMD}_step_{t}"
+
+
+def curve(metric: str, env: str | None = None) -> str:
+    """The key of a held-out error in a training run's metrics.json (its learning curve): `metric`, per
+    environment for a pretraining run (several environments: one curve each)."""
+    return metric if env is None else f"{metric}_{env}"

@@ -78,7 +78,7 @@ class EnvironmentParams:
     # held-out demonstrations per task (Calvin: play episodes), recorded by prepare into data/validation/<env> from
     # seeds of their own (vkt_envs.seeds.VALIDATION); nothing trains on them, the held-out errors are measured there
     validation_demos_per_task: int = 1
-    validation_steps: int = 16  # steps of each held-out episode the errors are measured at, evenly spaced
+    validation_steps: int = 8  # steps of each held-out episode the errors are measured at, evenly spaced
 
     @classmethod
     def parse(cls, raw: Any, path: str) -> EnvironmentParams:

@@ -42,9 +42,11 @@ def pretrain(
     stop_after: int | None = None,
     fresh: bool = False,
     device: str = "auto",
+    validate=None,
 ) -> tuple[VisualKinematicsTransformer, TrainResult]:
     """Build the network from `config` (seeded by the train config), train it on `device`, return it with the
-    result. `fresh=True` starts again in a run folder that has checkpoints (see vkt_train.train)."""
+    result. `fresh=True` starts again in a run folder that has checkpoints; `validate`, its held-out errors at each
+    checkpoint (see vkt_train.train)."""
     run = Path(run)
     env_ids = sorted(d.env_id for d in datasets)
     if env_ids != list(range(len(datasets))):
@@ -71,6 +73,7 @@ def pretrain(
         stop_after=stop_after,
         fresh=fresh,
         device=device,
+        validate=validate,
     )
     if normalisation is not None:  # after training: a refused resume leaves the run's own normalisation in place
         normalisation.save(run)

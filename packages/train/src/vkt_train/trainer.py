@@ -101,13 +101,16 @@ def train(
     stop_after: int | None = None,
     fresh: bool = False,
     device: str = "auto",
+    validate: Callable[[torch.nn.Module], dict[str, float]] | None = None,
 ) -> TrainResult:
     """Train the parameters of `model` that require gradients on `device` (vkt_train.distributed.DEVICES:
     "cuda" stops with NoCudaDevice where there is none); `record` (the run's config) goes into every
     checkpoint, with the device's type. `stop_after` ends the loop early at that step, as a kill would (for
     tests and time limits). A run folder with checkpoints resumes from the newest intact one if it was made with
     the same config (a ResumeMismatch otherwise); `fresh=True` deletes its checkpoints and metrics first and
-    starts at step 0."""
+    starts at step 0. `validate(model)`, where given, is called at every checkpoint on the main rank, the model
+    in eval mode and torch's RNG forked (the run's draws are those of a run without it); its values (held-out
+    errors) join that step's metrics row."""
     run = Path(run)
     context = init_distributed(device)
     model.to(context.device)
@@ -143,19 +146,37 @@ def train(
             window.setdefault(name, []).append(value)
         done = step + 1
         rate = (done - start) * config.batch_size / (time.perf_counter() - started)
+        saving = done % config.checkpoint_every == 0 or done == config.steps or done in config.keep_steps
+        held_out = _validated(model, validate) if saving and context.main and validate is not None else {}
         if context.main and (done % config.log_every == 0 or done == config.steps):
             means = {name: sum(values) / len(values) for name, values in window.items()}
-            metrics.log({"step": done, "lr": scheduler.get_last_lr()[0], "samples_per_second": rate, **means})
+            metrics.log(
+                {"step": done, "lr": scheduler.get_last_lr()[0], "samples_per_second": rate, **means, **held_out}
+            )
             window.clear()
+        elif held_out:
+            metrics.log({"step": done, **held_out})
         progress.set_postfix(loss=f"{loss_value:.4f}", samples_s=f"{rate:.0f}")
         progress.update()
-        if done % config.checkpoint_every == 0 or done == config.steps or done in config.keep_steps:
+        if saving:
             checkpoint = _checkpoint(run, done, model, optimizer, scheduler, record, config, context)
         if stop_after is not None and done >= stop_after:
             break
     progress.close()
     metrics.close()
     return TrainResult(step + 1, latest_checkpoint(run), loss_value, rate)
+
+
+def _validated(model: torch.nn.Module, validate: Callable[[torch.nn.Module], dict[str, float]]) -> dict[str, float]:
+    """validate(model) in eval mode, under a fork of torch's RNG (CPU and the model's GPU): training goes on with
+    the draws it would have made without it."""
+    device = next(model.parameters()).device
+    with torch.random.fork_rng(devices=[device] if device.type == "cuda" else []), torch.no_grad():
+        model.eval()
+        try:
+            return {name: float(value) for name, value in validate(model).items()}
+        finally:
+            model.train()
 
 
 def _resume_point(run: Path, context: Context, fresh: bool) -> Checkpoint | None:

@@ -35,7 +35,7 @@ from vkt_envs.evaluation import (
 from vkt_envs.registry import EnvFactory, environment
 from vkt_envs.seeds import EVALUATION, evaluation_seed
 from vkt_pipeline.device import run_device
-from vkt_pipeline.held_out import held_out_errors
+from vkt_pipeline.held_out_policies import held_out_errors
 from vkt_pipeline.params import Params
 from vkt_pipeline.persistence import PersistentOutput
 from vkt_pipeline.policies import POLICY_FILE, LoadPolicy, replicate_folder, replicate_folders

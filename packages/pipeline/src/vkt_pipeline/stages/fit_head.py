@@ -22,6 +22,7 @@ from vkt_data import ActionNormalisation
 from vkt_heads import DeployedVKT, paper_head
 from vkt_heads import fit_head as fit
 from vkt_pipeline.device import run_device
+from vkt_pipeline.held_out import head_validation
 from vkt_pipeline.params import Params
 from vkt_pipeline.policies import POLICY_FILE, backbone_checkpoint, load_backbone, write_policy
 from vkt_pipeline.stages.pretrain import data_settings, datasets, resumable_training, train_config
@@ -61,11 +62,13 @@ def fit_head(params: Params, policy_name: str, fresh: bool = False, restart_if_c
         record = {"policy": description, "backbone_sha256": _sha256(checkpoint / "model.safetensors")}
         record |= data_settings(params, (policy.env,))
 
+        validate = head_validation(params, policy_name)  # the learning curve: held-out action L1 at every checkpoint
+
         def train(fresh: bool):
             if fresh:  # the policy is whole again only when this fit has finished
                 (folder / POLICY_FILE).unlink(missing_ok=True)
-            fraction = policy.data_fraction
-            return fit(model, [samples], config, folder, fraction, record=record, fresh=fresh, device=params.device)
+            fraction, device = policy.data_fraction, params.device
+            return fit(model, [samples], config, folder, fraction, record, fresh, device, validate)
 
         finished = (folder / POLICY_FILE).is_file()
         resumable_training(f"fit_head {policy_name}", train, fresh, restart_if_changed, finished)

@@ -181,10 +181,21 @@ def pretrain(params: Params, run_name: str, fresh: bool = False, restart_if_chan
         "samples": [asdict(d.config) for d in samples],
         **data_settings(params, run.envs),
     }
+    from vkt_pipeline.held_out import backbone_validation  # it lays out its samples with sample_config, above
+
+    validate = backbone_validation(params, run_name)  # the learning curve: held-out errors at every checkpoint
     resumable_training(
         f"pretrain {run_name}",
         lambda fresh: pretrain_backbone(
-            config, samples, probabilities, training, folder, record=record, fresh=fresh, device=params.device
+            config,
+            samples,
+            probabilities,
+            training,
+            folder,
+            record,
+            fresh=fresh,
+            device=params.device,
+            validate=validate,
         ),
         fresh,
         restart_if_changed,

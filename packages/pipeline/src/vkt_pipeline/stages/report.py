@@ -84,4 +84,5 @@ def report(
         if params.runs[p.backbone].variant != "bct" and p.data_fraction == 1.0 and p.backbone_step is None
     ]
     written += figures.predicted_chains(params, figure_dir, shown)
+    written += figures.learning_curves(params, figure_dir)
     return written
