@@ -58,6 +58,10 @@ def test_smoke_profile_regenerates_every_table_and_figure(tmp_path):
         "openx_relative_precision.png",
     } <= figures
     assert any(name.startswith("chains_vkt_general") for name in figures)
+    assert {f"learning_curves_{env}.png" for env in ("aloha", "metaworld", "calvin", "kuka")} <= figures
+    curve = json.loads((tmp_path / "runs" / "pretrain" / "vkt_general" / "metrics.json").read_text())
+    checkpoints = [r["step"] for r in curve if "held_out_chain_emd_aloha" in r]  # every checkpoint, each env
+    assert checkpoints == [6, 12] and all(f"held_out_chain_emd_{e}" in curve[-1] for e in ("metaworld", "calvin"))
     assert (tmp_path / "results" / "results.csv").read_text().count("\n") > 20
     check_table_1_numbers(tmp_path)
     check_table_1_held_out_numbers(tmp_path)

@@ -100,11 +100,12 @@ class HeldOutSamples:
                 emd.append(per_set.nanmean(1))  # (B, T): over the views that see the chain
         episodes = self.samples.index[self.chosen, 0]
         rows = [{"episode": int(e), "task": self.samples.store.attributes(int(e))["task"]} for e in np.unique(episodes)]
-        for key, values in (("action_l1", l1), ("chain_emd", emd)):
-            for row, mean in zip(
-                rows, episode_means(episodes, torch.cat(values).numpy()) if values else [], strict=False
-            ):
-                row[key] = float(mean) if key == "action_l1" else [float(v) for v in mean]
+        if l1:
+            for row, mean in zip(rows, episode_means(episodes, torch.cat(l1).numpy()), strict=True):
+                row["action_l1"] = float(mean)
+        if emd:
+            for row, mean in zip(rows, episode_means(episodes, torch.cat(emd).numpy()), strict=True):
+                row["chain_emd"] = [float(v) for v in mean]  # per forecast step
         return rows
 
 
