@@ -237,6 +237,8 @@ def pretraining(folder: Path, data: Path, steps: int) -> Path:
 
     workspace(folder, edit)
     shutil.copytree(data, folder / KUKA)
+    held_out = Path("data") / "validation" / "kuka"  # prepare's held-out split: the run's learning curve
+    shutil.copytree(data.parent / "validation" / "kuka", folder / held_out)
     for env in ("aloha", "metaworld", "calvin"):
         (folder / "data" / env).mkdir()
     return folder
@@ -425,6 +427,10 @@ def test_prepare_records_what_its_episodes_depend_on_and_no_evaluation_setting()
     before = recording_settings(Params.parse(raw), "kuka")
     raw["environments"]["kuka"] |= {"eval_episodes": 9, "eval_runs": 4, "eval_max_steps": 3}
     assert recording_settings(Params.parse(raw), "kuka") == before
+    raw["environments"]["kuka"] |= {"validation_demos_per_task": 2, "validation_steps": 3}  # the held-out split's
+    assert recording_settings(Params.parse(raw), "kuka") == before
+    held_out = recording_settings(Params.parse(raw), "kuka", held_out=True)
+    assert held_out["seeds"] == "validation" and held_out["environment"]["demos_per_task"] == 2
     raw["environments"]["kuka"]["demos_per_task"] = 9
     assert recording_settings(Params.parse(raw), "kuka")["environment"]["demos_per_task"] == 9
 
