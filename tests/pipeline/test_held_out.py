@@ -115,3 +115,12 @@ def test_the_offline_companion_pools_seeds_and_compares_on_held_out_error(tmp_pa
     cells = row.split(" | ")
     assert cells[2:4] == ["action L1", "-0.600"] and cells[5] == "VKT" and cells[6] == "yes |"
     assert "chain EMD" not in row and "| VKT vs BCT (specialized) | rlbench (metaworld) | chain EMD" not in comparisons
+
+
+def test_a_comparison_with_one_held_out_episode_on_a_side_says_it_cannot_tell(tmp_path):
+    results = write_results(tmp_path, {
+        "vkt": {"replicates": [replicate(0, [0.2, 0.4])]},
+        "bct": {"replicates": [replicate(0, [0.9])]},  # one episode of one seed: an interval without spread
+    })  # fmt: skip
+    (row,) = [r for r in held_out_comparisons(results) if r.startswith("| VKT vs BCT (specialized) | rlbench")]
+    assert row.endswith("| VKT | too few episodes |")

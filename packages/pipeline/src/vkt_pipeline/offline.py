@@ -158,19 +158,24 @@ def held_out_comparisons(results: Results) -> list[str]:
         for metric, unit in ((ACTION_L1, "action L1"), (CHAIN_EMD, "chain EMD (px)")):
             for env in ENVS:
                 ours = PAPER_ENVS[env]
-                gap = difference(*(results.samples(on(ours, side), metric) for side in (a, b)))
+                sides = [results.samples(on(ours, side), metric) for side in (a, b)]
+                gap = difference(*sides)
                 if gap is None:
                     continue
                 lower = second if gap.mean > 0 else first if gap.mean < 0 else "neither"
+                # one held-out episode on a side, of one seed: its interval has no spread, so it says nothing
+                few = any(sum(map(len, side.values())) < 2 for side in sides)
+                excludes = "too few episodes" if few else "yes" if gap.excludes_zero else "no"
                 rows.append([
                     f"{first} vs {second} ({both})", f"{env} ({ours})", unit, f"{gap.mean:+.{DIGITS}f}",
-                    f"[{gap.low:+.{DIGITS}f}, {gap.high:+.{DIGITS}f}]", lower, "yes" if gap.excludes_zero else "no",
+                    f"[{gap.low:+.{DIGITS}f}, {gap.high:+.{DIGITS}f}]", lower, excludes,
                 ])  # fmt: skip
     return [
         "### The same comparisons on held-out error (offline proxy, lower is better)",
         "",
         "a - b of held-out action L1 (z units) and, where both forecast chains, chain EMD (pixels), with the 95%",
-        "hierarchical bootstrap interval over training seeds, then held-out episodes. Not the paper's measure.",
+        "hierarchical bootstrap interval over training seeds, then held-out episodes (a side of one episode: too few",
+        "to tell). Not the paper's measure.",
         "",
         *_markdown(["a vs b", "environment", "error", "a - b", "95% CI", "lower", "interval excludes 0"], rows),
     ]
