@@ -131,7 +131,7 @@ def check_table_1_held_out_numbers(root: Path) -> None:
             else:
                 assert all("chain_emd" not in e for e in episodes), policy  # BCT and the reference forecast none
             (line,) = [line for line in beside.splitlines() if line.startswith(f"| {title} | {env} |")]
-            cells = line.split(" | ")  # row, environment, action L1 [CI] (one seed), chain EMD [CI] (one seed)
+            cells = line.rstrip(" |").split(" | ")  # row, environment, action L1 [CI] (one seed), chain EMD [CI]
             for k, (metric, values) in enumerate(per_episode.items()):
                 value = np.mean(values)
                 (listed,) = [float(r["value"]) for r in rows if (r["policy"], r["metric"]) == (policy, metric)]
