@@ -29,6 +29,8 @@ stages:
       outs:
         - data/${key}:
             persist: true  # DVC keeps it when it reruns the stage: the stage resumes or starts again (cli.py)
+        - data/validation/${key}:  # the held-out demonstrations: nothing trains on them
+            persist: true
 
   import:  # a real dataset (params.yaml imports; the default has none) -> data/imported/<name>, for pretraining
     foreach: ${imports}
@@ -69,6 +71,7 @@ stages:
         - data/calvin
         - data/kuka
         - data/imported  # in the repository (its README, which .dvcignore leaves out), so it exists with no import
+        - data/validation  # the held-out errors of its learning curve (nothing trains on them)
         - packages/chain/src/vkt_chain
         - packages/data/src/vkt_data
         - packages/model/src/vkt_model
@@ -84,11 +87,17 @@ stages:
         - packages/pipeline/src/vkt_pipeline/profiles.py
         - packages/pipeline/src/vkt_pipeline/workspace.py
         - packages/pipeline/src/vkt_pipeline/stages/__init__.py
+        - packages/pipeline/src/vkt_pipeline/metrics.py
+        - packages/pipeline/src/vkt_pipeline/held_out.py
         - packages/pipeline/src/vkt_pipeline/stages/pretrain.py
       params:
         - seed
         - samples
         - model
+        - environments.aloha.validation_steps  # its learning curve's held-out steps (as its data deps, all four)
+        - environments.metaworld.validation_steps
+        - environments.calvin.validation_steps
+        - environments.kuka.validation_steps
         - pretrain.train
         - pretrain.augment
         - pretrain.mix_weights
@@ -104,6 +113,7 @@ stages:
       deps:
         - runs/pretrain/${item.backbone}
         - data/${item.env}
+        - data/validation/${item.env}  # the held-out errors of its learning curve
         - packages/chain/src/vkt_chain
         - packages/data/src/vkt_data
         - packages/model/src/vkt_model
@@ -123,11 +133,14 @@ stages:
         - packages/pipeline/src/vkt_pipeline/workspace.py
         - packages/pipeline/src/vkt_pipeline/stages/__init__.py
         - packages/pipeline/src/vkt_pipeline/policies.py
+        - packages/pipeline/src/vkt_pipeline/metrics.py
+        - packages/pipeline/src/vkt_pipeline/held_out.py
         - packages/pipeline/src/vkt_pipeline/stages/fit_head.py
         - packages/pipeline/src/vkt_pipeline/stages/pretrain.py
       params:
         - seed
         - samples
+        - environments.${item.env}.validation_steps  # its learning curve's held-out steps
         - heads.train
         - pretrain.runs.${item.backbone}  # its forecast targets and chain
         - policies.${key}
@@ -141,6 +154,8 @@ stages:
       cmd: exec vkt evaluate ${key}
       deps:
         - runs/policies/${key}
+        - data/${item.env}  # its action normalisation, for the held-out action L1
+        - data/validation/${item.env}  # the held-out errors' episodes
         - packages/chain/src/vkt_chain
         - packages/data/src/vkt_data
         - packages/envs/src/vkt_envs
@@ -159,10 +174,16 @@ stages:
         - packages/pipeline/src/vkt_pipeline/stages/__init__.py
         - packages/pipeline/src/vkt_pipeline/policies.py
         - packages/pipeline/src/vkt_pipeline/persistence.py
+        - packages/pipeline/src/vkt_pipeline/metrics.py
+        - packages/pipeline/src/vkt_pipeline/held_out.py
+        - packages/pipeline/src/vkt_pipeline/held_out_policies.py
+        - packages/pipeline/src/vkt_pipeline/stages/pretrain.py  # sample_config
         - packages/pipeline/src/vkt_pipeline/stages/evaluate.py
       params:
         - execution
+        - samples  # the held-out samples' layout
         - environments.${item.env}
+        - pretrain.runs.${item.backbone}  # its forecast targets and chain
         - policies.${key}  # its eval_runs
       outs:
         - results/eval/${key}:
@@ -193,6 +214,8 @@ stages:
         - packages/pipeline/src/vkt_pipeline/workspace.py
         - packages/pipeline/src/vkt_pipeline/stages/__init__.py
         - packages/pipeline/src/vkt_pipeline/policies.py
+        - packages/pipeline/src/vkt_pipeline/metrics.py
+        - packages/pipeline/src/vkt_pipeline/held_out.py  # stages/pretrain.py's learning curve
         - packages/pipeline/src/vkt_pipeline/stages/pretrain.py  # train_config, resumable_training
         - packages/pipeline/src/vkt_pipeline/stages/image_free.py
       params:
@@ -208,6 +231,8 @@ stages:
       cmd: exec vkt evaluate image_free-${key}
       deps:
         - runs/policies/image_free-${key}
+        - data/${key}  # its action normalisation, for the held-out action L1
+        - data/validation/${key}  # the held-out errors' episodes
         - packages/chain/src/vkt_chain
         - packages/data/src/vkt_data
         - packages/envs/src/vkt_envs
@@ -226,6 +251,10 @@ stages:
         - packages/pipeline/src/vkt_pipeline/stages/__init__.py
         - packages/pipeline/src/vkt_pipeline/policies.py
         - packages/pipeline/src/vkt_pipeline/persistence.py
+        - packages/pipeline/src/vkt_pipeline/metrics.py
+        - packages/pipeline/src/vkt_pipeline/held_out.py
+        - packages/pipeline/src/vkt_pipeline/held_out_policies.py
+        - packages/pipeline/src/vkt_pipeline/stages/pretrain.py  # sample_config
         - packages/pipeline/src/vkt_pipeline/stages/evaluate.py
       params:
         - execution
@@ -258,6 +287,8 @@ stages:
         - packages/pipeline/src/vkt_pipeline/workspace.py
         - packages/pipeline/src/vkt_pipeline/stages/__init__.py
         - packages/pipeline/src/vkt_pipeline/policies.py
+        - packages/pipeline/src/vkt_pipeline/metrics.py
+        - packages/pipeline/src/vkt_pipeline/held_out.py  # stages/pretrain.py's learning curve
         - packages/pipeline/src/vkt_pipeline/stages/openx.py
         - packages/pipeline/src/vkt_pipeline/stages/pretrain.py
       params:
@@ -293,6 +324,8 @@ stages:
       - packages/pipeline/src/vkt_pipeline/workspace.py
       - packages/pipeline/src/vkt_pipeline/stages/__init__.py
       - packages/pipeline/src/vkt_pipeline/policies.py
+      - packages/pipeline/src/vkt_pipeline/metrics.py
+      - packages/pipeline/src/vkt_pipeline/held_out.py  # stages/pretrain.py's learning curve
       - packages/pipeline/src/vkt_pipeline/stages/openx.py
       - packages/pipeline/src/vkt_pipeline/stages/pretrain.py
     params:
@@ -330,6 +363,8 @@ stages:
         - packages/pipeline/src/vkt_pipeline/workspace.py
         - packages/pipeline/src/vkt_pipeline/stages/__init__.py
         - packages/pipeline/src/vkt_pipeline/policies.py
+        - packages/pipeline/src/vkt_pipeline/metrics.py
+        - packages/pipeline/src/vkt_pipeline/held_out.py  # stages/pretrain.py's learning curve
         - packages/pipeline/src/vkt_pipeline/stages/openx.py
         - packages/pipeline/src/vkt_pipeline/stages/pretrain.py
       params:
@@ -360,6 +395,7 @@ stages:
       - packages/pipeline/src/vkt_pipeline/profiles.py
       - packages/pipeline/src/vkt_pipeline/workspace.py
       - packages/pipeline/src/vkt_pipeline/stages/__init__.py
+      - packages/pipeline/src/vkt_pipeline/metrics.py
       - packages/pipeline/src/vkt_pipeline/stages/aggregate.py
     params:
       - policies
@@ -396,6 +432,8 @@ stages:
       - packages/pipeline/src/vkt_pipeline/workspace.py
       - packages/pipeline/src/vkt_pipeline/stages/__init__.py
       - packages/pipeline/src/vkt_pipeline/figures.py
+      - packages/pipeline/src/vkt_pipeline/metrics.py
+      - packages/pipeline/src/vkt_pipeline/offline.py
       - packages/pipeline/src/vkt_pipeline/paper_results.yaml
       - packages/pipeline/src/vkt_pipeline/policies.py
       - packages/pipeline/src/vkt_pipeline/statistics.py
@@ -404,6 +442,7 @@ stages:
       - packages/pipeline/src/vkt_pipeline/stages/report.py
     params:
       - profile
+      - samples.horizon  # the held-out chain EMD's forecast steps
       - policies  # which predicted-chain figures and head curves
       - pretrain.runs
       - pretrain.train.steps
@@ -414,13 +453,13 @@ stages:
       - reports/figures
       - reports/SUMMARY.md
 
-plots:
+plots:  # training loss and, at each checkpoint, held-out error (docs/results.md); report draws every run's
   - runs/pretrain/vkt_general/metrics.json:
       x: step
-      y: chain
+      y: [chain, held_out_chain_emd_aloha, held_out_chain_emd_metaworld, held_out_chain_emd_calvin]
   - runs/pretrain/bct_general/metrics.json:
       x: step
-      y: action_l1
+      y: [action_l1, held_out_action_l1_aloha, held_out_action_l1_metaworld, held_out_action_l1_calvin]
   - runs/policies/vkt_specialized-calvin/metrics.json:
       x: step
-      y: head_l1
+      y: [head_l1, held_out_action_l1]
