@@ -60,8 +60,10 @@ def test_a_policy_is_evaluated_only_where_it_was_fitted(toy, caplog):
 @pytest.mark.parametrize(
     ("seed", "warning"),
     [
-        (2**31, r"seed 2147483648 lies beyond the evaluation seeds \[1073741824, 2147483648\) \(vkt_envs\.seeds\): "
-         r"no demonstration used it, nor does the evaluate stage"),
+        (2**31, r"seed 2147483648 is a validation seed \(vkt_envs\.seeds\): held-out demonstrations, on which "
+         r"nothing trains, were recorded on it; the evaluate stage never uses it"),
+        (2**32, r"seed 4294967296 lies beyond every seed range of vkt_envs\.seeds: no demonstration used it, nor "
+         r"does the evaluate stage"),
         (7, r"seed 7 is a demonstration seed \(vkt_envs\.seeds\): the policy may have been shown its layout"),
     ],
 )  # fmt: skip

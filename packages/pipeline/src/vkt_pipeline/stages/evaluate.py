@@ -33,7 +33,7 @@ from vkt_envs.evaluation import (
     write_json,
 )
 from vkt_envs.registry import EnvFactory, environment
-from vkt_envs.seeds import DEMONSTRATION, EVALUATION, evaluation_seed
+from vkt_envs.seeds import DEMONSTRATION, EVALUATION, VALIDATION, evaluation_seed
 from vkt_pipeline.device import run_device
 from vkt_pipeline.held_out_policies import held_out_errors
 from vkt_pipeline.params import Params
@@ -209,9 +209,12 @@ def evaluate_adhoc(
     if start_seed < DEMONSTRATION.stop:
         log.warning("vkt eval: seed %d is a demonstration seed (vkt_envs.seeds): the policy may have been shown "
                     "its layout", start_seed)  # fmt: skip
-    elif start_seed >= EVALUATION.stop:
-        log.warning("vkt eval: seed %d lies beyond the evaluation seeds [%d, %d) (vkt_envs.seeds): no demonstration "
-                    "used it, nor does the evaluate stage", start_seed, EVALUATION.start, EVALUATION.stop)  # fmt: skip
+    elif start_seed in VALIDATION:
+        log.warning("vkt eval: seed %d is a validation seed (vkt_envs.seeds): held-out demonstrations, on which "
+                    "nothing trains, were recorded on it; the evaluate stage never uses it", start_seed)  # fmt: skip
+    elif start_seed >= VALIDATION.stop:
+        log.warning("vkt eval: seed %d lies beyond every seed range of vkt_envs.seeds: no demonstration used it, "
+                    "nor does the evaluate stage", start_seed)  # fmt: skip
     folder = Path(policy) if Path(policy, POLICY_FILE).is_file() else policy_dir(policy)
     if not (folder / POLICY_FILE).is_file():
         raise FileNotFoundError(f"no policy {policy!r}: neither a policy folder nor a built policy of params.yaml")
