@@ -42,7 +42,13 @@ def test_which_environments_bring_their_own_protocol_and_recorder():
         n: (environment(n).evaluate_protocol is not None, environment(n).record_dataset is not None)
         for n in ENVIRONMENTS
     }
-    assert own == {"aloha": (False, False), "metaworld": (False, False), "calvin": (True, True), "kuka": (True, True)}
+    assert own == {
+        "aloha": (False, False),
+        "metaworld": (False, False),
+        "calvin": (True, True),
+        "kuka": (True, True),
+        "calvin_d": (True, False),
+    }
 
 
 @pytest.fixture

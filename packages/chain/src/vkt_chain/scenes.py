@@ -191,7 +191,7 @@ class PybulletScene:
 
     def _camera_image(self, view: GalleryView):
         pb = self._pb
-        view_matrix = pb.computeViewMatrix(view.eye, view.target, (0, 0, 1), physicsClientId=self.client)
+        view_matrix = pb.computeViewMatrix(view.eye, view.target, view.up, physicsClientId=self.client)
         projection = pb.computeProjectionMatrixFOV(
             view.fovy, view.width / view.height, 0.01, 20.0, physicsClientId=self.client
         )

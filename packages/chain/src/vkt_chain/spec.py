@@ -32,6 +32,7 @@ class GalleryView:
     camera: str | None = None
     eye: tuple[float, float, float] = (1.2, 1.0, 1.0)
     target: tuple[float, float, float] = (0.0, 0.0, 0.4)
+    up: tuple[float, float, float] = (0.0, 0.0, 1.0)  # the look-at camera's up vector (PyBullet's computeViewMatrix)
     fovy: float = 50.0
     width: int = 320
     height: int = 240

@@ -27,6 +27,7 @@ ENVIRONMENTS = {
     "metaworld": "vkt_envs.metaworld",  # 17 Meta-World tasks under the RLBench protocol (MuJoCo)
     "calvin": "vkt_envs.calvin",  # Calvin-protocol tabletop, Franka Panda (PyBullet)
     "kuka": "vkt_envs.kuka",  # Kuka iiwa pick-and-place (PyBullet)
+    "calvin_d": "vkt_envs.calvin_d",  # the real CALVIN D (calvin_env), where calvin_env is installed
 }
 
 

@@ -1,0 +1,51 @@
+"""The real CALVIN, environment D (calvin_env on PyBullet), for Table 1's Calvin column as the paper measures it:
+CALVIN D -> D under CALVIN's own evaluation. Available only where calvin_env is installed from its repository
+(`pip install -e <calvin_env>`, docs/calvin.md); never a default dependency.
+
+    from vkt_envs.calvin_d import make_env
+    env = make_env(dataset="task_D_D/validation", annotations=".../new_playtable_validation.yaml")
+    env = make_env()                         # composed from calvin_env's own configuration, no dataset needed
+
+Its data is not recorded here: a real-CALVIN run pretrains on the `calvin` import of task_D_D/training and fits its
+heads for `calvin_d` (experiments/paper-calvin.yaml). The evaluation is CALVIN's: its evaluation sequences
+(`sequences`), its oracle, its validation phrasings, 360 steps a subtask, the average length (`evaluation`).
+
+modules: sequences (CALVIN's conditions, task rules and sequence generator), env (the Env), evaluation (the
+protocol).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from vkt_envs.protocols import config_from_options
+from vkt_envs.registry import Environment
+
+__all__ = ["ENVIRONMENT", "evaluate_protocol", "make_env", "make_expert"]
+
+
+def make_env(**options: Any):
+    """A `CalvinDEnv`; `options` are `CalvinDConfig` fields (dataset, cameras, annotations, max_steps, egl, task)."""
+    from vkt_envs.calvin_d.env import CalvinDConfig, CalvinDEnv, require_calvin_env
+
+    require_calvin_env()
+    return CalvinDEnv(config_from_options(CalvinDConfig, options, "calvin_d"))
+
+
+def make_expert(env):
+    raise ValueError(
+        "calvin_d has no scripted expert: its demonstrations are CALVIN's own, the calvin import of task_D_D/training"
+    )
+
+
+def evaluate_protocol(make_env, make_policy, tasks, episodes: int, start_seed: int, workers=None, max_steps=None):
+    """CALVIN's evaluation: the `episodes` sequences of CALVIN's generator for that count (1000: CALVIN's own).
+    CALVIN's sequences do not depend on a seed, so `start_seed` and `tasks` are unused."""
+    from vkt_envs.calvin_d.evaluation import evaluate_sequences, sequence_record
+    from vkt_envs.calvin_d.sequences import evaluation_sequences
+
+    results = evaluate_sequences(make_env, make_policy, episodes, workers, max_steps)
+    return sequence_record(results, [condition for condition, _ in evaluation_sequences(episodes)])
+
+
+ENVIRONMENT = Environment("calvin_d", make_env, make_expert, evaluate_protocol)
