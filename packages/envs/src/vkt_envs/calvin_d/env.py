@@ -199,3 +199,4 @@ class CalvinDEnv:
     def close(self) -> None:
         with contextlib.redirect_stdout(io.StringIO()):
             self.play_table.close()
+        self.play_table.cid = -1  # closed: calvin_env's own __del__ would disconnect it again

@@ -1,0 +1,149 @@
+"""The real CALVIN (`calvin_d`) against CALVIN's own code: `make test-calvin CALVIN_ENV=<calvin_env clone>
+[CALVIN=<calvin clone>] [CALVIN_DATA=<split>]`. Skipped, with the reason, where calvin_env is not installed (as in
+`make test`); the sequence and scene checks also need CALVIN's repository (its calvin_models), the dataset check a
+split of task_D_D.
+
+Nothing here is ours on both sides: the oracle is calvin_env's, the sequences and scenes are compared with those of
+CALVIN's calvin_agent.evaluation functions, and the average length with CALVIN's own computation of it.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+import sys
+import types
+from collections import Counter
+
+import numpy as np
+import pytest
+import torch
+
+pytest.importorskip("calvin_env", reason="calvin_env is not installed: make test-calvin CALVIN_ENV=<its clone>")
+
+from vkt_chain import load_robot_spec
+from vkt_chain.chain import render_chain
+from vkt_chain.check import check_chain
+from vkt_envs.calvin.sequence_eval import SequenceResult, summarize
+from vkt_envs.calvin_d import sequences
+from vkt_envs.calvin_d.env import ROBOT
+from vkt_envs.registry import make_env
+
+pytestmark = pytest.mark.sim
+ORIENTATION = (3.09045411, -0.02908596, 1.50013585)  # the TCP's Euler angles in CALVIN's initial posture
+START = {"led": 0, "lightbulb": 0, "slider": "right", "drawer": "open", "red_block": "table",
+         "blue_block": "slider_left", "pink_block": "table", "grasped": 0}  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def env():
+    environment = make_env("calvin_d", cameras=["static", "gripper"], dataset=os.environ.get("CALVIN_DATA") or None)
+    yield environment
+    environment.close()
+
+
+@pytest.fixture(scope="module")
+def calvin():
+    """CALVIN's calvin_agent.evaluation (utils, multistep_sequences) from its repository. Their module imports a
+    model class, a text helper and pyhash, which the functions compared here never call (pyhash's fnv1_32 aside:
+    the hash is checked on its published test vectors below, and stands in for it)."""
+    repo = os.environ.get("CALVIN")
+    if not repo:
+        pytest.skip("CALVIN (a clone of CALVIN's repository, for calvin_models) is not set")
+    sys.path.insert(0, os.path.join(repo, "calvin_models"))
+    stubs = {"calvin_agent.models.mcil": {"MCIL": None}, "calvin_agent.utils.utils": {"add_text": None,
+             "format_sftp_path": None}, "pyhash": {"fnv1_32": lambda: sequences.fnv1_32}}  # fmt: skip
+    for name, attributes in stubs.items():
+        if name == "pyhash" and importlib.util.find_spec("pyhash") is not None:
+            continue
+        module = types.ModuleType(name)
+        vars(module).update(attributes)
+        sys.modules[name] = module
+    utils = importlib.import_module("calvin_agent.evaluation.utils")
+    return utils, importlib.import_module("calvin_agent.evaluation.multistep_sequences")
+
+
+def test_fnv1_32_matches_the_published_test_vectors():
+    assert [sequences.fnv1_32(s) for s in ("", "a", "foobar")] == [0x811C9DC5, 0x050C5D7E, 0x31F0B262]
+
+
+def test_the_tasks_and_their_order_are_calvin_envs(env):
+    assert tuple(env.oracle.tasks) == sequences.TASK_NAMES
+
+
+def test_the_sequences_are_those_of_calvins_generator(calvin):
+    _, generator = calvin
+    theirs = generator.get_sequences(sequences.SEQUENCES, num_workers=2)
+    ours = sequences.evaluation_sequences(sequences.SEQUENCES)
+    assert [(dict(c), tuple(s)) for c, s in theirs] == [(c, s) for c, s in ours]
+
+
+def test_the_initial_scenes_are_those_of_calvins_evaluation(calvin):
+    utils, _ = calvin
+    for condition in sequences.initial_conditions():
+        _, scene = utils.get_env_state_for_initial_condition(condition)
+        np.testing.assert_allclose(sequences.initial_scene(condition), scene, atol=1e-12)
+
+
+def test_our_average_length_is_calvins_on_the_same_results(calvin):
+    utils, _ = calvin
+    rng = np.random.default_rng(0)
+    lengths = rng.integers(0, 6, size=200).tolist()
+    results = [SequenceResult(i, i, ("t",) * 5, (True,) * n + (False,) * (n < 5), ()) for i, n in enumerate(lengths)]
+    summary = summarize(results)
+    assert summary["average_length"] == pytest.approx(float(np.mean(lengths)))
+    assert summary["success_rates"] == pytest.approx(utils.count_success(lengths))
+    assert Counter(r.length for r in results) == Counter(lengths)
+
+
+def test_the_calvin_panda_spec_sits_on_its_render():
+    (check,) = check_chain(load_robot_spec(ROBOT))
+    assert check.on_robot >= 0.9
+
+
+def test_chains_sit_on_the_robot_in_the_static_camera(env):
+    """Of the chain's points in the static image (the base and shoulder stand left of it), nearly all land on the
+    robot's pixels in calvin_env's own segmentation of that image."""
+    observation = env.reset(0, "turn_on_led", START)
+    p, table = env.play_table.p, env.play_table
+    static = next(c for c in table.cameras if c.name == "static")
+    _, _, _, _, segmentation = p.getCameraImage(200, 200, static.viewMatrix, static.projectionMatrix,
+                                                physicsClientId=table.cid)  # fmt: skip
+    robot = np.asarray(segmentation).reshape(200, 200) & ((1 << 24) - 1) == table.robot.robot_uid
+    points = render_chain(load_robot_spec(ROBOT).chain(), torch.from_numpy(observation.joint_positions),
+                          observation.cameras["static"], n_points=100)  # fmt: skip
+    pixels = points.pixels[points.visible].round().long().clamp(0, 199)
+    assert len(pixels) >= 20
+    grown = torch.nn.functional.max_pool2d(torch.from_numpy(robot).double()[None, None], 3, 1, 1)[0, 0] > 0
+    assert grown[pixels[:, 1], pixels[:, 0]].double().mean() >= 0.9
+    assert observation.images["static"].shape == (200, 200, 3) and observation.images["gripper"].shape == (84, 84, 3)
+
+
+def _move(env, waypoints, steps=25):
+    """Straight TCP lines through `waypoints` with the gripper closed; True as soon as the oracle says solved."""
+    position = np.asarray(env.play_table.get_info()["robot_info"]["tcp_pos"])
+    for goal in map(np.asarray, waypoints):
+        for k in range(1, steps + 1):
+            if env.step(np.array([*(position + (goal - position) * k / steps), *ORIENTATION, -1.0])).success:
+                return True
+        position = goal
+    return False
+
+
+MOTIONS = {
+    "turn_on_led": [(-0.12, -0.12, 0.56), (-0.12, -0.12, 0.46), (-0.12, -0.12, 0.46)],  # press the button
+    "move_slider_left": [(0.25, -0.03, 0.62), (0.25, -0.03, 0.53), (0.0, -0.03, 0.53), (-0.12, -0.03, 0.53)],
+    "close_drawer": [(0.18, -0.45, 0.45), (0.18, -0.45, 0.37), (0.18, -0.05, 0.37)],  # push the open drawer in
+}
+
+
+@pytest.mark.parametrize("task", list(MOTIONS))
+def test_calvins_oracle_judges_a_scripted_motion_solved(env, task):
+    env.reset(0, task, START)
+    assert _move(env, MOTIONS[task])
+
+
+def test_calvins_oracle_judges_a_motion_that_misses_failed(env):
+    env.reset(0, "turn_on_led", START)
+    assert not _move(env, [(-0.25, -0.12, 0.56), (-0.25, -0.12, 0.47), (-0.25, -0.12, 0.47)])  # beside the button
+    assert env.play_table.get_info()["scene_info"]["lights"]["led"]["logical_state"] == 0
