@@ -36,7 +36,7 @@ export PYOPENGL_PLATFORM ?= $(MUJOCO_GL)
 # their own share.
 export OMP_NUM_THREADS ?= 1
 
-.PHONY: setup test repro bench controls gallery lint test-slurm FORCE
+.PHONY: setup test repro bench controls gallery lint test-slurm test-calvin FORCE
 
 setup: $(STAMP)
 	@$(PY) -c '$(TORCH_REPORT)'
@@ -68,6 +68,25 @@ test: setup
 # sudo), the smoke sweep through it, a time-limited and a cancelled task (slurm/README.md)
 test-slurm: setup
 	VENV=$(abspath $(VENV)) bash slurm/test-slurm.sh
+
+# not part of `make test`: the real CALVIN (docs/calvin.md) against CALVIN's own code. CALVIN_ENV is a clone of
+# calvin_env, installed editable into CALVIN_VENV, the project's setup in a venv of its own, so that calvin_env's
+# requirements (gym, numpy-quaternion, opencv-python, hydra-core) never enter .venv; CALVIN a clone of CALVIN's
+# repository, for its evaluation code (default: CALVIN_ENV's parent, where calvin_env is its submodule);
+# CALVIN_DATA a split of task_D_D (optional: without it the environment is composed from calvin_env's own
+# configuration). Without CALVIN_ENV every test is skipped, saying why.
+CALVIN_ENV ?=
+CALVIN ?= $(if $(CALVIN_ENV),$(if $(wildcard $(CALVIN_ENV)/../calvin_models),$(abspath $(CALVIN_ENV)/..)))
+CALVIN_DATA ?=
+CALVIN_VENV ?= .venv-calvin
+test-calvin: setup
+ifeq ($(CALVIN_ENV),)
+	$(PY) -m pytest -rs tests/real_calvin
+else
+	$(MAKE) setup VENV=$(CALVIN_VENV)
+	$(CALVIN_VENV)/bin/python -m pip install -q -c constraints.txt -e '$(CALVIN_ENV)'
+	CALVIN='$(CALVIN)' CALVIN_DATA='$(CALVIN_DATA)' $(CALVIN_VENV)/bin/python -m pytest -rs tests/real_calvin
+endif
 
 repro: setup
 	$(VENV)/bin/dvc repro

@@ -58,11 +58,11 @@ class CalvinDConfig:
 
 
 def require_calvin_env():
-    """The calvin_env package, or an ImportError saying how to install it."""
+    """The calvin_env package, or a ValueError (a setting asks for what is not installed) saying how to install it."""
     try:
         import calvin_env
     except ImportError as err:
-        raise ImportError(f"calvin_d needs calvin_env, which is not installed: {INSTALL}") from err
+        raise ValueError(f"environment calvin_d needs calvin_env, which is not installed: {INSTALL}") from err
     return calvin_env
 
 
