@@ -47,7 +47,7 @@ def test_which_environments_bring_their_own_protocol_and_recorder():
         "metaworld": (False, False),
         "calvin": (True, True),
         "kuka": (True, True),
-        "calvin_d": (True, False),
+        "calvin_d": (True, True),
     }
 
 

@@ -32,7 +32,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import re
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -110,6 +110,15 @@ def import_calvin(
     source: str | Path, out_dir: str | Path, n_points: int = 100, config: CalvinConfig | Mapping | None = None
 ) -> int:
     """Import one Calvin split folder into `out_dir`; returns the number of episodes written (resumes)."""
+    ids, load = calvin_episodes(source, n_points, config)
+    return write_episodes(out_dir, ids, load, f"calvin {Path(source).name}")
+
+
+def calvin_episodes(
+    source: str | Path, n_points: int = 100, config: CalvinConfig | Mapping | None = None
+) -> tuple[list[str], Callable[[int], Episode]]:
+    """The episodes of one Calvin split folder: their ids (one per annotated window, in the annotations' order)
+    and a function that reads episode i."""
     split = Path(source)
     config = with_hydra_config(split, calvin_config(config))
     windows, annotations, tasks = read_language(split / config.lang_folder / "auto_lang_ann.npy")
@@ -141,7 +150,7 @@ def import_calvin(
             **vars(arrays),
         )
 
-    return write_episodes(out_dir, ids, load, f"calvin {split.name}")
+    return ids, load
 
 
 def calvin_config(config: CalvinConfig | Mapping | None) -> CalvinConfig:

@@ -6,8 +6,9 @@ CALVIN D -> D under CALVIN's own evaluation. Available only where calvin_env is 
     env = make_env(dataset="task_D_D/validation", annotations=".../new_playtable_validation.yaml")
     env = make_env()                         # composed from calvin_env's own configuration, no dataset needed
 
-Its data is not recorded here: a real-CALVIN run pretrains on the `calvin` import of task_D_D/training and fits its
-heads for `calvin_d` (experiments/paper-calvin.yaml). The evaluation is CALVIN's: its evaluation sequences
+Its data is not recorded here: `prepare calvin_d` imports CALVIN's task_D_D/training with the `calvin` importer
+(`record_dataset`), and a real-CALVIN run pretrains on it and fits its heads for `calvin_d`
+(experiments/paper-calvin.yaml). The evaluation is CALVIN's: its evaluation sequences
 (`sequences`), its oracle, its validation phrasings, 360 steps a subtask, the average length (`evaluation`).
 
 modules: sequences (CALVIN's conditions, task rules and sequence generator), env (the Env), evaluation (the
@@ -21,7 +22,7 @@ from typing import Any
 from vkt_envs.protocols import config_from_options
 from vkt_envs.registry import Environment
 
-__all__ = ["ENVIRONMENT", "evaluate_protocol", "make_env", "make_expert"]
+__all__ = ["ENVIRONMENT", "evaluate_protocol", "make_env", "make_expert", "record_dataset"]
 
 
 def make_env(**options: Any):
@@ -38,6 +39,23 @@ def make_expert(env):
     )
 
 
+def record_dataset(env, tasks=(), demos_per_task: int = 10, seed: int = 0, n_points: int = 100, skip: int = 0):
+    """CALVIN's own demonstrations: the `calvin` import of the split that the environment's `training` option
+    names (one episode per annotated window, labelled calvin_d, chains from the calvin_panda spec, the camera and
+    base pose of the split's merged_config.yaml), the first `demos_per_task` of them; `tasks` and `seed` are unused."""
+    from vkt_data.importers.calvin import CalvinConfig, calvin_episodes
+    from vkt_envs.calvin_d.env import ROBOT
+
+    if env.config.training is None:
+        raise ValueError(
+            "calvin_d: its demonstrations are CALVIN's training split: set the environment's "
+            "record_options.training to task_D_D/training (docs/calvin.md)"
+        )
+    ids, load = calvin_episodes(env.config.training, n_points, CalvinConfig(robot=ROBOT, env="calvin_d"))
+    for index in range(skip, min(demos_per_task, len(ids))):
+        yield index, load(index)
+
+
 def evaluate_protocol(make_env, make_policy, tasks, episodes: int, start_seed: int, workers=None, max_steps=None):
     """CALVIN's evaluation: the `episodes` sequences of CALVIN's generator for that count (1000: CALVIN's own).
     CALVIN's sequences do not depend on a seed, so `start_seed` and `tasks` are unused."""
@@ -48,4 +66,4 @@ def evaluate_protocol(make_env, make_policy, tasks, episodes: int, start_seed: i
     return sequence_record(results, [condition for condition, _ in evaluation_sequences(episodes)])
 
 
-ENVIRONMENT = Environment("calvin_d", make_env, make_expert, evaluate_protocol)
+ENVIRONMENT = Environment("calvin_d", make_env, make_expert, evaluate_protocol, record_dataset)

@@ -45,6 +45,7 @@ class CalvinDConfig:
     max_steps: int = 360  # per subtask, CALVIN's EP_LEN
     egl: bool = False  # calvin_env's EGL renderer (needs a GPU's EGL); False: PyBullet's CPU renderer
     task: str | None = None  # the subtask a reset starts with; None: the first of CALVIN's tasks
+    training: str | None = None  # the split `prepare` imports as the demonstrations (task_D_D/training)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "cameras", tuple(self.cameras))
@@ -53,6 +54,8 @@ class CalvinDConfig:
             raise ValueError(f"calvin_d: max_steps must be at least 1, got {self.max_steps}")
         if self.dataset is not None and not (Path(self.dataset) / ".hydra" / "merged_config.yaml").is_file():
             raise ValueError(f"calvin_d: dataset {self.dataset}: no .hydra/merged_config.yaml (a CALVIN split folder?)")
+        if self.training is not None and not Path(self.training).is_dir():
+            raise ValueError(f"calvin_d: training {self.training}: no such folder (a CALVIN split folder?)")
         if self.annotations is not None and not Path(self.annotations).is_file():
             raise ValueError(f"calvin_d: annotations {self.annotations}: no such file")
 
