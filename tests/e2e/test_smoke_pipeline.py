@@ -49,7 +49,7 @@ def test_smoke_profile_regenerates_every_table_and_figure(tmp_path):
         text = (tmp_path / "reports" / "tables" / f"{table}.tex").read_text()
         assert "\\toprule" in text and "\\bottomrule" in text
     summary = (tmp_path / "reports" / "SUMMARY.md").read_text()
-    assert "| calvin (calvin) | specialized | VKT |" in summary
+    assert "| calvin (calvin, stand-in) | specialized | VKT |" in summary
     figures = {p.name for p in (tmp_path / "reports" / "figures").iterdir()}
     assert {
         "head_loss_vs_pretraining_steps.png",

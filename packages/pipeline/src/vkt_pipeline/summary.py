@@ -11,7 +11,17 @@ from __future__ import annotations
 
 from vkt_pipeline.offline import held_out_comparisons, summary_sections
 from vkt_pipeline.statistics import Summary, difference, summarize
-from vkt_pipeline.tables import PAPER_ENVS, SCALE, Results, comparison_pairs, headline, image_free, on, plain
+from vkt_pipeline.tables import (
+    SCALE,
+    Results,
+    comparison_pairs,
+    headline,
+    image_free,
+    on,
+    paper_beside,
+    plain,
+    provenance,
+)
 
 STAND_INS = """| paper | here |
 | --- | --- |
@@ -48,23 +58,29 @@ def _table(header: list[str], rows: list[list[str]]) -> list[str]:
 MEASURED = ["ours (mean ± std)", "95% CI", "training seeds × runs"]
 
 
-def _env_name(env: str) -> str:
-    return f"{env} ({PAPER_ENVS[env]})"
+def _env_name(results: Results, env: str) -> str:
+    return f"{env} ({provenance(results.env(env))})"
 
 
 def table_1(results: Results, paper: dict) -> list[str]:
     rows = []
     for env in ("calvin", "rlbench", "aloha"):
-        ours, metric, scale = PAPER_ENVS[env], headline(PAPER_ENVS[env]), SCALE[env]
+        ours, metric, scale = results.env(env), headline(results.env(env)), SCALE[env]
         for agent in ("specialized", "general"):
             for method in ("bct", "vkt"):
                 s = results.summary(on(ours, plain(method, agent)), metric)
                 rows.append(
-                    [_env_name(env), agent, method.upper(), *_cells(s, scale), str(paper["table1"][env][method][agent])]
+                    [
+                        _env_name(results, env),
+                        agent,
+                        method.upper(),
+                        *_cells(s, scale),
+                        paper_beside(results, env, paper["table1"][env][method][agent]),
+                    ]
                 )
         rows.append(
             [
-                _env_name(env),
+                _env_name(results, env),
                 "reference",
                 "image-free",
                 *_cells(results.summary(on(ours, image_free), metric), scale),
@@ -77,7 +93,7 @@ def table_1(results: Results, paper: dict) -> list[str]:
 def table_a1(results: Results, paper: dict) -> list[str]:
     rows = []
     for env in ("calvin", "rlbench", "aloha"):
-        ours, metric, scale = PAPER_ENVS[env], headline(PAPER_ENVS[env]), SCALE[env]
+        ours, metric, scale = results.env(env), headline(results.env(env)), SCALE[env]
         for title, select, key in (
             ("BCT", plain("bct", "general"), "bct"),
             ("VKT full chain", plain("vkt", "general"), "full"),
@@ -85,7 +101,7 @@ def table_a1(results: Results, paper: dict) -> list[str]:
         ):
             rows.append(
                 [
-                    _env_name(env),
+                    _env_name(results, env),
                     title,
                     *_cells(results.summary(on(ours, select), metric), scale),
                     str(paper["table_a1"][env][key]),
@@ -99,7 +115,7 @@ def table_a1(results: Results, paper: dict) -> list[str]:
 
 
 def table_a2(results: Results, paper: dict) -> list[str]:
-    ours = PAPER_ENVS["rlbench"]
+    ours = results.env("rlbench")
     rows = [
         [
             title,
@@ -118,12 +134,12 @@ def table_a2(results: Results, paper: dict) -> list[str]:
 def table_a3(results: Results, paper: dict) -> list[str]:
     rows = []
     for env, baseline in (("calvin", "GCBC"), ("rlbench", "PerAct"), ("aloha", "ACT")):
-        ours, metric, scale = PAPER_ENVS[env], headline(PAPER_ENVS[env]), SCALE[env]
+        ours, metric, scale = results.env(env), headline(results.env(env)), SCALE[env]
         for agent in ("general", "specialized"):
             s = results.summary(on(ours, plain("vkt", agent)), metric)
             rows.append(
                 [
-                    _env_name(env),
+                    _env_name(results, env),
                     f"VKT {agent}",
                     *_cells(s, scale),
                     f"{baseline} {paper['table_a3'][env][baseline]} (cited, not rerun)",
@@ -137,7 +153,7 @@ def table_a3(results: Results, paper: dict) -> list[str]:
 
 
 def table_a4(results: Results, paper: dict, tasks: list[str]) -> list[str]:
-    ours = PAPER_ENVS["rlbench"]
+    ours = results.env("rlbench")
     agents = [(f"{m.upper()} {a}", plain(m, a), f"{m}_{a}") for a in ("specialized", "general") for m in ("bct", "vkt")]
     rows = []
     for title, select, key in [*agents, ("image-free", image_free, None)]:
@@ -154,7 +170,7 @@ def table_a4(results: Results, paper: dict, tasks: list[str]) -> list[str]:
 
 
 def table_a5(results: Results, paper: dict) -> list[str]:
-    ours = PAPER_ENVS["calvin"]
+    ours = results.env("calvin")
     agents = [(f"{m.upper()} {a}", plain(m, a), f"{m}_{a}") for a in ("specialized", "general") for m in ("bct", "vkt")]
     rows = []
     for title, select, key in [*agents, ("image-free", image_free, None)]:
@@ -215,14 +231,14 @@ def comparisons(results: Results) -> list[str]:
     rows = []
     for (first, second, both), a, b in comparison_pairs():
         for env in ("calvin", "rlbench", "aloha"):
-            ours, scale = PAPER_ENVS[env], SCALE[env]
+            ours, scale = results.env(env), SCALE[env]
             gap = difference(*(results.samples(on(ours, side), headline(ours)) for side in (a, b)))
             if gap is None:
                 continue
             digits = 2 if scale == 1.0 else 1
             went = first if gap.mean > 0 else second if gap.mean < 0 else "neither"
             rows.append([
-                f"{first} vs {second} ({both})", _env_name(env), f"{gap.mean * scale:+.{digits}f}",
+                f"{first} vs {second} ({both})", _env_name(results, env), f"{gap.mean * scale:+.{digits}f}",
                 f"[{gap.low * scale:+.{digits}f}, {gap.high * scale:+.{digits}f}]", went,
                 "yes" if gap.excludes_zero else "no",
             ])  # fmt: skip

@@ -16,7 +16,9 @@ from pathlib import Path
 
 from vkt_pipeline.statistics import Summary, summarize
 
-PAPER_ENVS = {"calvin": "calvin", "rlbench": "metaworld", "aloha": "aloha"}
+PAPER_ENVS = {"calvin": "calvin", "rlbench": "metaworld", "aloha": "aloha"}  # the paper's -> our stand-ins
+BENCHMARKS = {"calvin": "calvin_d"}  # the paper's benchmark itself, where results hold it (docs/calvin.md)
+PAPERS_OWN = {"aloha", "calvin_d"}  # our environments that are the paper's own, not stand-ins
 TITLES = {
     "calvin": "Calvin (avg. length)",
     "rlbench": "Meta-World for RLBench (success \\%)",
@@ -38,6 +40,12 @@ class Results:
         self.rows = _read(path)
         episodes = Path(path).with_name("episodes.csv")
         self.episode_rows = _read(episodes) if episodes.is_file() else []
+
+    def env(self, paper_env: str) -> str:
+        """Our environment in the paper's `paper_env` column: the benchmark itself where these results hold it
+        (the real CALVIN, `calvin_d`), else its stand-in."""
+        real = BENCHMARKS.get(paper_env)
+        return real if real is not None and any(r["env"] == real for r in self.rows) else PAPER_ENVS[paper_env]
 
     def summary(self, select: Callable[[dict], bool], metric: str, task: str = "") -> Summary:
         """The selected runs' values and, where there are any, their episodes', grouped by training seed
@@ -68,7 +76,23 @@ def _grouped(rows) -> dict[str, list[float]]:
 
 
 def headline(env: str) -> str:
-    return "average_length" if env == "calvin" else "success_rate"
+    return "average_length" if env in ("calvin", "calvin_d") else "success_rate"
+
+
+def provenance(env: str) -> str:
+    """Which environment produced a number: `calvin_d, the benchmark` or `calvin, stand-in`."""
+    return f"{env}, {'the benchmark' if env in PAPERS_OWN else 'stand-in'}"
+
+
+def paper_beside(results: Results, paper_env: str, value) -> str:
+    """The paper's number, beside ours only where ours comes from the same benchmark or a stand-in with no real
+    counterpart here: beside the Calvin stand-in "--", since the paper's Calvin numbers are CALVIN D -> D's."""
+    return "--" if paper_env in BENCHMARKS and results.env(paper_env) not in PAPERS_OWN else f"{value}"
+
+
+def titled(results: Results, paper_env: str) -> str:
+    """A column's title with the environment that filled it."""
+    return f"{TITLES[paper_env]} ({escape(provenance(results.env(paper_env)))})"
 
 
 def plain(method: str, agent: str, chain: str = "full", variant: str | None = None, chamfer: bool = False):
@@ -161,14 +185,14 @@ def table_1(results: Results, paper: dict) -> str:
         for method in ("bct", "vkt"):
             row = [agent.capitalize() if method == "bct" else "", method.upper()]
             for env in ("calvin", "rlbench", "aloha"):
-                ours = results.summary(on(PAPER_ENVS[env], plain(method, agent)), headline(PAPER_ENVS[env]))
-                row += [cell(ours, SCALE[env]), f"{paper['table1'][env][method][agent]}"]
+                ours = results.summary(on(results.env(env), plain(method, agent)), headline(results.env(env)))
+                row += [cell(ours, SCALE[env]), paper_beside(results, env, paper["table1"][env][method][agent])]
             body.append(row)
     row = ["Reference", IMAGE_FREE_TITLE]
     for env in ("calvin", "rlbench", "aloha"):
-        row += [cell(results.summary(on(PAPER_ENVS[env], image_free), headline(PAPER_ENVS[env])), SCALE[env]), "--"]
+        row += [cell(results.summary(on(results.env(env), image_free), headline(results.env(env))), SCALE[env]), "--"]
     body.append(row)
-    header = ["Agent", "Method", *(f"{TITLES[e]} & paper" for e in ("calvin", "rlbench", "aloha"))]
+    header = ["Agent", "Method", *(f"{titled(results, e)} & paper" for e in ("calvin", "rlbench", "aloha"))]
     caption = (
         "BCT vs VKT, specialized and general agents (the paper's Table 1; ours: mean $\\pm$ std over runs, the paper's "
         "beside). "
@@ -184,10 +208,10 @@ def table_a1(results: Results, paper: dict) -> str:
     for title, select, key in rows:
         row = [title]
         for env in ("calvin", "rlbench", "aloha"):
-            ours = results.summary(on(PAPER_ENVS[env], select), headline(PAPER_ENVS[env]))
+            ours = results.summary(on(results.env(env), select), headline(results.env(env)))
             row += [cell(ours, SCALE[env]), f"{paper['table_a1'][env][key]}"]
         body.append(row)
-    header = ["General agent", *(f"{TITLES[e]} & paper" for e in ("calvin", "rlbench", "aloha"))]
+    header = ["General agent", *(f"{titled(results, e)} & paper" for e in ("calvin", "rlbench", "aloha"))]
     return booktabs(
         "Forecasting the full chain vs the end effector only (the paper's Table A1).",
         "tab:abla-eef",
@@ -198,7 +222,7 @@ def table_a1(results: Results, paper: dict) -> str:
 
 
 def table_a2(results: Results, paper: dict) -> str:
-    env = PAPER_ENVS["rlbench"]
+    env = results.env("rlbench")
     single = results.summary(on(env, plain("vkt", "specialized", variant="single_view")), "success_rate")
     multi = results.summary(on(env, plain("vkt", "specialized")), "success_rate")
     body = [
@@ -217,7 +241,7 @@ def table_a2(results: Results, paper: dict) -> str:
 def table_forecast_targets(results: Results, profile_targets: str) -> str:
     """Ours, not the paper's: specialized VKT on Meta-World with the profile's forecast targets against each run
     that overrides them (fixed stride vs keyframe to keyframe, the release's choice for RLBench)."""
-    env = PAPER_ENVS["rlbench"]
+    env = results.env("rlbench")
     ablations = sorted({r["targets"] for r in results.rows if r["env"] == env and r["targets"]})
     rows = [(f"{escape(profile_targets)} (samples.targets)", plain("vkt", "specialized"))]
     for kind in ablations:
@@ -237,7 +261,7 @@ def _targets_ablation(r: dict, kind: str) -> bool:
 def table_a3(results: Results, paper: dict) -> str:
     body = []
     for env, baseline in (("calvin", "GCBC"), ("rlbench", "PerAct"), ("aloha", "ACT")):
-        ours_env = PAPER_ENVS[env]
+        ours_env = results.env(env)
         general = results.summary(on(ours_env, plain("vkt", "general")), headline(ours_env))
         specialized = results.summary(on(ours_env, plain("vkt", "specialized")), headline(ours_env))
         cited = f"{baseline} {paper['table_a3'][env][baseline]} (cited)"
@@ -254,7 +278,7 @@ def table_a3(results: Results, paper: dict) -> str:
 
 def table_a4(results: Results, paper: dict, tasks: list[str]) -> str:
     """Per task success on the Meta-World stand-ins, in the order of the paper's RLBench columns."""
-    env, body = PAPER_ENVS["rlbench"], []
+    env, body = results.env("rlbench"), []
     for agent in ("specialized", "general"):
         for method in ("bct", "vkt"):
             select = on(env, plain(method, agent))
@@ -274,7 +298,7 @@ def table_a4(results: Results, paper: dict, tasks: list[str]) -> str:
 
 
 def table_a5(results: Results, paper: dict) -> str:
-    env, body = PAPER_ENVS["calvin"], []
+    env, body = results.env("calvin"), []
     for key in ("mcil_specialized", "gcbc_specialized"):
         entry = paper["table_a5"][key]
         name = key.split("_")[0].upper()
