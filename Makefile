@@ -79,8 +79,9 @@ CALVIN_ENV ?=
 CALVIN ?= $(if $(CALVIN_ENV),$(if $(wildcard $(CALVIN_ENV)/../calvin_models),$(abspath $(CALVIN_ENV)/..)))
 CALVIN_DATA ?=
 CALVIN_VENV ?= .venv-calvin
-test-calvin: setup
+test-calvin:
 ifeq ($(CALVIN_ENV),)
+	$(MAKE) setup
 	$(PY) -m pytest -rs tests/real_calvin
 else
 	$(MAKE) setup VENV=$(CALVIN_VENV)
