@@ -55,12 +55,13 @@ def test_a_profile_holds_only_what_it_changes_of_the_profile_it_overrides(path):
 def test_a_run_and_a_policy_added_to_the_default_are_in_every_profile(tmp_path):
     root = experiments_copy(tmp_path)
     default = yaml.safe_load((root / "experiments" / "default.yaml").read_text())
-    default["pretrain"]["runs"]["vkt_new"] = {"variant": "vkt", "envs": ["calvin"]}
-    default["policies"]["vkt_new-calvin"] = {"backbone": "vkt_new", "env": "calvin"}
+    # on ALOHA, which every profile has (paper-calvin puts calvin_d where the others have calvin)
+    default["pretrain"]["runs"]["vkt_new"] = {"variant": "vkt", "envs": ["aloha"]}
+    default["policies"]["vkt_new-aloha"] = {"backbone": "vkt_new", "env": "aloha"}
     (root / "experiments" / "default.yaml").write_text(yaml.safe_dump(default, sort_keys=False))
     for name in ("default", *(p.stem for p in OVERRIDING)):
         params = load_params(root / "experiments" / f"{name}.yaml")
-        assert params.runs["vkt_new"].envs == ("calvin",) and params.policies["vkt_new-calvin"].backbone == "vkt_new"
+        assert params.runs["vkt_new"].envs == ("aloha",) and params.policies["vkt_new-aloha"].backbone == "vkt_new"
 
 
 def test_merging_merges_mappings_replaces_other_values_and_deletes_with_null():
@@ -120,7 +121,8 @@ def test_installing_writes_the_resolved_profile_and_the_default_restores_it(tmp_
     install_profile("default", root)
     assert (root / "params.yaml").read_text() == (ROOT / "params.yaml").read_text()
     with pytest.raises(
-        FileNotFoundError, match=r"no profile 'papr'.*profiles: \['default', 'paper', 'paper-replicates', 'smoke'\]"
+        FileNotFoundError,
+        match=r"no profile 'papr'.*profiles: \['default', 'paper', 'paper-calvin', 'paper-replicates', 'smoke'\]",
     ):
         install_profile("papr", root)
 
