@@ -97,7 +97,9 @@ def check_table_1_numbers(root: Path) -> None:
             spread = f" $\\pm$ {std:.{digits}f}" if len(values) > 1 else ""  # one run: the mean alone
             shown = tex_rows[row][2 + 2 * column]
             assert shown == f"{mean:.{digits}f}{spread}$^\\dagger$", (policy, tex_rows[row])
-            (line,) = [line for line in summary.splitlines() if f"({env}) | {agent} | {method} |" in line]
+            (line,) = [
+                line for line in summary.splitlines() if f" ({env}, " in line and f") | {agent} | {method} |" in line
+            ]
             cells = line.split(" | ")  # environment, agent, method, mean ± std, interval, seeds × runs, paper
             assert cells[3] == f"{mean:.{digits}f}" + spread.replace(" $\\pm$", " ±"), (policy, line)
             assert cells[4].endswith("(one seed)") and cells[5] == f"1 × {len(values)}", (policy, line)
