@@ -147,3 +147,41 @@ def test_calvins_oracle_judges_a_motion_that_misses_failed(env):
     env.reset(0, "turn_on_led", START)
     assert not _move(env, [(-0.25, -0.12, 0.56), (-0.25, -0.12, 0.47), (-0.25, -0.12, 0.47)])  # beside the button
     assert env.play_table.get_info()["scene_info"]["lights"]["led"]["logical_state"] == 0
+
+
+def test_frames_written_from_calvin_envs_observations_import_and_replay_to_their_states(env, tmp_path):
+    """A split in CALVIN's layout from calvin_env's own observations (rgb_static, robot_obs, scene_obs and the
+    absolute action of each frame, one annotated window): calvin_d's `prepare` imports it with the calvin importer,
+    the joints as calvin_d reports them, and resetting calvin_env to a frame's robot_obs and scene_obs gives that
+    frame's state back. (CALVIN's VR recorder and renderer are not run: they need a VR headset's events.)"""
+    from types import SimpleNamespace
+
+    from vkt_envs.calvin_d import record_dataset
+    from vkt_envs.calvin_d.env import CalvinDConfig
+
+    split = tmp_path / "training"
+    (split / "lang_annotations").mkdir(parents=True)
+    env.reset(0, "turn_on_led", START)
+    table, joints, states = env.play_table, [], []
+    goal = np.array([-0.12, -0.12, 0.56])
+    for k in range(6):
+        action = np.array(
+            [*(np.asarray(table.get_info()["robot_info"]["tcp_pos"]) * 0.5 + goal * 0.5), *ORIENTATION, 1]
+        )
+        obs = table.get_obs()
+        np.savez(split / f"episode_{k:07d}.npz", rgb_static=obs["rgb_obs"]["rgb_static"], actions=action,
+                 robot_obs=obs["robot_obs"], scene_obs=obs["scene_obs"])  # fmt: skip
+        joints.append(env.joint_positions())
+        states.append((obs["robot_obs"], obs["scene_obs"]))
+        env.step(action)
+    language = {"ann": ["press the button"], "task": ["turn_on_led"], "emb": np.zeros((1, 1, 384))}
+    np.save(split / "lang_annotations" / "auto_lang_ann.npy", {"info": {"indx": [(0, 5)]}, "language": language})
+    (episode,) = [e for _, e in record_dataset(SimpleNamespace(config=CalvinDConfig(training=str(split))), (), 5)]
+    assert episode.env == "calvin_d" and episode.instruction == "press the button" and len(episode.joint_positions) == 6
+    np.testing.assert_allclose(episode.joint_positions[:, :7], np.array(joints)[:, :7], atol=1e-6)
+    np.testing.assert_allclose(episode.joint_positions[:, 7:], np.array(joints)[:, 7:], atol=2e-3)  # half the width
+    for robot_obs, scene_obs in (states[0], states[-1]):
+        table.reset(robot_obs=robot_obs, scene_obs=scene_obs)
+        replayed = table.get_obs()
+        np.testing.assert_allclose(replayed["robot_obs"][7:14], robot_obs[7:14], atol=1e-4)
+        np.testing.assert_allclose(replayed["scene_obs"], scene_obs, atol=1e-3)
