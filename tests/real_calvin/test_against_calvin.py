@@ -156,8 +156,7 @@ def test_frames_written_from_calvin_envs_observations_import_and_replay_to_their
     frame's state back. (CALVIN's VR recorder and renderer are not run: they need a VR headset's events.)"""
     from types import SimpleNamespace
 
-    from vkt_envs.calvin_d import record_dataset
-    from vkt_envs.calvin_d.env import CalvinDConfig
+    from vkt_envs.calvin_d import CalvinDConfig, record_dataset
 
     split = tmp_path / "training"
     (split / "lang_annotations").mkdir(parents=True)

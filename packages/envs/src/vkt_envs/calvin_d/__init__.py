@@ -11,23 +11,25 @@ Its data is not recorded here: `prepare calvin_d` imports CALVIN's task_D_D/trai
 (experiments/paper-calvin.yaml). The evaluation is CALVIN's: its evaluation sequences
 (`sequences`), its oracle, its validation phrasings, 360 steps a subtask, the average length (`evaluation`).
 
-modules: sequences (CALVIN's conditions, task rules and sequence generator), env (the Env), evaluation (the
-protocol).
+modules: config (its options), sequences (CALVIN's conditions, task rules and sequence generator), env (the Env),
+evaluation (the protocol).
 """
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
+from vkt_envs.calvin_d.config import CalvinDConfig
 from vkt_envs.protocols import config_from_options
 from vkt_envs.registry import Environment
 
-__all__ = ["ENVIRONMENT", "evaluate_protocol", "make_env", "make_expert", "record_dataset"]
+__all__ = ["ENVIRONMENT", "CalvinDConfig", "evaluate_protocol", "make_env", "make_expert", "record_dataset"]
 
 
 def make_env(**options: Any):
     """A `CalvinDEnv`; `options` are `CalvinDConfig` fields (dataset, cameras, annotations, max_steps, egl, task)."""
-    from vkt_envs.calvin_d.env import CalvinDConfig, CalvinDEnv, require_calvin_env
+    from vkt_envs.calvin_d.env import CalvinDEnv, require_calvin_env
 
     require_calvin_env()
     return CalvinDEnv(config_from_options(CalvinDConfig, options, "calvin_d"))
@@ -46,10 +48,10 @@ def record_dataset(env, tasks=(), demos_per_task: int = 10, seed: int = 0, n_poi
     from vkt_data.importers.calvin import CalvinConfig, calvin_episodes
     from vkt_envs.calvin_d.env import ROBOT
 
-    if env.config.training is None:
+    if env.config.training is None or not Path(env.config.training).is_dir():
         raise ValueError(
-            "calvin_d: its demonstrations are CALVIN's training split: set the environment's "
-            "record_options.training to task_D_D/training (docs/calvin.md)"
+            f"calvin_d: its demonstrations are CALVIN's training split, and training is {env.config.training!r}: set "
+            "the environment's record_options.training to the task_D_D/training folder (docs/calvin.md)"
         )
     ids, load = calvin_episodes(env.config.training, n_points, CalvinConfig(robot=ROBOT, env="calvin_d"))
     for index in range(skip, min(demos_per_task, len(ids))):

@@ -19,45 +19,21 @@ from __future__ import annotations
 
 import contextlib
 import io
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from vkt_chain import Camera, load_robot_spec
 from vkt_data.importers.common import camera_in_base
+from vkt_envs.calvin_d.config import CalvinDConfig
 from vkt_envs.calvin_d.sequences import TASK_NAMES, initial_conditions, initial_scene, next_states
-from vkt_envs.protocols import ActionSpace, Observation, StepResult, check_cameras, check_task
+from vkt_envs.protocols import ActionSpace, Observation, StepResult, check_task
 
 ROBOT = "vkt_envs:calvin_d/calvin_panda.yaml"
-CAMERAS = ("static", "gripper")
 ACTION_NAMES = ("x", "y", "z", "roll", "pitch", "yaw", "gripper")
 ACTION_LOW = np.array([-1.0, -1.0, 0.0, -2 * np.pi, -2 * np.pi, -2 * np.pi, -1.0])
 ACTION_HIGH = np.array([1.0, 1.0, 1.5, 2 * np.pi, 2 * np.pi, 2 * np.pi, 1.0])
 INSTALL = "pip install -e <a clone of calvin_env> into the environment (docs/calvin.md)"
-
-
-@dataclass(frozen=True)
-class CalvinDConfig:
-    dataset: str | None = None  # a CALVIN split folder (task_D_D/validation); None: calvin_env's own configuration
-    cameras: tuple[str, ...] = ("static",)  # "static" (200 x 200), "gripper" (84 x 84)
-    annotations: str | None = None  # CALVIN's calvin_models/conf/annotations/new_playtable_validation.yaml
-    max_steps: int = 360  # per subtask, CALVIN's EP_LEN
-    egl: bool = False  # calvin_env's EGL renderer (needs a GPU's EGL); False: PyBullet's CPU renderer
-    task: str | None = None  # the subtask a reset starts with; None: the first of CALVIN's tasks
-    training: str | None = None  # the split `prepare` imports as the demonstrations (task_D_D/training)
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "cameras", tuple(self.cameras))
-        check_cameras(self.cameras, CAMERAS, "calvin_d")
-        if self.max_steps < 1:
-            raise ValueError(f"calvin_d: max_steps must be at least 1, got {self.max_steps}")
-        if self.dataset is not None and not (Path(self.dataset) / ".hydra" / "merged_config.yaml").is_file():
-            raise ValueError(f"calvin_d: dataset {self.dataset}: no .hydra/merged_config.yaml (a CALVIN split folder?)")
-        if self.training is not None and not Path(self.training).is_dir():
-            raise ValueError(f"calvin_d: training {self.training}: no such folder (a CALVIN split folder?)")
-        if self.annotations is not None and not Path(self.annotations).is_file():
-            raise ValueError(f"calvin_d: annotations {self.annotations}: no such file")
 
 
 def require_calvin_env():
@@ -79,7 +55,10 @@ def build_play_table(config: CalvinDConfig):
 
     conf = Path(calvin_env.__file__).resolve().parents[1] / "conf"
     if config.dataset is not None:
-        cfg = OmegaConf.load(Path(config.dataset) / ".hydra" / "merged_config.yaml")
+        merged = Path(config.dataset) / ".hydra" / "merged_config.yaml"
+        if not merged.is_file():
+            raise ValueError(f"calvin_d: dataset {config.dataset}: no .hydra/merged_config.yaml (a CALVIN split?)")
+        cfg = OmegaConf.load(merged)
     else:
         GlobalHydra.instance().clear()
         with initialize_config_dir(config_dir=str(conf), version_base=None):
@@ -104,6 +83,8 @@ def read_phrasings(path: str | None) -> dict[str, str]:
         return {task: task.replace("_", " ") for task in TASK_NAMES}
     from omegaconf import OmegaConf
 
+    if not Path(path).is_file():
+        raise ValueError(f"calvin_d: annotations {path}: no such file (CALVIN's new_playtable_validation.yaml)")
     raw = OmegaConf.to_container(OmegaConf.load(path))
     missing = [task for task in TASK_NAMES if not raw.get(task)]
     if missing:
