@@ -23,6 +23,7 @@ from typing import Any
 from vkt_envs.calvin_d.config import CalvinDConfig
 from vkt_envs.protocols import config_from_options
 from vkt_envs.registry import Environment
+from vkt_envs.seeds import DEMONSTRATION, VALIDATION
 
 __all__ = ["ENVIRONMENT", "CalvinDConfig", "evaluate_protocol", "make_env", "make_expert", "record_dataset"]
 
@@ -41,19 +42,24 @@ def make_expert(env):
     )
 
 
-def record_dataset(env, tasks=(), demos_per_task: int = 10, seed: int = 0, n_points: int = 100, skip: int = 0):
+def record_dataset(
+    env, tasks=(), demos_per_task: int = 10, seed: int = 0, n_points: int = 100, skip: int = 0, seeds=DEMONSTRATION
+):
     """CALVIN's own demonstrations: the `calvin` import of the split that the environment's `training` option
-    names (one episode per annotated window, labelled calvin_d, chains from the calvin_panda spec, the camera and
-    base pose of the split's merged_config.yaml), the first `demos_per_task` of them; `tasks` and `seed` are unused."""
+    names (held-out ones, `seeds` VALIDATION: of its `dataset` split, task_D_D/validation), one episode per
+    annotated window, labelled calvin_d, chains from the calvin_panda spec, the camera and base pose of the split's
+    merged_config.yaml; the first `demos_per_task` of them. `tasks` and `seed` are unused: CALVIN's data has none."""
     from vkt_data.importers.calvin import CalvinConfig, calvin_episodes
     from vkt_envs.calvin_d.env import ROBOT
 
-    if env.config.training is None or not Path(env.config.training).is_dir():
+    option, split = ("dataset", env.config.dataset) if seeds == VALIDATION else ("training", env.config.training)
+    if split is None or not Path(split).is_dir():
         raise ValueError(
-            f"calvin_d: its demonstrations are CALVIN's training split, and training is {env.config.training!r}: set "
-            "the environment's record_options.training to the task_D_D/training folder (docs/calvin.md)"
+            f"calvin_d: its demonstrations are CALVIN's splits, and {option} is {split!r}: set the environment's "
+            f"{'options.dataset' if option == 'dataset' else 'record_options.training'} to the task_D_D folder's "
+            f"{'validation' if option == 'dataset' else 'training'} split (docs/calvin.md)"
         )
-    ids, load = calvin_episodes(env.config.training, n_points, CalvinConfig(robot=ROBOT, env="calvin_d"))
+    ids, load = calvin_episodes(split, n_points, CalvinConfig(robot=ROBOT, env="calvin_d"))
     for index in range(skip, min(demos_per_task, len(ids))):
         yield index, load(index)
 
@@ -68,4 +74,4 @@ def evaluate_protocol(make_env, make_policy, tasks, episodes: int, start_seed: i
     return sequence_record(results, [condition for condition, _ in evaluation_sequences(episodes)])
 
 
-ENVIRONMENT = Environment("calvin_d", make_env, make_expert, evaluate_protocol, record_dataset)
+ENVIRONMENT = Environment("calvin_d", make_env, make_expert, CalvinDConfig, evaluate_protocol, record_dataset)
