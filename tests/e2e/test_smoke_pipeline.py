@@ -49,7 +49,7 @@ def test_smoke_profile_regenerates_every_table_and_figure(tmp_path):
         text = (tmp_path / "reports" / "tables" / f"{table}.tex").read_text()
         assert "\\toprule" in text and "\\bottomrule" in text
     summary = (tmp_path / "reports" / "SUMMARY.md").read_text()
-    assert "| calvin (calvin) | specialized | VKT |" in summary
+    assert "| calvin (calvin, stand-in) | specialized | VKT |" in summary
     figures = {p.name for p in (tmp_path / "reports" / "figures").iterdir()}
     assert {
         "head_loss_vs_pretraining_steps.png",
@@ -97,7 +97,9 @@ def check_table_1_numbers(root: Path) -> None:
             spread = f" $\\pm$ {std:.{digits}f}" if len(values) > 1 else ""  # one run: the mean alone
             shown = tex_rows[row][2 + 2 * column]
             assert shown == f"{mean:.{digits}f}{spread}$^\\dagger$", (policy, tex_rows[row])
-            (line,) = [line for line in summary.splitlines() if f"({env}) | {agent} | {method} |" in line]
+            (line,) = [
+                line for line in summary.splitlines() if f" ({env}, " in line and f") | {agent} | {method} |" in line
+            ]
             cells = line.split(" | ")  # environment, agent, method, mean ± std, interval, seeds × runs, paper
             assert cells[3] == f"{mean:.{digits}f}" + spread.replace(" $\\pm$", " ±"), (policy, line)
             assert cells[4].endswith("(one seed)") and cells[5] == f"1 × {len(values)}", (policy, line)
