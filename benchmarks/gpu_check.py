@@ -2,7 +2,7 @@
 loader, precision and CLIP cache checks). One subcommand per check:
 
     bench      the model: training samples/s, peak memory, inference s/image, the loss backends and where they run
-    workspace  a tiny synthetic workspace (params.yaml + data/synthetic/) that `vkt pretrain` trains on
+    workspace  a tiny synthetic workspace (params.yaml, data/synthetic/, its held-out split) for `vkt pretrain`
     ddp        under torchrun: a DDP step of the real pretraining (vkt_train.pretraining) on 2 ranks, weights compared,
                and an all-reduce of the process group (NCCL with a GPU per rank, else gloo) checked
     kill       start `vkt pretrain` in a workspace and SIGKILL it once a checkpoint of the given step exists
@@ -214,7 +214,8 @@ def workspace_params(mode: str, steps: int) -> dict:
 
 
 def workspace(args: argparse.Namespace) -> None:
-    """params.yaml and data/synthetic/ (synthetic Panda episodes, 3 views, rendered chains) in each folder given."""
+    """params.yaml, data/synthetic/ and its held-out split data/validation/synthetic/ (synthetic Panda episodes, 3
+    views, rendered chains) in each folder given."""
     import yaml
 
     from vkt_data import write_episode
@@ -223,10 +224,14 @@ def workspace(args: argparse.Namespace) -> None:
     params, size = workspace_params(args.mode, args.steps), WORKSPACE_IMAGE_SIZE
     for folder in args.folders:
         folder = Path(folder)
-        data = folder / "data" / "synthetic"
+        data = folder / "data"
         if folder == Path(args.folders[0]):
             for i in range(3):
-                write_episode(data, i, episodes(seed=i, steps=12, cameras=3, size=size, n_points=16))
+                write_episode(data / "synthetic", i, episodes(seed=i, steps=12, cameras=3, size=size, n_points=16))
+            # the held-out split that pretraining's learning curve measures (prepare's data/validation/<env>)
+            write_episode(
+                data / "validation" / "synthetic", 0, episodes(seed=3, steps=12, cameras=3, size=size, n_points=16)
+            )
             first = data
         else:
             shutil.copytree(first, data)
