@@ -271,8 +271,8 @@ def test_dvc_repro_trains_a_pretrain_run_on_an_imported_lerobot_dataset(tmp_path
     pretrain = {stage: change for stage, change in changes.items() if stage.startswith("pretrain@")}
     assert pretrain and all(c[0]["changed deps"]["data/imported"] == "modified" for c in pretrain.values()), pretrain
     (folder / "params.yaml").write_text(yaml.safe_dump(with_import(smoke(), lerobot), sort_keys=False))
-    for env in ("aloha", "metaworld", "calvin", "kuka"):  # every pretrain stage depends on them: -s runs none
-        (folder / "data" / env).mkdir()
+    for env in ("aloha", "metaworld", "calvin", "kuka", "validation"):  # every pretrain stage depends on them: -s
+        (folder / "data" / env).mkdir()  # runs none (data/validation: the held-out splits, of the simulators only)
     log = run(folder, "dvc", "repro", "import@panda") + run(folder, "dvc", "repro", "-s", "pretrain@vkt_panda")
     assert "Running stage 'import@panda'" in log and "Running stage 'pretrain@vkt_panda'" in log, log[-3000:]
     metrics = json.loads((folder / "runs/pretrain/vkt_panda/metrics.json").read_text())

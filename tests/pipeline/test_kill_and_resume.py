@@ -334,7 +334,8 @@ def test_a_params_change_under_dvc_repro_trains_again_from_the_start_and_says_wh
         "pretrain bct_specialized_kuka: it had finished, and DVC reruns a finished stage only when its code, "
         "inputs or parameters changed: training again from the start"
     ) in log, log[-3000:]
-    assert [row["step"] for row in json.loads((folder / BCT / "metrics.json").read_text())] == [10, 20, 30]
+    rows = json.loads((folder / BCT / "metrics.json").read_text())  # and each checkpoint's held-out errors
+    assert [row["step"] for row in rows if "loss" in row] == [10, 20, 30]
     clean_status(folder, PRETRAIN)
 
 
@@ -372,6 +373,7 @@ def test_evaluate_keeps_only_the_runs_of_the_same_settings(tmp_path, monkeypatch
         return {"metric": "success_rate", "value": 0.5, "execute": params.execution.execute, "episodes": []}
 
     monkeypatch.setattr(stage, "run_protocol", protocol)
+    monkeypatch.setattr(stage, "held_out_errors", lambda params, folder, env: {"episodes": []})  # no real policy
     monkeypatch.setattr(stage, "git_revision", lambda: "test")
     records = Path("results/eval/vkt_specialized-kuka")
 
@@ -392,7 +394,8 @@ def test_evaluate_keeps_only_the_runs_of_the_same_settings(tmp_path, monkeypatch
     assert evaluate(restart_if_changed=True) == 2  # runs 1 and 2: run 0 is kept
     assert (records / "run_0.json").read_bytes() == first
     assert "keeping its 1 finished runs" in caplog.text
-    assert sorted(p.name for p in records.iterdir()) == ["evaluate.json", "run_0.json", "run_1.json", "run_2.json"]
+    kept = ["evaluate.json", "held_out.json", "run_0.json", "run_1.json", "run_2.json"]
+    assert sorted(p.name for p in records.iterdir()) == kept
     assert evaluate() == 0  # outside DVC a finished evaluation is kept
 
     changed = Params.parse({**raw, "execution": {"execute": 2}})
@@ -414,7 +417,7 @@ def test_evaluate_keeps_only_the_runs_of_the_same_settings(tmp_path, monkeypatch
     params = Params.parse({**raw, "execution": {"execute": 2}})
     assert evaluate(restart_if_changed=True) == 1
     assert "other settings (runs: 3 -> 1)" in caplog.text
-    assert sorted(p.name for p in records.iterdir()) == ["evaluate.json", "run_0.json"]
+    assert sorted(p.name for p in records.iterdir()) == ["evaluate.json", "held_out.json", "run_0.json"]
 
 
 def test_prepare_records_what_its_episodes_depend_on_and_no_evaluation_setting():

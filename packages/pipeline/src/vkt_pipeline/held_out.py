@@ -15,6 +15,7 @@ better, and not the paper's metric but on Open-X (Sec. 4.4: validation action L1
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -27,6 +28,8 @@ from vkt_pipeline.metrics import ACTION_L1, CHAIN_EMD, curve
 from vkt_pipeline.params import Params, RunParams
 from vkt_pipeline.stages.pretrain import sample_config
 from vkt_pipeline.workspace import data_dir, validation_dir
+
+log = logging.getLogger(__name__)
 
 BATCH = 32  # held-out samples per forward pass
 Forward = Callable[[Batch], tuple]  # a batch -> (actions in the environment's units or None, chains or None)
@@ -109,6 +112,16 @@ class HeldOutSamples:
         return rows
 
 
+def _has_split(env: str, stage: str) -> bool:
+    """Whether data/validation/<env> exists; where it does not (data recorded by hand, or before the split existed;
+    under DVC the stage depends on it), the learning curve leaves the environment out, saying so."""
+    if validation_dir(env).is_dir():
+        return True
+    log.warning("%s: no held-out split %s (`vkt prepare %s` records it): its learning curve leaves %s out", stage,
+                validation_dir(env), env, env)  # fmt: skip
+    return False
+
+
 def _mean(rows: list[dict], key: str) -> float:
     values = [np.nanmean(r[key]) for r in rows if key in r]
     return float(np.mean(values)) if values else float("nan")
@@ -120,7 +133,9 @@ def backbone_validation(params: Params, run_name: str) -> Callable[[torch.nn.Mod
     and episodes) or BCT's action L1 (z units)."""
     run = params.runs[run_name]
     held_out = {
-        env: HeldOutSamples.of(params, env, run, i) for i, env in enumerate(run.envs) if env in params.environments
+        env: HeldOutSamples.of(params, env, run, i)
+        for i, env in enumerate(run.envs)
+        if env in params.environments and _has_split(env, f"pretrain {run_name}")
     }
 
     def validate(model: torch.nn.Module) -> dict[str, float]:
@@ -143,10 +158,12 @@ def backbone_validation(params: Params, run_name: str) -> Callable[[torch.nn.Mod
     return validate
 
 
-def head_validation(params: Params, policy_name: str) -> Callable[[torch.nn.Module], dict[str, float]]:
+def head_validation(params: Params, policy_name: str) -> Callable[[torch.nn.Module], dict[str, float]] | None:
     """The held-out action L1 of a VKT policy's model (its backbone and the head being fitted), for the head's
-    learning curve."""
+    learning curve; None where its environment has no held-out split."""
     policy = params.policies[policy_name]
+    if not _has_split(policy.env, f"fit-head {policy_name}"):
+        return None
     held_out = HeldOutSamples.of(params, policy.env, params.runs[policy.backbone])
 
     def validate(model: torch.nn.Module) -> dict[str, float]:

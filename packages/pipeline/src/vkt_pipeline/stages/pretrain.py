@@ -192,7 +192,7 @@ def pretrain(params: Params, run_name: str, fresh: bool = False, restart_if_chan
             probabilities,
             training,
             folder,
-            record,
+            record=record,
             fresh=fresh,
             device=params.device,
             validate=validate,
