@@ -223,8 +223,8 @@ def test_dry_run_and_a_subset_of_stages(root, fake_slurm):
 
 def small_profile(root: Path, policies: int = 3) -> int:
     """root/params.yaml: the smoke profile with its first policies only and without the image-free baselines
-    (whose records aggregate would want too), and an evaluation record for each of their runs; returns the rows
-    aggregate makes of them."""
+    (whose records aggregate would want too), an evaluation record for each of their runs and an empty held-out
+    record for each; returns the rows aggregate makes of them."""
     raw = read_profile(SMOKE)
     raw["policies"] = dict(list(raw["policies"].items())[:policies])
     raw.pop("image_free", None)
@@ -236,6 +236,8 @@ def small_profile(root: Path, policies: int = 3) -> int:
             path.parent.mkdir(parents=True, exist_ok=True)
             path.write_text(json.dumps({"run": run, "metric": "success_rate", "value": 0.5, "per_task": {"a": 0.5}}))
             rows += 2
+        held_out = {"policy": name, "env": policy.env, "replicates": [{"train_seed": params.seed, "episodes": []}]}
+        (root / "results" / "eval" / name / "held_out.json").write_text(json.dumps(held_out))  # no rows of its own
     return rows
 
 
