@@ -56,13 +56,14 @@ def require_file(path: Path, what: str) -> Path:
 @contextmanager
 def reading(path: Path, what: str) -> Iterator[None]:
     """A library's error while reading `path` (a truncated archive, a file of another format, broken JSON) as a
-    SourceFormatError naming the file and what it should be; a missing file stays a FileNotFoundError."""
+    SourceFormatError naming the file and what it should be (the error capped by tool_message); a missing file
+    stays a FileNotFoundError."""
     try:
         yield
     except (SourceFormatError, FileNotFoundError):
         raise
     except (OSError, ValueError, EOFError, zipfile.BadZipFile, pickle.UnpicklingError) as err:
-        raise SourceFormatError(f"{path}: not a readable {what}: {err}") from err
+        raise SourceFormatError(f"{path}: not a readable {what}: {tool_message(err)}") from err
 
 
 def field(container: Any, key: str, source: Path | str) -> Any:
