@@ -2,6 +2,8 @@
 # demonstrations, VKT+head and BCT pretrained on them through the pipeline's stages (everything not set here is
 # params.yaml's), evaluated with the image-free reference and the expert on never-demonstrated seeds.
 # target: the success rate the better learned policy should reach on 2 CPU cores in about 15 minutes.
+# validation_demos: held-out demonstrations of the task (validation seeds), where every policy's held-out action L1
+# is measured beside its success (control.json: held_out_l1_<method>).
 metaworld:
   task: push            # its goal moves with the seed, so the policy has to look
   demos: 30
@@ -11,6 +13,7 @@ metaworld:
   head_steps: 1500
   max_steps: 150
   target: 0.8
+  validation_demos: 10
 kuka:
   task: cup_into_blue_box
   demos: 150            # with 30 or 150, BCT replays demonstrated layouts (5/5) but places none of 20 new ones
@@ -19,6 +22,7 @@ kuka:
   head_steps: 1000
   protocol: environment
   target: 0.7
+  validation_demos: 10
 calvin:
   task: open_drawer     # needs no vision (the image-free reference succeeds too); lift_red_block_table: 0 for all
   recording: per_task   # expert demonstrations of the one subtask, not play
@@ -28,6 +32,7 @@ calvin:
   pretrain_steps: 1500
   head_steps: 600
   target: 0.7
+  validation_demos: 10
 aloha:
   task: transfer_cube
   demos: 30
@@ -35,3 +40,4 @@ aloha:
   pretrain_steps: 1500
   head_steps: 600
   target: 0.3
+  validation_demos: 10

@@ -98,12 +98,14 @@ def test_summary_lines_are_name_value_pairs():
         "env": "kuka",
         "success_vkt": 0.75,
         "success_bct": 0.5,
+        "held_out_l1_vkt": 0.41234,
         "minutes": {"record": 1.0, "train_vkt": 2.0, "evaluate": 3.0},
         "target_met": True,
     }
     assert summary_lines(record) == [
         "kuka_success_vkt: 0.750",
         "kuka_success_bct: 0.500",
+        "kuka_held_out_l1_vkt: 0.4123",
         "kuka_train_minutes: 3.0",
         "kuka_evaluate_minutes: 3.0",
         "kuka_target_met: 1",
@@ -123,7 +125,8 @@ def test_a_control_runs_end_to_end_and_writes_its_record_in_its_folder(tmp_path,
     )
     (tmp_path / "params.yaml").write_text(json.dumps(raw))
     (tmp_path / "controls.yaml").write_text(
-        "toy: {task: fold, demos: 3, episodes: 3, pretrain_steps: 10, head_steps: 10, batch_size: 4, target: 0.5}\n"
+        "toy: {task: fold, demos: 3, episodes: 3, pretrain_steps: 10, head_steps: 10, batch_size: 4, target: 0.5,"
+        " validation_demos: 2}\n"
     )
     elsewhere = tmp_path / "cwd"
     elsewhere.mkdir()
@@ -135,6 +138,9 @@ def test_a_control_runs_end_to_end_and_writes_its_record_in_its_folder(tmp_path,
     )
     assert record["target_met"] and all(len(episodes) == 3 for episodes in record["episodes"].values())
     assert json.loads((tmp_path / "out" / "control.json").read_text())["success_vkt"] == 1.0
+    assert len(list((tmp_path / "out" / "data" / "validation" / "toy").glob("episode_*.h5"))) == 2
+    for method in ("vkt", "bct", "image_free"):  # each policy's held-out action L1, beside its success
+        assert 0 < record[f"held_out_l1_{method}"] < 10, (method, record[f"held_out_l1_{method}"])
     assert record["filmed"] == str(tmp_path / "out" / "control_toy.png")
     strip = imageio.imread(record["filmed"])
     assert strip.shape[0] == 128 + 4 and strip.shape[1] > 128  # frames enlarged from 32 px to 128, side by side

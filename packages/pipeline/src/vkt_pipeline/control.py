@@ -3,7 +3,9 @@ loop at all, through the pipeline's own code?
 
 For one environment, one task: record enough expert demonstrations, pretrain a specialized VKT (chains only) and
 BCT on them, fit VKT's head, fit the image-free reference, and evaluate all of them and the expert on seeded
-episodes that were never demonstrated (evaluation seeds, `vkt_envs.seeds`). Every step is the pipeline's stage
+episodes that were never demonstrated (evaluation seeds, `vkt_envs.seeds`), and measure each learned policy's
+held-out action L1 on demonstrations of their own (validation seeds), so offline error stands beside success.
+Every step is the pipeline's stage
 function on a parameter set composed from params.yaml (the default profile) and that environment's entry of
 controls.yaml, which is the one home of the controls' settings; so the samples, policies and
 evaluator are exactly those of `dvc repro`. The work folder (controls/<env>/ by default) holds data/, runs/ and
@@ -50,6 +52,7 @@ class ControlParams:
     recording: str = "environment"  # params' environments.<env>.recording: "per_task" records demos of the task
     record_options: dict | None = None  # over the environment's record_options (Calvin: training phrasings)
     max_steps: int | None = None  # evaluation step limit (None: the environment's own)
+    validation_demos: int | None = None  # held-out demonstrations of the task (None: params.yaml's per task)
     batch_size: int | None = None  # pretraining and head batch size (None: params.yaml's)
 
     @classmethod
@@ -77,8 +80,8 @@ class ControlParams:
 
 
 REQUIRED = ("task", "demos", "episodes", "pretrain_steps", "head_steps", "target")
-COUNTS = ("demos", "episodes", "pretrain_steps", "head_steps", "max_steps", "batch_size")
-OPTIONAL = ("max_steps", "batch_size")  # null: params.yaml's
+COUNTS = ("demos", "episodes", "pretrain_steps", "head_steps", "max_steps", "batch_size", "validation_demos")
+OPTIONAL = ("max_steps", "batch_size", "validation_demos")  # null: params.yaml's
 
 
 def _positive_integer(value) -> bool:
@@ -110,6 +113,8 @@ def control_params(base: Params, env: str, control: ControlParams) -> Params:
     settings["record_options"] = {**settings.get("record_options", {}), **(control.record_options or {})}
     if control.max_steps is not None:
         settings["eval_max_steps"] = control.max_steps
+    if control.validation_demos is not None:
+        settings["validation_demos_per_task"] = control.validation_demos
     raw["environments"] = {env: settings}
     for section in ("pretrain", "heads", "samples"):  # a section params.yaml leaves out has its defaults
         raw.setdefault(section, {})
@@ -190,6 +195,7 @@ def run_control(
         results["expert"] = protocol(entry.make_expert)
         minutes["evaluate"] = (time.perf_counter() - started) / 60
         fit = {m: training_l1(params, env, policy_dir(policies[m])) for m in METHODS}
+        held_out = {m: held_out_l1(params, env, policy_dir(name)) for m, name in policies.items()}
         best = max(METHODS, key=lambda m: results[m]["value"])
         wins = [e["seed"] for e in results[best]["episodes"] if e["success"]]
         filmed = wins[0] if wins else start  # a success where there is one, so a reader sees the policy work
@@ -202,6 +208,7 @@ def run_control(
         "metric": results["vkt"]["metric"],
         **{f"success_{m}": results[m]["value"] for m in results},
         **{f"train_l1_{m}": fit[m] for m in METHODS},
+        **{f"held_out_l1_{m}": held_out[m] for m in policies},
         "best_learned": best,
         "target_met": results[best]["value"] >= control.target,
         "minutes": minutes,
@@ -228,6 +235,18 @@ def training_l1(params: Params, env: str, folder: Path, samples: int = 256) -> f
     picks = np.linspace(0, len(data) - 1, min(samples, len(data))).round().astype(int).tolist()
     with torch.no_grad():
         return float(validation_l1(build_model(folder), Subset(data, picks)).mean())
+
+
+def held_out_l1(params: Params, env: str, policy: Path) -> float:
+    """Mean held-out action L1 (`vkt_pipeline.held_out`: z units of the training actions, lower is better) of the
+    one replicate in the policy folder `policy`, over the episodes of data/validation/<env> (the mean of each
+    episode's steps, then over episodes), so a control's offline error stands beside its closed-loop success."""
+    from vkt_pipeline.held_out_policies import held_out_errors
+    from vkt_pipeline.policies import replicate_folders
+
+    (replicate,) = replicate_folders(policy)
+    rows = held_out_errors(params, replicate, env)["episodes"]
+    return float(np.mean([row["action_l1"] for row in rows]))
 
 
 def film(params: Params, env: str, folder: Path, control: ControlParams, seed: int, strip: Path) -> Path:
@@ -263,10 +282,13 @@ def _read_video(path: Path) -> list[np.ndarray]:
     return list(imageio.mimread(path, memtest=False))
 
 
+L1_FIELDS = ("train_l1_", "held_out_l1_")
+
+
 def summary_lines(record: dict) -> list[str]:
     """The `name: value` lines of a control (benchmarks print these)."""
     lines = [f"{record['env']}_{name}: {record[name]:.3f}" for name in record if name.startswith("success_")]
-    lines += [f"{record['env']}_{name}: {record[name]:.4f}" for name in record if name.startswith("train_l1_")]
+    lines += [f"{record['env']}_{name}: {record[name]:.4f}" for name in record if name.startswith(L1_FIELDS)]
     lines += [f"{record['env']}_train_minutes: {sum(v for k, v in record['minutes'].items() if k != 'evaluate'):.1f}"]
     lines += [f"{record['env']}_evaluate_minutes: {record['minutes']['evaluate']:.1f}"]
     lines += [f"{record['env']}_target_met: {int(record['target_met'])}"]
