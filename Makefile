@@ -25,7 +25,7 @@ TORCH_CHOICE := $(VENV)/.torch-index
 # the torch that setup installed, its CUDA version and the GPU it sees
 TORCH_REPORT := import torch; gpu = torch.cuda.is_available(); \
     print(f"torch {torch.__version__}, CUDA {torch.version.cuda}, GPU: {torch.cuda.get_device_name() if gpu else None}")
-MEMBERS := packages/chain[sim] packages/data[calvin,aloha] packages/model packages/train packages/heads packages/baselines packages/envs packages/pipeline
+MEMBERS := packages/core packages/chain[sim] packages/data[calvin,aloha] packages/model packages/train packages/heads packages/baselines packages/envs packages/pipeline
 PROJECT_FILES := pyproject.toml constraints.txt $(wildcard packages/*/pyproject.toml)
 export PATH := $(abspath $(VENV))/bin:$(PATH)  # dvc's stage commands call `vkt`
 export MUJOCO_GL ?= osmesa

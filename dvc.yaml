@@ -9,6 +9,7 @@ stages:
     do:
       cmd: exec vkt prepare ${key}
       deps:
+        - packages/core/src/vkt_core
         - packages/chain/src/vkt_chain
         - packages/data/src/vkt_data
         - packages/envs/src/vkt_envs
@@ -38,11 +39,10 @@ stages:
       cmd: exec vkt import-dataset ${key}
       deps:
         - ${item.source}
+        - packages/core/src/vkt_core
         - packages/chain/src/vkt_chain
         - packages/data/src/vkt_data
         - packages/envs/src/vkt_envs/__init__.py
-        - packages/envs/src/vkt_envs/evaluation.py  # write_json (persistence.py)
-        - packages/envs/src/vkt_envs/protocols.py
         - packages/envs/src/vkt_envs/seeds.py
         - packages/pipeline/src/vkt_pipeline/__init__.py
         - packages/pipeline/src/vkt_pipeline/cli.py
@@ -72,6 +72,7 @@ stages:
         - data/kuka
         - data/imported  # in the repository (its README, which .dvcignore leaves out), so it exists with no import
         - data/validation  # the held-out errors of its learning curve (nothing trains on them)
+        - packages/core/src/vkt_core
         - packages/chain/src/vkt_chain
         - packages/data/src/vkt_data
         - packages/model/src/vkt_model
@@ -114,6 +115,7 @@ stages:
         - runs/pretrain/${item.backbone}
         - data/${item.env}
         - data/validation/${item.env}  # the held-out errors of its learning curve
+        - packages/core/src/vkt_core
         - packages/chain/src/vkt_chain
         - packages/data/src/vkt_data
         - packages/model/src/vkt_model
@@ -156,6 +158,7 @@ stages:
         - runs/policies/${key}
         - data/${item.env}  # its action normalisation, for the held-out action L1
         - data/validation/${item.env}  # the held-out errors' episodes
+        - packages/core/src/vkt_core
         - packages/chain/src/vkt_chain
         - packages/data/src/vkt_data
         - packages/envs/src/vkt_envs
@@ -195,6 +198,7 @@ stages:
       cmd: exec vkt fit-image-free ${key}
       deps:
         - data/${key}
+        - packages/core/src/vkt_core
         - packages/chain/src/vkt_chain
         - packages/data/src/vkt_data
         - packages/model/src/vkt_model
@@ -233,6 +237,7 @@ stages:
         - runs/policies/image_free-${key}
         - data/${key}  # its action normalisation, for the held-out action L1
         - data/validation/${key}  # the held-out errors' episodes
+        - packages/core/src/vkt_core
         - packages/chain/src/vkt_chain
         - packages/data/src/vkt_data
         - packages/envs/src/vkt_envs
@@ -269,6 +274,7 @@ stages:
       cmd: exec vkt openx-prepare ${key}
       deps:
         - data/${item.source}
+        - packages/core/src/vkt_core
         - packages/chain/src/vkt_chain
         - packages/data/src/vkt_data
         - packages/model/src/vkt_model
@@ -306,6 +312,7 @@ stages:
     cmd: exec vkt openx-pretrain
     deps:
       - data/openx
+      - packages/core/src/vkt_core
       - packages/chain/src/vkt_chain
       - packages/data/src/vkt_data
       - packages/model/src/vkt_model
@@ -345,6 +352,7 @@ stages:
       deps:
         - runs/openx/vkt
         - data/openx/${key}
+        - packages/core/src/vkt_core
         - packages/chain/src/vkt_chain
         - packages/data/src/vkt_data
         - packages/model/src/vkt_model
@@ -381,12 +389,11 @@ stages:
     deps:
       - results/eval
       - runs/pretrain  # the loss column: each backbone's checkpoint.json
+      - packages/core/src/vkt_core
       - packages/chain/src/vkt_chain
       - packages/data/src/vkt_data
       - packages/train/src/vkt_train
       - packages/envs/src/vkt_envs/__init__.py
-      - packages/envs/src/vkt_envs/evaluation.py  # read_record
-      - packages/envs/src/vkt_envs/protocols.py
       - packages/envs/src/vkt_envs/seeds.py
       - packages/pipeline/src/vkt_pipeline/__init__.py
       - packages/pipeline/src/vkt_pipeline/cli.py
@@ -415,6 +422,7 @@ stages:
       - results/episodes.csv
       - results/openx
       - runs/policies
+      - packages/core/src/vkt_core
       - packages/chain/src/vkt_chain
       - packages/data/src/vkt_data
       - packages/model/src/vkt_model

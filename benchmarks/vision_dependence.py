@@ -112,7 +112,7 @@ def task_params(
 def measure(params: Params, env: str, folder: Path, label: str) -> dict:
     """Record the demonstrations, fit the image-free reference, evaluate it and the expert, inside `folder`;
     the record (also written to folder/vision_dependence.json)."""
-    from vkt_envs.evaluation import write_json
+    from vkt_core.records import write_record
     from vkt_envs.registry import EnvFactory, environment
     from vkt_pipeline.control import _inside
     from vkt_pipeline.policies import LoadPolicy, replicate_folders
@@ -177,7 +177,7 @@ def measure(params: Params, env: str, folder: Path, label: str) -> dict:
     }
     if record["metric"] == "success_rate":
         record["needs_vision"] = needs_vision(record["image_free"], record["expert"])
-    write_json(folder / "vision_dependence.json", record)
+    write_record(folder / "vision_dependence.json", record)
     return record
 
 

@@ -78,7 +78,7 @@ def test_an_episode_that_does_not_fit_is_named_and_hdf5_closes_cleanly(tmp_path)
         done.stderr.strip()
         .splitlines()[-1]
         .startswith(
-            f"vkt_chain.atomic_files.NoSpaceError: cannot write {tmp_path}/episode_000000.h5: File too large (the file "
+            f"vkt_core.atomic_files.NoSpaceError: cannot write {tmp_path}/episode_000000.h5: File too large (the file "
             "size limit, ulimit -f, is 8192 bytes); it needs "
         )
     ), done.stderr

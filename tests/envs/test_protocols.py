@@ -12,7 +12,8 @@ import torch
 from toy_env import SIZE, GoalExpert, MakeToy, StandStill, ToyReach, overhead, write_robot
 
 from vkt_chain import load_robot_spec, render_chain
-from vkt_envs.evaluation import evaluate_tasks, rollout, run_in_workers, shared_workers, write_json
+from vkt_core.records import write_record
+from vkt_envs.evaluation import evaluate_tasks, rollout, run_in_workers, shared_workers
 from vkt_envs.recording import record
 
 
@@ -58,7 +59,7 @@ def test_evaluator_in_worker_processes_reproduces_the_expert(spec, tmp_path):
     assert filmed.steps == results[1]["steps"] and len(imageio.mimread(filmed.video)) == filmed.steps
     still = evaluate_tasks(MakeToy(spec), lambda env: StandStill(), ["reach"], episodes=2, start_seed=0, workers=1)
     assert still["value"] == 0.0 and all(r["steps"] == ToyReach.max_steps for r in still["episodes"])
-    write_json(tmp_path / "run.json", parallel)
+    write_record(tmp_path / "run.json", parallel)
     assert json.loads((tmp_path / "run.json").read_text()) == parallel
 
 

@@ -17,7 +17,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from vkt_envs.evaluation import EpisodeResult, evaluate_tasks, write_json
+from vkt_core.records import write_record
+from vkt_envs.evaluation import EpisodeResult, evaluate_tasks
 from vkt_pipeline.cli import main
 from vkt_pipeline.params import Params, ParamsError
 from vkt_pipeline.profiles import load_params
@@ -162,11 +163,11 @@ def test_vkt_eval_refuses_a_task_named_twice(toy, caplog):
 def test_a_record_never_holds_nan_or_infinity(tmp_path):
     empty = EpisodeResult(seed=1, success=False, steps=0, max_reward=-math.inf)  # what 0 steps made
     with pytest.raises(ValueError, match=r"run\.json: episodes\[0\]\.max_reward is -inf, not a finite number"):
-        write_json(tmp_path / "run.json", {"env": "toy", "episodes": [asdict(empty)]})
+        write_record(tmp_path / "run.json", {"env": "toy", "episodes": [asdict(empty)]})
     assert not list(tmp_path.iterdir())  # nothing written, not even a temporary file
     done = EpisodeResult(seed=1, success=True, steps=4, max_reward=-0.5)
     record = {"env": "toy", "value": 1.0, "episodes": [asdict(done)]}
-    write_json(tmp_path / "run.json", record)
+    write_record(tmp_path / "run.json", record)
     assert json.loads((tmp_path / "run.json").read_text()) == record
 
 

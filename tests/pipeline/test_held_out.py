@@ -58,7 +58,7 @@ def test_each_held_out_episode_becomes_a_row_and_each_replicate_its_means():
         "replicates": [
             {"train_seed": 0, "episodes": [
                 {"episode": 0, "task": "push", "action_l1": 0.5, "chain_emd": [1.0, 3.0]},
-                {"episode": 1, "task": "reach", "action_l1": 1.5, "chain_emd": [float("nan"), 5.0]},
+                {"episode": 1, "task": "reach", "action_l1": 1.5, "chain_emd": [None, 5.0]},  # null: unseen
             ]},
             {"train_seed": 1, "episodes": [{"episode": 0, "task": "push", "action_l1": 0.25}]},
         ]

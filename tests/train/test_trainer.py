@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 from dataclasses import dataclass, replace
 
@@ -96,6 +97,27 @@ def test_held_out_errors_at_checkpoints_join_the_metrics_and_leave_training_as_i
     assert [r["step"] for r in rows if "held_out" in r] == [10, 20, 30]  # the checkpoints, in the logged rows
     assert all("loss" in r for r in rows) and seen_modes == [False, False, False]
     assert all(isinstance(r["held_out"], float) for r in rows if "held_out" in r)
+
+
+def test_what_a_step_did_not_measure_is_left_out_of_the_row_and_null_where_nothing_measured_it(tmp_path):
+    """A chain step no target of a batch showed logs NaN (vkt_model.losses): the row's mean is over the steps that
+    measured it, and null in metrics.json (valid JSON, which DVC's plots read) where none did; so is a held-out
+    error `validate` could not measure (None)."""
+    calls = []
+
+    def logged(model, batch: Pairs):
+        loss, _ = mse(model, batch)
+        calls.append(None)
+        seen = 2.0 if len(calls) % 2 else math.nan  # measured on every other step only
+        return loss, {"chain_step_0": torch.tensor(seen), "chain_step_1": torch.tensor(math.nan)}
+
+    config = replace(CONFIG, steps=10, log_every=5)
+    train(network(), logged, [Regression()], [1.0], config, tmp_path / "run", collate, validate=lambda m: {"emd": None})
+    text = (tmp_path / "run" / "metrics.json").read_text()
+    assert "NaN" not in text
+    rows = json.loads(text)
+    assert [(r["chain_step_0"], r["chain_step_1"]) for r in rows] == [(2.0, None), (2.0, None)]
+    assert "emd" not in rows[0] and rows[1]["emd"] is None  # validated at the checkpoint, step 10
 
 
 def test_a_killed_run_resumes_to_the_same_weights(tmp_path):

@@ -34,7 +34,7 @@ import torch.nn.functional as F
 from torch import nn
 from torch.utils.data import Dataset
 
-from vkt_chain.atomic_files import atomic_write
+from vkt_core.records import write_record
 from vkt_data.episode import instruction_at
 from vkt_data.normalisation import ActionNormalisation
 from vkt_data.samples import action_steps
@@ -269,8 +269,7 @@ def fit_image_free(
         "final_loss": final_loss,  # L1 of the z-normalised actions over every training sample
         "final_l1_actions": final_l1,  # the same, in the environment's action units
     }
-    with atomic_write(run_folder / METADATA) as f:
-        f.write(json.dumps(metadata, indent=2))
+    write_record(run_folder / METADATA, metadata)
     return model
 
 

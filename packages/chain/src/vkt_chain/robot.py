@@ -7,7 +7,6 @@ extra frames: points rigidly attached to a frame (a fingertip, a tool centre poi
 from __future__ import annotations
 
 import copy
-import difflib
 import logging
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
@@ -19,6 +18,7 @@ import torch
 
 from vkt_chain.mjcf import build_mjcf_kinematics
 from vkt_chain.urdf import URDF_SUFFIXES, XACRO_SUFFIXES, build_urdf_kinematics
+from vkt_core.names import did_you_mean
 
 MJCF_SUFFIXES = (".xml", ".mjcf")
 LIMIT_MARGIN = 0.1  # of a joint's range: positions beyond a limit by more are warned about (`warn_outside_limits`)
@@ -116,8 +116,7 @@ class RobotModel:
 
     def _check_frame(self, frame: str, what: str = "frame") -> None:
         if frame not in self._parent:
-            close = difflib.get_close_matches(frame, list(self._parent), n=3)
-            hint = f"; did you mean {', '.join(map(repr, close))}?" if close else ""
+            hint = did_you_mean(frame, self._parent, n=3)
             raise ValueError(f"robot {self.name!r}: unknown {what} {frame!r}{hint}")
 
     # --- joints -------------------------------------------------------------------------------------------

@@ -8,7 +8,6 @@ the values of its `<xacro:arg>`s. Nothing per robot is code: a new URDF, xacro o
 
 from __future__ import annotations
 
-import difflib
 import functools
 import importlib.util
 from dataclasses import dataclass, field, fields
@@ -20,6 +19,7 @@ import yaml
 
 from vkt_chain.chain import KinematicChain, derive_chain, end_effector_chain
 from vkt_chain.robot import ExtraFrame, RobotModel
+from vkt_core.names import did_you_mean
 
 ROBOTS_DIR = Path(__file__).parent / "robots"
 CHAIN_VARIANTS = ("full", "end_effector")
@@ -101,8 +101,7 @@ def load_robot_spec(name_or_path: str | Path) -> RobotSpec:
     if path.suffix not in (".yaml", ".yml"):
         path = ROBOTS_DIR / f"{name_or_path}.yaml"
         if not path.is_file():
-            close = difflib.get_close_matches(str(name_or_path), robot_names(), n=3)
-            hint = f"; did you mean {', '.join(map(repr, close))}?" if close else ""
+            hint = did_you_mean(name_or_path, robot_names(), n=3)
             raise ValueError(f"unknown robot {str(name_or_path)!r}{hint} (known: {', '.join(robot_names())})")
     if not path.is_file():
         raise FileNotFoundError(f"robot spec not found: {path}")

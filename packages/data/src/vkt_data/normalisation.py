@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from vkt_chain.atomic_files import atomic_write
+from vkt_core.records import write_record
 from vkt_data.batch import Batch
 
 NORMALISATION_FILE = "action_normalisation.json"
@@ -82,10 +82,7 @@ class ActionNormalisation:
         return actions * std[env_id] + mean[env_id]
 
     def save(self, folder: Path) -> None:
-        folder = Path(folder)
-        folder.mkdir(parents=True, exist_ok=True)
-        with atomic_write(folder / NORMALISATION_FILE) as f:
-            json.dump(asdict(self), f)
+        write_record(Path(folder) / NORMALISATION_FILE, asdict(self), indent=None)
 
     @classmethod
     def load(cls, folder: Path) -> ActionNormalisation:

@@ -36,7 +36,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from vkt_chain.atomic_files import atomic_bytes
+from vkt_core.atomic_files import atomic_bytes
 from vkt_data.episode import Episode, Segment
 
 SCHEMA_VERSION = 1

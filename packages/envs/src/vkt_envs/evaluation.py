@@ -11,9 +11,7 @@ on the same episodes runs only those it lacks (the evaluate stage's resume withi
 from __future__ import annotations
 
 import contextlib
-import json
 import logging
-import math
 import os
 import pickle
 import time
@@ -29,7 +27,7 @@ import torch
 from tqdm import tqdm
 
 from vkt_chain import draw_point_sets
-from vkt_chain.atomic_files import atomic_path, atomic_write
+from vkt_core.atomic_files import atomic_path
 from vkt_data.cpus import usable_cpus
 from vkt_envs.protocols import ChainForecaster, Env, Policy
 
@@ -290,42 +288,3 @@ def evaluate_tasks(
         "per_task": per_task,
         "episodes": [asdict(r) for r in results],
     }
-
-
-def non_finite(record, where: str = "") -> tuple[str, float] | None:
-    """The first NaN or infinite number of a JSON-like `record` and where it is (`episodes[3].max_reward`)."""
-    if isinstance(record, float):
-        return None if math.isfinite(record) else (where or "(the record)", record)
-    if isinstance(record, dict):
-        items = ((f"{where}.{k}" if where else str(k), v) for k, v in record.items())
-    elif isinstance(record, list | tuple):
-        items = ((f"{where}[{i}]", v) for i, v in enumerate(record))
-    else:
-        return None
-    return next((found for key, value in items if (found := non_finite(value, key)) is not None), None)
-
-
-def write_json(path: str | Path, record: dict) -> None:
-    """`record` as indented JSON at `path`, written to a temporary file and renamed. A NaN or an infinity is
-    refused, named: JSON has none (Python would write NaN or -Infinity, which JSON readers reject)."""
-    path = Path(path)
-    bad = non_finite(record)
-    if bad is not None:
-        raise ValueError(f"{path}: {bad[0]} is {bad[1]}, not a finite number; a JSON record holds finite numbers only")
-    text = json.dumps(record, indent=2, allow_nan=False)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_write(path) as f:
-        f.write(text)
-
-
-def read_record(path: str | Path) -> dict:
-    """The JSON record at `path`; one that is not valid JSON (a truncated or damaged file) or not a mapping is
-    refused naming the file."""
-    path = Path(path)
-    try:
-        record = json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as err:
-        raise ValueError(f"{path}: not a valid JSON record ({err}); delete it to have it written again") from err
-    if not isinstance(record, dict):
-        raise ValueError(f"{path}: expected a JSON object (a record), got {type(record).__name__}")
-    return record

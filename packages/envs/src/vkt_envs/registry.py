@@ -10,13 +10,13 @@ them. Packages are imported only when asked for, so naming one never loads the o
 
 from __future__ import annotations
 
-import difflib
 import importlib
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from types import ModuleType
 from typing import TYPE_CHECKING, Any, Protocol
 
+from vkt_core.names import did_you_mean
 from vkt_envs.protocols import Env, ExpertFactory, Policy
 
 if TYPE_CHECKING:
@@ -87,8 +87,7 @@ class Environment:
 
 def _check_name(name: str) -> None:
     if name not in ENVIRONMENTS:
-        close = difflib.get_close_matches(name, list(ENVIRONMENTS), n=2)
-        hint = f"; did you mean {', '.join(map(repr, close))}?" if close else ""
+        hint = did_you_mean(name, ENVIRONMENTS, n=2)
         raise ValueError(f"unknown environment {name!r}{hint} (known: {', '.join(ENVIRONMENTS)})")
 
 

@@ -14,9 +14,10 @@ Every field that a user can get wrong raises a ValueError that names it: `VKTCon
 
 from __future__ import annotations
 
-import difflib
 from dataclasses import dataclass, field, fields, replace
 from typing import Any, Literal
+
+from vkt_core.names import did_you_mean
 
 CLIP_VOCAB_SIZE = 49408  # CLIP's byte-pair vocabulary; vkt_data's tokenizer produces ids in it
 CLIP_TEXT_POSITIONS = 77  # CLIP's context length
@@ -199,17 +200,12 @@ class VKTConfig:
         return replace(self, **changes)
 
 
-def _suggest(name: str, known: Any) -> str:
-    close = difflib.get_close_matches(name, known, n=1) or [k for k in known if name in k][:1]
-    return f"; did you mean {close[0]!r}?" if close else ""
-
-
 def _override(obj: Any, values: dict[str, Any], owner: str) -> Any:
     known = {f.name: f for f in fields(obj)}
     changes = {}
     for key, value in values.items():
         if key not in known:
-            raise ValueError(f"{owner}.{key}: no such field{_suggest(key, known)}")
+            raise ValueError(f"{owner}.{key}: no such field{did_you_mean(key, known)}")
         current = getattr(obj, key)
         if isinstance(value, dict) and hasattr(current, "__dataclass_fields__"):
             value = _override(current, value, f"{owner}.{key}")
@@ -301,6 +297,8 @@ PRESETS = {"paper": _paper, "default": _default, "smoke": _smoke}
 def preset(name: str, **overrides: Any) -> VKTConfig:
     """The named preset, with optional nested overrides (`preset("smoke", variant="bct", action_dims=(7,))`)."""
     if name not in PRESETS:
-        raise ValueError(f"preset: unknown name {name!r}, expected one of {sorted(PRESETS)}{_suggest(name, PRESETS)}")
+        raise ValueError(
+            f"preset: unknown name {name!r}, expected one of {sorted(PRESETS)}{did_you_mean(name, PRESETS)}"
+        )
     config = PRESETS[name]()
     return config.from_dict(overrides, base=config) if overrides else config

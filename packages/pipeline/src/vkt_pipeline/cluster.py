@@ -9,13 +9,14 @@ misspelt one is a ClusterError naming the file and the closest known field.
 
 from __future__ import annotations
 
-import difflib
 import fnmatch
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
 import yaml
+
+from vkt_core.names import did_you_mean
 
 CLUSTERS = ("slurm", "local")
 TRAINING = ("pretrain", "fit_head", "openx_pretrain", "openx_finetune")  # a GPU each, unless the profile says
@@ -106,9 +107,7 @@ class ClusterProfile:
         known = cls.known()
         for key in raw:
             if key not in known:
-                close = difflib.get_close_matches(str(key), known, n=1)
-                hint = f"; did you mean {close[0]!r}?" if close else ""
-                raise ClusterError(f"{path}: {key}: no such field{hint} (known fields: {known})")
+                raise ClusterError(f"{path}: {key}: no such field{did_you_mean(key, known)} (known fields: {known})")
         defaults = cls(path=path)
         values: dict[str, Any] = {"path": path}
         cluster = raw.get("cluster", defaults.cluster)

@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from vkt_core.records import write_record
 from vkt_pipeline.params import Params, ParamsError
 from vkt_pipeline.profiles import load_params
 
@@ -153,7 +154,6 @@ def run_control(
     from vkt_envs.registry import EnvFactory, environment
     from vkt_pipeline.device import run_device
     from vkt_pipeline.policies import LoadPolicy, replicate_folders
-    from vkt_pipeline.stages.evaluate import write_json
     from vkt_pipeline.stages.fit_head import fit_head
     from vkt_pipeline.stages.image_free import image_free
     from vkt_pipeline.stages.prepare import prepare
@@ -215,7 +215,7 @@ def run_control(
         "filmed": str(folder / strip),
         "episodes": {m: r["episodes"] for m, r in results.items()},
     }
-    write_json(folder / "control.json", record)
+    write_record(folder / "control.json", record)
     return record
 
 

@@ -16,7 +16,7 @@ import numpy as np
 import torch
 
 from vkt_chain import PointSet
-from vkt_chain.atomic_files import atomic_path
+from vkt_core.atomic_files import atomic_path
 from vkt_data import EpisodeStore, InstructionTokens
 from vkt_pipeline.metrics import ACTION_L1, CHAIN_EMD, curve
 from vkt_pipeline.params import Params
@@ -228,7 +228,7 @@ def learning_curves(params: Params, out: Path) -> list[Path]:
             key = curve(held_out, None if kind == "head" else env)
             for name, rows in found[kind]:
                 for axis, field in ((axes[0][column], loss), (axes[1][column], key)):
-                    points = [(r["step"], r[field]) for r in rows if field in r]
+                    points = [(r["step"], r[field]) for r in rows if r.get(field) is not None]  # null: unmeasured
                     if points:
                         axis.plot(*zip(*points, strict=True), marker="o" if axis is axes[1][column] else None,
                                   markersize=3, label=name)  # fmt: skip

@@ -7,7 +7,8 @@
   whatever normalisation the policy itself carries.
 - Chain EMD, every VKT backbone (the Chamfer and single-view ablations too): the forecast chains' EMD to the true
   future chains (the run's own chain and forecast targets), in pixels of the model's input image, per forecast step
-  t = 0..T-1, averaged over the views that see a point of the chain.
+  t = 0..T-1, averaged over the views that see a point of the chain; null (not measured) at a step of an episode
+  whose chain no view saw.
 
 Each episode is one value (the mean over its steps): the unit the tables' bootstrap resamples. A proxy, lower is
 better, and not the paper's metric but on Open-X (Sec. 4.4: validation action L1).
@@ -16,6 +17,7 @@ better, and not the paper's metric but on Open-X (Sec. 4.4: validation action L1
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -108,7 +110,7 @@ class HeldOutSamples:
                 row["action_l1"] = float(mean)
         if emd:
             for row, mean in zip(rows, episode_means(episodes, torch.cat(emd).numpy()), strict=True):
-                row["chain_emd"] = [float(v) for v in mean]  # per forecast step
+                row["chain_emd"] = [None if math.isnan(v) else float(v) for v in mean]  # per step; None: unseen
         return rows
 
 
@@ -122,12 +124,19 @@ def _has_split(env: str, stage: str) -> bool:
     return False
 
 
-def _mean(rows: list[dict], key: str) -> float:
-    values = [np.nanmean(r[key]) for r in rows if key in r]
-    return float(np.mean(values)) if values else float("nan")
+def _measured(value: float | list) -> list[float]:
+    """An episode's measured values of a field: its one number, or its forecast steps but those no view saw."""
+    return [v for v in (value if isinstance(value, list) else [value]) if v is not None]
 
 
-def backbone_validation(params: Params, run_name: str) -> Callable[[torch.nn.Module], dict[str, float]]:
+def _mean(rows: list[dict], key: str) -> float | None:
+    """The mean over episodes of each episode's measured values of `key`; None (null in the learning curve's
+    metrics.json: not measured) where no episode measured it."""
+    values = [float(np.mean(measured)) for r in rows if key in r and (measured := _measured(r[key]))]
+    return float(np.mean(values)) if values else None
+
+
+def backbone_validation(params: Params, run_name: str) -> Callable[[torch.nn.Module], dict[str, float | None]]:
     """The held-out errors of a pretraining run's network, for its learning curve: on each of its environments
     with a validation split (imported datasets have none), VKT's chain EMD (pixels, the mean over forecast steps
     and episodes) or BCT's action L1 (z units)."""
@@ -138,7 +147,7 @@ def backbone_validation(params: Params, run_name: str) -> Callable[[torch.nn.Mod
         if env in params.environments and _has_split(env, f"pretrain {run_name}")
     }
 
-    def validate(model: torch.nn.Module) -> dict[str, float]:
+    def validate(model: torch.nn.Module) -> dict[str, float | None]:
         values = {}
         for env, samples in held_out.items():
             env_id = samples.samples.env_id
@@ -158,7 +167,7 @@ def backbone_validation(params: Params, run_name: str) -> Callable[[torch.nn.Mod
     return validate
 
 
-def head_validation(params: Params, policy_name: str) -> Callable[[torch.nn.Module], dict[str, float]] | None:
+def head_validation(params: Params, policy_name: str) -> Callable[[torch.nn.Module], dict[str, float | None]] | None:
     """The held-out action L1 of a VKT policy's model (its backbone and the head being fitted), for the head's
     learning curve; None where its environment has no held-out split."""
     policy = params.policies[policy_name]
@@ -166,7 +175,7 @@ def head_validation(params: Params, policy_name: str) -> Callable[[torch.nn.Modu
         return None
     held_out = HeldOutSamples.of(params, policy.env, params.runs[policy.backbone])
 
-    def validate(model: torch.nn.Module) -> dict[str, float]:
+    def validate(model: torch.nn.Module) -> dict[str, float | None]:
         def forward(batch: Batch):
             actions, _ = model(*_on(model, batch))
             return actions.cpu(), None

@@ -14,8 +14,8 @@ import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
+from vkt_core.records import write_record
 from vkt_data.store import finished_episodes
-from vkt_envs.evaluation import write_json
 
 log = logging.getLogger(__name__)
 
@@ -88,7 +88,7 @@ class PersistentOutput:
         return done
 
     def write(self, settings: dict, finished: bool) -> None:
-        write_json(self.folder / self.record, {"finished": finished, "settings": settings})
+        write_record(self.folder / self.record, {"finished": finished, "settings": settings})
 
 
 def _changes(old: dict, new: dict) -> str:

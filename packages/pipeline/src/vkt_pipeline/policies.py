@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from vkt_baselines import ImageFreePolicy, load_image_free
-from vkt_chain.atomic_files import atomic_write
+from vkt_core.records import write_record
 from vkt_data import ActionNormalisation
 from vkt_heads import (
     DeployedBCT,
@@ -57,11 +57,7 @@ def replicate_folders(folder: Path) -> list[Path]:
 
 
 def write_policy(folder: Path, description: dict) -> Path:
-    folder.mkdir(parents=True, exist_ok=True)
-    path = folder / POLICY_FILE
-    with atomic_write(path) as f:
-        f.write(json.dumps(description, indent=2))
-    return path
+    return write_record(folder / POLICY_FILE, description)
 
 
 def build_model(folder: Path):

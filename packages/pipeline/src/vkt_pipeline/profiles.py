@@ -24,7 +24,7 @@ from typing import Any
 
 import yaml
 
-from vkt_chain.atomic_files import atomic_write
+from vkt_core.atomic_files import atomic_write
 from vkt_pipeline.params import OVERRIDES, Params, ParamsError
 
 INSTALLED = "params.yaml"  # what DVC reads, always complete: `install_profile` writes it

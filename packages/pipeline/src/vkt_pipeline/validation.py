@@ -6,7 +6,6 @@ is a ParamsError that names the field by its path in the file and says what was 
 
 from __future__ import annotations
 
-import difflib
 import math
 import re
 import types
@@ -16,6 +15,8 @@ from dataclasses import fields, is_dataclass
 from typing import Any
 
 import yaml
+
+from vkt_core.names import did_you_mean
 
 if typing.TYPE_CHECKING:
     from vkt_train.config import TrainConfig
@@ -42,8 +43,7 @@ def positive_integers(values: dict, names: tuple[str, ...], path: str, optional:
 def unknown_keys(raw: dict, known: list[str], path: str) -> None:
     for key in raw:
         if key not in known:
-            close = difflib.get_close_matches(str(key), known, n=1) or [k for k in known if str(key) in k][:1]
-            hint = f"; did you mean {close[0]!r}?" if close else ""
+            hint = did_you_mean(key, known)
             name = f"{path}.{key}" if path else key  # path "": the file's top level
             raise ParamsError(f"params {name}: no such field{hint} (expected some of {known})")
 

@@ -32,7 +32,8 @@ import numpy as np
 import torch
 from safetensors.torch import load_file, save_file
 
-from vkt_chain.atomic_files import space_error
+from vkt_core.atomic_files import space_error
+from vkt_core.records import write_record
 
 log = logging.getLogger(__name__)
 _STEP = re.compile(r"step_(\d{6,})")
@@ -139,7 +140,7 @@ def save_checkpoint(run: Path, step: int, model: torch.nn.Module, optimizer, sch
         }
         torch.save(state, tmp / "training_state.pt")
         record = {"step": step, "config": config, "base": base}
-        (tmp / "checkpoint.json").write_text(json.dumps(record, indent=2))
+        write_record(tmp / "checkpoint.json", record)
         if final.exists():  # moved aside, not deleted in place: a kill now leaves leftovers, not half a folder
             replaced = Path(tempfile.mkdtemp(dir=final.parent, prefix=f".{final.name}.replaced."))
             final.rename(replaced)  # onto the empty folder

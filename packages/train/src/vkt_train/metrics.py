@@ -3,11 +3,10 @@ Biases in offline or online mode. W&B is disabled by default and never needed: n
 
 from __future__ import annotations
 
-import json
 import logging
 from pathlib import Path
 
-from vkt_chain.atomic_files import atomic_write
+from vkt_core.records import read_rows, write_record
 
 log = logging.getLogger(__name__)
 _TEMPORARY = ".metrics.*.json"  # atomic_write's temporary files of metrics.json (MetricsLog.log)
@@ -16,7 +15,7 @@ _TEMPORARY = ".metrics.*.json"  # atomic_write's temporary files of metrics.json
 class MetricsLog:
     def __init__(self, run: Path, wandb_mode: str = "disabled", config: dict | None = None, resume_step: int = 0):
         self.path = run / "metrics.json"
-        rows = json.loads(self.path.read_text()) if self.path.is_file() else []
+        rows = read_rows(self.path) if self.path.is_file() else []
         self.rows = [r for r in rows if r["step"] <= resume_step]  # rows after the checkpoint are redone
         self._wandb = None
         if wandb_mode != "disabled":
@@ -32,9 +31,7 @@ class MetricsLog:
         self.rows.append(row)
         if self._wandb is not None:
             self._wandb.log(row, step=row["step"])
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        with atomic_write(self.path) as f:
-            json.dump(self.rows, f)
+        write_record(self.path, self.rows, indent=None)
 
     def close(self) -> None:
         if self._wandb is not None:

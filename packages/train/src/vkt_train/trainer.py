@@ -101,7 +101,7 @@ def train(
     stop_after: int | None = None,
     fresh: bool = False,
     device: str = "auto",
-    validate: Callable[[torch.nn.Module], dict[str, float]] | None = None,
+    validate: Callable[[torch.nn.Module], dict[str, float | None]] | None = None,
 ) -> TrainResult:
     """Train the parameters of `model` that require gradients on `device` (vkt_train.distributed.DEVICES:
     "cuda" stops with NoCudaDevice where there is none); `record` (the run's config) goes into every
@@ -149,7 +149,7 @@ def train(
         saving = done % config.checkpoint_every == 0 or done == config.steps or done in config.keep_steps
         held_out = _validated(model, validate) if saving and context.main and validate is not None else {}
         if context.main and (done % config.log_every == 0 or done == config.steps):
-            means = {name: sum(values) / len(values) for name, values in window.items()}
+            means = {name: _measured_mean(values) for name, values in window.items()}
             metrics.log(
                 {"step": done, "lr": scheduler.get_last_lr()[0], "samples_per_second": rate, **means, **held_out}
             )
@@ -167,14 +167,23 @@ def train(
     return TrainResult(step + 1, latest_checkpoint(run), loss_value, rate)
 
 
-def _validated(model: torch.nn.Module, validate: Callable[[torch.nn.Module], dict[str, float]]) -> dict[str, float]:
+def _measured_mean(values: list[float]) -> float | None:
+    """The mean over a logging window of the steps that measured a term: a chain step that no target of a batch
+    showed logs NaN (vkt_model.losses), left out here; None (null in metrics.json) where no step measured it."""
+    measured = [v for v in values if not math.isnan(v)]
+    return sum(measured) / len(measured) if measured else None
+
+
+def _validated(
+    model: torch.nn.Module, validate: Callable[[torch.nn.Module], dict[str, float | None]]
+) -> dict[str, float | None]:
     """validate(model) in eval mode, under a fork of torch's RNG (CPU and the model's GPU): training goes on with
-    the draws it would have made without it."""
+    the draws it would have made without it. A held-out error it could not measure is None."""
     device = next(model.parameters()).device
     with torch.random.fork_rng(devices=[device] if device.type == "cuda" else []), torch.no_grad():
         model.eval()
         try:
-            return {name: float(value) for name, value in validate(model).items()}
+            return {name: None if value is None else float(value) for name, value in validate(model).items()}
         finally:
             model.train()
 

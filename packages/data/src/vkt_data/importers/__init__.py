@@ -21,12 +21,12 @@ forward kinematics lives.
 
 from __future__ import annotations
 
-import difflib
 import inspect
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
+from vkt_core.names import did_you_mean
 from vkt_data.importers.aloha_act import import_aloha_act
 from vkt_data.importers.calvin import CalvinConfig, CalvinStaticCamera, calvin_config, import_calvin
 from vkt_data.importers.common import SourceFormatError
@@ -62,8 +62,7 @@ CONVERTERS: dict[tuple[str, str], Callable[[Any], Any]] = {
 def importer(format: str) -> Callable[..., int]:
     """The import function of `format`, or an error naming the known formats."""
     if format not in IMPORTERS:
-        close = difflib.get_close_matches(str(format), list(IMPORTERS), n=2)
-        hint = f"; did you mean {', '.join(map(repr, close))}?" if close else ""
+        hint = did_you_mean(format, IMPORTERS, n=2)
         raise ValueError(f"unknown dataset format {format!r}{hint} (known: {', '.join(IMPORTERS)})")
     return IMPORTERS[format]
 
@@ -86,8 +85,7 @@ def importer_arguments(format: str, options: Mapping[str, Any]) -> dict[str, Any
     arguments = {}
     for name, value in options.items():
         if name not in known:
-            close = difflib.get_close_matches(str(name), known, n=1)
-            hint = f"; did you mean {close[0]!r}?" if close else ""
+            hint = did_you_mean(name, known)
             raise ValueError(f"{format} importer: no option {name!r}{hint} (its options: {', '.join(known)})")
         try:
             arguments[name] = importer_option(format, name, value)

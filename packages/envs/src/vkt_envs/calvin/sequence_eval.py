@@ -14,7 +14,6 @@ as Calvin evaluates with phrasings of its own; each result records the instructi
 
 from __future__ import annotations
 
-import json
 import logging
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
@@ -22,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vkt_chain.atomic_files import atomic_write
+from vkt_core.records import read_record, write_record
 from vkt_envs.calvin.sequences import SEQUENCE_LENGTH, EvaluationSequence, check_sequence
 from vkt_envs.calvin.tasks import evaluation_instruction
 from vkt_envs.evaluation import run_in_workers
@@ -122,9 +121,5 @@ def write_sequence_record(path: str | Path, results: Sequence[SequenceResult], *
     """The run's JSON record: every sequence (scene seed, tasks, successes, steps), the summary and `fields`;
     written atomically."""
     record = {**fields, **summarize(results), "results": [asdict(r) for r in results]}
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    text = json.dumps(record, indent=2)
-    with atomic_write(path) as f:
-        f.write(text)
-    return json.loads(text)
+    write_record(path, record)
+    return read_record(path)

@@ -7,8 +7,9 @@ top-down grasp holds it: the height of the tool centre above its base, and the y
 
 from __future__ import annotations
 
-import difflib
 from dataclasses import dataclass
+
+from vkt_core.names import did_you_mean
 
 RGBA = tuple[float, float, float, float]
 
@@ -72,8 +73,7 @@ CONTAINERS: dict[str, ContainerShape] = {
 def _check(name: str, known: dict, what: str) -> str:
     key = name.replace(" ", "_")
     if key not in known:
-        close = difflib.get_close_matches(key, list(known), n=2)
-        hint = f"; did you mean {', '.join(repr(known[c].name) for c in close)}?" if close else ""
+        hint = did_you_mean(key.replace("_", " "), [v.name for v in known.values()], n=2)  # names as said
         names = ", ".join(repr(v.name) for v in known.values())
         raise ValueError(f"kuka: unknown {what} {name!r}{hint} (known: {names})")
     return key

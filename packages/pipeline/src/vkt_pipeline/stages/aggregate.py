@@ -26,8 +26,8 @@ import csv
 import json
 from pathlib import Path
 
-from vkt_chain.atomic_files import atomic_write
-from vkt_envs.evaluation import read_record
+from vkt_core.atomic_files import atomic_write
+from vkt_core.records import read_record, write_record
 from vkt_pipeline.metrics import ACTION_L1, CHAIN_EMD, HELD_OUT, chain_emd_step
 from vkt_pipeline.params import IMAGE_FREE, Params, PolicyParams
 from vkt_pipeline.workspace import EPISODES_CSV, RESULTS_CSV, eval_record, held_out_record, pretrain_dir
@@ -117,12 +117,12 @@ def episode_rows(record: dict, columns: dict) -> list[dict]:
 
 def held_out_values(episode: dict) -> dict[str, float]:
     """metric -> value of one held-out episode: its action L1 and, for VKT, its chain EMD (the mean over forecast
-    steps, and each step's); a step no view saw (NaN) is left out."""
+    steps, and each step's); a step no view saw (null) is left out."""
     values = {ACTION_L1: episode["action_l1"]}
     if "chain_emd" in episode:
-        steps = [v for v in episode["chain_emd"] if v == v]
+        steps = [v for v in episode["chain_emd"] if v is not None]
         values |= {CHAIN_EMD: sum(steps) / len(steps)} if steps else {}
-        values |= {chain_emd_step(t): v for t, v in enumerate(episode["chain_emd"]) if v == v}
+        values |= {chain_emd_step(t): v for t, v in enumerate(episode["chain_emd"]) if v is not None}
     return values
 
 
@@ -183,6 +183,5 @@ def aggregate(params: Params) -> int:
         if row["task"] == "" and not row["metric"].startswith(("success_step", HELD_OUT)):
             headline.setdefault(row["policy"], []).append(float(row["value"]))
     metrics = {policy: {"mean": sum(v) / len(v), "runs": len(v)} for policy, v in headline.items()}
-    with atomic_write(RESULTS_CSV.parent / "metrics.json") as f:
-        json.dump(metrics, f, indent=2)
+    write_record(RESULTS_CSV.parent / "metrics.json", metrics)
     return len(rows)

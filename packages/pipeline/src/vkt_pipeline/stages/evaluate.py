@@ -24,13 +24,12 @@ import subprocess
 from dataclasses import asdict
 from pathlib import Path
 
+from vkt_core.records import read_record, write_record
 from vkt_envs.evaluation import (
     check_limits,
     episode_journal,
     in_shared_worker,
-    read_record,
     shared_workers,
-    write_json,
 )
 from vkt_envs.registry import EnvFactory, environment
 from vkt_envs.seeds import DEMONSTRATION, EVALUATION, VALIDATION, evaluation_seed
@@ -85,7 +84,7 @@ def evaluate(
                 result = run_protocol(params, env, replicate, settings.eval_episodes, start, workers)
             record = {"policy": policy_name, "env": env, "run": index, "train_seed": seed, "start_seed": start}
             record |= {"git": git_revision(), **result}
-            write_json(path, record)
+            write_record(path, record)
             partial_record(path).unlink(missing_ok=True)
             records.append(record)
             log.info("evaluate %s run %d: %s = %.3f", policy_name, index, result["metric"], result["value"])
@@ -93,7 +92,7 @@ def evaluate(
         folders = [replicate_policy(params, policy_name, s) for s in seeds]
         errors = [in_shared_worker(held_out_errors, params, f, env, workers=count) for f in folders]
     replicates = [{"train_seed": s, **e} for s, e in zip(seeds, errors, strict=True)]
-    write_json(held_out_record(policy_name), {"policy": policy_name, "env": env, "replicates": replicates})
+    write_record(held_out_record(policy_name), {"policy": policy_name, "env": env, "replicates": replicates})
     _output(policy_name, folder).write(wanted, finished=True)
     return records
 
@@ -233,5 +232,5 @@ def evaluate_adhoc(
     result = run_protocol(params, env, folder, episodes, start_seed, workers, tasks, max_steps)
     record = {"policy": str(named), "env": env, "start_seed": start_seed, "git": git_revision(), **result}
     if out is not None:
-        write_json(Path(out), record)
+        write_record(Path(out), record)
     return record

@@ -12,17 +12,15 @@ paper's relative precision |L_vkt - L_bct| / L_vkt.
 
 from __future__ import annotations
 
-import json
 import logging
 import zlib
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import torch
 
 from vkt_chain import Camera, load_robot_spec, project_points
-from vkt_chain.atomic_files import atomic_write
+from vkt_core.records import write_record
 from vkt_data import ActionNormalisation, ChainSamples, EpisodeStore, InstructionTokens
 from vkt_data.episode import Episode
 from vkt_data.importers import import_keypoints, write_annotation
@@ -203,7 +201,7 @@ def openx_finetune(params: Params, name: str) -> dict:
         "relative_precision": abs(l1["vkt"] - l1["bct"]) / l1["vkt"],
         "vkt_better": l1["vkt"] < l1["bct"],
     }
-    _write_json(openx_record(name), record)
+    write_record(openx_record(name), record, indent=1)
     log.info(
         "openx %s: L1 VKT %.4f, BCT %.4f, relative precision %.3f",
         name,
@@ -212,9 +210,3 @@ def openx_finetune(params: Params, name: str) -> dict:
         record["relative_precision"],
     )
     return record
-
-
-def _write_json(path: Path, value: dict) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_write(path) as f:
-        f.write(json.dumps(value, indent=1))

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import yaml
 
-from vkt_chain.atomic_files import atomic_write
+from vkt_core.atomic_files import atomic_write
 from vkt_pipeline import figures, offline, tables
 from vkt_pipeline.params import Params
 from vkt_pipeline.summary import summary_markdown

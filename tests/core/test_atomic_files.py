@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from vkt_chain.atomic_files import NoSpaceError, atomic_path, atomic_write
+from vkt_core.atomic_files import NoSpaceError, atomic_path, atomic_write
 
 
 def test_the_content_lands_from_a_temporary_file_beside_the_target(tmp_path):
@@ -91,7 +91,7 @@ def test_a_full_disk_is_named_with_the_file_and_its_size_so_far(tmp_path):
 
 WRITER = """
 import resource, sys
-from vkt_chain.atomic_files import atomic_bytes, atomic_path
+from vkt_core.atomic_files import atomic_bytes, atomic_path
 resource.setrlimit(resource.RLIMIT_FSIZE, (4096, resource.getrlimit(resource.RLIMIT_FSIZE)[1]))
 if sys.argv[1] == "bytes":
     atomic_bytes(sys.argv[2], b"x" * 10000)
@@ -111,7 +111,7 @@ def test_the_file_size_limit_is_named_with_the_space_needed_or_taken(tmp_path, h
     target = tmp_path / "episode.h5"
     done = subprocess.run([sys.executable, "-c", WRITER, how, str(target)], capture_output=True, text=True)
     assert done.returncode == 1 and done.stderr.strip().splitlines()[-1] == (
-        f"vkt_chain.atomic_files.NoSpaceError: cannot write {target}: File too large (the file size limit, ulimit -f, "
+        f"vkt_core.atomic_files.NoSpaceError: cannot write {target}: File too large (the file size limit, ulimit -f, "
         f"is 4096 bytes); {size}, none kept"
     ), done.stderr  # Python ignores SIGXFSZ: the write fails instead of killing the process
     assert list(tmp_path.iterdir()) == []

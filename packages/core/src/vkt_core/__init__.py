@@ -1,0 +1,6 @@
+"""vkt_core: what every package of the workspace shares, below all of them and depending on none.
+
+- `vkt_core.atomic_files`: files written whole or not at all (a temporary file beside the target, renamed).
+- `vkt_core.records`: the one writer and reader of JSON record files (finite numbers only, named when not).
+- `vkt_core.names`: the "did you mean" hint of a message that refuses an unknown name.
+"""
