@@ -154,3 +154,23 @@ def test_write_annotation_rejects_mismatched_keypoints(tmp_path):
             visible=np.ones((2, 3), bool),
         )
     assert not (tmp_path / "v").exists()
+
+
+def test_write_annotation_refuses_a_keypoint_that_is_not_finite_and_writes_nothing(tmp_path):
+    """The importer refuses such a file (above), so the writer refuses to make one, naming the keypoint."""
+    from vkt_data.importers import write_annotation
+
+    keypoints = np.full((2, len(NAMES), 2), 10.0)
+    keypoints[1, 2, 0] = np.nan
+    with pytest.raises(ValueError, match=r"annotation\.json: frames\[1\]\.keypoints\[2\]\[0\] is nan, not a finite"):
+        write_annotation(
+            tmp_path / "v",
+            dataset="toy",
+            instruction="wave",
+            keypoint_names=NAMES,
+            edges=EDGES,
+            images=np.zeros((2, HEIGHT, WIDTH, 3), np.uint8),
+            keypoints=keypoints,
+            visible=np.ones((2, len(NAMES)), bool),
+        )
+    assert list(tmp_path.iterdir()) == []  # neither the folder nor its temporary one

@@ -38,6 +38,7 @@ import torch
 from PIL import Image
 
 from vkt_chain import KeypointChain
+from vkt_core.records import write_record
 from vkt_data.episode import Episode
 from vkt_data.importers.common import (
     ChainArrays,
@@ -160,13 +161,10 @@ def write_annotation(
         raise ValueError(f"{folder}: {len(actions)} actions for {steps} frames")
     tmp = folder.with_name(f".{folder.name}.tmp")
     shutil.rmtree(tmp, ignore_errors=True)
-    (tmp / "frames").mkdir(parents=True)
     frames = []
     for s in range(steps):
-        name = f"frames/{s:06d}.png"
-        Image.fromarray(images[s]).save(tmp / name)
         marks = np.concatenate([keypoints[s], visible[s, :, None]], axis=-1).astype(float)
-        frame = {"image": name, "keypoints": marks.round(3).tolist()}
+        frame = {"image": f"frames/{s:06d}.png", "keypoints": marks.round(3).tolist()}
         if actions is not None:
             frame["action"] = np.asarray(actions[s], dtype=float).tolist()
         frames.append(frame)
@@ -179,7 +177,10 @@ def write_annotation(
         "edges": [[int(a), int(b)] for a, b in edges],
         "frames": frames,
     }
-    (tmp / ANNOTATION).write_text(json.dumps(annotation))
+    write_record(tmp / ANNOTATION, annotation, indent=None)  # a NaN refused before any file: read_annotation would
+    (tmp / "frames").mkdir()
+    for s, frame in enumerate(frames):
+        Image.fromarray(images[s]).save(tmp / frame["image"])
     shutil.rmtree(folder, ignore_errors=True)
     tmp.rename(folder)
     return folder
