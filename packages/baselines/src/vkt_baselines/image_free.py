@@ -21,7 +21,6 @@ has not finished.
 
 from __future__ import annotations
 
-import json
 import logging
 import re
 from collections.abc import Sequence
@@ -34,7 +33,7 @@ import torch.nn.functional as F
 from torch import nn
 from torch.utils.data import Dataset
 
-from vkt_core.records import write_record
+from vkt_core.records import read_record, write_record
 from vkt_data.episode import instruction_at
 from vkt_data.normalisation import ActionNormalisation
 from vkt_data.samples import action_steps
@@ -294,7 +293,7 @@ def load_image_free(run_folder: str | Path) -> ImageFreeModel:
 def image_free_metadata(run_folder: str | Path) -> dict:
     """What a finished fit wrote: config, vocabulary, sizes, data and final losses (the loss curve is the
     trainer's metrics.json)."""
-    return json.loads((Path(run_folder) / METADATA).read_text())
+    return read_record(Path(run_folder) / METADATA)
 
 
 class ImageFreePolicy:

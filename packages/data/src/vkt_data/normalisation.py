@@ -10,7 +10,6 @@ binary grippers would weigh arbitrarily in one L1 loss.
 
 from __future__ import annotations
 
-import json
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
@@ -18,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from vkt_core.records import write_record
+from vkt_core.records import read_record, write_record
 from vkt_data.batch import Batch
 
 NORMALISATION_FILE = "action_normalisation.json"
@@ -89,5 +88,5 @@ class ActionNormalisation:
         path = Path(folder) / NORMALISATION_FILE
         if not path.is_file():
             raise FileNotFoundError(f"{path} not found: the run was trained without an action normalisation")
-        values = json.loads(path.read_text())
+        values = read_record(path)
         return cls(tuple(map(tuple, values["mean"])), tuple(map(tuple, values["std"])))

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import contextlib
 import copy
-import json
 import logging
 import os
 import time
@@ -29,7 +28,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from vkt_core.records import write_record
+from vkt_core.records import read_record, write_record
 from vkt_pipeline.params import Params, ParamsError
 from vkt_pipeline.profiles import load_params
 
@@ -230,7 +229,7 @@ def training_l1(params: Params, env: str, folder: Path, samples: int = 256) -> f
     from vkt_pipeline.policies import build_model
     from vkt_pipeline.stages.pretrain import datasets
 
-    chain = params.runs[json.loads((folder / "policy.json").read_text())["backbone"]].chain
+    chain = params.runs[read_record(folder / "policy.json")["backbone"]].chain
     (data,) = datasets(params, (env,), params.seed, chain=chain, augment=False)
     picks = np.linspace(0, len(data) - 1, min(samples, len(data))).round().astype(int).tolist()
     with torch.no_grad():

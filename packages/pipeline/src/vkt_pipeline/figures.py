@@ -4,7 +4,6 @@ and ours: learning curves, training loss and held-out error against steps, per e
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -17,6 +16,7 @@ import torch
 
 from vkt_chain import PointSet
 from vkt_core.atomic_files import atomic_path
+from vkt_core.records import read_rows
 from vkt_data import EpisodeStore, InstructionTokens
 from vkt_pipeline.metrics import ACTION_L1, CHAIN_EMD, curve
 from vkt_pipeline.params import Params
@@ -42,7 +42,7 @@ def head_loss_curves(params: Params, out: Path) -> Path | None:
         metrics = policy_dir(name) / "metrics.json"
         if params.runs[policy.backbone].variant == "bct" or not metrics.is_file() or policy.data_fraction != 1.0:
             continue
-        losses = [r["head_l1"] for r in json.loads(metrics.read_text())]
+        losses = [r["head_l1"] for r in read_rows(metrics)]
         step = policy.backbone_step or params.runs[policy.backbone].steps or params.pretrain_train.steps
         tail = losses[-max(1, len(losses) // 10) :]
         points.setdefault((policy.env, policy.backbone), []).append((int(step), float(np.mean(tail))))
@@ -206,12 +206,12 @@ def _curves(params: Params, env: str) -> dict[str, list[tuple[str, list[dict]]]]
     for name, run in params.runs.items():
         plain = run.variant in ("vkt", "bct") and run.chain == "full" and run.loss is None and run.targets is None
         if plain and env in run.envs and (pretrain_dir(name) / "metrics.json").is_file():
-            found[run.variant].append((name, json.loads((pretrain_dir(name) / "metrics.json").read_text())))
+            found[run.variant].append((name, read_rows(pretrain_dir(name) / "metrics.json")))
     for name, policy in params.policies.items():
         run, metrics = params.runs[policy.backbone], policy_dir(name) / "metrics.json"
         plain = run.variant == "vkt" and policy.data_fraction == 1.0 and policy.backbone_step is None
         if plain and run.chain == "full" and run.loss is None and policy.env == env and metrics.is_file():
-            found["head"].append((name, json.loads(metrics.read_text())))
+            found["head"].append((name, read_rows(metrics)))
     return found
 
 

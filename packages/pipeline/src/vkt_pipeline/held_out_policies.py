@@ -4,13 +4,13 @@ stages write them to results/eval/<policy>/held_out.json."""
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 import torch
 
 from vkt_baselines import load_image_free
+from vkt_core.records import read_record
 from vkt_data import Batch, EpisodeStore
 from vkt_data.episode import instruction_at
 from vkt_data.samples import action_steps
@@ -23,7 +23,7 @@ from vkt_pipeline.workspace import validation_dir
 def network_errors(params: Params, folder: Path, env: str) -> dict:
     """A VKT or BCT policy (`folder`) on env's held-out episodes: per episode its action L1 and, for VKT, its
     chains' EMD per forecast step."""
-    description = json.loads((folder / POLICY_FILE).read_text())
+    description = read_record(folder / POLICY_FILE)
     model = build_model(folder).eval()
     held_out = HeldOutSamples.of(params, env, params.runs[description["backbone"]], description["env_id"])
     with torch.no_grad():
@@ -71,7 +71,7 @@ def _rows(store: EpisodeStore, episodes: np.ndarray, l1: np.ndarray) -> list[dic
 
 def held_out_errors(params: Params, folder: Path, env: str) -> dict:
     """The held-out errors of one policy replicate (its policy folder) on environment `env`."""
-    description = json.loads((folder / POLICY_FILE).read_text())
+    description = read_record(folder / POLICY_FILE)
     if description["method"] == IMAGE_FREE:
         return image_free_errors(folder, env, params.environments[env].validation_steps)
     return network_errors(params, folder, env)

@@ -7,12 +7,11 @@ Image-free baseline: its own weights (vkt_baselines), no backbone; one replicate
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
 from vkt_baselines import ImageFreePolicy, load_image_free
-from vkt_core.records import write_record
+from vkt_core.records import read_record, write_record
 from vkt_data import ActionNormalisation
 from vkt_heads import (
     DeployedBCT,
@@ -38,7 +37,7 @@ def backbone_checkpoint(run: Path, step: int | None = None) -> Path:
 
 
 def load_backbone(checkpoint: Path) -> VisualKinematicsTransformer:
-    record = json.loads((checkpoint / "checkpoint.json").read_text())["config"]
+    record = read_record(checkpoint / "checkpoint.json")["config"]
     model = VisualKinematicsTransformer(VKTConfig.from_dict(record["model"]))
     load_weights(model, checkpoint)
     return model
@@ -52,7 +51,7 @@ def replicate_folder(seed: int) -> str:
 def replicate_folders(folder: Path) -> list[Path]:
     """The policy folders a policy folder holds, one per training seed: the seed_<s>/ subfolders its policy.json
     lists (an image-free baseline's replicates), else the folder itself."""
-    description = json.loads((folder / POLICY_FILE).read_text())
+    description = read_record(folder / POLICY_FILE)
     return [folder / replicate_folder(int(s)) for s in description.get("replicates", [])] or [folder]
 
 
@@ -62,7 +61,7 @@ def write_policy(folder: Path, description: dict) -> Path:
 
 def build_model(folder: Path):
     """The DeployedVKT or DeployedBCT that a policy folder describes, with its weights."""
-    description = json.loads((folder / POLICY_FILE).read_text())
+    description = read_record(folder / POLICY_FILE)
     backbone = load_backbone(Path(description["backbone_checkpoint"]))
     if description["method"] == "bct":
         normalisation = ActionNormalisation.load(Path(description["backbone_run"]))
@@ -85,7 +84,7 @@ class LoadPolicy:
 
     def __call__(self, env) -> DeployedPolicy | ImageFreePolicy:
         config, folder, device = self.execution, Path(self.folder), resolve_device(self.device)
-        description = json.loads((folder / POLICY_FILE).read_text())
+        description = read_record(folder / POLICY_FILE)
         if "replicates" in description:
             names = [p.name for p in replicate_folders(folder)]
             raise ValueError(f"{folder} holds replicates, one policy per training seed: load one of {names}")

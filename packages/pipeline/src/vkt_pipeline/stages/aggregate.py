@@ -23,7 +23,6 @@ config in its checkpoint's checkpoint.json) and, where no checkpoint is on disk,
 from __future__ import annotations
 
 import csv
-import json
 from pathlib import Path
 
 from vkt_core.atomic_files import atomic_write
@@ -60,7 +59,7 @@ def _pretrained_model(run: Path, step: int | None) -> dict | None:
     checkpoint = latest_checkpoint(run) if step is None else run / "checkpoints" / f"step_{step:06d}"
     if checkpoint is None or not (checkpoint / "checkpoint.json").is_file():
         return None
-    return json.loads((checkpoint / "checkpoint.json").read_text())["config"]["model"]
+    return read_record(checkpoint / "checkpoint.json")["config"]["model"]
 
 
 def policy_columns(params: Params, name: str) -> dict:

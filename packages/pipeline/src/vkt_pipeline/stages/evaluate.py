@@ -125,7 +125,7 @@ def policy_digest(folder: Path) -> str:
     policy.json names (a BCT policy's weights live there): another fit, or another backbone, another digest."""
     digest = hashlib.sha256()
     files = sorted(p for p in folder.rglob("*") if p.is_file() and p.name != "metrics.json")
-    description = json.loads((folder / POLICY_FILE).read_text())
+    description = read_record(folder / POLICY_FILE)
     backbone = description.get("backbone_checkpoint") if isinstance(description, dict) else None
     if backbone is not None and (Path(backbone) / "model.safetensors").is_file():
         files.append(Path(backbone) / "model.safetensors")
@@ -217,7 +217,7 @@ def evaluate_adhoc(
     folder = Path(policy) if Path(policy, POLICY_FILE).is_file() else policy_dir(policy)
     if not (folder / POLICY_FILE).is_file():
         raise FileNotFoundError(f"no policy {policy!r}: neither a policy folder nor a built policy of params.yaml")
-    fitted = json.loads((folder / POLICY_FILE).read_text())["env"]
+    fitted = read_record(folder / POLICY_FILE)["env"]
     env = fitted if env is None else env
     named = folder
     folder, *others = replicate_folders(named)

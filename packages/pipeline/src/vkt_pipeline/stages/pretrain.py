@@ -12,13 +12,13 @@ the old.
 
 from __future__ import annotations
 
-import json
 import logging
 from collections.abc import Callable
 from dataclasses import asdict, replace
 from pathlib import Path
 from typing import TypeVar
 
+from vkt_core.records import read_record
 from vkt_data import ChainAugmentation, ChainSamples, EpisodeStore, InstructionTokens, SampleConfig
 from vkt_model import VKTConfig
 from vkt_pipeline.device import run_device
@@ -122,7 +122,7 @@ def data_settings(params: Params, envs: tuple[str, ...]) -> dict:
     for env in envs:
         record = IMPORT_RECORD if env in params.imports else PREPARE_RECORD
         try:
-            found[env] = json.loads((data_folder(params, env) / record).read_text())["settings"]
+            found[env] = read_record(data_folder(params, env) / record)["settings"]
         except (OSError, ValueError, KeyError, TypeError):
             found[env] = None
     return {"data": found}

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import json
 from importlib import resources
 from pathlib import Path
 
 import yaml
 
 from vkt_core.atomic_files import atomic_write
+from vkt_core.records import read_record
 from vkt_pipeline import figures, offline, tables
 from vkt_pipeline.params import Params
 from vkt_pipeline.summary import summary_markdown
@@ -27,7 +27,7 @@ def openx_records(params: Params) -> list[dict]:
     missing = [n for n in params.openx.datasets if not openx_record(n).is_file()]
     if missing:
         raise FileNotFoundError(f"{openx_record(missing[0])} not found; run the openx_finetune stage first")
-    return [json.loads(openx_record(n).read_text()) for n in params.openx.datasets]
+    return [read_record(openx_record(n)) for n in params.openx.datasets]
 
 
 def _write(path: Path, text: str) -> Path:
