@@ -4,12 +4,14 @@ model's input, the evenly spaced steps, and the rows an episode's errors become.
 from __future__ import annotations
 
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 import torch
 
-from vkt_pipeline.held_out import chain_emd, held_out_steps
+from vkt_pipeline import held_out
+from vkt_pipeline.held_out import HeldOutSamples, chain_emd, held_out_steps
 from vkt_pipeline.metrics import ACTION_L1, CHAIN_EMD, chain_emd_step
 from vkt_pipeline.offline import held_out_comparisons, held_out_table
 from vkt_pipeline.stages.aggregate import COLUMNS, _write_csv, held_out_rows
@@ -46,6 +48,20 @@ def test_a_chain_no_view_sees_has_no_emd():
     visible[1] = False
     emd = chain_emd(truth + 2 / SIZE * torch.tensor([1.0, 0.0]), truth, visible, SIZE)
     assert math.isclose(float(emd[0]), 1.0, rel_tol=1e-6) and math.isnan(float(emd[1]))
+
+
+def test_a_forecast_step_no_view_saw_is_null_in_the_episode_row_not_nan(monkeypatch):
+    """The held-out record must be JSON (write_record refuses NaN): a step of an episode whose chain no view saw
+    was not measured, and says so as None (null), which aggregate leaves out."""
+    target = chains(k=2 * 1 * 2).view(2, 1, 2, 32, 2)  # (B, V, T, M, 2): two samples of one episode, one view
+    visible = torch.ones(2, 1, 2, 32, dtype=torch.bool)
+    visible[:, :, 1] = False  # forecast step 1: no true point visible in any sample
+    batch = SimpleNamespace(chains=target, chain_visible=visible, view_mask=torch.ones(2, 1, dtype=torch.bool))
+    monkeypatch.setattr(held_out, "collate", lambda items: batch)
+    samples = SimpleNamespace(draw=lambda i, seed: i, index=np.array([[0, 0], [0, 5]]),
+                              store=SimpleNamespace(attributes=lambda e: {"task": "push"}))  # fmt: skip
+    found = HeldOutSamples(samples, [0, 1], norm=None).errors(lambda b: (None, b.chains), SIZE)
+    assert found == [{"episode": 0, "task": "push", "chain_emd": [pytest.approx(0.0, abs=1e-6), None]}]
 
 
 def test_held_out_steps_are_evenly_spaced_and_distinct():
