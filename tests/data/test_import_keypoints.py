@@ -139,30 +139,25 @@ def test_written_annotation_reads_back_through_the_importer(tmp_path):
     np.testing.assert_array_equal(episode.chain_visible[:, 0], expected.visible.numpy())
 
 
-def test_write_annotation_rejects_mismatched_keypoints(tmp_path):
-    from vkt_data.importers import write_annotation
-
-    with pytest.raises(ValueError, match=r"keypoints must be \(2, 4, 2\)"):
-        write_annotation(
-            tmp_path / "v",
-            dataset="toy",
-            instruction="wave",
-            keypoint_names=NAMES,
-            edges=EDGES,
-            images=np.zeros((2, HEIGHT, WIDTH, 3), np.uint8),
-            keypoints=np.zeros((2, 3, 2)),
-            visible=np.ones((2, 3), bool),
-        )
-    assert not (tmp_path / "v").exists()
-
-
-def test_write_annotation_refuses_a_keypoint_that_is_not_finite_and_writes_nothing(tmp_path):
-    """The importer refuses such a file (above), so the writer refuses to make one, naming the keypoint."""
-    from vkt_data.importers import write_annotation
-
+def _not_finite() -> np.ndarray:
     keypoints = np.full((2, len(NAMES), 2), 10.0)
     keypoints[1, 2, 0] = np.nan
-    with pytest.raises(ValueError, match=r"annotation\.json: frames\[1\]\.keypoints\[2\]\[0\] is nan, not a finite"):
+    return keypoints
+
+
+@pytest.mark.parametrize(
+    "keypoints, visible, message",
+    [
+        (np.zeros((2, 3, 2)), np.ones((2, 3), bool), r"keypoints must be \(2, 4, 2\)"),
+        # the importer refuses such a file (above), so the writer refuses to make one, naming the keypoint
+        (_not_finite(), np.ones((2, len(NAMES)), bool), r"annotation\.json: frames\[1\]\.keypoints\[2\]\[0\] is nan"),
+    ],
+    ids=["mismatched", "not finite"],
+)
+def test_write_annotation_refuses_bad_keypoints_and_writes_nothing(tmp_path, keypoints, visible, message):
+    from vkt_data.importers import write_annotation
+
+    with pytest.raises(ValueError, match=message):
         write_annotation(
             tmp_path / "v",
             dataset="toy",
@@ -171,6 +166,6 @@ def test_write_annotation_refuses_a_keypoint_that_is_not_finite_and_writes_nothi
             edges=EDGES,
             images=np.zeros((2, HEIGHT, WIDTH, 3), np.uint8),
             keypoints=keypoints,
-            visible=np.ones((2, len(NAMES)), bool),
+            visible=visible,
         )
     assert list(tmp_path.iterdir()) == []  # neither the folder nor its temporary one
