@@ -60,3 +60,15 @@ def test_egl_renders_what_osmesa_renders(tmp_path):
     assert osmesa.std() > 10  # a scene, not a blank frame
     # Mesa renders both with the same rasteriser (identical here); a GPU's may differ at a few edge pixels
     assert np.mean(np.abs(egl - osmesa) > 8) < 0.01
+
+
+def test_an_environment_left_open_at_exit_frees_its_renderer_without_a_word():
+    """A MuJoCo renderer still open when the interpreter exits is freed before the modules it needs are torn down:
+    no "Exception ignored" from our renderer, MuJoCo's, or its GL context's finaliser."""
+    # held by a global, so it lives until the interpreter tears its modules down
+    leave_open = (
+        "from vkt_envs.metaworld import make_env; env = make_env(cameras=['front'], width=32, height=32); env.reset(1)"
+    )
+    done = subprocess.run([sys.executable, "-c", leave_open], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert "Exception ignored" not in done.stderr, done.stderr[-3000:]

@@ -10,9 +10,9 @@ MuJoCo's world frame lands on the robot's pixels). Segmentation and depth render
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import os
+import weakref
 from collections.abc import Iterable, Mapping
 
 # MUJOCO_GL as vkt_chain sets it (osmesa unless the user chose another, such as egl): MuJoCo (and dm_control) read
@@ -52,6 +52,9 @@ class CameraRenderer:
         if self._renderer is None:  # the GL context is made on first use, in the process that renders
             self._renderer = mujoco.Renderer(self.model, self.height, self.width)
             self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False  # kept by every update_scene
+            # freed in its own context when this is closed, collected, or at the latest at interpreter exit,
+            # while the modules it needs are still there (a __del__ would run after they are torn down)
+            self._free = weakref.finalize(self, close_renderer, self._renderer)
         return self._renderer
 
     def images(self, data: mujoco.MjData, names: Iterable[str] | None = None) -> dict[str, np.ndarray]:
@@ -91,12 +94,8 @@ class CameraRenderer:
 
     def close(self) -> None:
         if self._renderer is not None:  # in its own GL context: there is one renderer per Meta-World task
-            close_renderer(self._renderer)
+            self._free()
             self._renderer = None
-
-    def __del__(self) -> None:  # before the Renderer's own __del__, so that it too frees in its own context
-        with contextlib.suppress(Exception):  # at interpreter shutdown the GL library may be gone already
-            self.close()
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
