@@ -51,10 +51,10 @@ def test_the_paper_profile_trains_one_seed_per_cell_and_its_replicates_are_the_d
     with_replicates = load_params(ROOT / "experiments" / "paper-replicates.yaml")
     runs = with_replicates.raw["pretrain"]["runs"]
     assert set(runs) - set(paper.runs) == replicates  # the default's replicates, as the default has them
-    assert all(runs[run] == default.raw["pretrain"]["runs"][run] for run in replicates)
+    assert all(with_replicates.runs[run] == default.runs[run] for run in replicates)
     added = set(with_replicates.policies) - set(paper.policies)
     assert added == {p for p in default.policies if default.replicates(p) != (default.seed,)}
-    assert all(with_replicates.raw["policies"][p] == default.raw["policies"][p] for p in added)
+    assert all(with_replicates.policies[p] == default.policies[p] for p in added)
     assert with_replicates.image_free_seeds == default.image_free_seeds
 
 

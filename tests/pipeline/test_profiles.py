@@ -9,6 +9,7 @@ import os
 import shutil
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -114,7 +115,8 @@ def test_installing_writes_the_resolved_profile_and_the_default_restores_it(tmp_
     for path in OVERRIDING:
         install_profile(path.stem, root)
         installed = yaml.safe_load((root / "params.yaml").read_text())
-        assert installed == read_profile(path) and OVERRIDES not in installed  # complete: what DVC reads
+        assert OVERRIDES not in installed  # complete: what DVC reads, and the profile's parameters again
+        assert replace(Params.parse(installed), raw={}) == replace(load_params(path), raw={})
         header = (root / "params.yaml").read_text().splitlines()[0]
         assert f"`vkt profile {path.stem}`" in header and f"{path.name} merged onto " in header
         assert header.endswith("onto experiments/default.yaml.")

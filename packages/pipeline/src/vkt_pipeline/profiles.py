@@ -8,8 +8,11 @@ once, in experiments/default.yaml, and a profile's changes read as what it chang
 `read_profile(path)` resolve a profile.
 
 DVC reads params.yaml as it is, so params.yaml is always complete: `vkt profile NAME` (`install_profile`) writes
-the resolved profile there, under a header naming its source (experiments/default.yaml, which has no overrides, is
-copied verbatim, comments and all). The committed params.yaml is the installed default: `dvc repro` on a fresh
+the resolved profile there, under a header naming its source, with every field of every section spelt out
+(`vkt_pipeline.params.resolved`: where a profile sets none, the value of its dataclass default or model preset,
+which stays that value's one home). So params.yaml shows DVC and its reader every number that changes a result,
+and a default changed in code changes no installed params.yaml's results until it is installed again. The
+profiles' comments are in experiments/. The committed params.yaml is the installed default: `dvc repro` on a fresh
 clone runs it, `vkt profile default` (or `git checkout params.yaml`) restores it after another install, and
 tests/pipeline/test_profiles.py checks that it is exactly what `vkt profile default` writes. Edit the default in
 experiments/default.yaml, then run `vkt profile default`; an edit of params.yaml itself (as `dvc exp run
@@ -25,7 +28,7 @@ from typing import Any
 import yaml
 
 from vkt_core.atomic_files import atomic_write
-from vkt_pipeline.params import OVERRIDES, Params, ParamsError
+from vkt_pipeline.params import OVERRIDES, Params, ParamsError, resolved
 
 INSTALLED = "params.yaml"  # what DVC reads, always complete: `install_profile` writes it
 
@@ -114,8 +117,8 @@ def load_params(path: str | Path = INSTALLED) -> Params:
 
 
 def render_profile(name: str, root: str | Path = ".") -> str:
-    """The params.yaml that installs experiments/<name>.yaml, validated: a header naming its source, then the
-    profile verbatim when it is complete (the default: its comments too), else its resolved parameters."""
+    """The params.yaml that installs experiments/<name>.yaml, validated: a header naming its source, then its
+    resolved parameters with every field spelt out (`resolved`), which parse back to the same Params."""
     root = Path(root)
     source = root / "experiments" / f"{name}.yaml"
     if not source.is_file():
@@ -126,18 +129,18 @@ def render_profile(name: str, root: str | Path = ".") -> str:
     if isinstance(raw, dict) and raw.get("profile") != name:  # a complete profile: its own label too
         label = raw.get("profile")
         raise ParamsError(f"params {source} profile: expected the profile's own name {name!r}, got {label!r}")
-    Params.parse(raw, str(source))
     files = [str(p.relative_to(root)) for p, _ in chain]
-    how = f"{files[0]}, copied verbatim" if len(files) == 1 else f"{files[0]} merged onto {' onto '.join(files[1:])}"
+    how = files[0] if len(files) == 1 else f"{files[0]} merged onto {' onto '.join(files[1:])}"
     header = (
         f"# params.yaml as `vkt profile {name}` installs it: {how}.\n"
-        "# DVC reads this file; the profiles live in experiments/: edit them there, then install again (an edit\n"
-        "# here, such as `dvc exp run --set-param` makes, lasts until the next install). `vkt profile default`\n"
-        "# (or `git checkout params.yaml`) restores the default.\n\n"
+        "# Every setting is spelt out, a default of code written as its value. DVC reads this file; the profiles\n"
+        "# live in experiments/: edit them there, then install again (an edit here, such as `dvc exp run\n"
+        "# --set-param` makes, lasts until the next install). `vkt profile default` (or `git checkout params.yaml`)\n"
+        "# restores the default.\n\n"
     )
-    if len(chain) == 1:
-        return header + source.read_text()
-    return header + yaml.safe_dump(raw, sort_keys=False, default_flow_style=None, width=120)
+    return header + yaml.safe_dump(
+        resolved(Params.parse(raw, str(source))), sort_keys=False, default_flow_style=None, width=120
+    )
 
 
 def install_profile(name: str, root: str | Path = ".") -> Path:
