@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 
 import pytest
+import yaml
 
 from vkt_envs.seeds import EVALUATION
 from vkt_pipeline.profiles import load_params
@@ -36,7 +37,7 @@ def toy_params_file(tmp_path, monkeypatch):
         image_free=load_params(ROOT / "params.yaml").raw["image_free"],  # the default profile's reference
     )
     path = tmp_path / "params.yaml"
-    path.write_text(json.dumps(raw))
+    path.write_text(yaml.safe_dump(raw))  # JSON's 3e-06 (image_free.train.min_lr) is a string to YAML
     return path
 
 
