@@ -1,9 +1,12 @@
 """The pipeline's parameters (params.yaml and the profiles in experiments/), typed and validated.
 
-Every number that changes a result lives here and nowhere in code. Errors name the field by its path in the file
-(`pretrain.runs.vkt_general.envs`) and say what was expected. `Params` is typed to the leaves: each section is the
-config dataclass of the package that uses it (`samples` a SampleConfig, `pretrain.train` a TrainConfig, `model`
-the VKTConfig every run starts from, ...), built and checked at load, so a stage reads a field and never a default.
+Every number that changes a result is in params.yaml: a profile sets some, the config dataclasses' defaults and
+the model's presets hold the rest, and `resolved` writes each of them out when `vkt profile` installs the file, so
+a stage reads the file's value and a default in code changes no installed params.yaml. Errors name the field by
+its path in the file (`pretrain.runs.vkt_general.envs`) and say what was expected. `Params` is typed to the
+leaves: each section is the config dataclass of the package that uses it (`samples` a SampleConfig,
+`pretrain.train` a TrainConfig, `model` the VKTConfig every run starts from, ...), built and checked at load, so a
+stage reads a field and never a default.
 
 Profiles (experiments/NAME.yaml, resolved into complete parameters) are vkt_pipeline.profiles' job, and how a
 section is checked (known keys, annotated types, named errors) vkt_pipeline.validation's; this module is the
