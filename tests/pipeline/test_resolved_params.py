@@ -48,8 +48,13 @@ def sections(params: Params) -> list[tuple[str, object]]:
     if params.image_free is not None:
         found += [("image_free.model", params.image_free), ("image_free.train", params.image_free_train)]
     if params.openx is not None:
-        found += [("openx.pretrain", params.openx.pretrain), ("openx.finetune", params.openx.finetune)]
+        found.append(("openx", params.openx))  # its datasets and its two training sections too
     return found
+
+
+def kind_of(config: object, path: str) -> str:
+    """The key of SET_BY_THE_PIPELINE for a config at `path`: "train" for every training section."""
+    return "train" if isinstance(config, TrainConfig) else path
 
 
 def missing(config: object, raw: object, path: str, kind: str) -> list[str]:
@@ -65,7 +70,10 @@ def missing(config: object, raw: object, path: str, kind: str) -> list[str]:
             continue
         value, where = getattr(config, f.name), f"{path}.{f.name}"
         if is_dataclass(value):
-            wrong += missing(value, raw.get(f.name), where, f"{kind}.{f.name}")
+            wrong += missing(value, raw.get(f.name), where, kind_of(value, f"{kind}.{f.name}"))
+        elif isinstance(value, dict) and value and all(is_dataclass(v) for v in value.values()):
+            entries = raw.get(f.name) if isinstance(raw.get(f.name), dict) else {}
+            wrong += [w for k, v in value.items() for w in missing(v, entries.get(k), f"{where}.{k}", where)]
         elif f.name not in raw:
             wrong.append(f"{where} (absent)")
         elif (tuple(raw[f.name]) if isinstance(value, tuple) else raw[f.name]) != value:
@@ -83,8 +91,7 @@ def test_every_field_of_every_section_is_written_with_its_value(name):
         section = raw
         for key in path.split("."):
             section = section.get(key) if isinstance(section, dict) else None
-        kind = "train" if isinstance(config, TrainConfig) else path
-        wrong += missing(config, section, path, kind)
+        wrong += missing(config, section, path, kind_of(config, path))
     assert not wrong, f"params.yaml of {name} does not spell out {wrong}"
     assert raw["samples"]["targets"] == params.targets  # every dataset's, the "stride" of those not named
     assert raw["pretrain"]["mix_weights"] == params.mix_weights
