@@ -6,7 +6,6 @@ import json
 
 import numpy as np
 import pytest
-import torch
 
 from vkt_baselines.image_free import _words  # the image-free baseline's words, by which it matches unseen phrasings
 from vkt_chain import load_robot_spec
@@ -71,24 +70,6 @@ def jaccard(a: str, b: str) -> float:
     """Word overlap, as the image-free baseline scores an unseen phrasing against the instructions it knows."""
     a, b = _words(a), _words(b)
     return len(a & b) / len(a | b)
-
-
-def chain_on_robot(env, scene, joint_positions, camera, n_points=100) -> tuple[float, int]:
-    """Share of the chain's unoccluded points (nothing but the robot in front of them) on robot pixels."""
-    points = load_robot_spec(env.robot).chain().points_3d(torch.from_numpy(joint_positions), n_points=n_points)
-    projection = camera.project(points)
-    _, segmentation, depth = scene.render(segmentation=True)
-    body = segmentation & ((1 << 24) - 1)  # PyBullet packs the link index above bit 24
-    on = seen = 0
-    for (u, v), visible, z in zip(
-        projection.pixels.round().long().numpy(), projection.visible, projection.depth, strict=True
-    ):
-        if visible:
-            robot = body[v, u] == scene.robot
-            if robot or depth[v, u] > float(z) - 0.01:
-                seen += 1
-                on += int(robot)
-    return on / max(seen, 1), seen
 
 
 # --- without a simulator ------------------------------------------------------------------------------------
@@ -214,6 +195,7 @@ def test_recorded_chain_labels_lie_on_the_robot():
         (episode,) = record(env, make_expert, episodes=1, seed=0, task="open_drawer", n_points=100)
         assert episode.metadata["success"] and episode.chains.shape == (episode.length, 1, 100, 2)
         check = {0, episode.length // 2, episode.length - 1}
+        chain = load_robot_spec(env.robot).chain()
         observation = env.reset(0, "open_drawer")  # the same seed replays the same episode
         expert = make_expert(env)
         expert.reset(observation.instruction)
@@ -222,16 +204,13 @@ def test_recorded_chain_labels_lie_on_the_robot():
             for action in expert.act(observation):
                 if step in check:
                     np.testing.assert_allclose(observation.joint_positions, episode.joint_positions[step], atol=1e-9)
-                    share, seen = chain_on_robot(
-                        env, env.scene, observation.joint_positions, observation.cameras["static"]
-                    )
-                    assert seen >= 60 and share >= 0.9, f"step {step}: {share:.0%} of {seen} chain points on the robot"
+                    counts = env.scene.chain_agreement(chain, observation.joint_positions)
+                    assert counts.seen >= 60 and counts.fraction >= 0.9, (step, counts)
                 observation = env.step(action).observation
                 step += 1
         # the check can fail: a wrong joint configuration puts the chain off the robot
         wrong = episode.joint_positions[-1] + np.array([0.8, -0.5, 0, 0.6, 0, 0, 0, 0, 0])
-        share, _ = chain_on_robot(env, env.scene, wrong, observation.cameras["static"])
-        assert share < 0.9
+        assert env.scene.chain_agreement(chain, wrong).fraction < 0.9
     finally:
         env.close()
 

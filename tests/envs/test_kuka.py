@@ -7,7 +7,6 @@ from collections import Counter
 import numpy as np
 import pytest
 import torch
-from test_calvin import chain_on_robot
 
 from vkt_chain import load_robot_spec
 from vkt_envs.kuka import KukaConfig, evaluate_protocol, make_env, make_expert, record_dataset
@@ -224,10 +223,11 @@ def test_demonstrations_carry_the_motion_and_the_pick_and_place_action():
         assert fingers.min() < 0.03 < fingers.max()  # the gripper closes on the box and opens again
         # chain labels lie on the robot (checked on the current frame: the robot is back home)
         observation = env._observe()
-        share, seen = chain_on_robot(env, env.scene, observation.joint_positions, observation.cameras["front"])
-        assert seen >= 60 and share >= 0.9
+        chain = load_robot_spec(env.robot).chain()
+        counts = env.scene.chain_agreement(chain, observation.joint_positions)
+        assert counts.seen >= 60 and counts.fraction >= 0.9, counts
         wrong = observation.joint_positions + np.array([0.7, 0.4, 0, -0.5, 0, 0, 0, 0, 0])
-        assert chain_on_robot(env, env.scene, wrong, observation.cameras["front"])[0] < 0.9
+        assert env.scene.chain_agreement(chain, wrong).fraction < 0.9
     finally:
         env.close()
 

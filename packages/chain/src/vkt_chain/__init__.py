@@ -16,6 +16,7 @@ import os
 os.environ.setdefault("MUJOCO_GL", "osmesa")
 os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
 
+from vkt_chain.agreement import ChainAgreement, chain_agreement
 from vkt_chain.camera import Camera, Projection
 from vkt_chain.chain import KeypointChain, KinematicChain, derive_chain, end_effector_chain, render_chain
 from vkt_chain.draw import draw_point_sets, save_png
@@ -25,6 +26,7 @@ from vkt_chain.spec import RobotSpec, load_robot_spec, robot_names
 
 __all__ = [
     "Camera",
+    "ChainAgreement",
     "ExtraFrame",
     "KeypointChain",
     "KinematicChain",
@@ -32,6 +34,7 @@ __all__ = [
     "Projection",
     "RobotModel",
     "RobotSpec",
+    "chain_agreement",
     "derive_chain",
     "draw_point_sets",
     "end_effector_chain",

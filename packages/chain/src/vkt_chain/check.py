@@ -33,8 +33,8 @@ from pathlib import Path
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 
+from vkt_chain.agreement import chain_agreement, points_on_robot
 from vkt_chain.chain import render_chain
 from vkt_chain.draw import CURRENT, OFF_ROBOT, draw_point_sets, png_path, save_png, side_by_side
 from vkt_chain.point_set import PointSet, project_points
@@ -82,15 +82,17 @@ def check_chain(
     checks = []
     for (name, view), (_, image, camera, mask) in zip(views, renders, strict=True):
         points = render_chain(spec.chain(), torch.from_numpy(q), camera, n_points=n_points)
-        grown = _grow(mask, tolerance)
-        on = _on_mask(points, grown)
-        frames_on = _on_mask(project_points(at_frames, camera), grown).tolist()
-        hits = PointSet(points.pixels, points.visible & on, points.width, points.height)
+        pixels, visible = points.pixels.detach().numpy(), points.visible.numpy()
+        agreement = chain_agreement(pixels, mask, visible=visible, tolerance_px=tolerance)
+        on = torch.from_numpy(points_on_robot(pixels, mask, tolerance, visible))
+        at = project_points(at_frames, camera)
+        frames_on = points_on_robot(at.pixels.detach().numpy(), mask, tolerance, at.visible.numpy()).tolist()
+        hits = PointSet(points.pixels, on, points.width, points.height)
         misses = PointSet(points.pixels, points.visible & ~on, points.width, points.height)
         overlay = draw_point_sets(image, [hits, misses], colours=[CURRENT, OFF_ROBOT])
         label = view.camera if name == GALLERY and view.camera else name
         off = tuple(f for f, hit in zip(frames, frames_on, strict=True) if not hit)
-        checks.append(CameraCheck(label, float(on.double().mean()), len(frames), off, overlay))
+        checks.append(CameraCheck(label, agreement.of_all, len(frames), off, overlay))
     return checks
 
 
@@ -102,20 +104,6 @@ def _view(spec: RobotSpec, name: str) -> GalleryView:
             f"robot {spec.name!r}: a URDF scene has one camera, the spec's gallery view {GALLERY!r}; got {name!r}"
         )
     return dataclasses.replace(spec.gallery, camera=name)
-
-
-def _grow(mask: np.ndarray, pixels: int) -> np.ndarray:
-    """`mask` (H, W) with every pixel within `pixels` (in x and y) of a set one set too."""
-    grown = F.max_pool2d(torch.from_numpy(mask).double()[None, None], 2 * pixels + 1, stride=1, padding=pixels)
-    return grown[0, 0].numpy() > 0
-
-
-def _on_mask(points: PointSet, mask: np.ndarray) -> torch.Tensor:
-    """(N,) bool: the point is in the image and its pixel is set in `mask` (H, W)."""
-    pixels = points.pixels.detach().round().long()
-    u = pixels[..., 0].clamp(0, points.width - 1)
-    v = pixels[..., 1].clamp(0, points.height - 1)
-    return points.visible & torch.from_numpy(mask)[v, u]
 
 
 def run_check(

@@ -23,7 +23,7 @@ os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
 import mujoco
 import numpy as np
 
-from vkt_chain import Camera
+from vkt_chain import Camera, ChainAgreement, chain_agreement
 from vkt_chain.scenes import close_renderer
 
 
@@ -131,21 +131,6 @@ class RobotParts:
         return geom | site
 
 
-@dataclasses.dataclass(frozen=True)
-class ChainAgreement:
-    """How a camera's chain points fall on a render: on robot pixels, elsewhere, or hidden behind another object."""
-
-    on_robot: int
-    off_robot: int
-    occluded: int  # a non-robot surface in front of the point: the robot cannot be seen there
-
-    @property
-    def fraction(self) -> float:
-        """Of the unoccluded chain points, the share that falls on robot pixels (1.0 when none is unoccluded)."""
-        seen = self.on_robot + self.off_robot
-        return self.on_robot / seen if seen else 1.0
-
-
 def chain_on_robot(
     renderer: CameraRenderer,
     data: mujoco.MjData,
@@ -155,22 +140,12 @@ def chain_on_robot(
     robot: RobotParts,
     tolerance_px: int = 1,
 ) -> ChainAgreement:
-    """Checks chain points of camera `name` against its segmentation and depth renders of the state in `data`.
-
-    `pixels` (N, 2) are the points inside the image (u, v), `depth` (N,) their distance along the optical axis. A
-    point is on the robot when the robot is seen within `tolerance_px` pixels of it (a square window: labels run
-    along link axes, and fingers or links seen edge-on are a pixel or two wide); otherwise it is occluded when the
-    pixel shows something nearer than the point, and off the robot when it does not."""
-    uv = np.round(np.asarray(pixels, dtype=np.float64)).astype(int)
-    u = uv[:, 0].clip(0, renderer.width - 1)
-    v = uv[:, 1].clip(0, renderer.height - 1)
+    """Checks chain points of camera `name` against its segmentation and depth renders of the state in `data`:
+    `pixels` (N, 2) are the points inside the image (u, v), `depth` (N,) their distance along the optical axis
+    (`vkt_chain.chain_agreement` counts them: on the robot within `tolerance_px`, occluded, or off it)."""
     robot_mask = robot.mask(renderer.segmentation(data, name))
-    on_robot = np.zeros(len(uv), dtype=bool)
-    for du in range(-tolerance_px, tolerance_px + 1):
-        for dv in range(-tolerance_px, tolerance_px + 1):
-            on_robot |= robot_mask[(v + dv).clip(0, renderer.height - 1), (u + du).clip(0, renderer.width - 1)]
-    occluded = ~on_robot & (renderer.depth(data, name)[v, u] < np.asarray(depth))
-    return ChainAgreement(int(on_robot.sum()), int((~on_robot & ~occluded).sum()), int(occluded.sum()))
+    depth_render = renderer.depth(data, name)
+    return chain_agreement(pixels, robot_mask, depth=depth, depth_render=depth_render, tolerance_px=tolerance_px)
 
 
 def recorded_chain_agreement(env, observation, n_points: int = 100, tolerance_px: int = 1) -> dict[str, ChainAgreement]:

@@ -6,7 +6,8 @@ A scene subclasses `PybulletScene`: its `__init__` calls `super().__init__` (the
 floor), loads its bodies and sets the arm's attributes, then calls `_finish` (the home posture, the saved initial
 state, the camera). It provides `orientation` (the hand's quaternion for one of its poses), `_drive_arm` (how its
 arm follows a joint target) and `_place` (the bodies of a layout); `reset`, `command`, `inverse_kinematics`,
-`joint_positions`, `tcp_pose`, `render`, `observe` and `close` are shared.
+`joint_positions`, `tcp_pose`, `render`, `chain_agreement` (the chain against the robot's pixels), `observe` and
+`close` are shared.
 """
 
 from __future__ import annotations
@@ -16,11 +17,13 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+import torch
 
-from vkt_chain import Camera
+from vkt_chain import Camera, ChainAgreement, KinematicChain, chain_agreement
 from vkt_envs.protocols import Observation
 
 NEAR, FAR = 0.05, 4.0  # the camera's clipping planes, metres
+OCCLUSION_MARGIN = 0.01  # metres: a chain point is hidden where the depth buffer shows a surface this much nearer
 SETTLE_SUBSTEPS = 24  # physics steps of the move home at every reset
 
 
@@ -198,6 +201,26 @@ class PybulletScene:
             return image, None, None
         z = np.asarray(depth, dtype=np.float64).reshape(c.height, c.width)
         return image, np.asarray(seg).reshape(c.height, c.width), FAR * NEAR / (FAR - (FAR - NEAR) * z)
+
+    def chain_agreement(
+        self, chain: KinematicChain, joint_positions: np.ndarray, n_points: int = 100
+    ) -> ChainAgreement:
+        """How `chain`'s points, of the arm at `joint_positions`, fall on the robot's pixels of a segmentation
+        render of the current state in the scene's camera: on the robot at their own pixel, or hidden where the
+        depth buffer shows a surface more than OCCLUSION_MARGIN nearer than the point, or off the robot."""
+        points = chain.points_3d(torch.from_numpy(np.asarray(joint_positions)), n_points=n_points)
+        projection = self.camera.project(points)
+        _, segmentation, depth = self.render(segmentation=True)
+        robot = segmentation & ((1 << 24) - 1) == self.robot  # PyBullet packs the link index above bit 24
+        return chain_agreement(
+            projection.pixels.numpy(),
+            robot,
+            visible=projection.visible.numpy(),
+            depth=projection.depth.numpy(),
+            depth_render=depth,
+            tolerance_px=0,
+            depth_margin=OCCLUSION_MARGIN,
+        )
 
     def observe(self, instruction: str, step: int) -> Observation:
         """The observation of the current state: the camera's image (black, one shared array, when the config
