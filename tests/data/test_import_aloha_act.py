@@ -14,7 +14,7 @@ import pytest
 import torch
 from aloha_act_files import HEIGHT, STEPS, WIDTH, physics_qpos, write_act_episodes, write_real_robot_episode
 
-from vkt_chain import Camera, load_robot_spec, render_chain
+from vkt_chain import Camera, ChainAgreement, chain_agreement, load_robot_spec, render_chain
 from vkt_data.importers import SourceFormatError, import_aloha_act
 from vkt_data.store import EpisodeStore
 
@@ -61,7 +61,7 @@ def test_chain_matches_render_chain_and_lands_on_the_rendered_arms(act_folder, i
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
     camera = Camera.from_mujoco(model, data, "top", WIDTH, HEIGHT)  # a fixed camera
-    on_robot = []
+    counts = ChainAgreement(0, 0, 0, 0)
     for index in range(2):
         episode = store.episode(index)
         expected = render_chain(spec.chain(), torch.as_tensor(episode.joint_positions), [camera], n_points=80)
@@ -69,11 +69,10 @@ def test_chain_matches_render_chain_and_lands_on_the_rendered_arms(act_folder, i
         np.testing.assert_array_equal(episode.chain_visible, expected.visible.numpy())
         np.testing.assert_allclose(episode.world_to_camera[0, 0], camera.world_to_camera, atol=1e-9)
         for s in range(STEPS):
-            uv = np.rint(episode.chains[s, 0][episode.chain_visible[s, 0]]).astype(int)
-            on_robot.append(masks[index][s][uv[:, 1], uv[:, 0]])
-    on_robot = np.concatenate(on_robot)
-    assert on_robot.size >= 200, "the forearms and grippers should be in the top camera's view (the bases are not)"
-    assert on_robot.mean() >= 0.9, f"only {on_robot.mean():.0%} of chain points on the rendered arms"
+            chain, visible = episode.chains[s, 0], episode.chain_visible[s, 0]
+            counts += chain_agreement(chain, masks[index][s], visible=visible, tolerance_px=0)
+    assert counts.seen >= 200, "the forearms and grippers should be in the top camera's view (the bases are not)"
+    assert counts.fraction >= 0.9, f"only {counts.fraction:.0%} of chain points on the rendered arms"
 
 
 def test_a_second_import_resumes_and_writes_nothing(act_folder, imported):

@@ -8,7 +8,7 @@ import pytest
 import torch
 from calvin_files import BASE, FIRST, SIZE, WINDOWS, calvin_camera, write_calvin_split
 
-from vkt_chain import load_robot_spec, project_points
+from vkt_chain import ChainAgreement, chain_agreement, load_robot_spec, project_points
 from vkt_data.episode import Segment
 from vkt_data.importers import CalvinConfig, CalvinStaticCamera, SourceFormatError, import_calvin, import_dataset
 from vkt_data.importers.calvin import with_hydra_config
@@ -61,7 +61,7 @@ def test_chain_matches_an_independent_projection_and_the_rendered_robot(calvin_s
     store = EpisodeStore(imported[0])
     spec = load_robot_spec("panda")
     camera, _, _ = calvin_camera()
-    on_robot = []
+    counts = ChainAgreement(0, 0, 0, 0)
     for index, (start, end) in enumerate(WINDOWS):
         episode = store.episode(index)
         q = torch.as_tensor(episode.joint_positions)
@@ -70,16 +70,10 @@ def test_chain_matches_an_independent_projection_and_the_rendered_robot(calvin_s
         np.testing.assert_allclose(episode.chains, expected.pixels.numpy(), atol=1e-3)
         np.testing.assert_array_equal(episode.chain_visible, expected.visible.numpy())
         for s in range(end - start + 1):
-            uv = np.rint(episode.chains[s, 0][episode.chain_visible[s, 0]]).astype(int)
-            mask = masks[start - FIRST + s]
-            near = np.zeros_like(mask)  # within one pixel of the robot's silhouette
-            for du in (-1, 0, 1):
-                for dv in (-1, 0, 1):
-                    near |= np.roll(mask, (dv, du), axis=(0, 1))
-            on_robot.append(near[uv[:, 1], uv[:, 0]])
-    on_robot = np.concatenate(on_robot)
-    assert on_robot.size > 100, "the robot should be in view"
-    assert on_robot.mean() >= 0.9, f"only {on_robot.mean():.0%} of chain points on the rendered robot"
+            chain, visible = episode.chains[s, 0], episode.chain_visible[s, 0]
+            counts += chain_agreement(chain, masks[start - FIRST + s], visible=visible, tolerance_px=1)
+    assert counts.seen > 100, "the robot should be in view"
+    assert counts.fraction >= 0.9, f"only {counts.fraction:.0%} of chain points on the rendered robot"
     # extrinsics are stored in the robot's base frame
     world_from_base = np.eye(4)
     world_from_base[:3, 3] = BASE

@@ -21,7 +21,7 @@ import torch
 
 pytest.importorskip("calvin_env", reason="calvin_env is not installed: make test-calvin CALVIN_ENV=<its clone>")
 
-from vkt_chain import load_robot_spec
+from vkt_chain import chain_agreement, load_robot_spec
 from vkt_chain.chain import render_chain
 from vkt_chain.check import check_chain
 from vkt_envs.calvin.sequence_eval import SequenceResult, summarize
@@ -112,10 +112,8 @@ def test_chains_sit_on_the_robot_in_the_static_camera(env):
     robot = np.asarray(segmentation).reshape(200, 200) & ((1 << 24) - 1) == table.robot.robot_uid
     points = render_chain(load_robot_spec(ROBOT).chain(), torch.from_numpy(observation.joint_positions),
                           observation.cameras["static"], n_points=100)  # fmt: skip
-    pixels = points.pixels[points.visible].round().long().clamp(0, 199)
-    assert len(pixels) >= 20
-    grown = torch.nn.functional.max_pool2d(torch.from_numpy(robot).double()[None, None], 3, 1, 1)[0, 0] > 0
-    assert grown[pixels[:, 1], pixels[:, 0]].double().mean() >= 0.9
+    counts = chain_agreement(points.pixels.numpy(), robot, visible=points.visible.numpy(), tolerance_px=1)
+    assert counts.seen >= 20 and counts.fraction >= 0.9, counts
     assert observation.images["static"].shape == (200, 200, 3) and observation.images["gripper"].shape == (84, 84, 3)
 
 
