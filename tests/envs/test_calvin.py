@@ -10,7 +10,7 @@ import pytest
 from vkt_baselines.image_free import _words  # the image-free baseline's words, by which it matches unseen phrasings
 from vkt_chain import load_robot_spec
 from vkt_envs.calvin import CalvinConfig, evaluate_protocol, layout, make_env, make_expert
-from vkt_envs.calvin.expert import plan
+from vkt_envs.calvin.planner import plan
 from vkt_envs.calvin.play import record_play
 from vkt_envs.calvin.sequence_eval import SequenceResult, evaluate_sequences, summarize, write_sequence_record
 from vkt_envs.calvin.sequences import EvaluationSequence, check_sequence, sample_sequences
@@ -32,7 +32,7 @@ def run_plan(env, task: str, seed: int) -> bool:
     """Reset to a start where `task` is feasible, play the expert's whole plan; did the oracle fire?"""
     env.reset(seed, task)
     fired = False
-    for action in plan(env.task, env):
+    for action in plan(env.task, env.scene):
         fired |= env.step(action).success
     return fired
 
@@ -169,7 +169,7 @@ def test_resets_are_deterministic_by_seed():
     env = make_env(width=64, height=64)
     try:
         first = env.reset(5, "push_blue_block_left")
-        for action in plan(env.task, env)[:40]:
+        for action in plan(env.task, env.scene)[:40]:
             env.step(action)
         again = env.reset(5, "push_blue_block_left")
         fresh = make_env(width=64, height=64)

@@ -17,8 +17,9 @@ the current one; scripted IK experts for every task from any feasible state; pla
     results = evaluate_sequences(EnvFactory("calvin"), make_expert, sequences)  # summarize(results)["average_length"]
 
 modules: layout (the desk as data and URDF), scene (the PyBullet world), tasks (names, annotations), oracle
-(start vs current state), symbolic (preconditions and effects), env (the Env), expert (scripted IK experts),
-sequences (the deterministic sampler), sequence_eval (Calvin's evaluator), play (play data).
+(start vs current state), symbolic (preconditions and effects), env (the Env), planner (the scripted IK experts'
+plans), expert (the policy that replays them), sequences (the deterministic sampler), sequence_eval (Calvin's
+evaluator), play (play data).
 
 Measured with the scripted expert (2-core shared CPU; render=False, which changes nothing but the images):
 every task 20/20 from seeds 100-119 (540/540; 44-164 steps, mean 83, of the 360 allowed); 100 sequences sampled

@@ -18,8 +18,8 @@ import numpy as np
 
 from vkt_envs.calvin import layout
 from vkt_envs.calvin.config import CalvinConfig
-from vkt_envs.calvin.expert import plan as expert_plan
 from vkt_envs.calvin.oracle import succeeded
+from vkt_envs.calvin.planner import plan
 from vkt_envs.calvin.scene import CalvinScene, SceneState
 from vkt_envs.calvin.symbolic import feasible_start, from_scene, infeasible
 from vkt_envs.calvin.tasks import TASK_NAMES, TASKS, Task
@@ -58,7 +58,7 @@ class CalvinEnv:
         self.scene.reset(start)
         for name in setup:
             self.begin(name)
-            for action in expert_plan(self.task, self):
+            for action in plan(self.task, self.scene):
                 self.scene.command(action[:6], gripper_open=action[6] > 0)
             if not succeeded(self.task, self.start, self.scene.snapshot()):
                 raise RuntimeError(f"calvin: seed {seed}: setting up {task} failed at its step {name}")
