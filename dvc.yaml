@@ -180,7 +180,6 @@ stages:
         - packages/pipeline/src/vkt_pipeline/metrics.py
         - packages/pipeline/src/vkt_pipeline/held_out.py
         - packages/pipeline/src/vkt_pipeline/held_out_policies.py
-        - packages/pipeline/src/vkt_pipeline/stages/pretrain.py  # sample_config
         - packages/pipeline/src/vkt_pipeline/stages/evaluate.py
       params:
         - execution
@@ -259,7 +258,6 @@ stages:
         - packages/pipeline/src/vkt_pipeline/metrics.py
         - packages/pipeline/src/vkt_pipeline/held_out.py
         - packages/pipeline/src/vkt_pipeline/held_out_policies.py
-        - packages/pipeline/src/vkt_pipeline/stages/pretrain.py  # sample_config
         - packages/pipeline/src/vkt_pipeline/stages/evaluate.py
       params:
         - execution

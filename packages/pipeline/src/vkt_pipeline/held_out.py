@@ -28,7 +28,6 @@ from vkt_data import ActionNormalisation, Batch, ChainSamples, EpisodeStore, Ins
 from vkt_model.losses import emd_exact, resample_targets
 from vkt_pipeline.metrics import ACTION_L1, CHAIN_EMD, curve
 from vkt_pipeline.params import Params, RunParams
-from vkt_pipeline.stages.pretrain import sample_config
 from vkt_pipeline.workspace import data_dir, validation_dir
 
 log = logging.getLogger(__name__)
@@ -78,7 +77,7 @@ class HeldOutSamples:
     @classmethod
     def of(cls, params: Params, env: str, run: RunParams, env_id: int = 0) -> HeldOutSamples:
         store = EpisodeStore(validation_dir(env))
-        config = sample_config(params, env, run.chain, run.targets)
+        config = params.sample_config(env, run.chain, run.targets)
         samples = ChainSamples(store, config, InstructionTokens(), env_id=env_id)
         steps = params.environments[env].validation_steps
         kept = [set(held_out_steps(len(a), steps).tolist()) for a in samples.actions_per_episode]

@@ -350,6 +350,12 @@ class Params:
         known = sorted(self.policies) + sorted(self.image_free_policies)
         raise ValueError(f"unknown policy {name!r}; params.yaml has {known}")
 
+    def sample_config(self, env: str, chain: str = "full", targets: str | None = None) -> SampleConfig:
+        """The sample layout of one environment: samples, its forecast targets (or the run's), and the chain variant
+        (chains are rendered again from joints and cameras; data without a robot model keeps its stored chains).
+        Pretraining and the held-out errors lay out their samples with it."""
+        return dataclasses.replace(self.samples, chain=chain, targets=targets or self.targets[env])
+
     @classmethod
     def parse(cls, raw: Any, source: str = "params.yaml") -> Params:
         require(isinstance(raw, dict), source, "a mapping", type(raw).__name__)

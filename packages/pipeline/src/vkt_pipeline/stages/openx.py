@@ -31,7 +31,7 @@ from vkt_model import VisualKinematicsTransformer
 from vkt_pipeline.device import run_device
 from vkt_pipeline.params import OpenXParams, Params, RunParams
 from vkt_pipeline.policies import backbone_checkpoint, load_backbone
-from vkt_pipeline.stages.pretrain import augmentation, model_config, sample_config, train_config
+from vkt_pipeline.stages.pretrain import augmentation, model_config, train_config
 from vkt_pipeline.workspace import data_dir, openx_data_dir, openx_finetune_dir, openx_pretrain_dir, openx_record
 from vkt_train.pretraining import pretrain as pretrain_backbone
 
@@ -140,7 +140,7 @@ def openx_samples(params: Params, name: str, split: str, env_id: int = 0, augmen
     """One split of a stand-in as samples: the stored keypoint chains (there is no robot model to render)."""
     source = _dataset(params, name).source
     # keyframes need joint positions, which annotated videos lack: any start, fixed-stride targets
-    config = replace(sample_config(params, source, "stored", targets="stride"), start="any")
+    config = replace(params.sample_config(source, "stored", targets="stride"), start="any")
     store = EpisodeStore(openx_data_dir(name) / split)
     augment_with = augmentation(params, source) if augment else None
     return ChainSamples(store, config, InstructionTokens(), env_id=env_id, augment=augment_with, seed=params.seed)

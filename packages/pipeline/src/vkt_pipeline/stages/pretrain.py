@@ -19,9 +19,10 @@ from pathlib import Path
 from typing import TypeVar
 
 from vkt_core.records import read_record
-from vkt_data import ChainAugmentation, ChainSamples, EpisodeStore, InstructionTokens, SampleConfig
+from vkt_data import ChainAugmentation, ChainSamples, EpisodeStore, InstructionTokens
 from vkt_model import VKTConfig
 from vkt_pipeline.device import run_device
+from vkt_pipeline.held_out import backbone_validation
 from vkt_pipeline.params import Params, RunParams, run_model
 from vkt_pipeline.workspace import IMPORT_RECORD, data_dir, imported_dir, pretrain_dir
 from vkt_train import ResumeMismatch, TrainConfig, latest_checkpoint
@@ -30,12 +31,6 @@ from vkt_train.pretraining import pretrain as pretrain_backbone
 log = logging.getLogger(__name__)
 T = TypeVar("T")
 PREPARE_RECORD = "prepare.json"  # stages.prepare.RECORD (not imported: this stage does not run prepare's code)
-
-
-def sample_config(params: Params, env: str, chain: str = "full", targets: str | None = None) -> SampleConfig:
-    """The sample layout of one environment: samples, its forecast targets (or the run's), and the chain variant
-    (chains are rendered again from joints and cameras; data without a robot model keeps its stored chains)."""
-    return replace(params.samples, chain=chain, targets=targets or params.targets[env])
 
 
 def data_folder(params: Params, env: str) -> Path:
@@ -71,7 +66,7 @@ def datasets(
     return [
         ChainSamples(
             store,
-            sample_config(params, env, stored_without_robot(store, chain), targets),
+            params.sample_config(env, stored_without_robot(store, chain), targets),
             tokens,
             env_id=i,
             augment=augmentation(params, env, learns_actions) if augment else None,
@@ -181,8 +176,6 @@ def pretrain(params: Params, run_name: str, fresh: bool = False, restart_if_chan
         "samples": [asdict(d.config) for d in samples],
         **data_settings(params, run.envs),
     }
-    from vkt_pipeline.held_out import backbone_validation  # it lays out its samples with sample_config, above
-
     validate = backbone_validation(params, run_name)  # the learning curve: held-out errors at every checkpoint
     resumable_training(
         f"pretrain {run_name}",
