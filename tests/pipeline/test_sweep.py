@@ -4,7 +4,6 @@ own. slurm/test-slurm.sh runs the sweep on a real one-node Slurm (opt-in: make t
 
 from __future__ import annotations
 
-import argparse
 import json
 import logging
 import os
@@ -18,7 +17,7 @@ import pytest
 import yaml
 from submitit.helpers import DelayedSubmission
 
-from vkt_pipeline.cli import main
+from vkt_pipeline.cli import main, run_command
 from vkt_pipeline.cluster import ClusterError, dvc_stages, load_cluster
 from vkt_pipeline.profiles import load_params, read_profile
 from vkt_pipeline.sweep import StageTask, expand_pipeline, plan, submit, sweep
@@ -120,7 +119,7 @@ def test_each_task_waits_for_exactly_the_tasks_it_reads(root, fake_slurm, tmp_pa
             "setup": ["module load cuda/12.4"],
         },
     )
-    lines = sweep(cluster, root=root)
+    lines = sweep(cluster, root=root, run=run_command)
     jobs = submitted_tasks(fake_slurm, shared)
     assert len(lines) == len(jobs) + 1 and all(
         f"-> job {job_id}" in lines[i + 1] for i, (job_id, *_) in enumerate(jobs)
@@ -194,14 +193,14 @@ def test_dry_run_and_a_subset_of_stages(root, fake_slurm):
     cluster = write_profile(root, "test", {"partition": "gpu", "array_parallelism": CAP})
     raw = read_profile(SMOKE)
     runs = len(raw["pretrain"]["runs"])
-    lines = sweep(cluster, stages=["pretrain", "fit-head"], dry_run=True, root=root)
+    lines = sweep(cluster, stages=["pretrain", "fit-head"], dry_run=True, root=root, run=run_command)
     assert not list(fake_slurm.iterdir())  # nothing submitted
     assert re.match(rf"pretrain +{runs} tasks, at most {CAP} at once: 1 GPU", lines[1]) and "after" not in lines[1]
     assert lines[1].endswith(f"[{', '.join(f'pretrain@{run}' for run in raw['pretrain']['runs'])}]")
     general = [p for p in raw["policies"] if p.startswith("vkt_general-")]
     assert lines[2].startswith("fit_head") and f"[{', '.join(f'fit_head@{p}' for p in general)}]" in lines[2]
     assert lines[2].endswith("; after pretrain@vkt_general")
-    sweep(cluster, stages=["fit_head", "pretrain"], root=root)
+    sweep(cluster, stages=["fit_head", "pretrain"], root=root, run=run_command)
     (pretrain_id, pretrain), (_, fit_head), *_ = captured(fake_slurm)
     assert "dependency" not in sbatch_flags(pretrain)  # prepare is left out: its data is taken as there
     index = list(raw["pretrain"]["runs"]).index("vkt_general")
@@ -209,7 +208,7 @@ def test_dry_run_and_a_subset_of_stages(root, fake_slurm):
     assert sbatch_flags(pretrain)["array"] == f"0-{runs - 1}%{CAP}"
     for script in fake_slurm.iterdir():
         script.unlink()
-    sweep(cluster, stages=["pretrain", "evaluate"], root=root)  # fit_head left out: evaluate waits for the backbone
+    sweep(cluster, stages=["pretrain", "evaluate"], root=root, run=run_command)  # fit_head left out: evaluate waits
     (pretrain_id, _, _), *evaluate = submitted_tasks(fake_slurm, root / "slurm" / "logs")
     backbone = {f"exec vkt evaluate {p}": entry["backbone"] for p, entry in raw["policies"].items()}
     runs_index = {run: i for i, run in enumerate(raw["pretrain"]["runs"])}
@@ -218,7 +217,7 @@ def test_dry_run_and_a_subset_of_stages(root, fake_slurm):
         (waits,) = {f"afterok:{pretrain_id}_{runs_index[backbone[t.command]]}" for t in tasks}
         assert flags["dependency"] == waits
     with pytest.raises(ValueError, match=r"--stages: no stage 'pretrian' in dvc\.yaml \(stages: \['prepare'"):
-        sweep(cluster, stages=["pretrian"], dry_run=True, root=root)
+        sweep(cluster, stages=["pretrian"], dry_run=True, root=root, run=run_command)
 
 
 def small_profile(root: Path, policies: int = 3) -> int:
@@ -246,7 +245,7 @@ def test_the_local_executor_runs_a_real_stage(root, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)  # not the root: the task must go there itself
     cluster = load_cluster(write_profile(root, "here", {"cluster": "local", "log_folder": "logs/%j"}), root)
     aggregate = [stage for stage in pipeline(root) if stage.name == "aggregate"]
-    (done,) = submit(cluster, plan(cluster, pipeline(root), aggregate), root / "params.yaml", root)
+    (done,) = submit(cluster, plan(cluster, pipeline(root), aggregate), root / "params.yaml", root, run=run_command)
     (job,) = done.jobs
     assert job.result() is None and job.done() and job.state == "FINISHED"
     csv = (root / "results" / "results.csv").read_text().splitlines()
@@ -259,16 +258,19 @@ def test_the_local_executor_runs_a_real_stage(root, tmp_path, monkeypatch):
 def test_checkpoint_requeues_the_same_stage_and_key(root, tmp_path, monkeypatch):
     small_profile(root)
     monkeypatch.chdir(tmp_path)
-    task = StageTask("pretrain", "exec vkt pretrain vkt_general", root / "params.yaml", root, cpus=4, distributed=True)
+    params = root / "params.yaml"
+    task = StageTask(
+        "pretrain", "exec vkt pretrain vkt_general", params, root, cpus=4, distributed=True, run=run_command
+    )
     delayed = task.checkpoint()
     assert isinstance(delayed, DelayedSubmission) and delayed.function is task and not delayed.args
     delayed.dump(tmp_path / "requeued.pkl")  # what submitit writes over the job's pickle before it requeues it
     again = DelayedSubmission.load(tmp_path / "requeued.pkl").function
     assert (again.stage, again.command, again.distributed) == ("pretrain", "exec vkt pretrain vkt_general", True)
     assert again.argv() == ["--params", str(root / "params.yaml"), "pretrain", "vkt_general"]
-    evaluate = StageTask("evaluate", "exec vkt evaluate image_free-aloha", root / "params.yaml", root, cpus=4)
+    evaluate = StageTask("evaluate", "exec vkt evaluate image_free-aloha", params, root, cpus=4, run=run_command)
     assert evaluate.checkpoint().function.argv()[-3:] == ["image_free-aloha", "--workers", "4"]
-    aggregate = StageTask("aggregate", "exec vkt aggregate", root / "params.yaml", root, cpus=1)
+    aggregate = StageTask("aggregate", "exec vkt aggregate", params, root, cpus=1, run=run_command)
     aggregate.checkpoint().dump(tmp_path / "a.pkl")
     DelayedSubmission.load(tmp_path / "a.pkl").result()  # the requeued task runs its stage
     assert (root / "results" / "results.csv").is_file()
@@ -287,12 +289,10 @@ def sigterm():
 
 def test_sigterm_ends_a_task_at_once(root, tmp_path, monkeypatch, sigterm, caplog):
     """`scancel` sends SIGTERM, then SIGKILL after KillWait: the task ends at the first, not the second."""
-    from vkt_pipeline import cli
-
     monkeypatch.chdir(tmp_path)
     done: list[str] = []
 
-    def stage(args) -> None:
+    def stage(argv: list[str]) -> None:
         done.append("started")
         try:
             os.kill(os.getpid(), signal.SIGTERM)  # what scancel does to the job's processes
@@ -301,10 +301,8 @@ def test_sigterm_ends_a_task_at_once(root, tmp_path, monkeypatch, sigterm, caplo
             done.append("cleaned up")  # the stages' `except BaseException: remove the temporary file; raise`
             raise
 
-    parser = type("Parser", (), {"parse_args": lambda self, argv: argparse.Namespace(function=stage)})
-    monkeypatch.setattr(cli, "parser", parser)
     signal.raise_signal(signal.SIGTERM)  # ignored as submitit has it, until the task runs
-    task = StageTask("pretrain", "exec vkt pretrain vkt_general", root / "params.yaml", root, cpus=1)
+    task = StageTask("pretrain", "exec vkt pretrain vkt_general", root / "params.yaml", root, cpus=1, run=stage)
     with caplog.at_level(logging.WARNING, logger="vkt"), pytest.raises(SystemExit) as ended:
         task()
     assert ended.value.code == 128 + signal.SIGTERM and done == ["started", "cleaned up"]
@@ -313,8 +311,7 @@ def test_sigterm_ends_a_task_at_once(root, tmp_path, monkeypatch, sigterm, caplo
     # is already leaving (submitit's own exit at USR2), is not a second SystemExit in the interpreter's exit
     assert signal.getsignal(signal.SIGTERM).__name__ == "bypass"
     done.clear()
-    returns = argparse.Namespace(function=lambda args: done.append(signal.getsignal(signal.SIGTERM).__name__))
-    monkeypatch.setattr(cli, "parser", type("Parser", (), {"parse_args": lambda self, argv: returns}))
+    task.run = lambda argv: done.append(signal.getsignal(signal.SIGTERM).__name__)
     task()  # a command that returns
     assert done == ["_end_at_sigterm"] and signal.getsignal(signal.SIGTERM).__name__ == "bypass"
 

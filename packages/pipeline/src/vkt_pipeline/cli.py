@@ -218,7 +218,7 @@ def _overlay(args) -> None:
 def _sweep(args) -> None:
     from vkt_pipeline.sweep import sweep
 
-    for line in sweep(args.cluster, args.profile, args.params, args.stages, args.dry_run):
+    for line in sweep(args.cluster, args.profile, args.params, args.stages, args.dry_run, run=run_command):
         print(line)
 
 
@@ -361,6 +361,13 @@ def end_with_parent() -> None:
         return
     if os.getppid() != parent:  # the parent ended before the signal was asked for: none will come
         os.kill(os.getpid(), signal.SIGTERM)
+
+
+def run_command(argv: list[str]) -> None:
+    """One `vkt` command line in this process, its errors propagating: what each task of `vkt sweep` runs
+    (submitit records the trace and the job fails)."""
+    args = parser().parse_args(argv)
+    args.function(args)
 
 
 def main(argv: list[str] | None = None) -> None:

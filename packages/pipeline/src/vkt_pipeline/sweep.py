@@ -9,10 +9,12 @@ same waits and resources share a job array. So the whole pipeline is queued at o
 task when those it reads have succeeded.
 
 Each task runs its entry's command (`exec vkt pretrain vkt_general`, less the exec) in the repository root, in the
-job's own process, with `--params` set to the sweep's parameter file. A task that is preempted or reaches its time limit
-is requeued (submitit's Checkpointable): nothing in memory needs saving, because every stage resumes on its
-own from what it left on disk (finished episodes and annotations, the trainer's last checkpoint, finished
-evaluation runs). For the same reason a task ends at SIGTERM (`scancel`), which submitit's jobs ignore.
+job's own process, with `--params` set to the sweep's parameter file, through the `vkt` command line the sweep is
+handed (`vkt_pipeline.cli.run_command`: the command line runs the sweep, so the sweep does not import it). A task
+that is preempted or reaches its time limit is requeued (submitit's Checkpointable): nothing in memory needs saving,
+because every stage resumes on its own from what it left on disk (finished episodes and annotations, the trainer's
+last checkpoint, finished evaluation runs). For the same reason a task ends at SIGTERM (`scancel`), which submitit's
+jobs ignore.
 
 The cluster profile (slurm/<name>.yaml) says where and with what: partition, GPUs, CPUs, memory and time limit
 per stage (or per task, `<stage>@<pattern>`), the array parallelism cap, the shared log folder. `cluster: local`
@@ -31,7 +33,7 @@ import shlex
 import shutil
 import signal
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path, PurePosixPath
 from typing import Any
@@ -45,6 +47,7 @@ from vkt_pipeline.profiles import load_params
 log = logging.getLogger("vkt")
 
 _VARIABLE = re.compile(r"\$\{\s*([\w.-]+)\s*\}")
+Command = Callable[[list[str]], None]  # runs one `vkt` argument list in this process, its errors propagating
 
 
 def _lookup(scope: dict, name: str, where: str) -> Any:
@@ -238,10 +241,13 @@ def plan(cluster: ClusterProfile, pipeline: list[Stage], chosen: list[Stage]) ->
 
 class StageTask(submitit.helpers.Checkpointable):
     """One array task: a dvc.yaml command (`exec vkt <subcommand> <key>`) in the repository root, in the job's own
-    process, reading the sweep's parameter file."""
+    process, reading the sweep's parameter file, run by `run` (pickled with the task: a module-level function)."""
 
-    def __init__(self, stage: str, command: str, params: Path, root: Path, cpus: int, distributed: bool = False):
+    def __init__(
+        self, stage: str, command: str, params: Path, root: Path, cpus: int, distributed: bool = False, *, run: Command
+    ):
         self.stage, self.command = stage, command  # command: dvc.yaml's cmd of the entry, `exec vkt ...`
+        self.run = run
         self.params, self.root = Path(params), Path(root)
         self.cpus = cpus
         self.distributed = distributed
@@ -254,16 +260,13 @@ class StageTask(submitit.helpers.Checkpointable):
         return ["--params", str(self.params), *words, *workers]
 
     def __call__(self) -> None:
-        from vkt_pipeline.cli import parser
-
         os.chdir(self.root)  # every stage reads and writes relative to the repository root
         logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s", datefmt="%H:%M:%S")
         if self.distributed:  # RANK, WORLD_SIZE, MASTER_ADDR, ... from Slurm's tasks, as torchrun sets them
             submitit.helpers.TorchDistributedEnvironment().export(set_cuda_visible_devices=False)
         log.info("sweep task: vkt %s", shlex.join(self.argv()))
-        args = parser().parse_args(self.argv())
         with _ending_at_sigterm():
-            args.function(args)  # errors propagate: submitit records the trace and the job fails
+            self.run(self.argv())  # errors propagate: submitit records the trace and the job fails
 
     def checkpoint(self, *args: Any, **kwargs: Any) -> submitit.helpers.DelayedSubmission:
         """submitit calls this on preemption or time-out, before it requeues the task: the stage keeps its state on
@@ -342,8 +345,11 @@ def dependency_ids(after: tuple[str, ...], submitted: list[SubmittedArray]) -> l
     return ids
 
 
-def submit(cluster: ClusterProfile, arrays: list[TaskArray], params: Path, root: Path) -> list[SubmittedArray]:
-    """Slurm: queue every array now, each after the tasks it waits for. Local: run them here, one after another."""
+def submit(
+    cluster: ClusterProfile, arrays: list[TaskArray], params: Path, root: Path, *, run: Command
+) -> list[SubmittedArray]:
+    """Slurm: queue every array now, each after the tasks it waits for. Local: run them here, one after another.
+    Each task runs its command through `run`."""
     root = Path(root).absolute()
     if cluster.cluster == "slurm" and not (shutil.which("sbatch") and shutil.which("srun")):
         raise ValueError(f"{cluster.path}: cluster: slurm, but sbatch/srun are not on PATH (try --dry-run)")
@@ -358,7 +364,7 @@ def submit(cluster: ClusterProfile, arrays: list[TaskArray], params: Path, root:
         after = dependency_ids(array.after, submitted) if cluster.cluster == "slurm" else []
         executor.update_parameters(**executor_parameters(cluster, array, after))
         r, name = array.resources, array.stage.name
-        tasks = [StageTask(name, command, params, root, r.cpus, r.tasks > 1) for command in array.commands]
+        tasks = [StageTask(name, command, params, root, r.cpus, r.tasks > 1, run=run) for command in array.commands]
         if cluster.cluster == "local":
             jobs = _run_locally(executor, tasks, cluster.array_parallelism)
         else:
@@ -389,8 +395,11 @@ def sweep(
     stages: list[str] | None = None,
     dry_run: bool = False,
     root: str | Path = ".",
+    *,
+    run: Command,
 ) -> list[str]:
-    """Validate, expand and submit (or, dry, describe) the sweep; returns what to show, a line per stage."""
+    """Validate, expand and submit (or, dry, describe) the sweep, each task running its command through `run`;
+    returns what to show, a line per stage."""
     root = Path(root).absolute()
     target = load_cluster(cluster, root)
     path = params_file(profile, params, root)
@@ -402,7 +411,7 @@ def sweep(
     lines = [f"{target.path}: {target.cluster} on {where}; params {path}; logs in {target.log_dir(root)}"]
     if dry_run:
         return [*lines, *(array.describe(target) for array in arrays), "dry run: nothing submitted"]
-    for done in submit(target, arrays, path, root):
+    for done in submit(target, arrays, path, root, run=run):
         outcome = "done" if target.cluster == "local" else f"job {done.job_id}"
         lines.append(f"{done.array.describe(target)} -> {outcome}")
     return lines
