@@ -198,6 +198,16 @@ class ImportGraph:
         return {self.modules[m] for m in modules} | {f for m in modules for f in self.data_files(m)}
 
 
+def made_up_workspace(root: Path, files: dict[str, str]) -> tuple[Path, ImportGraph]:
+    """For tests of the walk itself: a workspace under `root` of one package whose src folder holds `files` (path
+    -> text); returns that folder and the workspace's graph."""
+    src = root / "packages" / "demo" / "src"
+    for name, text in files.items():
+        (src / name).parent.mkdir(parents=True, exist_ok=True)
+        (src / name).write_text(text)
+    return src, ImportGraph(workspace_modules(root / "packages"))
+
+
 def import_cycles(graph: ImportGraph) -> list[list[str]]:
     """One cycle per group of workspace modules that import each other through `ImportGraph.named` (the strongly
     connected components of that graph, Tarjan's algorithm): [a, b, ..., a], each module naming the next."""

@@ -8,7 +8,7 @@ import ast
 import sys
 from pathlib import Path
 
-from import_graph import ImportGraph, import_cycles, workspace_modules
+from import_graph import ImportGraph, import_cycles, made_up_workspace, workspace_modules
 
 CORE = Path(__file__).resolve().parents[2] / "packages" / "core" / "src" / "vkt_core"
 
@@ -37,7 +37,6 @@ def test_no_workspace_module_imports_itself_through_others():
 def test_a_cycle_through_a_function_or_a_type_checking_import_is_named(tmp_path):
     """The walk behind the test above, on a made-up workspace: a cycle closed by an import inside a function, one
     closed by a TYPE_CHECKING import, and a package whose __init__ imports its submodules, which is no cycle."""
-    src = tmp_path / "packages" / "demo" / "src"
     files = {
         "vkt_a/__init__.py": "from vkt_a.env import Env\n",  # a submodule's `from vkt_a.x import` is not this
         "vkt_a/env.py": "from vkt_a.expert import plan\n",
@@ -48,15 +47,11 @@ def test_a_cycle_through_a_function_or_a_type_checking_import_is_named(tmp_path)
         "vkt_b/sweep.py": "from . import plan\n",
         "vkt_b/plan.py": "def run():\n    from .cli import main\n",
     }
-    for name, text in files.items():
-        (src / name).parent.mkdir(parents=True, exist_ok=True)
-        (src / name).write_text(text)
-    graph = ImportGraph(workspace_modules(tmp_path / "packages"))
+    _, graph = made_up_workspace(tmp_path / "cycles", files)
     assert graph.named("vkt_a.env") == {"vkt_a.expert"} and graph.named("vkt_a.tasks") == {"vkt_a.env"}
     assert sorted(import_cycles(graph)) == [
         ["vkt_a.env", "vkt_a.expert", "vkt_a.env"],
         ["vkt_b.cli", "vkt_b.sweep", "vkt_b.plan", "vkt_b.cli"],
     ]
-    (src / "vkt_a/expert.py").write_text("")
-    (src / "vkt_b/plan.py").write_text("")
-    assert import_cycles(ImportGraph(workspace_modules(tmp_path / "packages"))) == []
+    _, broken = made_up_workspace(tmp_path / "none", {**files, "vkt_a/expert.py": "", "vkt_b/plan.py": ""})
+    assert import_cycles(broken) == []

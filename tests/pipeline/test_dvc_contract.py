@@ -27,7 +27,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from import_graph import ImportGraph, workspace_modules
+from import_graph import ImportGraph, made_up_workspace, workspace_modules
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -126,7 +126,6 @@ def test_every_stage_depends_on_the_code_it_runs():
 def test_the_import_walk_follows_lazy_relative_and_dynamic_imports(tmp_path):
     """The walk itself, on a made-up workspace: imports in functions, `from a import submodule`, relative imports,
     importlib.import_module by name, data files named by a string, and what importing a package executes."""
-    src = tmp_path / "packages" / "demo" / "src"
     files = {
         "vkt_a/__init__.py": "",
         "vkt_a/top.py": "def run():\n    from vkt_b import sub\n    from . import near\n",
@@ -139,10 +138,7 @@ def test_the_import_walk_follows_lazy_relative_and_dynamic_imports(tmp_path):
         "vkt_b/dyn.py": "from pathlib import Path\nASSETS = Path(__file__).parent / 'assets'\n",
         "vkt_b/assets/mesh.stl": "",
     }
-    for name, text in files.items():
-        (src / name).parent.mkdir(parents=True, exist_ok=True)
-        (src / name).write_text(text)
-    graph = ImportGraph(workspace_modules(tmp_path / "packages"))
+    src, graph = made_up_workspace(tmp_path, files)
     modules = graph.closure({"vkt_a.top"})
     assert modules == {"vkt_a", "vkt_a.top", "vkt_a.near", "vkt_b", "vkt_b.base", "vkt_b.sub", "vkt_b.dyn"}
     assert set().union(*map(graph.data_files, modules)) == {src / "vkt_a/tables/spec.yaml", src / "vkt_b/assets"}
