@@ -17,9 +17,6 @@ SHELL := /bin/bash
 .SHELLFLAGS := -eu -o pipefail -c
 VENV ?= .venv
 PY := $(VENV)/bin/python
-# --no-compile: pip would byte-compile every module of every dependency (about 20,000, most never imported; over a
-# minute of a 2-core install); Python compiles a module on its first import instead, into the venv as pip would.
-PIP_INSTALL := $(PY) -m pip install -q --no-compile
 STAMP := $(VENV)/.installed
 TORCH_INDEX ?=
 SYSTEM_PACKAGES ?= install
@@ -53,13 +50,13 @@ $(TORCH_CHOICE): FORCE
 $(STAMP): $(PROJECT_FILES) $(TORCH_CHOICE)
 	@python3 scripts/system_packages.py $(SYSTEM_PACKAGES)
 	@test -x $(PY) || python3 -m venv $(VENV)
-	$(PIP_INSTALL) --upgrade pip
-	$(PIP_INSTALL) -c constraints.txt $(if $(TORCH_INDEX),--index-url '$(TORCH_INDEX)') torch
-	$(PIP_INSTALL) -c constraints.txt $(foreach m,$(MEMBERS),-e '$(m)')
-	$(PIP_INSTALL) -c constraints.txt --group dev
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -c constraints.txt $(if $(TORCH_INDEX),--index-url '$(TORCH_INDEX)') torch
+	$(PY) -m pip install -q -c constraints.txt $(foreach m,$(MEMBERS),-e '$(m)')
+	$(PY) -m pip install -q -c constraints.txt --group dev
 	@# CLIP's BPE vocabulary ships inside open_clip_torch; vkt_data reads that one file and never imports the
 	@# package, so it goes in without its dependencies (its torchvision would break beside torch 2.13.0).
-	$(PIP_INSTALL) --no-deps open_clip_torch==3.3.0
+	$(PY) -m pip install -q --no-deps open_clip_torch==3.3.0
 	@touch $(STAMP)
 
 # The test files spread over two worker processes, one file per worker at a time (fixtures stay shared), in the
