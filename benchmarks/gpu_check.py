@@ -72,11 +72,8 @@ def _timed(fn, device: torch.device, repeats: int) -> float:
 
 # ---------------------------------------------------------------------------------------------------------- bench
 def bench(args: argparse.Namespace) -> None:
-    import transformers
-
     from vkt_model import LossConfig, VisualKinematicsTransformer, chain_loss, preset, training_loss
 
-    transformers.logging.set_verbosity_error()
     gpu = args.mode == "gpu"
     if gpu and not torch.cuda.is_available():
         raise SystemExit("gpu_check: --mode gpu needs CUDA (torch.cuda.is_available() is False); use --cpu")

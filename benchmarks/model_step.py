@@ -131,9 +131,6 @@ def main() -> None:
     args = parser.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
-    import transformers
-
-    transformers.logging.set_verbosity_error()
     show("torch_threads", torch.get_num_threads())
     bench("default", preset("default"), args.batch, args.views, args.steps)
     if not args.skip_paper:

@@ -94,7 +94,9 @@ def fitted_policies(store: EpisodeStore, root: Path) -> dict[str, torch.nn.Modul
     """VKT (chains only) with a head fitted on its tokens, and BCT: both on the one episode's frames."""
     samples = samples_of(store, stride=2)
     action_dim = int(samples.actions_per_episode[0].shape[-1])
-    train = TrainConfig(steps=300, batch_size=8, lr=2e-3, warmup_steps=20, checkpoint_every=300, log_every=50)
+    # 500 steps: the chain loss first sits on a plateau (about 0.057, the image not yet used) that 300 steps left
+    # for 4 of 8 initialisations of the smoke network, and 500 left for none of the slowest two of them
+    train = TrainConfig(steps=500, batch_size=8, lr=2e-3, warmup_steps=20, checkpoint_every=500, log_every=50)
     vkt, _ = pretrain(preset("smoke"), [samples], [1.0], train, root / "vkt")
     torch.manual_seed(0)
     head = DeployedVKT(vkt, paper_head(vkt.config.dim, action_dim, HORIZON), ActionNormalisation.of([samples]))
@@ -110,7 +112,7 @@ def fitted(recorded):
     return fitted_policies(store, root)
 
 
-@pytest.mark.slow  # its fixture fits VKT + head and BCT on the episode: about two minutes
+@pytest.mark.slow  # its fixture fits VKT + head and BCT on the episode: about a minute
 @pytest.mark.parametrize("execution", EXECUTIONS.values(), ids=EXECUTIONS.keys())
 @pytest.mark.parametrize("method", ["vkt", "bct"])
 def test_a_policy_fitted_on_an_episode_reproduces_its_actions_through_the_evaluator(

@@ -9,13 +9,6 @@ from vkt_data.batch import Batch
 from vkt_model import VKTConfig, preset
 
 
-@pytest.fixture(autouse=True)
-def _quiet_transformers():
-    import transformers
-
-    transformers.logging.set_verbosity_error()
-
-
 @pytest.fixture
 def smoke() -> VKTConfig:
     return preset("smoke")

@@ -97,9 +97,9 @@ def test_from_pretrained_loads_both_towers(smoke, saved_clip, batch_factory):
     model = VisualKinematicsTransformer(config).eval()
     ours = model.vision_encoder.clip.embeddings.patch_embedding.weight
     torch.testing.assert_close(ours, clip.vision_model.embeddings.patch_embedding.weight)
-    q_proj = model.vision_encoder.clip.encoder.layers[0].self_attn.q_proj.base_layer.weight
+    q_proj = model.vision_encoder.clip.encoder.layers[0].self_attn.q_proj.weight
     torch.testing.assert_close(q_proj, clip.vision_model.encoder.layers[0].self_attn.q_proj.weight)
-    token_embedding = model.text_encoder.clip.get_input_embeddings().weight
+    token_embedding = model.text_encoder.clip.embeddings.token_embedding.weight
     torch.testing.assert_close(token_embedding, clip.text_model.embeddings.token_embedding.weight)
     batch = batch_factory(config, batch_size=1, views=2)
     tokens = batch.text_tokens

@@ -52,11 +52,8 @@ def test_presets_and_nested_overrides():
 
 def test_the_paper_preset_lands_on_the_papers_parameter_counts():
     """114.8M in total and 32.5M without the ViT-B vision encoder (the paper); within 5%, built without weights."""
-    import transformers
-
     from vkt_model import VisualKinematicsTransformer
 
-    transformers.logging.set_verbosity_error()
     paper = preset("paper")
     config = paper.replace(vision=replace(paper.vision, pretrained=None), text=replace(paper.text, pretrained=None))
     counts = VisualKinematicsTransformer(config).parameter_counts()

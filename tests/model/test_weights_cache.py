@@ -35,10 +35,10 @@ def test_a_hub_id_builds_offline_from_the_cache(tmp_path, monkeypatch, tiny_clip
     from transformers import CLIPModel
 
     clip = CLIPModel.from_pretrained(source)
-    q_proj = model.vision_encoder.clip.encoder.layers[0].self_attn.q_proj.base_layer.weight
+    q_proj = model.vision_encoder.clip.encoder.layers[0].self_attn.q_proj.weight
     assert torch.equal(q_proj, clip.vision_model.encoder.layers[0].self_attn.q_proj.weight)
     embedding = clip.text_model.embeddings.token_embedding.weight
-    assert torch.equal(model.text_encoder.clip.get_input_embeddings().weight, embedding)
+    assert torch.equal(model.text_encoder.clip.embeddings.token_embedding.weight, embedding)
 
 
 def test_a_hub_id_not_cached_fails_naming_the_command(tmp_path, monkeypatch):
@@ -78,6 +78,6 @@ def test_the_download_fills_the_cache_whole_or_not_at_all(tmp_path, monkeypatch,
 
 def test_a_local_source_that_is_no_model_folder_is_refused(tmp_path):
     (tmp_path / "empty").mkdir()
-    with pytest.raises(ValueError, match=r"expected a transformers model folder, missing \['config.json', 'model"):
+    with pytest.raises(ValueError, match=r"expected a CLIP model folder, missing \['config.json', 'model"):
         cache_weights(CLIP, source=tmp_path / "empty", cache=tmp_path / "weights")
     assert not cached_folder(CLIP, tmp_path / "weights").exists()

@@ -8,8 +8,8 @@
     out.kinematics_tokens   # (B, V, T, D): what the action heads (vkt_heads) read
     loss, logs = training_loss(out, batch, config)   # EMD by config.loss.backend; BCT: L1 on actions
 
-transformers, peft, geomloss, POT and numba (the exact solver) are imported only when a tower is built or a backend is
-used.
+geomloss, POT, numba (the exact solver) and safetensors are imported only when a backend is used or a checkpoint read;
+the CLIP towers are vkt_model.clip's own, so building a model imports no model library.
 """
 
 from vkt_model.action_head import ConvActionHead

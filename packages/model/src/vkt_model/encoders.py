@@ -1,11 +1,11 @@
-"""CLIP vision and text towers (Hugging Face transformers), LoRA on the vision tower (peft).
+"""CLIP vision and text towers (vkt_model.clip), LoRA on the vision tower (vkt_model.lora).
 
 The paper uses CLIP ViT-B/16 for both, inputs resized to 224x224, LoRA on the vision encoder with its original weights
-frozen. With no pretrained weights (the CPU profiles) the towers are built from a CLIP config at random and the vision
-tower trains fully. The text tower's per-token features are frozen, so each instruction is encoded once and cached.
-A hub id in `pretrained` loads from its copy in the local cache (vkt_model.weights; `vkt weights` fills it), never from
-the hub. The frozen weights a tower takes from its base are what `frozen_base` names: checkpoints leave them out and
-rebuild them from the base. transformers and peft are imported only when a tower is built.
+frozen. With no pretrained weights (the CPU profiles) the towers are built from the config at random, initialised as
+CLIP is, and the vision tower trains fully. The text tower's per-token features are frozen, so each instruction is
+encoded once and cached. A hub id in `pretrained` loads from its copy in the local cache (vkt_model.weights; `vkt
+weights` fills it), never from the hub. The frozen weights a tower takes from its base are what `frozen_base` names:
+checkpoints leave them out and rebuild them from the base.
 """
 
 from __future__ import annotations
@@ -17,7 +17,9 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from vkt_model.clip import TextTransformer, TowerShape, VisionTransformer, load_tower
 from vkt_model.config import TextConfig, VisionConfig
+from vkt_model.lora import add_lora
 from vkt_model.weights import resolve
 
 log = logging.getLogger(__name__)
@@ -27,7 +29,7 @@ CLIP_MEAN = (0.48145466, 0.4578275, 0.40821073)
 CLIP_STD = (0.26862954, 0.26130258, 0.27577711)
 
 
-def _check_sizes(owner: str, source: str, loaded: object, expected: dict[str, tuple[str, int]]) -> None:
+def _check_sizes(owner: str, source: str, loaded: TowerShape, expected: dict[str, tuple[str, int]]) -> None:
     wrong = [
         f"{owner}.{field}={value} but {source} has {attr}={getattr(loaded, attr)}"
         for attr, (field, value) in expected.items()
@@ -42,8 +44,6 @@ class VisionEncoder(nn.Module):
 
     def __init__(self, config: VisionConfig):
         super().__init__()
-        from transformers import CLIPVisionConfig, CLIPVisionModel
-
         self.config = config
         sizes = {
             "image_size": ("image_size", config.image_size),
@@ -55,10 +55,10 @@ class VisionEncoder(nn.Module):
         }
         if config.pretrained:
             log.info("loading the CLIP vision tower from %s", config.pretrained)
-            self.clip = CLIPVisionModel.from_pretrained(resolve(config.pretrained), local_files_only=True)
-            _check_sizes("VisionConfig", config.pretrained, self.clip.config, sizes)
+            self.clip = load_tower(resolve(config.pretrained), "vision")
+            _check_sizes("VisionConfig", config.pretrained, self.clip.shape, sizes)
         else:
-            self.clip = CLIPVisionModel(CLIPVisionConfig(**{attr: value for attr, (_, value) in sizes.items()}))
+            self.clip = VisionTransformer(TowerShape(**{attr: value for attr, (_, value) in sizes.items()}))
         self.register_buffer("mean", torch.tensor(CLIP_MEAN).view(1, 3, 1, 1), persistent=False)
         self.register_buffer("std", torch.tensor(CLIP_STD).view(1, 3, 1, 1), persistent=False)
         if config.finetune == "lora":
@@ -69,29 +69,19 @@ class VisionEncoder(nn.Module):
             log.warning("VisionConfig.finetune=%r on a randomly initialised tower", config.finetune)
 
     def _add_lora(self) -> None:
-        from peft import LoraConfig, inject_adapter_in_model
-        from peft.tuners.lora import LoraLayer
-
         c = self.config
-        lora = LoraConfig(
-            r=c.lora_rank, lora_alpha=c.lora_alpha, lora_dropout=c.lora_dropout, target_modules=list(c.lora_targets)
-        )
-        unmatched = f"VisionConfig.lora_targets: {c.lora_targets} must each name modules of the CLIP vision tower"
         try:
-            inject_adapter_in_model(lora, self.clip)
-        except ValueError as error:  # peft: no target found at all
-            raise ValueError(f"{unmatched} ({error})") from error
-        wrapped = [name for name, m in self.clip.named_modules() if isinstance(m, LoraLayer)]
-        adapted = len(wrapped)
-        # the release's target names matched nothing and silently trained no adapter: every name must match
-        missing = [t for t in c.lora_targets if not any(name.rsplit(".", 1)[-1] == t for name in wrapped)]
-        if missing:
-            raise ValueError(f"{unmatched}; {missing} match none")
+            adapted = add_lora(self.clip, c.lora_targets, c.lora_rank, c.lora_alpha, c.lora_dropout)
+        except ValueError as error:
+            raise ValueError(
+                f"VisionConfig.lora_targets: {c.lora_targets} must each name linear layers of the CLIP vision tower; "
+                f"{error}"
+            ) from error
         for name, param in self.clip.named_parameters():
             param.requires_grad_("lora_" in name)
         if c.pretrained is None:
             log.warning("LoRA on a randomly initialised vision tower: its frozen base weights are random")
-        log.info("LoRA r=%d alpha=%d on %d modules of the vision tower", c.lora_rank, c.lora_alpha, adapted)
+        log.info("LoRA r=%d alpha=%d on %d modules of the vision tower", c.lora_rank, c.lora_alpha, len(adapted))
 
     def frozen_base(self) -> tuple[str, list[str]] | None:
         """The pretrained source and the state-dict keys of the tower's weights that stay as the base gave them (all
@@ -102,7 +92,7 @@ class VisionEncoder(nn.Module):
 
     @property
     def width(self) -> int:
-        return self.clip.config.hidden_size
+        return self.clip.shape.hidden_size
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
         size = self.config.image_size
@@ -110,10 +100,9 @@ class VisionEncoder(nn.Module):
             images = F.interpolate(images, size=(size, size), mode="bilinear", align_corners=False, antialias=True)
         pixels = (images - self.mean) / self.std  # (N, 3, S, S)
         with torch.set_grad_enabled(torch.is_grad_enabled() and self.config.finetune != "frozen"):
-            hidden = self.clip(pixel_values=pixels).last_hidden_state  # (N, 1 + P, width)
+            hidden = self.clip(pixels)  # (N, 1 + P, width)
             # CLIP's final LayerNorm, which it applies to the class token only, on every patch token
-            tower = getattr(self.clip, "vision_model", self.clip)  # transformers 4 nests the tower, 5 does not
-            return tower.post_layernorm(hidden[:, 1:])  # (N, P, width)
+            return self.clip.post_layernorm(hidden[:, 1:])  # (N, P, width)
 
 
 class TextEncoder(nn.Module):
@@ -125,8 +114,6 @@ class TextEncoder(nn.Module):
 
     def __init__(self, config: TextConfig):
         super().__init__()
-        from transformers import CLIPTextConfig, CLIPTextModel
-
         self.config = config
         sizes = {
             "vocab_size": ("vocab_size", config.vocab_size),
@@ -138,13 +125,10 @@ class TextEncoder(nn.Module):
         }
         if config.pretrained:
             log.info("loading the CLIP text tower from %s", config.pretrained)
-            self.clip = CLIPTextModel.from_pretrained(resolve(config.pretrained), local_files_only=True)
-            _check_sizes("TextConfig", config.pretrained, self.clip.config, sizes)
+            self.clip = load_tower(resolve(config.pretrained), "text")
+            _check_sizes("TextConfig", config.pretrained, self.clip.shape, sizes)
         else:
-            kwargs = {attr: value for attr, (_, value) in sizes.items()}
-            if config.vocab_size < CLIPTextConfig().eos_token_id + 1:  # a toy vocabulary: keep special ids inside it
-                kwargs |= {"bos_token_id": config.vocab_size - 2, "eos_token_id": config.vocab_size - 1}
-            self.clip = CLIPTextModel(CLIPTextConfig(**kwargs))
+            self.clip = TextTransformer(TowerShape(**{attr: value for attr, (_, value) in sizes.items()}))
         self.frozen = config.finetune == "frozen"
         if self.frozen:
             self.clip.requires_grad_(False)
@@ -160,7 +144,7 @@ class TextEncoder(nn.Module):
 
     @property
     def width(self) -> int:
-        return self.clip.config.hidden_size
+        return self.clip.shape.hidden_size
 
     def train(self, mode: bool = True) -> TextEncoder:
         super().train(mode)
@@ -172,7 +156,7 @@ class TextEncoder(nn.Module):
         self._cache.clear()
 
     def _encode(self, tokens: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        out = self.clip(input_ids=tokens, attention_mask=mask.long()).last_hidden_state  # (B, L, width)
+        out = self.clip(tokens, mask)  # (B, L, width)
         return out * mask.unsqueeze(-1)
 
     def forward(self, tokens: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
@@ -193,7 +177,7 @@ class TextEncoder(nn.Module):
                 self._cache[key] = self._encode_alone(key, tokens.device)
                 if len(self._cache) > self.config.cache_size:
                     self._cache.popitem(last=False)
-            dtype = self.clip.get_input_embeddings().weight.dtype
+            dtype = self.clip.embeddings.token_embedding.weight.dtype
             out = torch.zeros(B, L, self.width, dtype=dtype, device=tokens.device)
             for b, key in enumerate(keys):
                 if not key:  # an empty instruction: no features

@@ -14,10 +14,11 @@ import shutil
 import tempfile
 from pathlib import Path
 
+from vkt_model.clip import WEIGHT_FILES
+
 log = logging.getLogger(__name__)
 
 WEIGHTS = Path("weights")  # the cache, relative to the repository root (where every stage runs)
-WEIGHT_FILES = ("model.safetensors", "pytorch_model.bin")  # what transformers reads, in its order of preference
 
 
 def cached_folder(hub_id: str, cache: Path = WEIGHTS) -> Path:
@@ -44,7 +45,7 @@ def _check_folder(folder: Path, source: str) -> None:
     if not any((folder / name).is_file() for name in WEIGHT_FILES):
         missing.append(" or ".join(WEIGHT_FILES))
     if missing:
-        raise ValueError(f"pretrained weights {source}: expected a transformers model folder, missing {missing}")
+        raise ValueError(f"pretrained weights {source}: expected a CLIP model folder, missing {missing}")
 
 
 def _download(hub_id: str, folder: Path) -> None:

@@ -20,7 +20,7 @@
     vkt control metaworld             positive control: one task, BCT / VKT / image-free / expert in closed loop
     vkt chain-check my_robot.yaml     a robot spec's chain over its simulator's render: the share on robot pixels
 
-Heavy libraries (torch, simulators, transformers) are imported by the subcommand that needs them, so
+Heavy libraries (torch, simulators) are imported by the subcommand that needs them, so
 `vkt --help` is instant.
 
 Resuming: prepare, import, pretrain, fit-head and evaluate continue from what a killed run of theirs left (finished
