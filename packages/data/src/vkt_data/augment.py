@@ -14,7 +14,6 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass, replace
 
-import kornia
 import numpy as np
 import torch
 
@@ -101,6 +100,14 @@ class ChainAugmentation:
     def __init__(self, config: AugmentConfig):
         self.config = config
 
+    @staticmethod
+    def _kornia():
+        """kornia, imported by the first augmented sample: a stage that never augments (evaluation, head fitting)
+        saves its import, about 0.3-0.5 s a process on 2 cores."""
+        import kornia
+
+        return kornia
+
     def __call__(self, sample: dict, rng: np.random.Generator) -> dict:
         config, images = self.config, sample["images"]
         views, size = images.shape[0], images.shape[-1]
@@ -108,7 +115,7 @@ class ChainAugmentation:
         H = torch.tensor(
             np.stack([random_homography(config, size, flip, rng) for _ in range(views)]), dtype=torch.float32
         )  # (V, 3, 3)
-        warped = kornia.geometry.transform.warp_perspective(images, H, (size, size), align_corners=True)
+        warped = self._kornia().geometry.transform.warp_perspective(images, H, (size, size), align_corners=True)
         pixels = (sample["chains"] + 1) * size / 2 - 0.5  # (V, T, N, 2)
         homogeneous = torch.cat([pixels, torch.ones_like(pixels[..., :1])], dim=-1)
         mapped = torch.einsum("vij,vtnj->vtni", H, homogeneous)
@@ -131,8 +138,9 @@ class ChainAugmentation:
         contrast = float(rng.uniform(1 - c.contrast, 1 + c.contrast))
         saturation = float(rng.uniform(1 - c.saturation, 1 + c.saturation))
         hue = float(rng.uniform(-c.hue, c.hue)) * 2 * np.pi
-        images = kornia.enhance.adjust_brightness(images, brightness)
-        images = kornia.enhance.adjust_contrast(images, contrast)
-        images = kornia.enhance.adjust_saturation(images, saturation)
-        images = kornia.enhance.adjust_hue(images, hue)
+        enhance = self._kornia().enhance
+        images = enhance.adjust_brightness(images, brightness)
+        images = enhance.adjust_contrast(images, contrast)
+        images = enhance.adjust_saturation(images, saturation)
+        images = enhance.adjust_hue(images, hue)
         return images.clamp(0, 1)
