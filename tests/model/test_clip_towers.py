@@ -1,5 +1,6 @@
 """vkt_model.clip against transformers' CLIP: the same checkpoint gives the same outputs, a tower built at random
-is initialised as transformers initialises one, and a checkpoint that does not fit is refused naming what is wrong."""
+is initialised as transformers initialises one, a checkpoint that does not fit is refused naming what is wrong, and
+a config.json that leaves a field out means what transformers reads it to mean."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ import pytest
 import torch
 
 from tests.conftest import save_tiny_clip
-from vkt_model.clip import TextTransformer, TowerShape, VisionTransformer, load_tower
+from vkt_model.clip import TextTransformer, TowerShape, VisionTransformer, load_tower, tower_shape
 
 
 @pytest.fixture(scope="module")
@@ -81,13 +82,8 @@ def test_a_random_tower_is_initialised_as_transformers_initialises_clip():
                 assert weight.std() / expected.std() == pytest.approx(1.0, abs=0.1), (tower, name)
 
 
-def test_a_checkpoint_without_the_tower_or_its_sizes_is_refused_naming_them(tmp_path, saved):
+def test_a_checkpoint_without_a_towers_weights_or_without_weights_is_refused_naming_them(tmp_path, saved):
     folder, _ = saved
-    config = json.loads((folder / "config.json").read_text())
-    del config["vision_config"]["hidden_size"]
-    (tmp_path / "config.json").write_text(json.dumps(config))
-    with pytest.raises(ValueError, match=r"config\.json: the vision tower's config lacks \['hidden_size'\]"):
-        load_tower(tmp_path, "vision")
     from safetensors.torch import load_file, save_file
 
     weights = {k: v for k, v in load_file(folder / "model.safetensors").items() if "layers.0.mlp" not in k}
@@ -97,5 +93,24 @@ def test_a_checkpoint_without_the_tower_or_its_sizes_is_refused_naming_them(tmp_
     save_file(weights, other / "model.safetensors")
     with pytest.raises(ValueError, match=r"the text tower's \['encoder\.layers\.0\.mlp\..*'\] \(of 4\) are missing"):
         load_tower(other, "text")
+    (tmp_path / "config.json").write_text((folder / "config.json").read_text())
     with pytest.raises(FileNotFoundError, match=r"none of \['model\.safetensors', 'pytorch_model\.bin'\]"):
         load_tower(tmp_path, "text")
+
+
+def test_a_config_that_leaves_fields_out_is_read_as_transformers_reads_it(tmp_path, saved):
+    """Older checkpoints' config.json may omit a field whose value is the default: it means CLIP's default."""
+    from transformers import CLIPConfig
+
+    folder, _ = saved
+    config = json.loads((folder / "config.json").read_text())
+    for tower, omitted in (("vision", ("num_hidden_layers", "image_size", "hidden_act")), ("text", ("vocab_size",))):
+        for field in omitted:
+            del config[f"{tower}_config"][field]
+    (tmp_path / "config.json").write_text(json.dumps(config))
+    theirs = CLIPConfig.from_pretrained(tmp_path)
+    for tower, reference in (("vision", theirs.vision_config), ("text", theirs.text_config)):
+        shape = tower_shape(tmp_path, tower)
+        for field in ("hidden_size", "intermediate_size", "num_hidden_layers", "num_attention_heads", "hidden_act"):
+            assert getattr(shape, field) == getattr(reference, field), (tower, field)
+    assert (tower_shape(tmp_path, "vision").image_size, tower_shape(tmp_path, "text").vocab_size) == (224, 49408)

@@ -14,7 +14,7 @@ outputs on the same checkpoint.
 from __future__ import annotations
 
 import json
-from dataclasses import MISSING, dataclass, fields
+from dataclasses import dataclass, fields
 from pathlib import Path
 
 import torch
@@ -193,6 +193,26 @@ def _initialise(tower: nn.Module, shape: TowerShape) -> None:
             nn.init.normal_(module.patch_embedding.weight, std=0.02)
 
 
+# what a config.json that leaves a field out means by it: CLIP's config defaults (ViT-B/32's vision tower; the text
+# tower of every released CLIP of that width), as transformers fills them in when it reads such a file
+CONFIG_DEFAULTS = {
+    "vision": {
+        "hidden_size": 768,
+        "intermediate_size": 3072,
+        "num_hidden_layers": 12,
+        "num_attention_heads": 12,
+        "image_size": 224,
+        "patch_size": 32,
+    },
+    "text": {
+        "hidden_size": 512,
+        "intermediate_size": 2048,
+        "num_hidden_layers": 12,
+        "num_attention_heads": 8,
+        "vocab_size": 49408,
+        "max_position_embeddings": 77,
+    },
+}
 # each tower: its key prefix in a CLIPModel's weights, its entry in a CLIPModel's config.json, its module
 TOWERS = {
     "vision": ("vision_model", "vision_config", VisionTransformer),
@@ -201,16 +221,14 @@ TOWERS = {
 
 
 def tower_shape(folder: Path, tower: str) -> TowerShape:
-    """The sizes in a model folder's config.json: a CLIPModel's (both towers' configs nested) or one tower's."""
+    """The sizes in a model folder's config.json: a CLIPModel's (both towers' configs nested) or one tower's; a
+    field it leaves out has CLIP's default value."""
     path = Path(folder) / "config.json"
     try:
         config = json.loads(path.read_text())
     except (OSError, ValueError) as err:
         raise ValueError(f"CLIP config {path}: not readable JSON ({err})") from err
-    config = config.get(TOWERS[tower][1], config)
-    missing = [f.name for f in fields(TowerShape) if f.default is MISSING and f.name not in config]
-    if missing:
-        raise ValueError(f"CLIP config {path}: the {tower} tower's config lacks {missing}")
+    config = CONFIG_DEFAULTS[tower] | config.get(TOWERS[tower][1], config)
     return TowerShape(**{f.name: config[f.name] for f in fields(TowerShape) if f.name in config})
 
 
