@@ -6,13 +6,13 @@ from __future__ import annotations
 
 import json
 import shutil
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 
+from helpers.toy_env import ToyReach, write_robot
 from vkt_baselines import (
     ImageFreeConfig,
     ImageFreeModel,
@@ -28,9 +28,6 @@ from vkt_envs.evaluation import rollout
 from vkt_envs.protocols import Observation
 from vkt_heads import ExecutionConfig
 from vkt_train import TrainConfig
-
-sys.path.insert(0, str(Path(__file__).parents[1] / "envs"))
-from toy_env import ToyReach, write_robot
 
 TASKS = ("open the drawer", "press the button")
 J, S, HORIZON = 4, 20, 4

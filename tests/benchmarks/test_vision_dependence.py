@@ -7,17 +7,14 @@ from __future__ import annotations
 import importlib.util
 import json
 import re
-import sys
 from pathlib import Path
 
 import pytest
 import yaml
 
+from helpers.toy_env import register_toy, toy_params
 from vkt_envs.seeds import EVALUATION
 from vkt_pipeline.profiles import load_params
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "envs"))
-from toy_env import register_toy, toy_params
 
 ROOT = Path(__file__).resolve().parents[2]
 

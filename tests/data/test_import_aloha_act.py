@@ -12,8 +12,8 @@ import h5py
 import numpy as np
 import pytest
 import torch
-from aloha_act_files import HEIGHT, STEPS, WIDTH, physics_qpos, write_act_episodes, write_real_robot_episode
 
+from helpers.aloha_act_files import HEIGHT, STEPS, WIDTH, physics_qpos, write_act_episodes, write_real_robot_episode
 from vkt_chain import Camera, ChainAgreement, chain_agreement, load_robot_spec, render_chain
 from vkt_data.importers import SourceFormatError, import_aloha_act
 from vkt_data.store import EpisodeStore

@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from calvin_files import BASE, FIRST, SIZE, WINDOWS, calvin_camera, write_calvin_split
 
+from helpers.calvin_files import BASE, FIRST, SIZE, WINDOWS, calvin_camera, write_calvin_split
 from vkt_chain import ChainAgreement, chain_agreement, load_robot_spec, project_points
 from vkt_data.episode import Segment
 from vkt_data.importers import CalvinConfig, CalvinStaticCamera, SourceFormatError, import_calvin, import_dataset

@@ -8,8 +8,8 @@ import json
 import numpy as np
 import pytest
 import torch
-from keypoint_files import EDGES, HEIGHT, NAMES, WIDTH, write_video, write_videos
 
+from helpers.keypoint_files import EDGES, HEIGHT, NAMES, WIDTH, write_video, write_videos
 from vkt_chain import KeypointChain
 from vkt_data.importers import IMPORTERS, SourceFormatError, import_dataset, import_keypoints
 from vkt_data.store import EpisodeStore

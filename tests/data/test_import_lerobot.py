@@ -14,8 +14,8 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 import torch
-from lerobot_v3 import EDGES, FRAMES, KEY, SIZE, frame_image, robot_options, write_lerobot_dataset
 
+from helpers.lerobot_v3 import EDGES, FRAMES, KEY, SIZE, frame_image, robot_options, write_lerobot_dataset
 from vkt_chain import KeypointChain, load_robot_spec, render_chain
 from vkt_data.episode import Segment
 from vkt_data.importers import LeRobotKeypoints, SourceFormatError, import_dataset, import_lerobot

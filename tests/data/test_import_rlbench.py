@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 import torch
 from PIL import Image
-from rlbench_files import CAMERAS, SIZE, STEPS, WORLD_FROM_BASE, write_demo, write_rlbench_dataset
 
+from helpers.rlbench_files import CAMERAS, SIZE, STEPS, WORLD_FROM_BASE, write_demo, write_rlbench_dataset
 from vkt_chain import load_robot_spec
 from vkt_data.importers import RLBenchConfig, SourceFormatError, import_rlbench
 from vkt_data.store import EpisodeStore

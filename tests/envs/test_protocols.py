@@ -9,8 +9,8 @@ import imageio.v2 as imageio
 import numpy as np
 import pytest
 import torch
-from toy_env import SIZE, GoalExpert, MakeToy, StandStill, ToyReach, overhead, write_robot
 
+from helpers.toy_env import SIZE, GoalExpert, MakeToy, StandStill, ToyReach, overhead, write_robot
 from vkt_chain import load_robot_spec, render_chain
 from vkt_core.records import write_record
 from vkt_envs.evaluation import evaluate_tasks, rollout, run_in_workers, shared_workers

@@ -9,8 +9,8 @@ import sys
 import types
 
 import pytest
-from toy_env import GoalExpert, MakeToy, StandStill, ToyOptions, write_robot
 
+from helpers.toy_env import GoalExpert, MakeToy, StandStill, ToyOptions, write_robot
 from vkt_envs import registry
 from vkt_envs.evaluation import evaluate_tasks, run_in_workers
 from vkt_envs.protocols import ChainForecaster, Policy

@@ -11,13 +11,13 @@ always sending the mean action would miss by (about 0.26 rad here).
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 
+from helpers.toy_env import StepExpert, ToyReach, write_robot
 from vkt_chain import load_robot_spec
 from vkt_data import ActionNormalisation, ChainSamples, EpisodeStore, InstructionTokens, SampleConfig, write_episode
 from vkt_envs.evaluation import rollout
@@ -27,9 +27,6 @@ from vkt_heads.policy import ActionExecution
 from vkt_model import preset
 from vkt_train import TrainConfig
 from vkt_train.pretraining import pretrain
-
-sys.path.insert(0, str(Path(__file__).parents[1] / "envs"))
-from toy_env import StepExpert, ToyReach, write_robot
 
 SEED, TASK, HORIZON = 3, "reach", 4
 EXECUTIONS = {"chunks of 3": ExecutionConfig(execute=3), "ensembled": ExecutionConfig(ensemble=True)}

@@ -2,14 +2,12 @@
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 import torch
 from torch.utils.data import Dataset
 
+from helpers.toy_env import ToyReach, write_robot
 from vkt_data import (
     ActionNormalisation,
     ChainSamples,
@@ -24,9 +22,6 @@ from vkt_heads import DeployedPolicy, DeployedVKT, ExecutionConfig, episode_frac
 from vkt_heads.fitting import head_loss
 from vkt_model import ConvActionHead, VisualKinematicsTransformer, preset
 from vkt_train import TrainConfig, train
-
-sys.path.insert(0, str(Path(__file__).parents[1] / "envs"))
-from toy_env import ToyReach, write_robot
 
 
 @pytest.fixture(scope="module")

@@ -69,8 +69,7 @@ def test_training_loss_under_bf16_autocast_matches_float32(batch_factory):
 
 
 def test_epipolar_consistency_under_bf16_autocast_matches_float32():
-    from test_consistency import project, two_views
-
+    from helpers.views import project, two_views
     from vkt_model import epipolar_consistency
 
     size = 64

@@ -17,6 +17,7 @@ from pathlib import Path
 import pytest
 import yaml
 
+from helpers.toy_env import GoalExpert, register_toy, toy_params
 from vkt_core.records import write_record
 from vkt_envs.evaluation import EpisodeResult, evaluate_tasks
 from vkt_pipeline.cli import main
@@ -24,9 +25,6 @@ from vkt_pipeline.params import Params, ParamsError
 from vkt_pipeline.profiles import load_params
 from vkt_pipeline.stages.aggregate import aggregate
 from vkt_pipeline.workspace import eval_record
-
-sys.path.insert(0, str(Path(__file__).parents[1] / "envs"))
-from toy_env import GoalExpert, register_toy, toy_params
 
 ROOT = Path(__file__).resolve().parents[2]
 DEFAULT = yaml.safe_load((ROOT / "params.yaml").read_text())

@@ -5,20 +5,17 @@ from __future__ import annotations
 
 import json
 import re
-import sys
 from pathlib import Path
 
 import imageio.v2 as imageio
 import pytest
 
+from helpers.toy_env import register_toy, toy_params
 from vkt_envs.seeds import EVALUATION
 from vkt_pipeline.cli import main
 from vkt_pipeline.control import control_params, load_control, run_control, summary_lines
 from vkt_pipeline.params import ParamsError
 from vkt_pipeline.profiles import load_params
-
-sys.path.insert(0, str(Path(__file__).parents[1] / "envs"))
-from toy_env import register_toy, toy_params
 
 ROOT = Path(__file__).parents[2]
 

@@ -11,15 +11,14 @@ from pathlib import Path
 
 import pytest
 
-sys.path.insert(0, str(Path(__file__).parents[1] / "envs"))
-from toy_env import toy_params
+from helpers.toy_env import toy_params
 
-ENVS = Path(__file__).parents[1] / "envs"
+TESTS = Path(__file__).parents[1]  # where the child finds the helpers package
 CHILD = """
 import json, resource, sys
 from pathlib import Path
 sys.path.insert(0, sys.argv[1])
-from toy_env import register_toy
+from helpers.toy_env import register_toy
 from vkt_pipeline.cli import main
 register_toy(type("Patch", (), {"setitem": staticmethod(dict.__setitem__)})(), Path("robot"))
 *before, (limited, limit) = json.loads(sys.argv[2])
@@ -32,7 +31,7 @@ main(limited)
 
 def _vkt(folder: Path, *commands) -> subprocess.CompletedProcess:
     """The commands in a process of their own with the toy environment, the last under a file size limit."""
-    argv = [sys.executable, "-c", CHILD, str(ENVS), json.dumps(commands)]
+    argv = [sys.executable, "-c", CHILD, str(TESTS), json.dumps(commands)]
     return subprocess.run(argv, cwd=folder, capture_output=True, text=True, timeout=600)
 
 

@@ -5,11 +5,11 @@ from __future__ import annotations
 
 import json
 import pickle
-import sys
 from pathlib import Path
 
 import pytest
 
+from helpers.toy_env import GoalExpert, register_toy, toy_params
 from vkt_data.store import write_episode
 from vkt_envs.recording import record_tasks
 from vkt_envs.seeds import VALIDATION
@@ -19,9 +19,6 @@ from vkt_pipeline.stages.aggregate import aggregate
 from vkt_pipeline.stages.evaluate import evaluate, evaluate_adhoc
 from vkt_pipeline.stages.image_free import image_free
 from vkt_pipeline.tables import Results
-
-sys.path.insert(0, str(Path(__file__).parents[1] / "envs"))
-from toy_env import GoalExpert, register_toy, toy_params
 
 
 @pytest.fixture

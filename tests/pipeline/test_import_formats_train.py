@@ -7,23 +7,19 @@ from __future__ import annotations
 
 import copy
 import json
-import sys
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from helpers.lerobot_v3 import plain_options, write_lerobot_dataset
+from helpers.workspace import smoke
 from vkt_data.importers import IMPORTERS
 from vkt_pipeline.params import Params
 from vkt_pipeline.stages import imports as stage
 from vkt_pipeline.stages.pretrain import pretrain
 from vkt_train import latest_checkpoint
-
-sys.path.insert(0, str(Path(__file__).parents[1] / "data"))
-from lerobot_v3 import write_lerobot_dataset
-from test_import_stage import plain_options
-from test_kill_and_resume import smoke
 
 STEPS = 2
 NAME = "real"
@@ -35,7 +31,7 @@ def lerobot(source: Path) -> tuple[Path, dict]:
 
 
 def calvin(source: Path) -> tuple[Path, dict]:
-    from calvin_files import BASE, write_calvin_split
+    from helpers.calvin_files import BASE, write_calvin_split
 
     write_calvin_split(source / "training")
     config = {"camera": {"tiny_renderer": True}, "base_position": BASE.tolist()}  # our renders come from TinyRenderer
@@ -43,14 +39,14 @@ def calvin(source: Path) -> tuple[Path, dict]:
 
 
 def rlbench(source: Path) -> tuple[Path, dict]:
-    from rlbench_files import write_rlbench_dataset
+    from helpers.rlbench_files import write_rlbench_dataset
 
     write_rlbench_dataset(source)
     return source, {}
 
 
 def aloha_act(source: Path) -> tuple[Path, dict]:
-    from aloha_act_files import write_act_episodes
+    from helpers.aloha_act_files import write_act_episodes
 
     folder = source / "sim_transfer_cube_scripted"
     folder.mkdir(parents=True)
@@ -59,7 +55,7 @@ def aloha_act(source: Path) -> tuple[Path, dict]:
 
 
 def keypoints(source: Path) -> tuple[Path, dict]:
-    from keypoint_files import write_videos
+    from helpers.keypoint_files import write_videos
 
     write_videos(source, actions=None)
     return source, {}

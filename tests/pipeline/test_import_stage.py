@@ -18,25 +18,16 @@ import numpy as np
 import pytest
 import yaml
 
+from helpers.lerobot_v3 import KEY, plain_options, write_lerobot_dataset
+from helpers.workspace import run, smoke, workspace
 from vkt_data.importers import write_annotation
 from vkt_data.store import EpisodeStore
 from vkt_pipeline.cli import main
 from vkt_pipeline.params import Params, ParamsError
 from vkt_pipeline.stages import imports as stage
 
-sys.path.insert(0, str(Path(__file__).parents[1] / "data"))
-from lerobot_v3 import KEY, SIZE, front_camera, robot_options, write_lerobot_dataset
-from test_kill_and_resume import run, smoke, workspace
-
 NAME = "panda"
 STORE = Path("data/imported") / NAME
-
-
-def plain_options() -> dict:
-    """robot_options() as YAML writes them: the camera by its fields."""
-    camera = front_camera()
-    fields = {"intrinsics": camera.intrinsics.tolist(), "world_to_camera": camera.world_to_camera.tolist()}
-    return {**robot_options(), "cameras": {KEY: {**fields, "width": SIZE, "height": SIZE}}}
 
 
 def with_import(raw: dict, source: Path, **changes) -> dict:

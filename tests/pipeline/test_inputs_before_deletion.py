@@ -5,13 +5,13 @@ from __future__ import annotations
 
 import json
 import logging
-import sys
 from pathlib import Path
 
 import pytest
 import torch
 from safetensors.torch import load_file, save_file
 
+from helpers.toy_env import GoalExpert, register_toy, toy_params
 from vkt_data.store import write_episode
 from vkt_envs.recording import record_tasks
 from vkt_pipeline.cli import main
@@ -20,9 +20,6 @@ from vkt_pipeline.stages.fit_head import fit_head
 from vkt_pipeline.stages.pretrain import pretrain
 from vkt_pipeline.workspace import policy_dir, pretrain_dir
 from vkt_train import latest_checkpoint
-
-sys.path.insert(0, str(Path(__file__).parents[1] / "envs"))
-from toy_env import GoalExpert, register_toy, toy_params
 
 
 def test_fit_head_fresh_on_a_backbone_with_non_finite_weights_deletes_nothing(tmp_path, monkeypatch, caplog):

@@ -7,18 +7,14 @@ from __future__ import annotations
 import json
 import logging
 import re
-import sys
-from pathlib import Path
 
 import pytest
 
+from helpers.toy_env import register_toy, toy_params
 from vkt_pipeline.cli import main
 from vkt_pipeline.policies import backbone_checkpoint
 from vkt_pipeline.profiles import load_params
 from vkt_pipeline.stages.evaluate import evaluate_adhoc
-
-sys.path.insert(0, str(Path(__file__).parents[1] / "envs"))
-from toy_env import register_toy, toy_params
 
 
 @pytest.fixture

@@ -17,12 +17,10 @@ from pathlib import Path
 
 import pytest
 
+from helpers.toy_env import GoalExpert, register_toy, toy_params
 from vkt_data.store import write_episode
 from vkt_envs.recording import record_tasks
 from vkt_pipeline.cli import main
-
-sys.path.insert(0, str(Path(__file__).parents[1] / "envs"))
-from toy_env import GoalExpert, register_toy, toy_params
 
 ROOT = Path(__file__).resolve().parents[2]
 TOY_COMMAND = Path(__file__).with_name("toy_command.py")

@@ -5,12 +5,12 @@ from __future__ import annotations
 
 import json
 import shutil
-import sys
 from pathlib import Path
 
 import torch
 from safetensors.torch import load_file
 
+from helpers.toy_env import GoalExpert, register_toy, toy_params
 from vkt_data.store import write_episode
 from vkt_envs.recording import record_tasks
 from vkt_envs.seeds import VALIDATION
@@ -19,9 +19,6 @@ from vkt_pipeline.stages.fit_head import fit_head
 from vkt_pipeline.stages.pretrain import pretrain
 from vkt_pipeline.workspace import policy_dir
 from vkt_train import latest_checkpoint
-
-sys.path.insert(0, str(Path(__file__).parents[1] / "envs"))
-from toy_env import GoalExpert, register_toy, toy_params
 
 
 def test_a_head_fit_is_the_same_whatever_ran_before_it_and_another_seed_fits_another(tmp_path, monkeypatch):

@@ -8,8 +8,8 @@ import json
 
 import pytest
 import torch
-from test_trainer import CONFIG, Regression, collate, mse, network  # the trainer tests' toy regression
 
+from helpers.regression import CONFIG, Regression, collate, mse, network  # the trainer tests' toy regression
 from vkt_train import ResumeMismatch, latest_checkpoint, train
 from vkt_train.distributed import NoCudaDevice, resolve_device
 

@@ -12,8 +12,8 @@ from dataclasses import replace
 import pytest
 import torch
 from safetensors.torch import save_file
-from test_trainer import Regression, collate, mse  # the trainer tests' toy regression
 
+from helpers.regression import Regression, collate, mse  # the trainer tests' toy regression
 from vkt_train import TrainConfig, latest_checkpoint, train
 from vkt_train.checkpoint import save_checkpoint
 

@@ -148,3 +148,10 @@ def robot_options():
             "panda_finger_joint2": 7,
         },
     }
+
+
+def plain_options() -> dict:
+    """robot_options() as YAML writes them: the camera by its fields."""
+    camera = front_camera()
+    fields = {"intrinsics": camera.intrinsics.tolist(), "world_to_camera": camera.world_to_camera.tolist()}
+    return {**robot_options(), "cameras": {KEY: {**fields, "width": SIZE, "height": SIZE}}}
