@@ -54,7 +54,7 @@ def main() -> None:
             args.workers,
             description=f"{args.env}/{task}",
         )
-        results = record["episodes"]
+        results = record.episodes
         steps = [r["steps"] for r in results if r["success"]]
         successes = sum(r["success"] for r in results)
         rates.append(successes / len(results))

@@ -169,11 +169,11 @@ def measure(params: Params, env: str, folder: Path, label: str) -> dict:
         "episodes": settings.eval_episodes,
         "evaluation_seeds": [settings.eval_start_seed, settings.eval_start_seed + settings.eval_episodes - 1],
         "max_steps": settings.eval_max_steps,
-        "metric": results["expert"]["metric"],
-        **{name: results[name]["value"] for name in results},
-        "per_task": {name: results[name].get("per_task", {}) for name in results},
+        "metric": results["expert"].metric,
+        **{name: results[name].value for name in results},
+        "per_task": {name: dict(results[name].per_task) for name in results},
         "minutes": minutes,
-        "results": results,
+        "results": {name: result.to_json() for name, result in results.items()},
     }
     if record["metric"] == "success_rate":
         record["needs_vision"] = needs_vision(record["image_free"], record["expert"])

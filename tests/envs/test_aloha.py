@@ -90,11 +90,11 @@ def test_without_termination_the_left_arm_ends_up_holding_the_cube():
 def test_evaluator_with_the_expert_reproduces_its_success(demonstrations):
     make = functools.partial(make_env, **SMALL)
     record = evaluate_tasks(make, make_expert, ["transfer_cube"], len(SEEDS), SEEDS[0], workers=2)
-    results = record["episodes"]
+    results = record.episodes
     assert [(r["seed"], r["success"], r["steps"]) for r in results] == [
         (e.metadata["seed"], e.metadata["success"], e.length) for e in demonstrations
     ]
-    assert all(r["max_reward"] == 4 for r in results) and record["value"] == 1.0
+    assert all(r["max_reward"] == 4 for r in results) and record.value == 1.0
 
 
 def assert_chain_on_robot(env, observation) -> None:

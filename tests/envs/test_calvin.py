@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 import pytest
 
@@ -12,7 +10,7 @@ from vkt_chain import load_robot_spec
 from vkt_envs.calvin import CalvinConfig, evaluate_protocol, layout, make_env, make_expert
 from vkt_envs.calvin.planner import plan
 from vkt_envs.calvin.play import record_play
-from vkt_envs.calvin.sequence_eval import SequenceResult, evaluate_sequences, summarize, write_sequence_record
+from vkt_envs.calvin.sequence_eval import SequenceResult, evaluate_sequences, summarize
 from vkt_envs.calvin.sequences import EvaluationSequence, check_sequence, sample_sequences
 from vkt_envs.calvin.symbolic import feasible_start, from_initial, infeasible
 from vkt_envs.calvin.tasks import TASK_NAMES, TASKS
@@ -140,8 +138,6 @@ def test_summary_follows_calvins_definitions(tmp_path):
     assert summary["average_length"] == pytest.approx(sum(summary["success_rates"])) == pytest.approx(7 / 3)
     assert summary["per_task"]["open_drawer"] == {"successes": 2, "attempts": 3, "rate": 2 / 3}
     assert summary["per_task"]["lift_red_block_table"]["rate"] == 0.5
-    record = write_sequence_record(tmp_path / "sequences.json", results, policy="test")
-    assert json.loads((tmp_path / "sequences.json").read_text()) == record and record["results"][2]["seed"] == 3
 
 
 # --- in the simulator ----------------------------------------------------------------------------------------

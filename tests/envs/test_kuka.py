@@ -158,8 +158,8 @@ def test_protocol_runs_the_configured_pairs_under_the_step_limit():
     record = evaluate_protocol(lambda: env, StandStill, pairs, 6, EVALUATION.start, workers=1, max_steps=3)
     assert [task for _, task in env.resets] == trial_tasks(6, pairs) and set(trial_tasks(6, pairs)) == set(pairs)
     assert [seed for seed, _ in env.resets] == list(range(EVALUATION.start, EVALUATION.start + 6))  # a layout each
-    assert [e["steps"] for e in record["episodes"]] == [3] * 6  # the step limit, not the environment's one
-    assert record["overall"] == "0/6" and record["per_object"] == {"cup": "0/2", "orange": "0/2", "ball": "0/2"}
+    assert [e["steps"] for e in record.episodes] == [3] * 6  # the step limit, not the environment's one
+    assert record.value == 0.0 and record.groups == {"cup": (0, 2), "orange": (0, 2), "ball": (0, 2)}
     evaluate_protocol(lambda: env, StandStill, [], 65, EVALUATION.start, workers=1)  # no pairs: the paper's
     assert [task for _, task in env.resets[6:]] == trial_tasks()
 
@@ -251,9 +251,9 @@ def test_trial_evaluator_counts_per_object():
     results = evaluate_trials(make_env, make_expert, trials=3, start_seed=50, workers=1)
     assert [r.seed for r in results] == [50, 51, 52] and [r.task for r in results] == trial_tasks(3)
     summary = summarize_trials(results)
-    assert summary["overall"] == "3/3" and summary["per_object"] == {"crackers box": "1/1", "cup": "1/1", "ball": "1/1"}
-    wrong = evaluate_trials(make_env, PickTheWrongThing, trials=2, start_seed=50, workers=1)
-    assert summarize_trials(wrong)["overall"] == "0/2"
+    assert summary.value == 1.0 and summary.groups == {"crackers box": (1, 1), "cup": (1, 1), "ball": (1, 1)}
+    wrong = summarize_trials(evaluate_trials(make_env, PickTheWrongThing, trials=2, start_seed=50, workers=1))
+    assert wrong.value == 0.0 and sum(n for _, n in wrong.groups.values()) == 2
 
 
 @pytest.mark.sim

@@ -138,7 +138,7 @@ def test_experts_succeed_on_fixed_seeds(env):
 
 def test_evaluator_with_the_expert_reproduces_its_success(env):
     make = functools.partial(make_env, **SMALL)
-    results = evaluate_tasks(make, make_expert, ["button-press"], episodes=2, start_seed=0, workers=1)["episodes"]
+    results = evaluate_tasks(make, make_expert, ["button-press"], episodes=2, start_seed=0, workers=1).episodes
     direct = [record(env, make_expert, 1, seed, "button-press", keep_failures=True, n_points=4) for seed in (0, 1)]
     direct = [next(episodes) for episodes in direct]
     assert [(r["seed"], r["success"], r["steps"], r["task"]) for r in results] == [

@@ -12,6 +12,7 @@ import torch
 
 from helpers.toy_env import SIZE, GoalExpert, MakeToy, StandStill, ToyReach, overhead, write_robot
 from vkt_chain import load_robot_spec, render_chain
+from vkt_core.evaluation import EvaluationRecord
 from vkt_core.records import write_record
 from vkt_envs.evaluation import evaluate_tasks, rollout, run_in_workers, shared_workers
 from vkt_envs.recording import record
@@ -49,18 +50,18 @@ def test_failed_rollouts_are_skipped_or_reported(spec):
 
 def test_evaluator_in_worker_processes_reproduces_the_expert(spec, tmp_path):
     parallel = evaluate_tasks(MakeToy(spec), GoalExpert, ["reach"], episodes=4, start_seed=10, workers=2)
-    results = parallel["episodes"]
+    results = parallel.episodes
     assert [r["seed"] for r in results] == [10, 11, 12, 13] and all(r["success"] for r in results)
-    assert all(0 < r["steps"] < ToyReach.max_steps for r in results) and parallel["value"] == 1.0
+    assert all(0 < r["steps"] < ToyReach.max_steps for r in results) and parallel.value == 1.0
     serial = evaluate_tasks(MakeToy(spec), GoalExpert, ["reach"], episodes=4, start_seed=10, workers=1)
-    assert [(r["seed"], r["steps"]) for r in serial["episodes"]] == [(r["seed"], r["steps"]) for r in results]
+    assert [(r["seed"], r["steps"]) for r in serial.episodes] == [(r["seed"], r["steps"]) for r in results]
     env = ToyReach(spec)
     filmed = rollout(env, GoalExpert(env), 11, "reach", ToyReach.max_steps, tmp_path / "video" / "reach_11.mp4")
     assert filmed.steps == results[1]["steps"] and len(imageio.mimread(filmed.video)) == filmed.steps
     still = evaluate_tasks(MakeToy(spec), lambda env: StandStill(), ["reach"], episodes=2, start_seed=0, workers=1)
-    assert still["value"] == 0.0 and all(r["steps"] == ToyReach.max_steps for r in still["episodes"])
-    write_record(tmp_path / "run.json", parallel)
-    assert json.loads((tmp_path / "run.json").read_text()) == parallel
+    assert still.value == 0.0 and all(r["steps"] == ToyReach.max_steps for r in still.episodes)
+    write_record(tmp_path / "run.json", parallel.to_json())
+    assert EvaluationRecord.from_json(json.loads((tmp_path / "run.json").read_text())) == parallel
 
 
 def _threads(env, policy, _):
@@ -143,5 +144,5 @@ def test_evaluate_tasks_reports_each_task_and_their_mean(spec):
     from vkt_envs.evaluation import evaluate_tasks
 
     record_ = evaluate_tasks(MakeToy(spec), GoalExpert, ["reach", "fold"], episodes=2, start_seed=5, workers=1)
-    assert record_["metric"] == "success_rate" and record_["per_task"] == {"reach": 1.0, "fold": 1.0}
-    assert [e["seed"] for e in record_["episodes"]] == [5, 6, 5, 6] and record_["value"] == 1.0
+    assert record_.metric == "success_rate" and record_.per_task == {"reach": 1.0, "fold": 1.0}
+    assert [e["seed"] for e in record_.episodes] == [5, 6, 5, 6] and record_.value == 1.0

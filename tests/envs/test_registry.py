@@ -71,7 +71,7 @@ def test_env_factory_builds_through_the_registry_and_pickles(toy):
     env = EnvFactory("toy")()
     assert env.name == "toy" and registry.make_expert("toy", env).__class__ is GoalExpert
     record = environment("toy").protocol(EnvFactory("toy"), GoalExpert, ["reach"], 2, 7, workers=1)
-    assert record["metric"] == "success_rate" and [e["seed"] for e in record["episodes"]] == [7, 8]
+    assert record.metric == "success_rate" and [e["seed"] for e in record.episodes] == [7, 8]
 
 
 def test_unknown_names_and_modules_without_an_entry_are_refused(toy, monkeypatch):

@@ -25,6 +25,7 @@ import pytest
 import yaml
 
 from helpers.workspace import environment, run, smoke, workspace
+from vkt_core.evaluation import EvaluationRecord
 
 KUKA = "data/kuka"
 BCT = "runs/pretrain/bct_specialized_kuka"
@@ -318,7 +319,7 @@ def test_evaluate_keeps_only_the_runs_of_the_same_settings(tmp_path, monkeypatch
         if len(runs) in fail_at:
             raise KeyboardInterrupt  # as a kill would stop it
         runs.append(start_seed)
-        return {"metric": "success_rate", "value": 0.5, "execute": params.execution.execute, "episodes": []}
+        return EvaluationRecord("success_rate", 0.5, details={"execute": params.execution.execute})
 
     monkeypatch.setattr(stage, "run_protocol", protocol)
     monkeypatch.setattr(stage, "held_out_errors", lambda params, folder, env: {"episodes": []})  # no real policy
@@ -352,7 +353,7 @@ def test_evaluate_keeps_only_the_runs_of_the_same_settings(tmp_path, monkeypatch
     params = changed
     assert evaluate(restart_if_changed=True) == 3
     assert "again from the start: its runs were made with other settings (execution.execute: 4 -> 2)" in caplog.text
-    assert json.loads((records / "run_0.json").read_text())["execute"] == 2
+    assert json.loads((records / "run_0.json").read_text())["details"]["execute"] == 2
 
     (policy / "policy.json").write_text('{"method": "vkt", "refitted": true}')
     assert evaluate(restart_if_changed=True) == 3

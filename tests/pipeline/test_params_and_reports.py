@@ -287,16 +287,23 @@ def test_a_run_trained_from_another_seed_is_a_replicate_of_its_cell():
 
 
 def test_calvin_and_kuka_records_become_rows():
-    calvin = {"run": 0, "metric": "average_length", "value": 1.5, "success_rates": [0.8, 0.5, 0.2, 0.0, 0.0],
-              "per_task": {"open_drawer": 0.9}}  # fmt: skip
+    calvin = {"run": 0, "metric": "average_length", "value": 1.5, "success_at_length": [0.8, 0.5, 0.2, 0.0, 0.0],
+              "per_task": {"open_drawer": 0.9}, "episodes": []}  # fmt: skip
     rows = record_rows(calvin, {"policy": "p"})
     assert [(r["metric"], r["task"], r["value"]) for r in rows] == [
         ("average_length", "", 1.5), ("success_rate", "open_drawer", 0.9), ("success_step_1", "", 0.8),
         ("success_step_2", "", 0.5), ("success_step_3", "", 0.2), ("success_step_4", "", 0.0),
         ("success_step_5", "", 0.0),
     ]  # fmt: skip
-    kuka = record_rows({"run": 0, "metric": "success_rate", "value": 0.5, "per_object": {"cup": "3/4"}}, {})
+    groups = {"cup": {"successes": 3, "trials": 4}}
+    kuka = record_rows({"run": 0, "metric": "success_rate", "value": 0.5, "groups": groups, "episodes": []}, {})
     assert kuka[-1] == {"run": 0, "metric": "success_rate", "task": "cup", "value": 0.75}
+
+    with pytest.raises(ValueError, match=r"groups\.cup: expected 0 <= successes <= trials, got 5 of 4"):
+        record_rows({"run": 0, "metric": "success_rate", "value": 0.5, "episodes": [],
+                     "groups": {"cup": {"successes": 5, "trials": 4}}}, {})  # fmt: skip
+    with pytest.raises(ValueError, match=r"episodes: missing; an evaluation record has 'episodes'"):
+        record_rows({"run": 0, "metric": "success_rate", "value": 0.5}, {})
 
 
 def write_pretrain_record(run: str, step: int, **model) -> None:
@@ -320,7 +327,7 @@ def test_the_loss_column_says_what_each_backbone_trained_with(tmp_path, monkeypa
     for name in [*params.policies, *params.image_free_policies]:
         runs = params.eval_runs(name)
         for run, seed in enumerate(s for s in params.replicates(name) for _ in range(runs)):  # as evaluate numbers
-            record = {"run": run, "train_seed": seed, "metric": "success_rate", "value": 0.5}
+            record = {"run": run, "train_seed": seed, "metric": "success_rate", "value": 0.5, "episodes": []}
             eval_record(name, run).parent.mkdir(parents=True, exist_ok=True)
             eval_record(name, run).write_text(json.dumps(record))
         replicates = [{"train_seed": seed, "episodes": []} for seed in params.replicates(name)]

@@ -6,11 +6,13 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 
 import pytest
 
+from vkt_core.evaluation import EvaluationRecord
+from vkt_core.records import read_record, write_record
 from vkt_data import ActionNormalisation
-from vkt_envs.calvin.sequence_eval import SequenceResult, write_sequence_record
 from vkt_pipeline.policies import write_policy
 
 
@@ -24,13 +26,14 @@ def test_action_normalisation_with_a_nan_std_is_refused_and_the_saved_one_kept(t
     assert ActionNormalisation.load(tmp_path).std == ((1.0, 2.0),)
 
 
-def test_a_calvin_sequence_record_with_a_nan_field_is_refused(tmp_path):
-    result = SequenceResult(index=0, seed=7, tasks=("open_drawer", "push_blue_block"), successes=(True, False),
-                            steps=(40, 120))  # fmt: skip
-    record = write_sequence_record(tmp_path / "run_0.json", [result], policy="p")
-    assert record["average_length"] == 1.0 and json.loads((tmp_path / "run_0.json").read_text()) == record
+def test_an_evaluation_record_reads_back_as_written_and_one_with_a_nan_is_refused(tmp_path):
+    lengths, episodes = (1.0, 0.0, 0.0, 0.0, 0.0), ({"seed": 7, "length": 1},)
+    per_task = {"open_drawer": 1.0, "push_blue_block": 0.0}
+    record = EvaluationRecord("average_length", 1.0, per_task, success_at_length=lengths, episodes=episodes)
+    write_record(tmp_path / "run_0.json", {"policy": "p", "run": 0, **record.to_json()})
+    assert EvaluationRecord.from_json(read_record(tmp_path / "run_0.json")) == record
     with pytest.raises(ValueError, match=r"run_1\.json: value is nan, not a finite number"):
-        write_sequence_record(tmp_path / "run_1.json", [result], value=math.nan)
+        write_record(tmp_path / "run_1.json", replace(record, value=math.nan).to_json())
     assert not (tmp_path / "run_1.json").exists()
 
 

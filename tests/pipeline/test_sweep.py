@@ -233,7 +233,8 @@ def small_profile(root: Path, policies: int = 3) -> int:
         for run in range(params.environments[policy.env].eval_runs):
             path = root / "results" / "eval" / name / f"run_{run}.json"
             path.parent.mkdir(parents=True, exist_ok=True)
-            path.write_text(json.dumps({"run": run, "metric": "success_rate", "value": 0.5, "per_task": {"a": 0.5}}))
+            record = {"run": run, "metric": "success_rate", "value": 0.5, "per_task": {"a": 0.5}, "episodes": []}
+            path.write_text(json.dumps(record))
             rows += 2
         held_out = {"policy": name, "env": policy.env, "replicates": [{"train_seed": params.seed, "episodes": []}]}
         (root / "results" / "eval" / name / "held_out.json").write_text(json.dumps(held_out))  # no rows of its own

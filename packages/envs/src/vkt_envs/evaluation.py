@@ -28,6 +28,7 @@ from tqdm import tqdm
 
 from vkt_chain import draw_point_sets
 from vkt_core.atomic_files import atomic_path
+from vkt_core.evaluation import SUCCESS_RATE, EvaluationRecord
 from vkt_data.cpus import usable_cpus
 from vkt_envs.protocols import ChainForecaster, Env, Policy
 
@@ -273,7 +274,7 @@ def evaluate_tasks(
     workers: int | None = None,
     max_steps: int | None = None,
     description: str = "evaluate",
-) -> dict:
+) -> EvaluationRecord:
     """The RLBench-style protocol (also ALOHA's, with one task): `episodes` seeded episodes of every task;
     the success rate of each task and their mean."""
     check_limits(episodes, max_steps, workers)
@@ -282,9 +283,5 @@ def evaluate_tasks(
     jobs = [(start_seed + i, task, max_steps, None) for task in tasks for i in range(episodes)]
     results = run_in_workers(make_env, make_policy, rollout_job, jobs, workers, description)
     per_task = {t: float(np.mean([r.success for r in results if r.task == t])) for t in tasks}
-    return {
-        "metric": "success_rate",
-        "value": float(np.mean(list(per_task.values()))),
-        "per_task": per_task,
-        "episodes": [asdict(r) for r in results],
-    }
+    mean = float(np.mean(list(per_task.values())))
+    return EvaluationRecord(SUCCESS_RATE, mean, per_task, episodes=tuple(asdict(r) for r in results))

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from types import ModuleType
 from typing import TYPE_CHECKING, Any, Protocol
 
+from vkt_core.evaluation import EvaluationRecord
 from vkt_core.names import did_you_mean
 from vkt_envs.protocols import Env, ExpertFactory, Policy
 
@@ -33,8 +34,8 @@ ENVIRONMENTS = {
 
 class EvaluateProtocol(Protocol):
     """An evaluation protocol: `episodes` seeded from `start_seed` over `tasks`, in `workers` processes that each
-    build an environment with `make_env()` and a policy with `make_policy(env)`; a JSON-ready record with at
-    least "metric", "value" (the headline number) and "episodes"."""
+    build an environment with `make_env()` and a policy with `make_policy(env)`; what they measured, as the one
+    record every protocol returns (`vkt_core.evaluation.EvaluationRecord`)."""
 
     def __call__(
         self,
@@ -45,7 +46,7 @@ class EvaluateProtocol(Protocol):
         start_seed: int,
         workers: int | None = None,
         max_steps: int | None = None,
-    ) -> dict: ...
+    ) -> EvaluationRecord: ...
 
 
 class RecordDataset(Protocol):

@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from vkt_core.evaluation import EvaluationRecord
 from vkt_core.records import read_record, write_record
 from vkt_pipeline.params import Params, ParamsError
 from vkt_pipeline.profiles import load_params
@@ -182,7 +183,7 @@ def run_control(
         start = settings.eval_start_seed
         tasks = [control.task]
 
-        def protocol(make_policy) -> dict:
+        def protocol(make_policy) -> EvaluationRecord:
             run = entry.protocol if control.protocol == "environment" else evaluate_tasks
             make_env = EnvFactory(settings.env, settings.options)
             return run(make_env, make_policy, tasks, control.episodes, start, settings.eval_workers, control.max_steps)
@@ -195,8 +196,8 @@ def run_control(
         minutes["evaluate"] = (time.perf_counter() - started) / 60
         fit = {m: training_l1(params, env, policy_dir(policies[m])) for m in METHODS}
         held_out = {m: held_out_l1(params, env, policy_dir(name)) for m, name in policies.items()}
-        best = max(METHODS, key=lambda m: results[m]["value"])
-        wins = [e["seed"] for e in results[best]["episodes"] if e["success"]]
+        best = max(METHODS, key=lambda m: results[m].value)
+        wins = [e["seed"] for e in results[best].episodes if e["success"]]
         filmed = wins[0] if wins else start  # a success where there is one, so a reader sees the policy work
         strip = film(params, env, policy_dir(policies[best]), control, filmed, Path(f"control_{env}.png"))
     record = {
@@ -204,15 +205,15 @@ def run_control(
         "control": asdict(control),
         "demonstrations": demos,
         "evaluation_seeds": [start, start + control.episodes - 1],
-        "metric": results["vkt"]["metric"],
-        **{f"success_{m}": results[m]["value"] for m in results},
+        "metric": results["vkt"].metric,
+        **{f"success_{m}": results[m].value for m in results},
         **{f"train_l1_{m}": fit[m] for m in METHODS},
         **{f"held_out_l1_{m}": held_out[m] for m in policies},
         "best_learned": best,
-        "target_met": results[best]["value"] >= control.target,
+        "target_met": results[best].value >= control.target,
         "minutes": minutes,
         "filmed": str(folder / strip),
-        "episodes": {m: r["episodes"] for m, r in results.items()},
+        "episodes": {m: list(r.episodes) for m, r in results.items()},
     }
     write_record(folder / "control.json", record)
     return record

@@ -33,6 +33,7 @@ from __future__ import annotations
 from itertools import islice
 from typing import Any
 
+from vkt_core.evaluation import AVERAGE_LENGTH, EvaluationRecord
 from vkt_envs.calvin.config import CalvinConfig
 from vkt_envs.protocols import config_from_options
 from vkt_envs.registry import Environment
@@ -77,16 +78,11 @@ def evaluate_protocol(make_env, make_policy, tasks, episodes: int, start_seed: i
     results = evaluate_sequences(make_env, make_policy, sample_sequences(episodes, seed=start_seed), workers, max_steps)
     summary = summarize(results)
     per_task = {task: entry["rate"] for task, entry in summary["per_task"].items()}
-    sequences = [
+    sequences = tuple(
         {"seed": r.seed, "tasks": list(r.tasks), "successes": list(r.successes), "length": r.length} for r in results
-    ]
-    return {
-        "metric": "average_length",
-        "value": summary["average_length"],
-        **summary,
-        "per_task": per_task,
-        "episodes": sequences,
-    }
+    )
+    return EvaluationRecord(AVERAGE_LENGTH, summary["average_length"], per_task,
+                            success_at_length=summary["success_rates"], episodes=sequences)  # fmt: skip
 
 
 ENVIRONMENT = Environment("calvin", make_env, make_expert, CalvinConfig, evaluate_protocol, record_dataset)

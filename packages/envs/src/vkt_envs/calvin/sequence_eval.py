@@ -16,12 +16,10 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass
-from pathlib import Path
+from dataclasses import dataclass
 
 import numpy as np
 
-from vkt_core.records import read_record, write_record
 from vkt_envs.calvin.sequences import SEQUENCE_LENGTH, EvaluationSequence, check_sequence
 from vkt_envs.calvin.tasks import evaluation_instruction
 from vkt_envs.evaluation import run_in_workers
@@ -115,11 +113,3 @@ def summarize(results: Sequence[SequenceResult], length: int = SEQUENCE_LENGTH) 
         "average_length": float(lengths.mean()),
         "per_task": dict(sorted(per_task.items())),
     }
-
-
-def write_sequence_record(path: str | Path, results: Sequence[SequenceResult], **fields) -> dict:
-    """The run's JSON record: every sequence (scene seed, tasks, successes, steps), the summary and `fields`;
-    written atomically."""
-    record = {**fields, **summarize(results), "results": [asdict(r) for r in results]}
-    write_record(path, record)
-    return read_record(path)

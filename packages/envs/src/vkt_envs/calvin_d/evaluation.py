@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from vkt_core.evaluation import AVERAGE_LENGTH, EvaluationRecord
 from vkt_envs.calvin.sequence_eval import SequenceResult, summarize
 from vkt_envs.calvin_d.sequences import evaluation_sequences
 from vkt_envs.evaluation import run_in_workers
@@ -46,17 +47,17 @@ def evaluate_sequences(make_env, make_policy, count: int, workers=None, max_step
     return run_in_workers(make_env, make_policy, run_sequence, jobs, workers, "calvin_d sequences")
 
 
-def sequence_record(results: list[SequenceResult], conditions: list[dict]) -> dict:
+def sequence_record(results: list[SequenceResult], conditions: list[dict]) -> EvaluationRecord:
     """The evaluate stage's record: the average length (its value), the success rate at chain lengths 1..5,
     per-task rates, and every sequence (its initial condition, tasks, successes, steps, length)."""
     summary = summarize(results)
-    return {
-        "metric": "average_length",
-        "value": summary["average_length"],
-        **summary,
-        "per_task": {task: entry["rate"] for task, entry in summary["per_task"].items()},
-        "sequences_from": "CALVIN's evaluation generator (get_sequences)",
-        "episodes": [
+    return EvaluationRecord(
+        AVERAGE_LENGTH,
+        summary["average_length"],
+        per_task={task: entry["rate"] for task, entry in summary["per_task"].items()},
+        success_at_length=summary["success_rates"],
+        details={"sequences_from": "CALVIN's evaluation generator (get_sequences)"},
+        episodes=tuple(
             {
                 "index": r.index,
                 "condition": conditions[r.index],
@@ -67,5 +68,5 @@ def sequence_record(results: list[SequenceResult], conditions: list[dict]) -> di
                 "length": r.length,
             }
             for r in results
-        ],
-    }
+        ),
+    )

@@ -61,19 +61,10 @@ def record_dataset(
 
 def evaluate_protocol(make_env, make_policy, tasks, episodes: int, start_seed: int, workers=None, max_steps=None):
     """The paper's real-robot protocol over the pairs `tasks` (none: all 18): `episodes` trials (65 in the paper),
-    the pairs in turn, each on a random layout of its own; success per object as k/n and overall."""
-    from dataclasses import asdict
-
+    the pairs in turn, each on a random layout of its own; success per object as k of n, and overall."""
     from vkt_envs.kuka.trials import evaluate_trials, summarize_trials
 
-    results = evaluate_trials(make_env, make_policy, episodes, start_seed, workers, tasks, max_steps)
-    summary = summarize_trials(results)
-    return {
-        "metric": "success_rate",
-        "value": summary["success_rate"],
-        **summary,
-        "episodes": [asdict(r) for r in results],
-    }
+    return summarize_trials(evaluate_trials(make_env, make_policy, episodes, start_seed, workers, tasks, max_steps))
 
 
 ENVIRONMENT = Environment("kuka", make_env, make_expert, KukaConfig, evaluate_protocol, record_dataset)

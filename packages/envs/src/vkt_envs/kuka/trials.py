@@ -10,7 +10,9 @@ blue or the red box (so each object gets 7 or 8 trials). Trial i runs on its own
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from dataclasses import asdict
 
+from vkt_core.evaluation import SUCCESS_RATE, EvaluationRecord
 from vkt_envs.evaluation import EpisodeResult, rollout_job, run_in_workers
 from vkt_envs.kuka.objects import CONTAINERS, OBJECTS, parse_task, task_name
 from vkt_envs.protocols import Env, Policy
@@ -47,20 +49,14 @@ def evaluate_trials(
     return run_in_workers(make_env, make_policy, rollout_job, jobs, workers, description)
 
 
-def summarize_trials(results: Sequence[EpisodeResult]) -> dict:
-    """Overall and per-object success, as the paper reports it ("k/n")."""
+def summarize_trials(results: Sequence[EpisodeResult]) -> EvaluationRecord:
+    """Overall success and, as the paper reports it, each object's successes of its trials (k of n)."""
     if not results:
         raise ValueError("kuka: no trial results to summarize")
-    per_object: dict[str, list[int]] = {}
+    per_object: dict[str, tuple[int, int]] = {}
     for r in results:
         name = OBJECTS[parse_task(r.task)[0]].name
-        counts = per_object.setdefault(name, [0, 0])
-        counts[0] += int(r.success)
-        counts[1] += 1
-    successes = sum(int(r.success) for r in results)
-    return {
-        "trials": len(results),
-        "success_rate": successes / len(results),
-        "overall": f"{successes}/{len(results)}",
-        "per_object": {name: f"{k}/{n}" for name, (k, n) in per_object.items()},
-    }
+        k, n = per_object.get(name, (0, 0))
+        per_object[name] = (k + int(r.success), n + 1)
+    rate = sum(int(r.success) for r in results) / len(results)
+    return EvaluationRecord(SUCCESS_RATE, rate, groups=per_object, episodes=tuple(asdict(r) for r in results))

@@ -26,6 +26,7 @@ import csv
 from pathlib import Path
 
 from vkt_core.atomic_files import atomic_write
+from vkt_core.evaluation import EvaluationRecord
 from vkt_core.records import read_record, write_record
 from vkt_pipeline.metrics import ACTION_L1, CHAIN_EMD, HELD_OUT, chain_emd_step
 from vkt_pipeline.params import IMAGE_FREE, Params, PolicyParams
@@ -92,26 +93,16 @@ def policy_columns(params: Params, name: str) -> dict:
 
 
 def record_rows(record: dict, columns: dict) -> list[dict]:
+    """results.csv rows of an evaluation record file (`EvaluationRecord`'s fields and the run it is)."""
     base = {**columns, "run": record["run"]}
-    rows = [{**base, "metric": record["metric"], "task": "", "value": record["value"]}]
-    for task, value in record.get("per_task", {}).items():
-        rows.append({**base, "metric": "success_rate", "task": task, "value": value})
-    for k, value in enumerate(record.get("success_rates", []), start=1):
-        rows.append({**base, "metric": f"success_step_{k}", "task": "", "value": value})
-    for name, fraction in record.get("per_object", {}).items():
-        k, n = (int(x) for x in fraction.split("/"))
-        rows.append({**base, "metric": "success_rate", "task": name, "value": k / n})
-    return rows
+    return [{**base, "metric": m, "task": t, "value": v} for m, t, v in EvaluationRecord.from_json(record).rows()]
 
 
 def episode_rows(record: dict, columns: dict) -> list[dict]:
     """One row per episode of the record under its headline metric: a Calvin sequence's length, else a success."""
-    base = {**columns, "run": record["run"], "metric": record["metric"]}
-    length = record["metric"] == "average_length"
-    return [
-        {**base, "task": e.get("task", ""), "value": e["length"] if length else float(e["success"])}
-        for e in record.get("episodes", [])
-    ]
+    evaluation = EvaluationRecord.from_json(record)
+    base = {**columns, "run": record["run"], "metric": evaluation.metric}
+    return [{**base, "task": task, "value": value} for task, value in evaluation.episode_values()]
 
 
 def held_out_values(episode: dict) -> dict[str, float]:

@@ -24,6 +24,7 @@ import subprocess
 from dataclasses import asdict
 from pathlib import Path
 
+from vkt_core.evaluation import EvaluationRecord
 from vkt_core.records import read_record, write_record
 from vkt_envs.evaluation import (
     check_limits,
@@ -83,11 +84,11 @@ def evaluate(
             with episode_journal(partial_record(path)):  # a run stopped midway resumes after its finished episodes
                 result = run_protocol(params, env, replicate, settings.eval_episodes, start, workers)
             record = {"policy": policy_name, "env": env, "run": index, "train_seed": seed, "start_seed": start}
-            record |= {"git": git_revision(), **result}
+            record |= {"git": git_revision(), **result.to_json()}
             write_record(path, record)
             partial_record(path).unlink(missing_ok=True)
             records.append(record)
-            log.info("evaluate %s run %d: %s = %.3f", policy_name, index, result["metric"], result["value"])
+            log.info("evaluate %s run %d: %s = %.3f", policy_name, index, result.metric, result.value)
         count = workers or settings.eval_workers  # in a worker of the runs' pool: it has imported what a policy needs
         folders = [replicate_policy(params, policy_name, s) for s in seeds]
         errors = [in_shared_worker(held_out_errors, params, f, env, workers=count) for f in folders]
@@ -163,7 +164,7 @@ def run_protocol(
     workers: int | None = None,
     tasks: list[str] | None = None,
     max_steps: int | None = None,
-) -> dict:
+) -> EvaluationRecord:
     """The policy in `folder` under environment `env`'s protocol: `episodes` per task from `start_seed` on."""
     check_limits(episodes, max_steps, workers)
     if twice := sorted({task for task in tasks or () if list(tasks).count(task) > 1}):
@@ -230,7 +231,7 @@ def evaluate_adhoc(
         raise ValueError(f"policy {policy} was fitted for environment {fitted!r}, not {env!r}: it acts in "
                          f"{fitted}'s action space (--env {fitted}, or one of the same simulator)")  # fmt: skip
     result = run_protocol(params, env, folder, episodes, start_seed, workers, tasks, max_steps)
-    record = {"policy": str(named), "env": env, "start_seed": start_seed, "git": git_revision(), **result}
+    record = {"policy": str(named), "env": env, "start_seed": start_seed, "git": git_revision(), **result.to_json()}
     if out is not None:
         write_record(Path(out), record)
     return record
