@@ -438,6 +438,7 @@ stages:
       - packages/pipeline/src/vkt_pipeline/workspace.py
       - packages/pipeline/src/vkt_pipeline/stages/__init__.py
       - packages/pipeline/src/vkt_pipeline/figures.py
+      - packages/pipeline/src/vkt_pipeline/latex.py
       - packages/pipeline/src/vkt_pipeline/metrics.py
       - packages/pipeline/src/vkt_pipeline/offline.py
       - packages/pipeline/src/vkt_pipeline/paper_results.yaml

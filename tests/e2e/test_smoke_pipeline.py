@@ -15,6 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from vkt_pipeline.tables import IMAGE_FREE_TITLE
+
 ROOT = Path(__file__).resolve().parents[2]
 TABLE_1_ENVS = {"calvin": (1.0, 2), "metaworld": (100.0, 1), "aloha": (100.0, 1)}  # paper's order: scale, digits
 TABLES = ["table1", "table_a1", "table_a2", "table_a3", "table_a4", "table_a5", "table_real_robot", "table_openx"]
@@ -49,7 +51,7 @@ def test_smoke_profile_regenerates_every_table_and_figure(tmp_path):
         text = (tmp_path / "reports" / "tables" / f"{table}.tex").read_text()
         assert "\\toprule" in text and "\\bottomrule" in text
     summary = (tmp_path / "reports" / "SUMMARY.md").read_text()
-    assert "| calvin (calvin, stand-in) | specialized | VKT |" in summary
+    assert "| Calvin (avg. length) (calvin, stand-in) | specialized | VKT |" in summary
     figures = {p.name for p in (tmp_path / "reports" / "figures").iterdir()}
     assert {
         "head_loss_vs_pretraining_steps.png",
@@ -79,8 +81,9 @@ def check_table_1_numbers(root: Path) -> None:
     body = tex.split("\\midrule", 1)[1].split("\\bottomrule", 1)[0]
     tex_rows = [[cell.strip() for cell in line.rstrip(" \\").split(" & ")] for line in body.strip().splitlines()]
     summary = (root / "reports" / "SUMMARY.md").read_text()
+    summary = summary.split("## Table 1", 1)[1].split("\n## ", 1)[0]
     policies = [(f"{m}_{a}", a, m.upper()) for a in ("specialized", "general") for m in ("bct", "vkt")]
-    for row, (prefix, agent, method) in enumerate([*policies, ("image_free", "reference", "image-free")]):
+    for row, (prefix, agent, method) in enumerate([*policies, ("image_free", "reference", IMAGE_FREE_TITLE)]):
         for column, (env, (scale, digits)) in enumerate(TABLE_1_ENVS.items()):
             policy = prefix + "-" + env
             records = [json.loads(p.read_text()) for p in (root / "results" / "eval" / policy).glob("run_*.json")]
@@ -119,9 +122,8 @@ def check_table_1_held_out_numbers(root: Path) -> None:
     tex_rows = [[cell.strip() for cell in line.rstrip(" \\").split(" & ")] for line in body.strip().splitlines()]
     summary = (root / "reports" / "SUMMARY.md").read_text()
     beside = summary.split("### Beside Table 1", 1)[1].split("###", 1)[0]
-    titles = [f"{a.capitalize()} {m.upper()}" for a in ("specialized", "general") for m in ("bct", "vkt")]
-    policies = [(f"{m}_{a}", title) for (m, a), title in zip(METHODS, titles, strict=True)]
-    for row, (prefix, title) in enumerate([*policies, ("image_free", "Image-free (joints + instruction)")]):
+    policies = [(f"{m}_{a}", a, m.upper()) for m, a in METHODS]
+    for row, (prefix, agent, method) in enumerate([*policies, ("image_free", "reference", IMAGE_FREE_TITLE)]):
         for column, env in enumerate(TABLE_1_ENVS):
             policy = f"{prefix}-{env}"
             (replicate,) = json.loads((root / "results" / "eval" / policy / "held_out.json").read_text())["replicates"]
@@ -132,9 +134,15 @@ def check_table_1_held_out_numbers(root: Path) -> None:
                 per_episode["held_out_chain_emd"] = [np.nanmean(e["chain_emd"]) for e in episodes]
             else:
                 assert all("chain_emd" not in e for e in episodes), policy  # BCT and the reference forecast none
-            (line,) = [line for line in beside.splitlines() if line.startswith(f"| {title} | {env} |")]
-            cells = line.rstrip(" |").split(" | ")  # row, environment, action L1 [CI] (one seed), chain EMD [CI]
-            for k, (metric, values) in enumerate(per_episode.items()):
+            for k, unit in enumerate(("L1", "EMD (px)")):
+                (line,) = [
+                    line for line in beside.splitlines() if line.startswith(f"| {env} {unit} | {agent} | {method} |")
+                ]
+                cells = line.strip("| ").split(" | ")  # error, agent, method, mean ± std, interval, seeds × runs
+                if k == len(per_episode):  # no chains: not run
+                    assert tex_rows[row][2 + 2 * column + k] == "--" and cells[3] == "not run", (policy, line)
+                    continue
+                metric, values = list(per_episode.items())[k]
                 value = np.mean(values)
                 (listed,) = [float(r["value"]) for r in rows if (r["policy"], r["metric"]) == (policy, metric)]
                 assert np.isclose(listed, value), (policy, metric, listed, value)
@@ -142,9 +150,7 @@ def check_table_1_held_out_numbers(root: Path) -> None:
                     float(r["value"]) for r in episode_rows if (r["policy"], r["metric"]) == (policy, metric)
                 ]
                 assert np.allclose(sorted(episode_values), sorted(values)), (policy, metric)
-                assert tex_rows[row][1 + 2 * column + k] == f"{value:.3f}$^\\dagger$", (policy, tex_rows[row])
-                assert cells[2 + k].startswith(f"{value:.3f} [") and cells[2 + k].endswith("(one seed)"), (policy, line)
-            if not prefix.startswith("vkt"):
-                assert tex_rows[row][2 + 2 * column] == "--" and cells[3].startswith("not run"), (policy, line)
+                assert tex_rows[row][2 + 2 * column + k] == f"{value:.3f}$^\\dagger$", (policy, tex_rows[row])
+                assert cells[3] == f"{value:.3f}" and cells[4].endswith("(one seed)"), (policy, line)
     comparisons = summary.split("### The same comparisons on held-out error", 1)[1].split("##", 1)[0]
     assert "| VKT vs BCT (specialized) | calvin (calvin) | action L1 |" in comparisons

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from vkt_pipeline import summary, tables
+from vkt_pipeline import latex, summary, tables
 from vkt_pipeline.stages.aggregate import COLUMNS
 from vkt_pipeline.stages.report import paper_results
 
@@ -38,10 +38,14 @@ def test_the_calvin_column_names_its_environment_and_the_paper_stands_beside_cal
 ):
     r, paper = results(tmp_path, calvin), paper_results()
     assert r.env("calvin") == calvin and r.env("rlbench") == "metaworld"
-    latex = tables.table_1(r, paper)
-    assert tables.escape(label) in latex and tables.escape("metaworld, stand-in") in latex
-    rows = [line for line in summary.table_1(r, paper) if line.startswith(f"| calvin ({label}) | specialized | VKT")]
+    table = tables.table_1(r, paper)
+    text = latex.render(table)
+    assert latex.escape(label) in text and latex.escape("metaworld, stand-in") in text
+    lines = summary.markdown(table)
+    rows = [line for line in lines if line.startswith(f"| Calvin (avg. length) ({label}) | specialized | VKT")]
     assert len(rows) == 1 and "0.50" in rows[0]
     assert rows[0].endswith(f"| {paper['table1']['calvin']['vkt']['specialized']} |" if paper_shown else "| -- |")
-    aloha = [line for line in summary.table_1(r, paper) if line.startswith("| aloha (aloha, the benchmark) |")]
+    aloha = [line for line in lines if line.startswith("| ALOHA (success %) (aloha, the benchmark) |")]
     assert aloha and not any(line.endswith("| -- |") for line in aloha[:4])
+    a5 = latex.render(tables.table_a5(r, paper))  # the cited CALVIN baselines beside the benchmark only
+    assert ("GCBC (cited)" in a5) == paper_shown

@@ -12,9 +12,11 @@ import torch
 
 from vkt_pipeline import held_out
 from vkt_pipeline.held_out import HeldOutSamples, chain_emd, held_out_steps
+from vkt_pipeline.latex import render
 from vkt_pipeline.metrics import ACTION_L1, CHAIN_EMD, chain_emd_step
-from vkt_pipeline.offline import held_out_comparisons, held_out_table
+from vkt_pipeline.offline import held_out_table
 from vkt_pipeline.stages.aggregate import COLUMNS, _write_csv, held_out_rows
+from vkt_pipeline.summary import held_out_comparisons
 from vkt_pipeline.tables import Results
 
 SIZE = 48  # pixels of the model's input
@@ -120,12 +122,12 @@ def test_the_offline_companion_pools_seeds_and_compares_on_held_out_error(tmp_pa
         "vkt": {"replicates": [replicate(0, [0.2, 0.4], [2.0, 4.0]), replicate(1, [0.4, 0.6], [3.0, 5.0])]},
         "bct": {"replicates": [replicate(0, [0.9, 1.1, 1.0])]},
     })  # fmt: skip
-    tex = held_out_table(results, "table_a2")  # Meta-World only: single view (not run), multi view (VKT)
-    multi = next(line for line in tex.splitlines() if line.startswith("Multi view"))
-    assert multi == "Multi view & 0.400 $\\pm$ 0.141 & 3.500 $\\pm$ 0.707 \\\\"  # the mean over seeds +- their std
-    assert "Single view & -- & --" in tex
-    table_1 = held_out_table(results, "table1")
-    assert "Specialized BCT & -- & -- & 1.000$^\\dagger$ & --" in table_1  # one seed, no chains
+    tex = render(held_out_table(results, "table_a2"))  # Meta-World only: single view (not run), multi view (VKT)
+    multi = next(line for line in tex.splitlines() if line.startswith("multi view"))
+    assert multi == "multi view & 0.400 $\\pm$ 0.141 & 3.500 $\\pm$ 0.707 \\\\"  # the mean over seeds +- their std
+    assert "single view & -- & --" in tex
+    table_1 = render(held_out_table(results, "table1"))
+    assert "specialized & BCT & -- & -- & 1.000$^\\dagger$ & --" in table_1  # one seed, no chains
     comparisons = "\n".join(held_out_comparisons(results))
     (row,) = [r for r in comparisons.splitlines() if r.startswith("| VKT vs BCT (specialized) | rlbench")]
     cells = row.split(" | ")

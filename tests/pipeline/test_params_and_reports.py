@@ -133,6 +133,7 @@ def test_a_general_run_draws_its_environments_by_their_mix_weights(tmp_path, mon
 
 
 def test_forecast_targets_table_sets_the_profiles_targets_against_the_runs_override(tmp_path):
+    from vkt_pipeline.latex import render
     from vkt_pipeline.stages.aggregate import COLUMNS
     from vkt_pipeline.tables import Results, table_forecast_targets
 
@@ -150,7 +151,7 @@ def test_forecast_targets_table_sets_the_profiles_targets_against_the_runs_overr
         writer = csv.DictWriter(f, COLUMNS)
         writer.writeheader()
         writer.writerows(rows)
-    table = table_forecast_targets(Results(tmp_path / "results.csv"), "stride")
+    table = render(table_forecast_targets(Results(tmp_path / "results.csv"), "stride"))
     assert "stride (samples.targets) & 30.0 $\\pm$ 14.1" in table
     assert "keyframes (the run's targets) & 70.0 $\\pm$ 14.1" in table
 
@@ -229,9 +230,10 @@ def test_aggregate_writes_every_episode_under_its_headline_metric():
 
 
 def test_cells_say_how_many_training_seeds_they_hold(tmp_path):
+    from vkt_pipeline.latex import ONE_SEED, render
     from vkt_pipeline.stages.aggregate import COLUMNS
     from vkt_pipeline.summary import comparisons
-    from vkt_pipeline.tables import ONE_SEED, Results, table_1
+    from vkt_pipeline.tables import Results, table_1
 
     rows = []
     for policy, method, seeds in (
@@ -250,11 +252,11 @@ def test_cells_say_how_many_training_seeds_they_hold(tmp_path):
         writer.writeheader()
         writer.writerows(rows)
     results = Results(tmp_path / "results.csv")
-    table = table_1(
-        results, yaml.safe_load((ROOT / "packages/pipeline/src/vkt_pipeline/paper_results.yaml").read_text())
+    table = render(
+        table_1(results, yaml.safe_load((ROOT / "packages/pipeline/src/vkt_pipeline/paper_results.yaml").read_text()))
     )
     vkt_row = next(line for line in table.splitlines() if line.startswith(" & VKT"))
-    bct_row = next(line for line in table.splitlines() if line.startswith("Specialized & BCT"))
+    bct_row = next(line for line in table.splitlines() if line.startswith("specialized & BCT"))
     assert "86.0 $\\pm$ 5.9 &" in vkt_row and ONE_SEED not in vkt_row  # the mean of the seeds' means: 85 and 87
     assert f"15.0 $\\pm$ 7.1{ONE_SEED}" in bct_row and f"{ONE_SEED}: one training seed" in table
     gap = next(line for line in comparisons(results) if line.startswith("| VKT vs BCT (specialized) | rlbench"))
@@ -266,9 +268,9 @@ def test_a_summary_cell_of_one_run_shows_no_spread():
     from vkt_pipeline.summary import _cells
 
     one = summarize([0.1], episodes={0: [0.0] * 9 + [1.0]})
-    assert _cells(one, 1.0) == ["0.10", "[0.00, 0.30] (one seed)", "1 × 1"]
+    assert _cells(one, 1.0, 2) == ["0.10", "[0.00, 0.30] (one seed)", "1 × 1"]
     two = summarize({0: [0.1], 1: [0.3]})
-    assert _cells(two, 100.0)[0] == "20.0 ± 14.1"
+    assert _cells(two, 100.0, 1)[0] == "20.0 ± 14.1"
 
 
 def test_a_run_trained_from_another_seed_is_a_replicate_of_its_cell():
@@ -298,7 +300,6 @@ def test_calvin_and_kuka_records_become_rows():
     groups = {"cup": {"successes": 3, "trials": 4}}
     kuka = record_rows({"run": 0, "metric": "success_rate", "value": 0.5, "groups": groups, "episodes": []}, {})
     assert kuka[-1] == {"run": 0, "metric": "success_rate", "task": "cup", "value": 0.75}
-
     with pytest.raises(ValueError, match=r"groups\.cup: expected 0 <= successes <= trials, got 5 of 4"):
         record_rows({"run": 0, "metric": "success_rate", "value": 0.5, "episodes": [],
                      "groups": {"cup": {"successes": 5, "trials": 4}}}, {})  # fmt: skip

@@ -1,27 +1,18 @@
 """reports/SUMMARY.md: every number the tables hold, beside the paper's, with its spread and a bootstrap interval.
 
-Each measured cell is the mean over training seeds ± the standard deviation over evaluation runs, with a 95%
-hierarchical bootstrap interval (training seeds, then their evaluation episodes: `vkt_pipeline.statistics`; "one
-seed" where one seed was trained, so the interval holds no training variance) and the number of seeds and runs;
-Open-X L1s are over validation samples instead. The image-free reference (joints and instruction, no image)
-stands beside every success rate.
+The Markdown renderer of `tables.Table` (LaTeX's is `vkt_pipeline.latex`): one line per cell, column by column,
+or rows x columns for a table declared `wide`. Each measured cell is the mean over training seeds ± the standard
+deviation over evaluation runs, with a 95% hierarchical bootstrap interval (training seeds, then their evaluation
+episodes: `vkt_pipeline.statistics`; "one seed" where one seed was trained, so the interval holds no training
+variance) and the number of seeds and runs; Open-X L1s are over validation samples instead. The image-free
+reference (joints and instruction, no image) stands beside every success rate.
 """
 
 from __future__ import annotations
 
-from vkt_pipeline.offline import held_out_comparisons, summary_sections
-from vkt_pipeline.statistics import Summary, difference, summarize
-from vkt_pipeline.tables import (
-    SCALE,
-    Results,
-    comparison_pairs,
-    headline,
-    image_free,
-    on,
-    paper_beside,
-    plain,
-    provenance,
-)
+from vkt_pipeline.metrics import ACTION_L1, CHAIN_EMD
+from vkt_pipeline.statistics import Summary, difference
+from vkt_pipeline.tables import PAPER_ENVS, SCALE, Results, Table, comparison_pairs, on, provenance
 
 STAND_INS = """| paper | here |
 | --- | --- |
@@ -34,10 +25,9 @@ STAND_INS = """| paper | here |
 UNITS = "Success rates in percent; Calvin in average length (consecutive subtasks solved, of 5)."
 
 
-def _cells(s: Summary, scale: float) -> list[str]:
+def _cells(s: Summary, scale: float, digits: int) -> list[str]:
     if s.runs == 0:
         return ["not run", "", "0"]
-    digits = 2 if scale == 1.0 else 1
     interval = f"[{s.low * scale:.{digits}f}, {s.high * scale:.{digits}f}]"
     return [
         s.text(digits, scale),
@@ -58,171 +48,45 @@ def _table(header: list[str], rows: list[list[str]]) -> list[str]:
 MEASURED = ["ours (mean ± std)", "95% CI", "training seeds × runs"]
 
 
-def _env_name(results: Results, env: str) -> str:
-    return f"{env} ({provenance(results.env(env))})"
-
-
-def table_1(results: Results, paper: dict) -> list[str]:
+def _wide(table: Table) -> list[str]:
+    """Rows x columns, as LaTeX prints it: each cell's text or mean ± std, the paper's beside where it has it."""
+    paper = [table.paper_column(j) for j in range(len(table.columns))]
+    header = list(table.row_header)
+    for column, beside in zip(table.columns, paper, strict=True):
+        header += [column.title, "paper"] if beside else [column.title]
     rows = []
-    for env in ("calvin", "rlbench", "aloha"):
-        ours, metric, scale = results.env(env), headline(results.env(env)), SCALE[env]
-        for agent in ("specialized", "general"):
-            for method in ("bct", "vkt"):
-                s = results.summary(on(ours, plain(method, agent)), metric)
-                rows.append(
-                    [
-                        _env_name(results, env),
-                        agent,
-                        method.upper(),
-                        *_cells(s, scale),
-                        paper_beside(results, env, paper["table1"][env][method][agent]),
-                    ]
-                )
-        rows.append(
-            [
-                _env_name(results, env),
-                "reference",
-                "image-free",
-                *_cells(results.summary(on(ours, image_free), metric), scale),
-                "--",
-            ]
-        )
-    return ["## Table 1: BCT vs VKT", "", *_table(["environment", "agent", "method", *MEASURED, "paper"], rows)]
+    for labels, cells in zip(table.rows, table.cells, strict=True):
+        shown = list(labels)
+        for cell, column, beside in zip(cells, table.columns, paper, strict=True):
+            ours = cell.ours.text(column.digits, column.scale) if cell.ours and cell.ours.runs else "not run"
+            shown.append(cell.text if cell.text is not None else "cited" if cell.ours is None else ours)
+            if beside:
+                shown.append(cell.paper or "--")
+        rows.append(shown)
+    return _table(header, rows)
 
 
-def table_a1(results: Results, paper: dict) -> list[str]:
+def _long(table: Table) -> list[str]:
+    """One line per cell, column by column: ours (mean ± std, the interval, seeds × runs) and the paper's."""
+    several = len(table.columns) > 1
+    paper = any(table.paper_column(j) for j in range(len(table.columns)))
+    header = [*([table.column_header] if several else []), *table.row_header, *MEASURED, *(["paper"] if paper else [])]
     rows = []
-    for env in ("calvin", "rlbench", "aloha"):
-        ours, metric, scale = results.env(env), headline(results.env(env)), SCALE[env]
-        for title, select, key in (
-            ("BCT", plain("bct", "general"), "bct"),
-            ("VKT full chain", plain("vkt", "general"), "full"),
-            ("VKT end effector", plain("vkt", "general", chain="end_effector"), "end_effector"),
-        ):
-            rows.append(
-                [
-                    _env_name(results, env),
-                    title,
-                    *_cells(results.summary(on(ours, select), metric), scale),
-                    str(paper["table_a1"][env][key]),
-                ]
-            )
-    return [
-        "## Table A1: full chain vs end effector (general agents)",
-        "",
-        *_table(["environment", "chain", *MEASURED, "paper"], rows),
-    ]
+    for j, column in enumerate(table.columns):
+        for labels, cells in zip(table.rows, table.cells, strict=True):
+            cell = cells[j]
+            ours = ["cited, not rerun", "", ""] if cell.ours is None else _cells(cell.ours, column.scale, column.digits)
+            beside = [cell.paper or "--"] if paper else []
+            rows.append([*([column.title] if several else []), *labels, *ours, *beside])
+    return _table(header, rows)
 
 
-def table_a2(results: Results, paper: dict) -> list[str]:
-    ours = results.env("rlbench")
-    rows = [
-        [
-            title,
-            *_cells(results.summary(on(ours, plain("vkt", "specialized", variant=v)), "success_rate"), 100),
-            str(paper["table_a2"]["rlbench"][key]),
-        ]
-        for title, v, key in (("single view", "single_view", "single_view"), ("multi view", None, "multi_view"))
-    ]
-    return [
-        "## Table A2: single-view vs multi-view VKT (specialized, Meta-World for RLBench)",
-        "",
-        *_table(["configuration", *MEASURED, "paper"], rows),
-    ]
-
-
-def table_a3(results: Results, paper: dict) -> list[str]:
-    rows = []
-    for env, baseline in (("calvin", "GCBC"), ("rlbench", "PerAct"), ("aloha", "ACT")):
-        ours, metric, scale = results.env(env), headline(results.env(env)), SCALE[env]
-        for agent in ("general", "specialized"):
-            s = results.summary(on(ours, plain("vkt", agent)), metric)
-            rows.append(
-                [
-                    _env_name(results, env),
-                    f"VKT {agent}",
-                    *_cells(s, scale),
-                    f"{baseline} {paper['table_a3'][env][baseline]} (cited, not rerun)",
-                ]
-            )
-    return [
-        "## Table A3: VKT against environment-specific methods",
-        "",
-        *_table(["environment", "agent", *MEASURED, "paper's baseline"], rows),
-    ]
-
-
-def table_a4(results: Results, paper: dict, tasks: list[str]) -> list[str]:
-    ours = results.env("rlbench")
-    agents = [(f"{m.upper()} {a}", plain(m, a), f"{m}_{a}") for a in ("specialized", "general") for m in ("bct", "vkt")]
-    rows = []
-    for title, select, key in [*agents, ("image-free", image_free, None)]:
-        for task in ["", *tasks]:
-            cited = str(paper["table_a4"]["average"][key]) if key and not task else "--"
-            rows.append(
-                [task or "average", title, *_cells(results.summary(on(ours, select), "success_rate", task), 100), cited]
-            )
-    return [
-        "## Table A4: success per Meta-World task (standing in for the paper's RLBench columns)",
-        "",
-        *_table(["task", "method", *MEASURED, "paper (average only)"], rows),
-    ]
-
-
-def table_a5(results: Results, paper: dict) -> list[str]:
-    ours = results.env("calvin")
-    agents = [(f"{m.upper()} {a}", plain(m, a), f"{m}_{a}") for a in ("specialized", "general") for m in ("bct", "vkt")]
-    rows = []
-    for title, select, key in [*agents, ("image-free", image_free, None)]:
-        entry = paper["table_a5"][key] if key else None
-        s = results.summary(on(ours, select), "average_length")
-        rows.append([title, "average length", *_cells(s, 1.0), str(entry["average_length"]) if entry else "--"])
-        for k in range(1, 6):
-            s = results.summary(on(ours, select), f"success_step_{k}")
-            rows.append([title, f"success at step {k}", *_cells(s, 100), str(entry["steps"][k - 1]) if entry else "--"])
-    title = "## Table A5: Calvin-protocol evaluation sequences"
-    return [title, "", *_table(["method", "metric", *MEASURED, "paper"], rows)]
-
-
-def table_real_robot(results: Results, paper: dict, objects: list[str]) -> list[str]:
-    rows = []
-    for title, select, cited in (
-        ("BCT", plain("bct", "specialized"), paper["real_robot"]["bct"]),
-        ("VKT", plain("vkt", "specialized"), paper["real_robot"]["vkt"]),
-        ("image-free", image_free, "--"),
-    ):
-        for task in ["", *objects]:
-            s = results.summary(on("kuka", select), "success_rate", task)
-            rows.append([title, task or "overall", *_cells(s, 100), str(cited) if not task else "--"])
-    return [
-        "## Real robot: Kuka pick-and-place (PyBullet stand-in)",
-        "",
-        *_table(["method", "object", *MEASURED, "paper"], rows),
-    ]
-
-
-def openx(records: list[dict]) -> list[str]:
-    if not records:
+def markdown(table: Table, level: str = "##") -> list[str]:
+    """The table as a SUMMARY.md section: its heading, its note, then its cells (none: no section)."""
+    if not table.rows:
         return []
-    rows = []
-    for r in records:
-        bct, vkt = (summarize(r["l1_per_sample"][m]) for m in ("bct", "vkt"))
-        better = "VKT" if r["vkt_better"] else "BCT"
-        videos = f"{r['videos']['train']} / {r['videos']['validation']}"
-        l1 = [f"{s.mean:.4f} [{s.low:.4f}, {s.high:.4f}]" for s in (bct, vkt)]
-        rows.append([f"{r['dataset']} ({r['robot']})", videos, *l1, f"{r['relative_precision']:.3f} ({better} lower)"])
-    return [
-        "## Open-X: full fine-tuning from VKT weights vs BCT from scratch",
-        "",
-        "Validation action L1, mean and 95% bootstrap CI over validation samples (one training seed); relative",
-        "precision |L_vkt - L_bct| / L_vkt as the paper defines it (the paper shows it as a figure, no numbers).",
-        "BCT here is the paper's Open-X BCT: the VKT network and action head, fine-tuned the same way from a random",
-        "initialisation (not Table 1's BCT network, `variant: bct`).",
-        "",
-        *_table(
-            ["dataset (robot)", "videos train / val", "BCT (random init) L1", "VKT L1", "relative precision"], rows
-        ),
-    ]
+    note = [table.note, ""] if table.note else []
+    return [f"{level} {table.title}", "", *note, *(_wide(table) if table.wide else _long(table))]
 
 
 def comparisons(results: Results) -> list[str]:
@@ -230,15 +94,15 @@ def comparisons(results: Results) -> list[str]:
     (a - b of the headline metric) and whether the 95% hierarchical bootstrap interval of the gap excludes 0."""
     rows = []
     for (first, second, both), a, b in comparison_pairs():
-        for env in ("calvin", "rlbench", "aloha"):
+        for env in PAPER_ENVS:
             ours, scale = results.env(env), SCALE[env]
-            gap = difference(*(results.samples(on(ours, side), headline(ours)) for side in (a, b)))
+            gap = difference(*(results.samples(on(ours, side), results.headline(ours)) for side in (a, b)))
             if gap is None:
                 continue
             digits = 2 if scale == 1.0 else 1
             went = first if gap.mean > 0 else second if gap.mean < 0 else "neither"
             rows.append([
-                f"{first} vs {second} ({both})", _env_name(results, env), f"{gap.mean * scale:+.{digits}f}",
+                f"{first} vs {second} ({both})", f"{env} ({provenance(ours)})", f"{gap.mean * scale:+.{digits}f}",
                 f"[{gap.low * scale:+.{digits}f}, {gap.high * scale:+.{digits}f}]", went,
                 "yes" if gap.excludes_zero else "no",
             ])  # fmt: skip
@@ -253,17 +117,42 @@ def comparisons(results: Results) -> list[str]:
     ]
 
 
-def summary_markdown(
-    results: Results,
-    paper: dict,
-    profile: str,
-    tasks: list[str],
-    objects: list[str],
-    openx_records: list[dict],
-    horizon: int,
-) -> str:
-    """Success first (the headline), each table's held-out companion after them (`vkt_pipeline.offline`); T =
-    `horizon` forecast steps."""
+HELD_OUT_DIGITS = 3
+
+
+def held_out_comparisons(results: Results) -> list[str]:
+    """The paper's comparisons on held-out error: a - b, its 95% interval and whether it excludes 0, per metric
+    (action L1; chain EMD where both sides forecast chains) and environment."""
+    rows, d = [], HELD_OUT_DIGITS
+    for (first, second, both), a, b in comparison_pairs():
+        for metric, unit in ((ACTION_L1, "action L1"), (CHAIN_EMD, "chain EMD (px)")):
+            for env, ours in PAPER_ENVS.items():
+                sides = [results.samples(on(ours, side), metric) for side in (a, b)]
+                gap = difference(*sides)
+                if gap is None:
+                    continue
+                lower = second if gap.mean > 0 else first if gap.mean < 0 else "neither"
+                # one held-out episode on a side, of one seed: its interval has no spread, so it says nothing
+                few = any(sum(map(len, side.values())) < 2 for side in sides)
+                excludes = "too few episodes" if few else "yes" if gap.excludes_zero else "no"
+                rows.append([
+                    f"{first} vs {second} ({both})", f"{env} ({ours})", unit, f"{gap.mean:+.{d}f}",
+                    f"[{gap.low:+.{d}f}, {gap.high:+.{d}f}]", lower, excludes,
+                ])  # fmt: skip
+    return [
+        "### The same comparisons on held-out error (offline proxy, lower is better)",
+        "",
+        "a - b of held-out action L1 (z units) and, where both forecast chains, chain EMD (pixels), with the 95%",
+        "hierarchical bootstrap interval over training seeds, then held-out episodes (a side of one episode: too few",
+        "to tell). Not the paper's measure.",
+        "",
+        *_table(["a vs b", "environment", "error", "a - b", "95% CI", "lower", "interval excludes 0"], rows),
+    ]
+
+
+def summary_markdown(results: Results, profile: str, tables: list[Table], companions: list[Table], what: str) -> str:
+    """Success first: Table 1 (`tables[0]`), the paper's comparisons on success and on held-out error, the other
+    tables; then the held-out companions (`vkt_pipeline.offline`, `what` they are)."""
     lines = [
         f"# Reproduction summary ({profile} profile)",
         "",
@@ -274,17 +163,16 @@ def summary_markdown(
         "The image-free reference sees joints and the instruction, never an image: a policy no better than it has",
         "not shown that it used vision.",
         "",
-        *table_1(results, paper),
+        *markdown(tables[0]),
         *comparisons(results),
         *held_out_comparisons(results),
-        *table_a1(results, paper),
-        *table_a2(results, paper),
-        *table_a3(results, paper),
-        *table_a4(results, paper, tasks),
-        *table_a5(results, paper),
-        *table_real_robot(results, paper, objects),
-        *openx(openx_records),
-        *summary_sections(results, horizon),
+        *(line for table in tables[1:] for line in markdown(table)),
+        "## Held-out errors (offline proxy)",
+        "",
+        f"{what}. Each cell: mean ± std over training seeds, the 95% hierarchical bootstrap interval over training",
+        "seeds, then held-out episodes. docs/results.md explains them.",
+        "",
+        *(line for table in companions for line in markdown(table, "###")),
         "## Which environment stood in for which",
         "",
         STAND_INS,

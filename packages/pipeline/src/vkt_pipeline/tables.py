@@ -1,19 +1,23 @@
-"""The paper's tables as LaTeX (booktabs), from results/results.csv, each measured number beside the paper's.
+"""The paper's tables, each declared once as data: its rows (what each selects of results.csv, the paper's number
+beside it), its columns (environment, metric, task) and the cells they give. `vkt_pipeline.latex` renders a
+`Table` as LaTeX (booktabs), `vkt_pipeline.summary` as SUMMARY.md's Markdown; both print the same cells.
 
-Cells are mean +- standard deviation over evaluation runs (results.csv; the intervals of SUMMARY.md resample the
-episodes of episodes.csv); "--" where the profile did not run that policy. The
-paper's environments map to ours: RLBench -> Meta-World (17 tasks), Calvin -> the Calvin-protocol tabletop,
-ALOHA -> gym-aloha, the real Kuka -> the PyBullet Kuka. Baselines the paper only cites are marked as cited.
-Each table is a `table` float for `\\input` in a document that loads booktabs and graphicx: a tabular wider than the
-line is scaled down to it, and every name that comes from params or records is escaped (`escape`).
+Cells are the mean over training seeds +- the standard deviation over evaluation runs (results.csv), with the
+hierarchical bootstrap interval over training seeds, then episodes (episodes.csv; `vkt_pipeline.statistics`).
+The paper's environments map to ours: RLBench -> Meta-World (17 tasks), Calvin -> the Calvin-protocol tabletop
+(or the real CALVIN, `calvin_d`, where results hold it), ALOHA -> gym-aloha, the real Kuka -> the PyBullet Kuka.
+Baselines the paper only cites are rows of their own, marked as cited. The paper's Calvin numbers are CALVIN
+D -> D's: they stand beside the real CALVIN's only, "--" beside the stand-in.
 """
 
 from __future__ import annotations
 
 import csv
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
+from vkt_pipeline.metrics import HELD_OUT
 from vkt_pipeline.statistics import Summary, summarize
 
 PAPER_ENVS = {"calvin": "calvin", "rlbench": "metaworld", "aloha": "aloha"}  # the paper's -> our stand-ins
@@ -21,10 +25,45 @@ BENCHMARKS = {"calvin": "calvin_d"}  # the paper's benchmark itself, where resul
 PAPERS_OWN = {"aloha", "calvin_d"}  # our environments that are the paper's own, not stand-ins
 TITLES = {
     "calvin": "Calvin (avg. length)",
-    "rlbench": "Meta-World for RLBench (success \\%)",
-    "aloha": "ALOHA (success \\%)",
+    "rlbench": "Meta-World for RLBench (success %)",
+    "aloha": "ALOHA (success %)",
 }
-SCALE = {"calvin": 1.0, "rlbench": 100.0, "aloha": 100.0}  # our success rates are fractions
+SCALE = {"calvin": 1.0, "rlbench": 100.0, "aloha": 100.0}  # our success rates are fractions, the paper's percent
+IMAGE_FREE_TITLE = "image-free (joints + instruction)"
+NOT_HEADLINES = ("success_step_", HELD_OUT)  # environment rows (task "") that are not a record's headline
+
+
+@dataclass(frozen=True)
+class Column:
+    title: str  # plain text: the renderers escape it
+    scale: float = 1.0  # ours are fractions: 100 prints a success rate in percent
+    digits: int = 1
+
+
+@dataclass(frozen=True)
+class Cell:
+    ours: Summary | None = None  # None: a number the paper cites, or a text cell
+    paper: str | None = None  # the paper's number beside ours ("--": none to set beside it); None: no paper column
+    text: str | None = None  # a cell that is not a summary (Open-X's interval, counts)
+
+
+@dataclass(frozen=True)
+class Table:
+    name: str  # reports/tables/<name>.tex
+    title: str  # SUMMARY's heading
+    caption: str  # LaTeX source: LaTeX numbers the float, so no "Table 1:" of its own
+    label: str
+    row_header: tuple[str, ...]
+    rows: tuple[tuple[str, ...], ...]  # each row's labels, plain text
+    columns: tuple[Column, ...]
+    cells: tuple[tuple[Cell, ...], ...]  # [row][column]
+    column_header: str = "environment"  # what the columns are, for SUMMARY's long form
+    note: str = ""  # SUMMARY's lines under the heading
+    wide: bool = False  # SUMMARY prints it as LaTeX does (rows x columns), not one line per cell
+
+    def paper_column(self, j: int) -> bool:
+        """Whether column j has the paper's numbers beside ours."""
+        return any(row[j].paper is not None for row in self.cells)
 
 
 def _read(path: Path) -> list[dict]:
@@ -46,6 +85,16 @@ class Results:
         (the real CALVIN, `calvin_d`), else its stand-in."""
         real = BENCHMARKS.get(paper_env)
         return real if real is not None and any(r["env"] == real for r in self.rows) else PAPER_ENVS[paper_env]
+
+    def headline(self, env: str) -> str:
+        """The headline metric `env`'s evaluation records name (Calvin's average length, a success rate), as
+        results.csv holds it; an environment nothing evaluated has none, and its cells are empty whatever they
+        select, so any name serves: the success rate."""
+        named = {r["metric"] for r in self.rows if r["env"] == env and r["task"] == ""}
+        named = {m for m in named if not m.startswith(NOT_HEADLINES)}
+        if len(named) > 1:
+            raise ValueError(f"results.csv: environment {env!r} has more than one headline metric: {sorted(named)}")
+        return named.pop() if named else "success_rate"
 
     def summary(self, select: Callable[[dict], bool], metric: str, task: str = "") -> Summary:
         """The selected runs' values and, where there are any, their episodes', grouped by training seed
@@ -75,10 +124,6 @@ def _grouped(rows) -> dict[str, list[float]]:
     return groups
 
 
-def headline(env: str) -> str:
-    return "average_length" if env in ("calvin", "calvin_d") else "success_rate"
-
-
 def provenance(env: str) -> str:
     """Which environment produced a number: `calvin_d, the benchmark` or `calvin, stand-in`."""
     return f"{env}, {'the benchmark' if env in PAPERS_OWN else 'stand-in'}"
@@ -88,11 +133,6 @@ def paper_beside(results: Results, paper_env: str, value) -> str:
     """The paper's number, beside ours only where ours comes from the same benchmark or a stand-in with no real
     counterpart here: beside the Calvin stand-in "--", since the paper's Calvin numbers are CALVIN D -> D's."""
     return "--" if paper_env in BENCHMARKS and results.env(paper_env) not in PAPERS_OWN else f"{value}"
-
-
-def titled(results: Results, paper_env: str) -> str:
-    """A column's title with the environment that filled it."""
-    return f"{TITLES[paper_env]} ({escape(provenance(results.env(paper_env)))})"
 
 
 def plain(method: str, agent: str, chain: str = "full", variant: str | None = None, chamfer: bool = False):
@@ -119,7 +159,15 @@ def image_free(r: dict) -> bool:
     return r["method"] == "image_free"
 
 
-IMAGE_FREE_TITLE = "Image-free (joints + instruction)"
+def targets_ablation(kind: str) -> Callable[[dict], bool]:
+    """Rows of specialized VKT trained on forecast targets `kind` (a run's override of samples.targets)."""
+    return lambda r: (
+        r["method"] == "vkt" and r["variant"] == "vkt" and r["agent"] == "specialized" and r["targets"] == kind
+    )
+
+
+def on(env: str, select):
+    return lambda r: r["env"] == env and select(r)
 
 
 def comparison_pairs() -> list[tuple[tuple[str, str, str], Callable, Callable]]:
@@ -134,237 +182,327 @@ def comparison_pairs() -> list[tuple[tuple[str, str, str], Callable, Callable]]:
         (("full chain", "end effector", "general VKT"), general["VKT"], plain("vkt", "general", chain="end_effector")),
         (("multi-view", "single view", "specialized VKT"), vkt, plain("vkt", "specialized", variant="single_view")),
         (("EMD", "Chamfer", "general VKT"), general["VKT"], plain("vkt", "general", chamfer=True)),
-        *(((name, "image-free", "the no-vision reference"), select, image_free) for name, select in
-          (("specialized VKT", vkt), ("specialized BCT", bct), ("general VKT", general["VKT"]),
-           ("general BCT", general["BCT"]))),
-    ]  # fmt: skip
+        *(
+            ((name, "image-free", "the no-vision reference"), select, image_free)
+            for name, select in (
+                ("specialized VKT", vkt),
+                ("specialized BCT", bct),
+                ("general VKT", general["VKT"]),
+                ("general BCT", general["BCT"]),
+            )
+        ),
+    ]
     return pairs
 
 
-def on(env: str, select):
-    return lambda r: r["env"] == env and select(r)
+# --- declaring a table ---------------------------------------------------------------------------------------
 
 
-ONE_SEED = "$^\\dagger$"  # marks a cell whose policy was trained from one seed only
+@dataclass(frozen=True)
+class Row:
+    labels: tuple[str, ...]
+    select: Callable[[dict], bool] | None  # None: a baseline the paper cites, not ours to run
+    paper: Callable[[str], object] | None = None  # a column's key -> the paper's number (None: it gives none)
+    env: str | None = None  # the environment of every cell of the row, whatever its columns' (None: theirs)
 
 
-def cell(summary: Summary, scale: float) -> str:
-    text = summary.latex(digits=2 if scale == 1.0 else 1, scale=scale)
-    return text + ONE_SEED if summary.seeds == 1 else text
+@dataclass(frozen=True)
+class Measure:
+    """What a column measures: `metric` of `task` ("" the environment's) on our environment `env`; `key` names
+    the column for a row's paper numbers (the paper's environment, a task, a chain step)."""
+
+    column: Column
+    env: str
+    metric: str
+    task: str = ""
+    key: str | int = ""
 
 
-LATEX_SPECIAL = {"\\": r"\textbackslash{}", "&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#", "_": r"\_",
-                 "{": r"\{", "}": r"\}", "~": r"\textasciitilde{}", "^": r"\textasciicircum{}"}  # fmt: skip
+def grid(results: Results, rows: Sequence[Row], measures: Sequence[Measure]) -> tuple[tuple[Cell, ...], ...]:
+    """The cells of `rows` x `measures`: ours summarised from results.csv, the paper's beside where a row has it."""
+
+    def cell(row: Row, m: Measure) -> Cell:
+        paper = row.paper(m.key) if row.paper is not None else None
+        paper = None if paper is None else f"{paper}"
+        if row.select is None:
+            return Cell(paper=paper)
+        return Cell(results.summary(on(row.env or m.env, row.select), m.metric, m.task), paper)
+
+    return tuple(tuple(cell(row, m) for m in measures) for row in rows)
 
 
-def escape(text: str) -> str:
-    """A name from params or records (task, object, dataset, robot) as LaTeX text."""
-    return "".join(LATEX_SPECIAL.get(c, c) for c in str(text))
+def declare(results: Results, rows: Sequence[Row], measures: Sequence[Measure], **table) -> Table:
+    return Table(
+        rows=tuple(r.labels for r in rows),
+        columns=tuple(m.column for m in measures),
+        cells=grid(results, rows, measures),
+        **table,
+    )
 
 
-def booktabs(caption: str, label: str, header: list[str], body: list[list[str]], align: str) -> str:
-    """A table float; LaTeX numbers it, so captions carry no number (the paper's own number is named in words).
-    A caption whose table marks a cell of one training seed says what the mark means."""
-    if any(ONE_SEED in cell for row in body for cell in row):
-        caption += f" {ONE_SEED}: one training seed, so the spread holds no training variance."
-    lines = [
-        "\\begin{table}[t]\\centering",
-        f"\\caption{{{caption}}}\\label{{{label}}}",
-        "\\resizebox{\\ifdim\\width>\\linewidth\\linewidth\\else\\width\\fi}{!}{%",  # only ever shrinks
-        f"\\begin{{tabular}}{{{align}}}\\toprule",
-        " & ".join(header) + " \\\\\\midrule",
-        *(" & ".join(row) + " \\\\" for row in body),
-        "\\bottomrule\n\\end{tabular}}\n\\end{table}\n",
+def headline_measure(results: Results, paper_env: str) -> Measure:
+    """The paper's `paper_env` column: its headline metric on the environment that fills it, titled with it."""
+    env, scale = results.env(paper_env), SCALE[paper_env]
+    title = f"{TITLES[paper_env]} ({provenance(env)})"
+    return Measure(Column(title, scale, 2 if scale == 1.0 else 1), env, results.headline(env), key=paper_env)
+
+
+def _success(title: str, env: str, task: str = "", key: str = "") -> Measure:
+    return Measure(Column(title, 100.0), env, "success_rate", task, key)
+
+
+AGENTS = [(agent, method) for agent in ("specialized", "general") for method in ("bct", "vkt")]
+
+
+def table_1(results: Results, paper: dict) -> Table:
+    rows = [
+        Row((a, m.upper()), plain(m, a), lambda e, a=a, m=m: paper_beside(results, e, paper["table1"][e][m][a]))
+        for a, m in AGENTS
     ]
-    return "\n".join(lines)
-
-
-def table_1(results: Results, paper: dict) -> str:
-    body = []
-    for agent in ("specialized", "general"):
-        for method in ("bct", "vkt"):
-            row = [agent.capitalize() if method == "bct" else "", method.upper()]
-            for env in ("calvin", "rlbench", "aloha"):
-                ours = results.summary(on(results.env(env), plain(method, agent)), headline(results.env(env)))
-                row += [cell(ours, SCALE[env]), paper_beside(results, env, paper["table1"][env][method][agent])]
-            body.append(row)
-    row = ["Reference", IMAGE_FREE_TITLE]
-    for env in ("calvin", "rlbench", "aloha"):
-        row += [cell(results.summary(on(results.env(env), image_free), headline(results.env(env))), SCALE[env]), "--"]
-    body.append(row)
-    header = ["Agent", "Method", *(f"{titled(results, e)} & paper" for e in ("calvin", "rlbench", "aloha"))]
+    rows.append(Row(("reference", IMAGE_FREE_TITLE), image_free, lambda e: "--"))
     caption = (
         "BCT vs VKT, specialized and general agents (the paper's Table 1; ours: mean $\\pm$ std over runs, the paper's "
-        "beside). "
-        "The image-free reference sees no image: a policy no better than it has not shown that it used vision."
+        "beside). The image-free reference sees no image: a policy no better than it has not shown that it used "
+        "vision."
     )
-    return booktabs(caption, "tab:main", header, body, "ll" + "rr" * 3)
-
-
-def table_a1(results: Results, paper: dict) -> str:
-    rows = [("BCT", plain("bct", "general"), "bct"), ("VKT full chain", plain("vkt", "general"), "full")]
-    rows.append(("VKT end effector", plain("vkt", "general", chain="end_effector"), "end_effector"))
-    body = []
-    for title, select, key in rows:
-        row = [title]
-        for env in ("calvin", "rlbench", "aloha"):
-            ours = results.summary(on(results.env(env), select), headline(results.env(env)))
-            row += [cell(ours, SCALE[env]), f"{paper['table_a1'][env][key]}"]
-        body.append(row)
-    header = ["General agent", *(f"{titled(results, e)} & paper" for e in ("calvin", "rlbench", "aloha"))]
-    return booktabs(
-        "Forecasting the full chain vs the end effector only (the paper's Table A1).",
-        "tab:abla-eef",
-        header,
-        body,
-        "l" + "rr" * 3,
+    return declare(
+        results,
+        rows,
+        [headline_measure(results, e) for e in PAPER_ENVS],
+        name="table1",
+        title="Table 1: BCT vs VKT",
+        caption=caption,
+        label="tab:main",
+        row_header=("agent", "method"),
     )
 
 
-def table_a2(results: Results, paper: dict) -> str:
-    env = results.env("rlbench")
-    single = results.summary(on(env, plain("vkt", "specialized", variant="single_view")), "success_rate")
-    multi = results.summary(on(env, plain("vkt", "specialized")), "success_rate")
-    body = [
-        ["Single view", cell(single, 100), f"{paper['table_a2']['rlbench']['single_view']}"],
-        ["Multi view", cell(multi, 100), f"{paper['table_a2']['rlbench']['multi_view']}"],
+def table_a1(results: Results, paper: dict) -> Table:
+    def row(title: str, select, key: str) -> Row:
+        return Row((title,), select, lambda e: paper_beside(results, e, paper["table_a1"][e][key]))
+
+    rows = [
+        row("BCT", plain("bct", "general"), "bct"),
+        row("VKT full chain", plain("vkt", "general"), "full"),
+        row("VKT end effector", plain("vkt", "general", chain="end_effector"), "end_effector"),
     ]
-    return booktabs(
-        "Multi-view vs single-view VKT on RLBench, Meta-World here (the paper's Table A2).",
-        "tab:abla-multiview",
-        ["Configuration", "ours (\\%)", "paper (\\%)"],
-        body,
-        "lrr",
+    return declare(
+        results,
+        rows,
+        [headline_measure(results, e) for e in PAPER_ENVS],
+        name="table_a1",
+        title="Table A1: full chain vs end effector (general agents)",
+        caption="Forecasting the full chain vs the end effector only (the paper's Table A1).",
+        label="tab:abla-eef",
+        row_header=("general agent",),
     )
 
 
-def table_forecast_targets(results: Results, profile_targets: str) -> str:
+def table_a2(results: Results, paper: dict) -> Table:
+    cited = paper["table_a2"]["rlbench"]
+    rows = [
+        Row(("single view",), plain("vkt", "specialized", variant="single_view"), lambda k: cited["single_view"]),
+        Row(("multi view",), plain("vkt", "specialized"), lambda k: cited["multi_view"]),
+    ]
+    env = results.env("rlbench")
+    return declare(
+        results,
+        rows,
+        [_success(f"Meta-World for RLBench, success % ({provenance(env)})", env)],
+        name="table_a2",
+        title="Table A2: single-view vs multi-view VKT (specialized)",
+        caption="Multi-view vs single-view VKT on RLBench, Meta-World here (the paper's Table A2).",
+        label="tab:abla-multiview",
+        row_header=("configuration",),
+    )
+
+
+CITED_BASELINES = {"calvin": "GCBC", "rlbench": "PerAct", "aloha": "ACT"}  # the paper's Table A3
+
+
+def table_a3(results: Results, paper: dict) -> Table:
+    def cited(e: str) -> str:
+        baseline = CITED_BASELINES[e]
+        return paper_beside(results, e, f"{baseline} {paper['table_a3'][e][baseline]}")
+
+    rows = [Row(("environment-specific method (cited, not rerun)",), None, cited)]
+    rows += [
+        Row((f"VKT {a}",), plain("vkt", a), lambda e, a=a: paper_beside(results, e, paper["table1"][e]["vkt"][a]))
+        for a in ("general", "specialized")
+    ]
+    caption = (
+        "VKT against environment-specific methods (GCBC on Calvin, PerAct on RLBench, ACT on ALOHA), whose numbers "
+        "are cited from the paper, not rerun (its Table A3)."
+    )
+    return declare(
+        results,
+        rows,
+        [headline_measure(results, e) for e in PAPER_ENVS],
+        name="table_a3",
+        title="Table A3: VKT against environment-specific methods",
+        caption=caption,
+        label="tab:baselines",
+        row_header=("method",),
+    )
+
+
+def _agents_and_reference(paper_of: Callable[[str], Callable[[str], object] | None]) -> list[Row]:
+    """Table 1's four agents (`paper_of(f"{method}_{agent}")`: their paper numbers) and the image-free reference."""
+    rows = [Row((a, m.upper()), plain(m, a), paper_of(f"{m}_{a}")) for a, m in AGENTS]
+    return [*rows, Row(("reference", IMAGE_FREE_TITLE), image_free)]
+
+
+def table_a4(results: Results, paper: dict, tasks: list[str]) -> Table:
+    """Per task success on the Meta-World stand-ins, in the order of the paper's RLBench columns."""
+    env = results.env("rlbench")
+    average = paper["table_a4"]["average"]
+    rows = _agents_and_reference(lambda key: lambda k: average[key] if k == "average" else None)
+    measures = [_success("average", env, key="average"), *(_success(t.replace("-", " "), env, t) for t in tasks)]
+    caption = (
+        "Success per task (\\%, the paper's Table A4, which gives its average beside ours); the columns are the "
+        "Meta-World tasks standing in for its RLBench tasks, in its order."
+    )
+    return declare(
+        results,
+        rows,
+        measures,
+        name="table_a4",
+        caption=caption,
+        label="tab:main-rlb",
+        title="Table A4: success per Meta-World task (standing in for the paper's RLBench columns)",
+        row_header=("agent", "method"),
+        column_header="task",
+    )
+
+
+def table_a5(results: Results, paper: dict) -> Table:
+    env = results.env("calvin")
+    entries = paper["table_a5"]
+
+    def numbers(key: str):
+        entry = entries[key]
+        return lambda k: paper_beside(results, "calvin", entry["average_length"] if k == "" else entry["steps"][k - 1])
+
+    cited = [
+        Row(("specialized", key.split("_")[0].upper() + " (cited)"), None, numbers(key))
+        for key in ("mcil_specialized", "gcbc_specialized")
+        if env in PAPERS_OWN  # CALVIN D -> D's numbers: beside the stand-in they would say nothing
+    ]
+    rows = [*cited, *_agents_and_reference(numbers)]
+    measures = [Measure(Column(f"average length ({provenance(env)})", 1.0, 2), env, "average_length", key="")]
+    measures += [
+        Measure(Column(f"success at step {k} (%)", 100.0), env, f"success_step_{k}", key=k) for k in range(1, 6)
+    ]
+    caption = (
+        "Calvin-protocol evaluation sequences: success (\\%) at each of the 5 steps and average length (the paper's "
+        "Table A5)."
+    )
+    return declare(
+        results,
+        rows,
+        measures,
+        name="table_a5",
+        title="Table A5: Calvin-protocol evaluation sequences",
+        caption=caption,
+        label="tab:main-calvin",
+        row_header=("agent", "method"),
+        column_header="metric",
+    )
+
+
+def table_real_robot(results: Results, paper: dict, objects: list[str]) -> Table:
+    cited = paper["real_robot"]
+    rows = [
+        Row((m.upper(),), plain(m, "specialized"), lambda k, m=m: cited[m] if k == "overall" else None)
+        for m in ("bct", "vkt")
+    ]
+    rows.append(Row((IMAGE_FREE_TITLE,), image_free))
+    measures = [_success("overall", "kuka", key="overall"), *(_success(o, "kuka", o) for o in objects)]
+    return declare(
+        results,
+        rows,
+        measures,
+        name="table_real_robot",
+        title="Real robot: Kuka pick-and-place (PyBullet stand-in)",
+        caption="Real-robot stand-in: Kuka iiwa pick-and-place success (\\%) per object.",
+        label="tab:real-robot",
+        row_header=("method",),
+        column_header="object",
+    )
+
+
+def table_forecast_targets(results: Results, profile_targets: str) -> Table:
     """Ours, not the paper's: specialized VKT on Meta-World with the profile's forecast targets against each run
     that overrides them (fixed stride vs keyframe to keyframe, the release's choice for RLBench)."""
     env = results.env("rlbench")
-    ablations = sorted({r["targets"] for r in results.rows if r["env"] == env and r["targets"]})
-    rows = [(f"{escape(profile_targets)} (samples.targets)", plain("vkt", "specialized"))]
-    for kind in ablations:
-        rows.append((f"{escape(kind)} (the run's targets)", lambda r, kind=kind: _targets_ablation(r, kind)))
-    body = [[title, cell(results.summary(on(env, select), "success_rate"), 100)] for title, select in rows]
+    kinds = sorted({r["targets"] for r in results.rows if r["env"] == env and r["targets"]})
+    rows = [Row((f"{profile_targets} (samples.targets)",), plain("vkt", "specialized"))]
+    rows += [Row((f"{kind} (the run's targets)",), targets_ablation(kind)) for kind in kinds]
     caption = (
         "Forecast targets (ours, not in the paper): specialized VKT on Meta-World, the T chains at a fixed stride "
         "or spread from the current step to the next keyframe."
     )
-    return booktabs(caption, "tab:abla-targets", ["Forecast targets", "success (\\%)"], body, "lr")
-
-
-def _targets_ablation(r: dict, kind: str) -> bool:
-    return r["method"] == "vkt" and r["agent"] == "specialized" and r["variant"] == "vkt" and r["targets"] == kind
-
-
-def table_a3(results: Results, paper: dict) -> str:
-    body = []
-    for env, baseline in (("calvin", "GCBC"), ("rlbench", "PerAct"), ("aloha", "ACT")):
-        ours_env = results.env(env)
-        general = results.summary(on(ours_env, plain("vkt", "general")), headline(ours_env))
-        specialized = results.summary(on(ours_env, plain("vkt", "specialized")), headline(ours_env))
-        cited = f"{baseline} {paper['table_a3'][env][baseline]} (cited)"
-        body.append([TITLES[env], cited, cell(general, SCALE[env]), cell(specialized, SCALE[env])])
-    header = ["Environment", "environment-specific method", "VKT general", "VKT specialized"]
-    return booktabs(
-        "VKT against environment-specific methods, whose numbers are cited from the paper, not rerun (its Table A3).",
-        "tab:baselines",
-        header,
-        body,
-        "llrr",
+    return declare(
+        results,
+        rows,
+        [_success(f"success % ({provenance(env)})", env)],
+        name="table_forecast_targets",
+        title="Forecast targets (ours, not in the paper): specialized VKT on Meta-World",
+        caption=caption,
+        label="tab:abla-targets",
+        row_header=("forecast targets",),
     )
 
 
-def table_a4(results: Results, paper: dict, tasks: list[str]) -> str:
-    """Per task success on the Meta-World stand-ins, in the order of the paper's RLBench columns."""
-    env, body = results.env("rlbench"), []
-    for agent in ("specialized", "general"):
-        for method in ("bct", "vkt"):
-            select = on(env, plain(method, agent))
-            cells = [cell(results.summary(select, "success_rate", task), 100) for task in tasks]
-            key = f"{method}_{agent}"
-            average = f"{cell(results.summary(select, 'success_rate'), 100)} ({paper['table_a4']['average'][key]})"
-            body.append([agent, method.upper(), average, *cells])
-    select = on(env, image_free)
-    cells = [cell(results.summary(select, "success_rate", task), 100) for task in tasks]
-    body.append(["reference", IMAGE_FREE_TITLE, cell(results.summary(select, "success_rate"), 100), *cells])
-    header = ["Agent", "Method", "Avg. (paper)", *(escape(t.replace("-", " ")) for t in tasks)]
-    caption = (
-        "Success per task (\\%, the paper's Table A4); the columns are the Meta-World tasks standing in for its "
-        "RLBench tasks, in its order."
-    )
-    return booktabs(caption, "tab:main-rlb", header, body, "llr" + "r" * len(tasks))
-
-
-def table_a5(results: Results, paper: dict) -> str:
-    env, body = results.env("calvin"), []
-    for key in ("mcil_specialized", "gcbc_specialized"):
-        entry = paper["table_a5"][key]
-        name = key.split("_")[0].upper()
-        body.append(["specialized", f"{name} (cited)", f"{entry['average_length']}", *(f"{s}" for s in entry["steps"])])
-    for agent in ("specialized", "general"):
-        for method in ("bct", "vkt"):
-            select = on(env, plain(method, agent))
-            length = results.summary(select, "average_length")
-            steps = [cell(results.summary(select, f"success_step_{k}"), 100) for k in range(1, 6)]
-            entry = paper["table_a5"][f"{method}_{agent}"]
-            body.append([agent, method.upper(), f"{cell(length, 1.0)} ({entry['average_length']})", *steps])
-    select = on(env, image_free)
-    steps = [cell(results.summary(select, f"success_step_{k}"), 100) for k in range(1, 6)]
-    body.append(["reference", IMAGE_FREE_TITLE, cell(results.summary(select, "average_length"), 1.0), *steps])
-    header = ["Agent", "Method", "Avg. length (paper)", "1", "2", "3", "4", "5"]
-    return booktabs(
-        "Calvin-protocol evaluation sequences: success (\\%) at each of the 5 steps and average length (the paper's "
-        "Table A5).",
-        "tab:main-calvin",
-        header,
-        body,
-        "llrrrrrr",
-    )
-
-
-def table_real_robot(results: Results, paper: dict, objects: list[str]) -> str:
-    body = []
-    rows = [("BCT", plain("bct", "specialized"), paper["real_robot"]["bct"])]
-    rows += [("VKT", plain("vkt", "specialized"), paper["real_robot"]["vkt"]), (IMAGE_FREE_TITLE, image_free, "--")]
-    for title, select, cited in rows:
-        select = on("kuka", select)
-        cells = [cell(results.summary(select, "success_rate", o), 100) for o in objects]
-        body.append([title, f"{cell(results.summary(select, 'success_rate'), 100)} ({cited})", *cells])
-    header = ["Method", "Overall (paper)", *map(escape, objects)]
-    return booktabs(
-        "Real-robot stand-in: Kuka iiwa pick-and-place success (\\%) per object.",
-        "tab:real-robot",
-        header,
-        body,
-        "lr" + "r" * len(objects),
-    )
-
-
-def table_openx(records: list[dict]) -> str:
+def table_openx(records: list[dict]) -> Table:
     """Open-X stand-ins: validation action L1 of the whole network fine-tuned from VKT's weights and trained from
     scratch (BCT), and the paper's relative precision |L_vkt - L_bct| / L_vkt (the paper gives it as a figure)."""
-    body = []
+    rows, cells = [], []
     for r in records:
         l1 = {m: summarize(r["l1_per_sample"][m]) for m in ("bct", "vkt")}
-        interval = {m: f"{s.mean:.4f} [{s.low:.4f}, {s.high:.4f}]" for m, s in l1.items()}
+        interval = [Cell(text=f"{s.mean:.4f} [{s.low:.4f}, {s.high:.4f}]") for s in (l1["bct"], l1["vkt"])]
         better = "VKT" if r["vkt_better"] else "BCT"
-        videos = f"{r['videos']['train']} / {r['videos']['validation']}"
-        body.append(
-            [
-                f"{escape(r['dataset'])} ({escape(r['robot'])})",
-                videos,
-                interval["bct"],
-                interval["vkt"],
-                f"{r['relative_precision']:.3f} ({better} lower)",
-            ]
-        )
+        rows.append((f"{r['dataset']} ({r['robot']})", f"{r['videos']['train']} / {r['videos']['validation']}"))
+        cells.append((*interval, Cell(text=f"{r['relative_precision']:.3f} ({better} lower)")))
     caption = (
         "Open-X stand-ins: validation action L1 (mean [95\\% bootstrap CI over validation samples]) after full "
         "fine-tuning from VKT weights vs BCT from scratch; relative precision $|L_{vkt} - L_{bct}| / L_{vkt}$. "
         "BCT here is the paper's Open-X BCT: the VKT network and action head, fine-tuned the same way from a random "
         "initialisation (not Table 1's BCT network, \\texttt{variant: bct})."
     )
-    header = ["Dataset (robot)", "videos train / val", "BCT (random init) L1", "VKT L1", "relative precision"]
-    return booktabs(caption, "tab:openx", header, body, "lcrrr")
+    note = (
+        "Validation action L1, mean and 95% bootstrap CI over validation samples (one training seed); relative\n"
+        "precision |L_vkt - L_bct| / L_vkt as the paper defines it (the paper shows it as a figure, no numbers).\n"
+        "BCT here is the paper's Open-X BCT: the VKT network and action head, fine-tuned the same way from a random\n"
+        "initialisation (not Table 1's BCT network, `variant: bct`)."
+    )
+    columns = tuple(Column(t) for t in ("BCT (random init) L1", "VKT L1", "relative precision"))
+    return Table(
+        "table_openx",
+        "Open-X: full fine-tuning from VKT weights vs BCT from scratch",
+        caption,
+        "tab:openx",
+        ("dataset (robot)", "videos train / val"),
+        tuple(rows),
+        columns,
+        tuple(cells),
+        note=note,
+        wide=True,
+    )
+
+
+def paper_tables(
+    results: Results, paper: dict, tasks: list[str], objects: list[str], targets: str, openx: list[dict]
+) -> list[Table]:
+    """Every success table, in SUMMARY's order (Open-X's only where the profile runs it)."""
+    tables = [
+        table_1(results, paper),
+        table_a1(results, paper),
+        table_a2(results, paper),
+        table_a3(results, paper),
+        table_a4(results, paper, tasks),
+        table_a5(results, paper),
+        table_forecast_targets(results, targets),
+        table_real_robot(results, paper, objects),
+    ]
+    return [*tables, table_openx(openx)]

@@ -9,10 +9,10 @@ import yaml
 
 from vkt_core.atomic_files import atomic_write
 from vkt_core.records import read_record
-from vkt_pipeline import figures, offline, tables
+from vkt_pipeline import figures, latex, offline
 from vkt_pipeline.params import Params
 from vkt_pipeline.summary import summary_markdown
-from vkt_pipeline.tables import Results
+from vkt_pipeline.tables import Results, paper_tables
 from vkt_pipeline.workspace import REPORTS, RESULTS_CSV, openx_record
 
 
@@ -49,25 +49,11 @@ def report(
     metaworld_targets = params.targets.get("metaworld", "stride")
     if kuka_objects is None:
         kuka_objects = sorted({r["task"] for r in results.rows if r["env"] == "kuka" and r["task"]})
-    written = [
-        _write(out / "table1.tex", tables.table_1(results, paper)),
-        _write(out / "table_a1.tex", tables.table_a1(results, paper)),
-        _write(out / "table_a2.tex", tables.table_a2(results, paper)),
-        _write(out / "table_a3.tex", tables.table_a3(results, paper)),
-        _write(out / "table_a4.tex", tables.table_a4(results, paper, tasks_of_rlbench)),
-        _write(out / "table_a5.tex", tables.table_a5(results, paper)),
-        _write(out / "table_forecast_targets.tex", tables.table_forecast_targets(results, metaworld_targets)),
-        _write(out / "table_real_robot.tex", tables.table_real_robot(results, paper, kuka_objects)),
-        _write(out / "table_openx.tex", tables.table_openx(openx)),
-        _write(
-            REPORTS / "SUMMARY.md",
-            summary_markdown(
-                results, paper, params.profile, tasks_of_rlbench, kuka_objects, openx, params.samples.horizon
-            ),
-        ),
-        *(_write(out / f"{name}_held_out.tex", offline.held_out_table(results, name)) for name in offline.SPECS),
-        _write(out / "table_held_out_emd_steps.tex", offline.emd_steps_table(results, params.samples.horizon)),
-    ]
+    tables = paper_tables(results, paper, tasks_of_rlbench, kuka_objects, metaworld_targets, openx)
+    companions = offline.companions(results, params.samples.horizon)
+    written = [_write(out / f"{table.name}.tex", latex.render(table)) for table in [*tables, *companions]]
+    summary = summary_markdown(results, params.profile, tables, companions, offline.WHAT)
+    written.append(_write(REPORTS / "SUMMARY.md", summary))
     figure_dir = REPORTS / "figures"
     made = (
         figures.head_loss_curves(params, figure_dir),
