@@ -73,3 +73,16 @@ def test_an_ad_hoc_seed_outside_the_evaluation_range_is_described_truly(toy, cap
 def test_a_run_without_checkpoints_is_named(tmp_path):
     with pytest.raises(FileNotFoundError, match=r"pretraining run \S+ has no checkpoint; run its pretrain stage"):
         backbone_checkpoint(tmp_path / "run")
+
+
+def test_a_policy_folder_of_an_unknown_method_is_named_with_the_methods_that_load(tmp_path):
+    from vkt_heads import ExecutionConfig
+    from vkt_pipeline.policies import LoadPolicy, build_model
+
+    (tmp_path / "policy.json").write_text(json.dumps({"method": "bcx", "env": "toy"}))
+    message = r"policy\.json: no policy loads with method 'bcx'; did you mean 'bct'\? "
+    message += r"\(expected \['vkt', 'bct', 'image_free'\]\)"
+    with pytest.raises(ValueError, match=message):
+        LoadPolicy(str(tmp_path), ExecutionConfig(), "cpu")(env=None)
+    with pytest.raises(ValueError, match=r"method 'bcx'; did you mean 'bct'\? \(expected \['vkt', 'bct'\]\)"):
+        build_model(tmp_path)  # the image-free reference has no network of this kind

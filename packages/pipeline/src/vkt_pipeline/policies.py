@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from vkt_baselines import ImageFreePolicy, load_image_free
+from vkt_core.names import did_you_mean
 from vkt_core.records import read_record, write_record
 from vkt_data import ActionNormalisation
 from vkt_heads import (
@@ -59,24 +60,47 @@ def write_policy(folder: Path, description: dict) -> Path:
     return write_record(folder / POLICY_FILE, description)
 
 
-def build_model(folder: Path):
-    """The DeployedVKT or DeployedBCT that a policy folder describes, with its weights."""
-    description = read_record(folder / POLICY_FILE)
+def _vkt(folder: Path, description: dict) -> DeployedVKT:
+    """VKT + head: the frozen backbone and the head fitted on its tokens (the head's checkpoint holds both)."""
     backbone = load_backbone(Path(description["backbone_checkpoint"]))
-    if description["method"] == "bct":
-        normalisation = ActionNormalisation.load(Path(description["backbone_run"]))
-        return DeployedBCT(backbone, description["env_id"], normalisation)
     head = paper_head(backbone.config.dim, description["action_dim"], backbone.config.horizon)
     model = DeployedVKT(backbone, head, ActionNormalisation.load(folder))
     load_weights(model, backbone_checkpoint(folder))
     return model
 
 
+def _bct(folder: Path, description: dict) -> DeployedBCT:
+    """BCT: the pretrained network with its own head for the environment and its run's action normalisation."""
+    backbone = load_backbone(Path(description["backbone_checkpoint"]))
+    normalisation = ActionNormalisation.load(Path(description["backbone_run"]))
+    return DeployedBCT(backbone, description["env_id"], normalisation)
+
+
+NETWORKS = {"vkt": _vkt, "bct": _bct}  # policy.json's method -> the deployed network it rebuilds
+
+
+def _method(folder: Path, description: dict, known) -> str:
+    method = description.get("method")
+    if method not in known:
+        hint = did_you_mean(str(method), list(known))
+        raise ValueError(
+            f"{folder / POLICY_FILE}: no policy loads with method {method!r}{hint} (expected {list(known)})"
+        )
+    return method
+
+
+def build_model(folder: Path) -> DeployedVKT | DeployedBCT:
+    """The network that a VKT or BCT policy folder describes, with its weights."""
+    description = read_record(folder / POLICY_FILE)
+    return NETWORKS[_method(folder, description, NETWORKS)](folder, description)
+
+
 @dataclass(frozen=True)
 class LoadPolicy:
     """A picklable policy factory for the evaluators' worker processes: `LoadPolicy(folder, execution,
     device)(env)`. Each worker builds its policy on `device` (params' device, resolved in the worker: the workers
-    are spawned, so none inherits a CUDA context; several share one GPU)."""
+    are spawned, so none inherits a CUDA context; several share one GPU). Every method a policy folder names loads
+    here: VKT + head and BCT as a `DeployedPolicy` of their network (NETWORKS), the image-free reference as its own."""
 
     folder: str
     execution: ExecutionConfig
@@ -88,6 +112,8 @@ class LoadPolicy:
         if "replicates" in description:
             names = [p.name for p in replicate_folders(folder)]
             raise ValueError(f"{folder} holds replicates, one policy per training seed: load one of {names}")
-        if description["method"] == IMAGE_FREE:
+        method = _method(folder, description, [*NETWORKS, IMAGE_FREE])
+        if method == IMAGE_FREE:
             return ImageFreePolicy(load_image_free(folder), config, device)
-        return DeployedPolicy(build_model(folder), env.camera_names, config=config, device=device)
+        network = NETWORKS[method](folder, description)
+        return DeployedPolicy(network, env.camera_names, config=config, device=device)
