@@ -85,38 +85,32 @@ pretrain:
   train: {steps: 300, batch_size: 16, lr: 0.002, warmup_steps: 30, checkpoint_every: 100, keep_steps: [100], log_every: 20, workers: 1}
   augment: {}      # environment -> vkt_data.AugmentConfig fields: 2D augmentation of its samples (none here)
   mix_weights: {aloha: 1.0, metaworld: 1.0, calvin: 1.0}  # odds of each environment in a general run
+  # seeds: Table 1's cells train once per seed, the first under the run's name, each other as a replicate
+  # <run>-seed<s> with its policies <policy>-seed<s> (vkt_pipeline.replicates); the tables pool the replicates,
+  # so each cell's interval holds training variance. The ablations train one seed.
   runs:
-    vkt_general: {variant: vkt, envs: [aloha, metaworld, calvin]}
-    bct_general: {variant: bct, envs: [aloha, metaworld, calvin]}
-    vkt_specialized_aloha: {variant: vkt, envs: [aloha]}
-    bct_specialized_aloha: {variant: bct, envs: [aloha]}
-    vkt_specialized_metaworld: {variant: vkt, envs: [metaworld]}
-    bct_specialized_metaworld: {variant: bct, envs: [metaworld]}
-    vkt_specialized_calvin: {variant: vkt, envs: [calvin]}
-    bct_specialized_calvin: {variant: bct, envs: [calvin]}
+    vkt_general: {variant: vkt, envs: [aloha, metaworld, calvin], seeds: [0, 1]}
+    bct_general: {variant: bct, envs: [aloha, metaworld, calvin], seeds: [0, 1]}
+    vkt_specialized_aloha: {variant: vkt, envs: [aloha], seeds: [0, 1]}
+    bct_specialized_aloha: {variant: bct, envs: [aloha], seeds: [0, 1]}
+    vkt_specialized_metaworld: {variant: vkt, envs: [metaworld], seeds: [0, 1]}
+    bct_specialized_metaworld: {variant: bct, envs: [metaworld], seeds: [0, 1]}
+    vkt_specialized_calvin: {variant: vkt, envs: [calvin], seeds: [0, 1]}
+    bct_specialized_calvin: {variant: bct, envs: [calvin], seeds: [0, 1]}
     vkt_specialized_kuka: {variant: vkt, envs: [kuka]}
     bct_specialized_kuka: {variant: bct, envs: [kuka]}
     vkt_general_end_effector: {variant: vkt, envs: [aloha, metaworld, calvin], chain: end_effector}
     vkt_single_view_metaworld: {variant: single_view, envs: [metaworld]}
     vkt_general_chamfer: {variant: vkt, envs: [aloha, metaworld, calvin], loss: chamfer}  # EMD vs Chamfer
     vkt_specialized_metaworld_targets: {variant: vkt, envs: [metaworld], targets: keyframes}  # vs samples.targets
-    # Table 1's second training seed: replicates (runs that differ in their seed alone), pooled in the tables so
-    # that each cell's interval holds training variance; -seedN must be the run's seed (params check it)
-    vkt_general-seed1: {variant: vkt, envs: [aloha, metaworld, calvin], seed: 1}
-    bct_general-seed1: {variant: bct, envs: [aloha, metaworld, calvin], seed: 1}
-    vkt_specialized_aloha-seed1: {variant: vkt, envs: [aloha], seed: 1}
-    bct_specialized_aloha-seed1: {variant: bct, envs: [aloha], seed: 1}
-    vkt_specialized_metaworld-seed1: {variant: vkt, envs: [metaworld], seed: 1}
-    bct_specialized_metaworld-seed1: {variant: bct, envs: [metaworld], seed: 1}
-    vkt_specialized_calvin-seed1: {variant: vkt, envs: [calvin], seed: 1}
-    bct_specialized_calvin-seed1: {variant: bct, envs: [calvin], seed: 1}
 
 heads:
   train: {steps: 200, batch_size: 16, lr: 0.001, warmup_steps: 20, checkpoint_every: 100, log_every: 20}
 
 policies:  # backbone-environment; VKT policies fit a head, BCT policies use their own. A name's -stepN must be
-  # its backbone_step (one of keep_steps) and -dataN its data_fraction in percent: params check both. The
-  # ablations (one training seed) evaluate one run of their environment's (10 episodes, Meta-World 2 x 5 tasks)
+  # its backbone_step (one of keep_steps) and -dataN its data_fraction in percent: params check both. A policy
+  # is fitted on each of its run's seeds unless its own `seeds` narrows them. The ablations (one training seed)
+  # evaluate one run of their environment's (10 episodes, Meta-World 2 x 5 tasks)
   vkt_general-aloha: {backbone: vkt_general, env: aloha}
   vkt_general-metaworld: {backbone: vkt_general, env: metaworld}
   vkt_general-calvin: {backbone: vkt_general, env: calvin}
@@ -137,21 +131,8 @@ policies:  # backbone-environment; VKT policies fit a head, BCT policies use the
   vkt_single_view-metaworld: {backbone: vkt_single_view_metaworld, env: metaworld, eval_runs: 1}
   vkt_chamfer-metaworld: {backbone: vkt_general_chamfer, env: metaworld, eval_runs: 1}
   vkt_targets-metaworld: {backbone: vkt_specialized_metaworld_targets, env: metaworld, eval_runs: 1}
-  vkt_specialized-calvin-data25: {backbone: vkt_specialized_calvin, env: calvin, data_fraction: 0.25, eval_runs: 1}
-  vkt_specialized-calvin-step100: {backbone: vkt_specialized_calvin, env: calvin, backbone_step: 100, eval_runs: 1}
-  # Table 1's second training seed (pretrain.runs *-seed1)
-  vkt_general-aloha-seed1: {backbone: vkt_general-seed1, env: aloha}
-  vkt_general-metaworld-seed1: {backbone: vkt_general-seed1, env: metaworld}
-  vkt_general-calvin-seed1: {backbone: vkt_general-seed1, env: calvin}
-  bct_general-aloha-seed1: {backbone: bct_general-seed1, env: aloha}
-  bct_general-metaworld-seed1: {backbone: bct_general-seed1, env: metaworld}
-  bct_general-calvin-seed1: {backbone: bct_general-seed1, env: calvin}
-  vkt_specialized-aloha-seed1: {backbone: vkt_specialized_aloha-seed1, env: aloha}
-  bct_specialized-aloha-seed1: {backbone: bct_specialized_aloha-seed1, env: aloha}
-  vkt_specialized-metaworld-seed1: {backbone: vkt_specialized_metaworld-seed1, env: metaworld}
-  bct_specialized-metaworld-seed1: {backbone: bct_specialized_metaworld-seed1, env: metaworld}
-  vkt_specialized-calvin-seed1: {backbone: vkt_specialized_calvin-seed1, env: calvin}
-  bct_specialized-calvin-seed1: {backbone: bct_specialized_calvin-seed1, env: calvin}
+  vkt_specialized-calvin-data25: {backbone: vkt_specialized_calvin, env: calvin, data_fraction: 0.25, eval_runs: 1, seeds: [0]}
+  vkt_specialized-calvin-step100: {backbone: vkt_specialized_calvin, env: calvin, backbone_step: 100, eval_runs: 1, seeds: [0]}
 
 execution: {execute: 4}  # vkt_heads.ExecutionConfig: actions executed per prediction (or ensemble: true)
 

@@ -6,25 +6,12 @@ overrides: paper
 profile: paper-replicates
 pretrain:
   runs:
-    vkt_general-seed1: {variant: vkt, envs: [aloha, metaworld, calvin], seed: 1}
-    bct_general-seed1: {variant: bct, envs: [aloha, metaworld, calvin], seed: 1}
-    vkt_specialized_aloha-seed1: {variant: vkt, envs: [aloha], seed: 1}
-    bct_specialized_aloha-seed1: {variant: bct, envs: [aloha], seed: 1}
-    vkt_specialized_metaworld-seed1: {variant: vkt, envs: [metaworld], seed: 1}
-    bct_specialized_metaworld-seed1: {variant: bct, envs: [metaworld], seed: 1}
-    vkt_specialized_calvin-seed1: {variant: vkt, envs: [calvin], seed: 1}
-    bct_specialized_calvin-seed1: {variant: bct, envs: [calvin], seed: 1}
-policies:
-  vkt_general-aloha-seed1: {backbone: vkt_general-seed1, env: aloha}
-  vkt_general-metaworld-seed1: {backbone: vkt_general-seed1, env: metaworld}
-  vkt_general-calvin-seed1: {backbone: vkt_general-seed1, env: calvin}
-  bct_general-aloha-seed1: {backbone: bct_general-seed1, env: aloha}
-  bct_general-metaworld-seed1: {backbone: bct_general-seed1, env: metaworld}
-  bct_general-calvin-seed1: {backbone: bct_general-seed1, env: calvin}
-  vkt_specialized-aloha-seed1: {backbone: vkt_specialized_aloha-seed1, env: aloha}
-  bct_specialized-aloha-seed1: {backbone: bct_specialized_aloha-seed1, env: aloha}
-  vkt_specialized-metaworld-seed1: {backbone: vkt_specialized_metaworld-seed1, env: metaworld}
-  bct_specialized-metaworld-seed1: {backbone: bct_specialized_metaworld-seed1, env: metaworld}
-  vkt_specialized-calvin-seed1: {backbone: vkt_specialized_calvin-seed1, env: calvin}
-  bct_specialized-calvin-seed1: {backbone: bct_specialized_calvin-seed1, env: calvin}
+    vkt_general: {seeds: [0, 1]}
+    bct_general: {seeds: [0, 1]}
+    vkt_specialized_aloha: {seeds: [0, 1]}
+    bct_specialized_aloha: {seeds: [0, 1]}
+    vkt_specialized_metaworld: {seeds: [0, 1]}
+    bct_specialized_metaworld: {seeds: [0, 1]}
+    vkt_specialized_calvin: {seeds: [0, 1]}
+    bct_specialized_calvin: {seeds: [0, 1]}
 image_free: {seeds: [0, 1]}

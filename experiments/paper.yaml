@@ -72,14 +72,14 @@ pretrain:
     vkt_specialized_metaworld_targets: {targets: stride}  # vs keyframes (samples.targets)
     # one training seed per Table 1 cell, as the paper reports: the default's second seed (its replicates) is
     # dropped, about a third of the pretraining GPU time; `vkt profile paper-replicates` puts it back
-    vkt_general-seed1: null
-    bct_general-seed1: null
-    vkt_specialized_aloha-seed1: null
-    bct_specialized_aloha-seed1: null
-    vkt_specialized_metaworld-seed1: null
-    bct_specialized_metaworld-seed1: null
-    vkt_specialized_calvin-seed1: null
-    bct_specialized_calvin-seed1: null
+    vkt_general: {seeds: [0]}
+    bct_general: {seeds: [0]}
+    vkt_specialized_aloha: {seeds: [0]}
+    bct_specialized_aloha: {seeds: [0]}
+    vkt_specialized_metaworld: {seeds: [0]}
+    bct_specialized_metaworld: {seeds: [0]}
+    vkt_specialized_calvin: {seeds: [0]}
+    bct_specialized_calvin: {seeds: [0]}
 heads:
   train: {steps: 20000, batch_size: 96, lr: 0.0003, warmup_steps: 500, checkpoint_every: 1000, log_every: 50, workers: 8}
 policies:
@@ -92,25 +92,13 @@ policies:
   vkt_targets-metaworld: {eval_runs: null}
   vkt_specialized-calvin-data25: null  # the default's points of Fig. A3 and A2, replaced by the paper's
   vkt_specialized-calvin-step100: null
-  vkt_specialized-calvin-data1: {backbone: vkt_specialized_calvin, env: calvin, data_fraction: 0.01}
-  vkt_specialized-calvin-data5: {backbone: vkt_specialized_calvin, env: calvin, data_fraction: 0.05}
-  vkt_specialized-calvin-data20: {backbone: vkt_specialized_calvin, env: calvin, data_fraction: 0.2}
-  vkt_specialized-calvin-data50: {backbone: vkt_specialized_calvin, env: calvin, data_fraction: 0.5}
-  vkt_specialized-calvin-step5000: {backbone: vkt_specialized_calvin, env: calvin, backbone_step: 5000}
-  vkt_specialized-calvin-step10000: {backbone: vkt_specialized_calvin, env: calvin, backbone_step: 10000}
-  vkt_specialized-calvin-step25000: {backbone: vkt_specialized_calvin, env: calvin, backbone_step: 25000}
-  vkt_general-aloha-seed1: null  # the replicates' policies (pretrain.runs above)
-  vkt_general-metaworld-seed1: null
-  vkt_general-calvin-seed1: null
-  bct_general-aloha-seed1: null
-  bct_general-metaworld-seed1: null
-  bct_general-calvin-seed1: null
-  vkt_specialized-aloha-seed1: null
-  bct_specialized-aloha-seed1: null
-  vkt_specialized-metaworld-seed1: null
-  bct_specialized-metaworld-seed1: null
-  vkt_specialized-calvin-seed1: null
-  bct_specialized-calvin-seed1: null
+  vkt_specialized-calvin-data1: {backbone: vkt_specialized_calvin, env: calvin, data_fraction: 0.01, seeds: [0]}
+  vkt_specialized-calvin-data5: {backbone: vkt_specialized_calvin, env: calvin, data_fraction: 0.05, seeds: [0]}
+  vkt_specialized-calvin-data20: {backbone: vkt_specialized_calvin, env: calvin, data_fraction: 0.2, seeds: [0]}
+  vkt_specialized-calvin-data50: {backbone: vkt_specialized_calvin, env: calvin, data_fraction: 0.5, seeds: [0]}
+  vkt_specialized-calvin-step5000: {backbone: vkt_specialized_calvin, env: calvin, backbone_step: 5000, seeds: [0]}
+  vkt_specialized-calvin-step10000: {backbone: vkt_specialized_calvin, env: calvin, backbone_step: 10000, seeds: [0]}
+  vkt_specialized-calvin-step25000: {backbone: vkt_specialized_calvin, env: calvin, backbone_step: 25000, seeds: [0]}
 execution: {execute: 10}  # docs/paper-choices.md: the paper states no execution horizon
 
 image_free:  # not in the paper: the no-vision reference every report shows

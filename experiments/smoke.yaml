@@ -53,14 +53,14 @@ pretrain:
   runs:
     vkt_specialized_metaworld_targets: null  # the forecast-target ablation is not smoked
     # Table 1's second training seed is not smoked: one seed per cell (the pooling has its own tests)
-    vkt_general-seed1: null
-    bct_general-seed1: null
-    vkt_specialized_aloha-seed1: null
-    bct_specialized_aloha-seed1: null
-    vkt_specialized_metaworld-seed1: null
-    bct_specialized_metaworld-seed1: null
-    vkt_specialized_calvin-seed1: null
-    bct_specialized_calvin-seed1: null
+    vkt_general: {seeds: [0]}
+    bct_general: {seeds: [0]}
+    vkt_specialized_aloha: {seeds: [0]}
+    bct_specialized_aloha: {seeds: [0]}
+    vkt_specialized_metaworld: {seeds: [0]}
+    bct_specialized_metaworld: {seeds: [0]}
+    vkt_specialized_calvin: {seeds: [0]}
+    bct_specialized_calvin: {seeds: [0]}
 heads:
   train: {steps: 8, batch_size: 8, warmup_steps: 2, checkpoint_every: 8, log_every: 2}
 policies:
@@ -71,18 +71,6 @@ policies:
   vkt_specialized-calvin-step100: null
   vkt_specialized-calvin-data50: {backbone: vkt_specialized_calvin, env: calvin, data_fraction: 0.5}
   vkt_specialized-calvin-step6: {backbone: vkt_specialized_calvin, env: calvin, backbone_step: 6}
-  vkt_general-aloha-seed1: null
-  vkt_general-metaworld-seed1: null
-  vkt_general-calvin-seed1: null
-  bct_general-aloha-seed1: null
-  bct_general-metaworld-seed1: null
-  bct_general-calvin-seed1: null
-  vkt_specialized-aloha-seed1: null
-  bct_specialized-aloha-seed1: null
-  vkt_specialized-metaworld-seed1: null
-  bct_specialized-metaworld-seed1: null
-  vkt_specialized-calvin-seed1: null
-  bct_specialized-calvin-seed1: null
 image_free:
   seeds: [0]
   model: {hidden: 16, layers: 1}

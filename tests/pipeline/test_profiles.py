@@ -148,10 +148,42 @@ def test_policy_names_agree_with_the_values_they_state():
     assert Params.parse(merge_profile(default, {"policies": {"vkt_calvin-last": last}})).policies["vkt_calvin-last"]
 
 
-def test_replicate_names_agree_with_their_training_seed():
+def test_seeds_train_a_run_once_per_seed_and_fit_its_policies_on_each():
     default = read_profile(EXPERIMENTS / "default.yaml")
+    assert default["pretrain"]["runs"]["vkt_general"]["seeds"] == [0, 1] and "vkt_general-seed1" not in default
     params = Params.parse(default)
-    assert params.training_seed("vkt_general-seed1") == 1 and params.training_seed("vkt_general") == 0
+    assert params.training_seed("vkt_general") == 0 and params.training_seed("vkt_general-seed1") == 1
+    replicate = params.policies["vkt_general-aloha-seed1"]
+    assert replicate.backbone == "vkt_general-seed1" and replicate.env == "aloha"
+    assert "vkt_specialized-calvin-data25-seed1" not in params.policies  # its own seeds: [0] narrows them
+    names = list(params.runs)  # the replicates after the runs written, in their order, as params.yaml lists them
+    assert names[-8:] == [f"{run}-seed1" for run in names[:8]]
+    assert {run for run in params.runs if params.training_seed(run) == 1} == set(names[-8:])
+    assert load_params(ROOT / "params.yaml").runs == params.runs  # the installed default holds the expansion
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"pretrain": {"runs": {"vkt_general": {"seeds": [0, 0]}}}}, r"vkt_general\.seeds: expected a list of dis"),
+        ({"pretrain": {"runs": {"vkt_general": {"seeds": [], "seed": 3}}}}, r"vkt_general\.seeds: expected a list"),
+        ({"pretrain": {"runs": {"vkt_general": {"seed": 3}}}}, r"vkt_general\.seed: expected no seed beside seeds"),
+        ({"policies": {"vkt_general-aloha": {"seeds": [0, 2]}}}, r"vkt_general-aloha\.seeds: expected some of its "
+         r"backbone's seeds \[0, 1\]"),
+        ({"policies": {"vkt_general-aloha": {"seeds": [1]}}}, r"the backbone's first seed 0 first"),
+        ({"policies": {"vkt_specialized-kuka": {"seeds": [0]}}}, r"kuka\.seeds: expected none: its backbone "
+         r"'vkt_specialized_kuka' has no seeds"),
+        ({"pretrain": {"runs": {"vkt_general-seed1": {"variant": "vkt", "envs": ["aloha"]}}}},
+         r"pretrain\.runs\.vkt_general-seed1: a replicate seeds derives has this name already"),
+    ],
+)  # fmt: skip
+def test_a_seeds_axis_that_cannot_be_expanded_is_named(change, message):
+    with pytest.raises(ParamsError, match=message):
+        Params.parse(merge_profile(read_profile(EXPERIMENTS / "default.yaml"), change))
+
+
+def test_replicate_names_agree_with_their_training_seed():
+    default = read_profile(ROOT / "params.yaml")  # replicates spelt out as runs of their own, as DVC reads them
     raw = merge_profile(default, {"pretrain": {"runs": {"vkt_general-seed1": {"seed": 2}}}})
     message = r"pretrain\.runs\.vkt_general-seed1\.seed: the name says seed 1, but the run trains with seed 2"
     with pytest.raises(ParamsError, match=message):

@@ -30,6 +30,7 @@ from typing import Any
 from vkt_data.augment import AugmentConfig
 from vkt_data.samples import TARGETS, SampleConfig
 from vkt_envs.seeds import EVALUATION
+from vkt_pipeline.replicates import expand_seeds
 from vkt_pipeline.validation import (
     ParamsError,
     build,
@@ -380,10 +381,12 @@ class Params:
         pretrain = raw["pretrain"]
         require(isinstance(pretrain, dict) and "runs" in pretrain, "pretrain.runs", "a mapping of runs", pretrain)
         known_fields(_PretrainSection, pretrain, "pretrain")
-        runs = {k: RunParams.parse(v, f"pretrain.runs.{k}", datasets) for k, v in pretrain["runs"].items()}
+        require(isinstance(pretrain["runs"], dict), "pretrain.runs", "a mapping of runs", pretrain["runs"])
         require(isinstance(raw["policies"], dict), "policies", "a mapping of policies", raw["policies"])
+        run_specs, policy_specs = expand_seeds(pretrain["runs"], raw["policies"], seed)
+        runs = {k: RunParams.parse(v, f"pretrain.runs.{k}", datasets) for k, v in run_specs.items()}
         policies = {
-            k: PolicyParams.parse(v, f"policies.{k}", runs, environments, imports) for k, v in raw["policies"].items()
+            k: PolicyParams.parse(v, f"policies.{k}", runs, environments, imports) for k, v in policy_specs.items()
         }
         require(isinstance(raw["samples"], dict), "samples", "a mapping of SampleConfig fields", raw["samples"])
         samples = dict(raw["samples"])
