@@ -45,7 +45,6 @@ stderr. Evaluation runs in `--workers` processes (default 1: inline, no process 
 from __future__ import annotations
 
 import argparse
-import copy
 import logging
 import shutil
 import sys
@@ -55,7 +54,7 @@ from pathlib import Path
 import yaml
 
 from vkt_pipeline.params import IMAGE_FREE, Params
-from vkt_pipeline.profiles import load_params
+from vkt_pipeline.profiles import load_params, narrowed
 
 log = logging.getLogger("vision_dependence")
 
@@ -83,30 +82,16 @@ def task_params(
     """params.yaml reduced to `env` and `task` (None: the environment's tasks as params list them), with no
     pretraining run and no policy but the image-free reference: `demos` demonstrations per task (None: params'),
     one evaluation run of `episodes` episodes in `workers` processes."""
-    if env not in base.environments:
-        raise ValueError(f"unknown environment {env!r}; params.yaml has {sorted(base.environments)}")
     if base.image_free is None:
         raise ValueError("params.yaml has no image_free section; the image-free reference needs one")
-    raw = copy.deepcopy(base.raw)
-    settings = dict(raw["environments"][env])
-    if task is not None:
-        settings["tasks"] = [task]
-    if demos is not None:
-        settings["demos_per_task"] = demos
-    settings.update(eval_runs=1, eval_episodes=episodes, eval_workers=workers)
-    if max_steps is not None:
-        settings["eval_max_steps"] = max_steps
-    settings["options"] = {**settings.get("options", {}), **(options or {})}
-    raw["environments"] = {env: settings}
-    for section, key in (("pretrain", "augment"), ("pretrain", "mix_weights"), ("samples", "targets")):
-        if isinstance(raw[section].get(key), dict):  # per environment: this one's entry alone
-            raw[section][key] = {e: v for e, v in raw[section][key].items() if e == env}
-    raw["pretrain"]["runs"], raw["policies"] = {}, {}
-    raw.pop("openx", None)
+    settings = {"eval_runs": 1, "eval_episodes": episodes, "eval_workers": workers, "options": options or {}}
+    settings |= {} if task is None else {"tasks": [task]}
+    settings |= {} if demos is None else {"demos_per_task": demos}
+    settings |= {} if max_steps is None else {"eval_max_steps": max_steps}
+    changes = {"environments": {env: settings}}
     if image_free_steps is not None:
-        train = {**(raw["image_free"].get("train") or {}), "steps": image_free_steps}
-        raw["image_free"] = dict(raw["image_free"], train=train)
-    return Params.parse(raw, f"params.yaml reduced to {env}/{task or 'all tasks'}")
+        changes["image_free"] = {"train": {"steps": image_free_steps}}
+    return narrowed(base, env, changes, f"params.yaml reduced to {env}/{task or 'all tasks'}")
 
 
 def measure(params: Params, env: str, folder: Path, label: str) -> dict:

@@ -17,7 +17,6 @@ its frames as control_<env>.png: its first successful episode, or its first epis
 from __future__ import annotations
 
 import contextlib
-import copy
 import logging
 import os
 import time
@@ -31,7 +30,7 @@ import yaml
 from vkt_core.evaluation import EvaluationRecord
 from vkt_core.records import read_record, write_record
 from vkt_pipeline.params import Params, ParamsError
-from vkt_pipeline.profiles import load_params
+from vkt_pipeline.profiles import load_params, narrowed
 
 log = logging.getLogger(__name__)
 
@@ -104,34 +103,27 @@ def load_control(env: str, controls: Path = CONTROLS) -> ControlParams:
 
 
 def control_params(base: Params, env: str, control: ControlParams) -> Params:
-    """params.yaml reduced to one environment and one task, with the control's counts and two backbones."""
-    if env not in base.environments:
-        raise ValueError(f"unknown environment {env!r}; params.yaml has {sorted(base.environments)}")
-    raw = copy.deepcopy(base.raw)
-    settings = dict(raw["environments"][env])
-    settings.update(tasks=[control.task], demos_per_task=control.demos, eval_runs=1, eval_episodes=control.episodes)
-    settings["recording"] = control.recording
-    settings["record_options"] = {**settings.get("record_options", {}), **(control.record_options or {})}
+    """params.yaml narrowed to one environment and one task, with the control's counts and two backbones."""
+    environment = {"tasks": [control.task], "demos_per_task": control.demos, "eval_runs": 1,
+                   "eval_episodes": control.episodes, "recording": control.recording,
+                   "record_options": control.record_options or {}}  # fmt: skip
     if control.max_steps is not None:
-        settings["eval_max_steps"] = control.max_steps
+        environment["eval_max_steps"] = control.max_steps
     if control.validation_demos is not None:
-        settings["validation_demos_per_task"] = control.validation_demos
-    raw["environments"] = {env: settings}
-    for section in ("pretrain", "heads", "samples"):  # a section params.yaml leaves out has its defaults
-        raw.setdefault(section, {})
-    for section, key in (("pretrain", "augment"), ("pretrain", "mix_weights"), ("samples", "targets")):
-        if isinstance(raw[section].get(key), dict):  # per environment: this one's entry alone
-            raw[section][key] = {e: v for e, v in raw[section][key].items() if e == env}
-    raw["pretrain"]["train"] = dict(raw["pretrain"].get("train", {}), steps=control.pretrain_steps, keep_steps=[])
-    raw["heads"]["train"] = dict(raw["heads"].get("train", {}), steps=control.head_steps)
-    if control.batch_size is not None:
-        raw["pretrain"]["train"]["batch_size"] = raw["heads"]["train"]["batch_size"] = control.batch_size
-    raw["pretrain"]["runs"] = {f"{m}_control": {"variant": m, "envs": [env]} for m in METHODS}
-    raw["policies"] = {f"{m}_control-{env}": {"backbone": f"{m}_control", "env": env} for m in METHODS}
-    if isinstance(raw.get("image_free"), dict):  # one image-free fit, on the profile's seed, as the backbones
-        raw["image_free"] = {k: v for k, v in raw["image_free"].items() if k != "seeds"}
-    raw.pop("openx", None)
-    return Params.parse(raw, f"params.yaml + {CONTROLS}:{env}")
+        environment["validation_demos_per_task"] = control.validation_demos
+    batch = {} if control.batch_size is None else {"batch_size": control.batch_size}
+    changes = {
+        "environments": {env: environment},
+        "pretrain": {
+            "train": {"steps": control.pretrain_steps, "keep_steps": [], **batch},
+            "runs": {f"{m}_control": {"variant": m, "envs": [env]} for m in METHODS},
+        },
+        "heads": {"train": {"steps": control.head_steps, **batch}},
+        "policies": {f"{m}_control-{env}": {"backbone": f"{m}_control", "env": env} for m in METHODS},
+    }
+    if isinstance(base.raw.get("image_free"), dict) and "seeds" in base.raw["image_free"]:
+        changes["image_free"] = {"seeds": None}  # one image-free fit, on the profile's seed, as the backbones
+    return narrowed(base, env, changes, f"params.yaml + {CONTROLS}:{env}")
 
 
 @contextlib.contextmanager

@@ -116,6 +116,27 @@ def load_params(path: str | Path = INSTALLED) -> Params:
     return Params.parse(read_profile(path), str(path))
 
 
+PER_ENVIRONMENT = (("pretrain", "augment"), ("pretrain", "mix_weights"), ("samples", "targets"))
+
+
+def narrowed(params: Params, env: str, changes: dict, source: str) -> Params:
+    """`params` narrowed to environment `env` (every per-environment entry to its own, no pretraining run, no
+    policy, no Open-X), then `changes` merged onto it as a profile's are (`merge_profile`): what a positive control
+    and a benchmark on one environment start from. `source` names the result in errors."""
+    if env not in params.environments:
+        raise ValueError(f"unknown environment {env!r}; params.yaml has {sorted(params.environments)}")
+    raw = copy.deepcopy(params.raw)
+    raw["environments"] = {env: raw["environments"][env]}
+    for section in ("pretrain", "heads", "samples"):  # a section params.yaml leaves out has its defaults
+        raw[section] = raw.get(section) or {}
+    for section, key in PER_ENVIRONMENT:
+        if isinstance(raw[section].get(key), dict):  # per environment: this one's entry alone
+            raw[section][key] = {e: v for e, v in raw[section][key].items() if e == env}
+    raw["pretrain"]["runs"], raw["policies"] = {}, {}
+    raw.pop("openx", None)
+    return Params.parse(merge_profile(raw, changes), source)
+
+
 def render_profile(name: str, root: str | Path = ".") -> str:
     """The params.yaml that installs experiments/<name>.yaml, validated: a header naming its source, then its
     resolved parameters with every field spelt out (`resolved`), which parse back to the same Params."""
