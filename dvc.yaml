@@ -16,7 +16,10 @@ stages:
         - packages/pipeline/src/vkt_pipeline/__init__.py
         - packages/pipeline/src/vkt_pipeline/cli.py
         - packages/pipeline/src/vkt_pipeline/locks.py
+        - packages/pipeline/src/vkt_pipeline/entries.py
         - packages/pipeline/src/vkt_pipeline/params.py
+        - packages/pipeline/src/vkt_pipeline/replicates.py
+        - packages/pipeline/src/vkt_pipeline/resolved.py
         - packages/pipeline/src/vkt_pipeline/validation.py
         - packages/pipeline/src/vkt_pipeline/profiles.py
         - packages/pipeline/src/vkt_pipeline/workspace.py
@@ -47,7 +50,10 @@ stages:
         - packages/pipeline/src/vkt_pipeline/__init__.py
         - packages/pipeline/src/vkt_pipeline/cli.py
         - packages/pipeline/src/vkt_pipeline/locks.py
+        - packages/pipeline/src/vkt_pipeline/entries.py
         - packages/pipeline/src/vkt_pipeline/params.py
+        - packages/pipeline/src/vkt_pipeline/replicates.py
+        - packages/pipeline/src/vkt_pipeline/resolved.py
         - packages/pipeline/src/vkt_pipeline/validation.py
         - packages/pipeline/src/vkt_pipeline/profiles.py
         - packages/pipeline/src/vkt_pipeline/workspace.py
@@ -82,7 +88,10 @@ stages:
         - packages/pipeline/src/vkt_pipeline/__init__.py
         - packages/pipeline/src/vkt_pipeline/cli.py
         - packages/pipeline/src/vkt_pipeline/locks.py
+        - packages/pipeline/src/vkt_pipeline/entries.py
         - packages/pipeline/src/vkt_pipeline/params.py
+        - packages/pipeline/src/vkt_pipeline/replicates.py
+        - packages/pipeline/src/vkt_pipeline/resolved.py
         - packages/pipeline/src/vkt_pipeline/device.py
         - packages/pipeline/src/vkt_pipeline/validation.py
         - packages/pipeline/src/vkt_pipeline/profiles.py
@@ -128,7 +137,10 @@ stages:
         - packages/pipeline/src/vkt_pipeline/__init__.py
         - packages/pipeline/src/vkt_pipeline/cli.py
         - packages/pipeline/src/vkt_pipeline/locks.py
+        - packages/pipeline/src/vkt_pipeline/entries.py
         - packages/pipeline/src/vkt_pipeline/params.py
+        - packages/pipeline/src/vkt_pipeline/replicates.py
+        - packages/pipeline/src/vkt_pipeline/resolved.py
         - packages/pipeline/src/vkt_pipeline/device.py
         - packages/pipeline/src/vkt_pipeline/validation.py
         - packages/pipeline/src/vkt_pipeline/profiles.py
@@ -169,7 +181,10 @@ stages:
         - packages/pipeline/src/vkt_pipeline/__init__.py
         - packages/pipeline/src/vkt_pipeline/cli.py
         - packages/pipeline/src/vkt_pipeline/locks.py
+        - packages/pipeline/src/vkt_pipeline/entries.py
         - packages/pipeline/src/vkt_pipeline/params.py
+        - packages/pipeline/src/vkt_pipeline/replicates.py
+        - packages/pipeline/src/vkt_pipeline/resolved.py
         - packages/pipeline/src/vkt_pipeline/device.py
         - packages/pipeline/src/vkt_pipeline/validation.py
         - packages/pipeline/src/vkt_pipeline/profiles.py
@@ -210,7 +225,10 @@ stages:
         - packages/pipeline/src/vkt_pipeline/__init__.py
         - packages/pipeline/src/vkt_pipeline/cli.py
         - packages/pipeline/src/vkt_pipeline/locks.py
+        - packages/pipeline/src/vkt_pipeline/entries.py
         - packages/pipeline/src/vkt_pipeline/params.py
+        - packages/pipeline/src/vkt_pipeline/replicates.py
+        - packages/pipeline/src/vkt_pipeline/resolved.py
         - packages/pipeline/src/vkt_pipeline/device.py
         - packages/pipeline/src/vkt_pipeline/validation.py
         - packages/pipeline/src/vkt_pipeline/profiles.py
@@ -247,7 +265,10 @@ stages:
         - packages/pipeline/src/vkt_pipeline/__init__.py
         - packages/pipeline/src/vkt_pipeline/cli.py
         - packages/pipeline/src/vkt_pipeline/locks.py
+        - packages/pipeline/src/vkt_pipeline/entries.py
         - packages/pipeline/src/vkt_pipeline/params.py
+        - packages/pipeline/src/vkt_pipeline/replicates.py
+        - packages/pipeline/src/vkt_pipeline/resolved.py
         - packages/pipeline/src/vkt_pipeline/device.py
         - packages/pipeline/src/vkt_pipeline/validation.py
         - packages/pipeline/src/vkt_pipeline/profiles.py
@@ -284,7 +305,10 @@ stages:
         - packages/envs/src/vkt_envs/seeds.py
         - packages/pipeline/src/vkt_pipeline/__init__.py
         - packages/pipeline/src/vkt_pipeline/cli.py
+        - packages/pipeline/src/vkt_pipeline/entries.py
         - packages/pipeline/src/vkt_pipeline/params.py
+        - packages/pipeline/src/vkt_pipeline/replicates.py
+        - packages/pipeline/src/vkt_pipeline/resolved.py
         - packages/pipeline/src/vkt_pipeline/device.py
         - packages/pipeline/src/vkt_pipeline/validation.py
         - packages/pipeline/src/vkt_pipeline/profiles.py
@@ -322,7 +346,10 @@ stages:
       - packages/envs/src/vkt_envs/seeds.py
       - packages/pipeline/src/vkt_pipeline/__init__.py
       - packages/pipeline/src/vkt_pipeline/cli.py
+      - packages/pipeline/src/vkt_pipeline/entries.py
       - packages/pipeline/src/vkt_pipeline/params.py
+      - packages/pipeline/src/vkt_pipeline/replicates.py
+      - packages/pipeline/src/vkt_pipeline/resolved.py
       - packages/pipeline/src/vkt_pipeline/device.py
       - packages/pipeline/src/vkt_pipeline/validation.py
       - packages/pipeline/src/vkt_pipeline/profiles.py
@@ -362,7 +389,10 @@ stages:
         - packages/envs/src/vkt_envs/seeds.py
         - packages/pipeline/src/vkt_pipeline/__init__.py
         - packages/pipeline/src/vkt_pipeline/cli.py
+        - packages/pipeline/src/vkt_pipeline/entries.py
         - packages/pipeline/src/vkt_pipeline/params.py
+        - packages/pipeline/src/vkt_pipeline/replicates.py
+        - packages/pipeline/src/vkt_pipeline/resolved.py
         - packages/pipeline/src/vkt_pipeline/device.py
         - packages/pipeline/src/vkt_pipeline/validation.py
         - packages/pipeline/src/vkt_pipeline/profiles.py
@@ -395,7 +425,10 @@ stages:
       - packages/envs/src/vkt_envs/seeds.py
       - packages/pipeline/src/vkt_pipeline/__init__.py
       - packages/pipeline/src/vkt_pipeline/cli.py
+      - packages/pipeline/src/vkt_pipeline/entries.py
       - packages/pipeline/src/vkt_pipeline/params.py
+      - packages/pipeline/src/vkt_pipeline/replicates.py
+      - packages/pipeline/src/vkt_pipeline/resolved.py
       - packages/pipeline/src/vkt_pipeline/validation.py
       - packages/pipeline/src/vkt_pipeline/profiles.py
       - packages/pipeline/src/vkt_pipeline/workspace.py
@@ -432,7 +465,10 @@ stages:
       - packages/envs/src/vkt_envs/seeds.py
       - packages/pipeline/src/vkt_pipeline/__init__.py
       - packages/pipeline/src/vkt_pipeline/cli.py
+      - packages/pipeline/src/vkt_pipeline/entries.py
       - packages/pipeline/src/vkt_pipeline/params.py
+      - packages/pipeline/src/vkt_pipeline/replicates.py
+      - packages/pipeline/src/vkt_pipeline/resolved.py
       - packages/pipeline/src/vkt_pipeline/validation.py
       - packages/pipeline/src/vkt_pipeline/profiles.py
       - packages/pipeline/src/vkt_pipeline/workspace.py

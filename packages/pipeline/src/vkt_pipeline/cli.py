@@ -103,7 +103,7 @@ def _import_dataset(args) -> None:
 def _import(args) -> None:
     import yaml
 
-    from vkt_pipeline.params import parse_import
+    from vkt_pipeline.entries import parse_import
     from vkt_pipeline.stages.imports import import_entry
     from vkt_pipeline.workspace import imported_dir
 

@@ -26,8 +26,9 @@ import torch
 
 from vkt_data import ActionNormalisation, Batch, ChainSamples, EpisodeStore, InstructionTokens, collate
 from vkt_model.losses import emd_exact, resample_targets
+from vkt_pipeline.entries import RunParams
 from vkt_pipeline.metrics import ACTION_L1, CHAIN_EMD, curve
-from vkt_pipeline.params import Params, RunParams
+from vkt_pipeline.params import Params
 from vkt_pipeline.workspace import data_dir, validation_dir
 
 log = logging.getLogger(__name__)

@@ -9,7 +9,7 @@ once, in experiments/default.yaml, and a profile's changes read as what it chang
 
 DVC reads params.yaml as it is, so params.yaml is always complete: `vkt profile NAME` (`install_profile`) writes
 the resolved profile there, under a header naming its source, with every field of every section spelt out
-(`vkt_pipeline.params.resolved`: where a profile sets none, the value of its dataclass default or model preset,
+(`vkt_pipeline.resolved`: where a profile sets none, the value of its dataclass default or model preset,
 which stays that value's one home). So params.yaml shows DVC and its reader every number that changes a result,
 and a default changed in code changes no installed params.yaml's results until it is installed again. The
 profiles' comments are in experiments/. The committed params.yaml is the installed default: `dvc repro` on a fresh
@@ -28,7 +28,8 @@ from typing import Any
 import yaml
 
 from vkt_core.atomic_files import atomic_write
-from vkt_pipeline.params import OVERRIDES, Params, ParamsError, resolved
+from vkt_pipeline.params import OVERRIDES, Params, ParamsError
+from vkt_pipeline.resolved import resolved
 
 INSTALLED = "params.yaml"  # what DVC reads, always complete: `install_profile` writes it
 

@@ -28,8 +28,9 @@ from pathlib import Path
 from vkt_core.atomic_files import atomic_write
 from vkt_core.evaluation import EvaluationRecord
 from vkt_core.records import read_record, write_record
+from vkt_pipeline.entries import PolicyParams
 from vkt_pipeline.metrics import ACTION_L1, CHAIN_EMD, HELD_OUT, chain_emd_step
-from vkt_pipeline.params import IMAGE_FREE, Params, PolicyParams
+from vkt_pipeline.params import IMAGE_FREE, Params
 from vkt_pipeline.workspace import EPISODES_CSV, RESULTS_CSV, eval_record, held_out_record, pretrain_dir
 
 COLUMNS = (

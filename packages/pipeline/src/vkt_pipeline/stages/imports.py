@@ -18,7 +18,8 @@ from pathlib import Path
 
 from vkt_data.importers import import_dataset
 from vkt_data.store import finished_episodes
-from vkt_pipeline.params import ImportParams, Params
+from vkt_pipeline.entries import ImportParams
+from vkt_pipeline.params import Params
 from vkt_pipeline.persistence import PersistentOutput
 from vkt_pipeline.workspace import IMPORT_RECORD, imported_dir
 

@@ -29,7 +29,8 @@ from vkt_heads import DeployedVKT, paper_head, validation_l1
 from vkt_heads import fit_head as fit
 from vkt_model import VisualKinematicsTransformer
 from vkt_pipeline.device import run_device
-from vkt_pipeline.params import OpenXParams, Params, RunParams
+from vkt_pipeline.entries import OpenXParams, RunParams
+from vkt_pipeline.params import Params
 from vkt_pipeline.policies import backbone_checkpoint, load_backbone
 from vkt_pipeline.stages.pretrain import augmentation, model_config, train_config
 from vkt_pipeline.workspace import data_dir, openx_data_dir, openx_finetune_dir, openx_pretrain_dir, openx_record

@@ -22,8 +22,9 @@ from vkt_core.records import read_record
 from vkt_data import ChainAugmentation, ChainSamples, EpisodeStore, InstructionTokens
 from vkt_model import VKTConfig
 from vkt_pipeline.device import run_device
+from vkt_pipeline.entries import RunParams
 from vkt_pipeline.held_out import backbone_validation
-from vkt_pipeline.params import Params, RunParams, run_model
+from vkt_pipeline.params import Params, run_model
 from vkt_pipeline.workspace import IMPORT_RECORD, data_dir, imported_dir, pretrain_dir
 from vkt_train import ResumeMismatch, TrainConfig, latest_checkpoint
 from vkt_train.pretraining import pretrain as pretrain_backbone
