@@ -25,7 +25,7 @@ from vkt_baselines import (
 )
 from vkt_data import Episode, EpisodeStore, Segment, write_episode
 from vkt_envs.evaluation import rollout
-from vkt_envs.protocols import Observation
+from vkt_envs.interfaces import Observation
 from vkt_heads import ExecutionConfig
 from vkt_train import TrainConfig
 

@@ -14,7 +14,7 @@ from vkt_envs.calvin.sequence_eval import SequenceResult, evaluate_sequences, su
 from vkt_envs.calvin.sequences import EvaluationSequence, check_sequence, sample_sequences
 from vkt_envs.calvin.symbolic import feasible_start, from_initial, infeasible
 from vkt_envs.calvin.tasks import TASK_NAMES, TASKS
-from vkt_envs.protocols import Env
+from vkt_envs.interfaces import Env
 from vkt_envs.recording import record
 from vkt_envs.registry import EnvFactory
 

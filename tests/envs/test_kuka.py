@@ -9,13 +9,13 @@ import pytest
 import torch
 
 from vkt_chain import load_robot_spec
+from vkt_envs.interfaces import Env, Observation, StepResult
 from vkt_envs.kuka import KukaConfig, evaluate_protocol, make_env, make_expert, record_dataset
 from vkt_envs.kuka.demos import PER_PAIR, record_demos
 from vkt_envs.kuka.objects import CONTAINERS, OBJECTS, TASKS, instruction, parse_task, task_name
 from vkt_envs.kuka.robot import URDF, arm_urdf_text, compose_urdf
 from vkt_envs.kuka.scene import REACH, draw_layout
 from vkt_envs.kuka.trials import PAIRS, TRIALS, evaluate_trials, summarize_trials, trial_tasks
-from vkt_envs.protocols import Env, Observation, StepResult
 from vkt_envs.registry import EnvFactory
 from vkt_envs.seeds import EVALUATION
 

@@ -13,7 +13,7 @@ import pytest
 from helpers.toy_env import GoalExpert, MakeToy, StandStill, ToyOptions, write_robot
 from vkt_envs import registry
 from vkt_envs.evaluation import evaluate_tasks, run_in_workers
-from vkt_envs.protocols import ChainForecaster, Policy
+from vkt_envs.interfaces import ChainForecaster, Policy
 from vkt_envs.registry import ENVIRONMENTS, EnvFactory, Environment, environment
 
 PROTOCOL = inspect.signature(registry.EvaluateProtocol.__call__)

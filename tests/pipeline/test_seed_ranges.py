@@ -15,10 +15,10 @@ import yaml
 from vkt_envs.aloha.env import AlohaTransferCube
 from vkt_envs.calvin import play
 from vkt_envs.calvin.env import CalvinEnv
+from vkt_envs.interfaces import Observation, StepResult
 from vkt_envs.kuka.demos import MAX_ATTEMPTS, demo_seed
 from vkt_envs.kuka.env import KukaEnv
 from vkt_envs.metaworld.env import MetaWorldSuite
-from vkt_envs.protocols import Observation, StepResult
 from vkt_envs.recording import ATTEMPTS, task_seed
 from vkt_envs.seeds import DEMONSTRATION, EVALUATION, VALIDATION, demonstration_seed, evaluation_seed
 from vkt_pipeline.params import Params, ParamsError

@@ -38,7 +38,7 @@ from vkt_data.episode import instruction_at
 from vkt_data.normalisation import ActionNormalisation
 from vkt_data.samples import action_steps
 from vkt_data.store import EpisodeStore
-from vkt_envs.protocols import Observation
+from vkt_envs.interfaces import Observation
 from vkt_heads.policy import ActionExecution, ExecutionConfig
 from vkt_train import TrainConfig, latest_checkpoint, load_weights, train
 

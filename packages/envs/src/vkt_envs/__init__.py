@@ -1,6 +1,7 @@
-"""vkt_envs: simulated environments, scripted experts, recorders and evaluators, behind one set of protocols.
+"""vkt_envs: simulated environments, scripted experts, recorders and evaluators, behind one set of interfaces.
 
-protocols   Env, Policy, Observation, ActionSpace, StepResult: what every environment and policy follows
+interfaces  Env, Policy, Observation, ActionSpace, StepResult: what every environment and policy follows (typing
+            Protocols; an environment's evaluation protocol is its registry entry's `protocol`)
 registry    the environments by name, each with its typed entry (`Environment`), and `EnvFactory`
 recording   record(env, make_expert, episodes, seed): demonstrations as vkt_data Episodes with chain labels
 evaluation  evaluate_tasks(make_env, make_policy, tasks, episodes, start_seed): seeded episodes in worker processes

@@ -12,7 +12,7 @@ from tqdm import tqdm
 
 from vkt_chain import load_robot_spec, project_points
 from vkt_data import Episode
-from vkt_envs.protocols import Env, ExpertFactory, Observation
+from vkt_envs.interfaces import Env, ExpertFactory, Observation
 from vkt_envs.seeds import DEMONSTRATION, checked, demonstration_seed
 
 log = logging.getLogger(__name__)

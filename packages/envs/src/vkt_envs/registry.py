@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 from vkt_core.evaluation import EvaluationRecord
 from vkt_core.names import did_you_mean
-from vkt_envs.protocols import Env, ExpertFactory, Policy
+from vkt_envs.interfaces import Env, ExpertFactory, Policy
 
 if TYPE_CHECKING:
     from vkt_data import Episode

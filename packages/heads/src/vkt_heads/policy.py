@@ -17,7 +17,7 @@ import torch.nn.functional as F
 
 from vkt_chain import PointSet
 from vkt_data import InstructionTokens
-from vkt_envs.protocols import Observation
+from vkt_envs.interfaces import Observation
 from vkt_heads.deployed import DeployedBCT, DeployedVKT
 
 

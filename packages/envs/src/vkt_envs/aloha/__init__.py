@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from vkt_envs.aloha.env import CAMERAS, AlohaConfig, AlohaTransferCube
 from vkt_envs.aloha.expert import ScriptedTransferExpert
-from vkt_envs.protocols import config_from_options
+from vkt_envs.interfaces import config_from_options
 from vkt_envs.registry import Environment
 
 __all__ = [

@@ -20,8 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from vkt_chain import load_robot_spec
+from vkt_envs.interfaces import ActionSpace, Observation, StepResult, check_cameras, check_task
 from vkt_envs.mujoco_rendering import CameraRenderer, RobotParts
-from vkt_envs.protocols import ActionSpace, Observation, StepResult, check_cameras, check_task
 
 CAMERAS = ("top", "angle", "left_pillar", "right_pillar", "front_close")  # fixed in the world (front_close turns)
 ROBOT_BODIES = ("vx300s_left", "vx300s_right")

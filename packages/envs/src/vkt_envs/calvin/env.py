@@ -23,7 +23,7 @@ from vkt_envs.calvin.planner import plan
 from vkt_envs.calvin.scene import CalvinScene, SceneState
 from vkt_envs.calvin.symbolic import feasible_start, from_scene, infeasible
 from vkt_envs.calvin.tasks import TASK_NAMES, TASKS, Task
-from vkt_envs.protocols import ActionSpace, Observation, StepResult, check_task
+from vkt_envs.interfaces import ActionSpace, Observation, StepResult, check_task
 
 log = logging.getLogger(__name__)
 

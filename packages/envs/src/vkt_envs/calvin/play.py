@@ -26,7 +26,7 @@ from vkt_envs.calvin.oracle import succeeded
 from vkt_envs.calvin.sequences import sample_sequence
 from vkt_envs.calvin.symbolic import from_initial, from_scene, infeasible
 from vkt_envs.calvin.tasks import TASKS, training_instruction
-from vkt_envs.protocols import Observation
+from vkt_envs.interfaces import Observation
 from vkt_envs.recording import to_episode
 from vkt_envs.seeds import DEMONSTRATION, draw
 

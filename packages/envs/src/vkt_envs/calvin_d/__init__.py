@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from vkt_envs.calvin_d.config import CalvinDConfig
-from vkt_envs.protocols import config_from_options
+from vkt_envs.interfaces import config_from_options
 from vkt_envs.registry import Environment
 from vkt_envs.seeds import DEMONSTRATION, VALIDATION
 

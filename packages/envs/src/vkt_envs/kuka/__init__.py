@@ -24,8 +24,8 @@ from __future__ import annotations
 from itertools import islice
 from typing import Any
 
+from vkt_envs.interfaces import config_from_options
 from vkt_envs.kuka.config import KukaConfig
-from vkt_envs.protocols import config_from_options
 from vkt_envs.registry import Environment
 from vkt_envs.seeds import DEMONSTRATION
 

@@ -12,10 +12,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from vkt_envs.interfaces import ActionSpace, Observation, StepResult, check_task
 from vkt_envs.kuka import objects as kuka_objects
 from vkt_envs.kuka.config import KukaConfig
 from vkt_envs.kuka.scene import HOME, KukaScene, draw_layout, robot_spec_path
-from vkt_envs.protocols import ActionSpace, Observation, StepResult, check_task
 
 ACTION_NAMES = ("pick_x", "pick_y", "pick_z", "pick_yaw", "place_x", "place_y", "place_z", "place_yaw")
 ACTION_LOW = np.array([0.2, -0.7, 0.0, -2 * np.pi, 0.2, -0.7, 0.0, -2 * np.pi])

@@ -8,8 +8,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from vkt_envs.interfaces import Observation
 from vkt_envs.kuka.objects import CONTAINERS, OBJECTS
-from vkt_envs.protocols import Observation
 
 if TYPE_CHECKING:
     from vkt_envs.kuka.env import KukaEnv

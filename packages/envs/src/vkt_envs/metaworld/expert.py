@@ -13,7 +13,7 @@ import warnings
 
 import numpy as np
 
-from vkt_envs.protocols import Observation
+from vkt_envs.interfaces import Observation
 
 
 class MetaWorldExpert:

@@ -1,4 +1,5 @@
-"""The protocols every environment, expert and policy follows (MuJoCo and PyBullet alike).
+"""The interfaces every environment, expert and policy follows (MuJoCo and PyBullet alike), as typing Protocols;
+"protocol" alone, elsewhere, is an evaluation procedure (`vkt_envs.registry.EvaluateProtocol`).
 
 An `Env` is gymnasium-style (reset with a seed, step with an action) and also exposes, for the current state,
 each rendered camera as a vkt_chain `Camera` and the joint positions of its robot model, so the visual kinematic
