@@ -146,16 +146,16 @@ def test_evaluation_limits_are_checked_before_anything_runs(toy, limits, message
 
 def test_vkt_eval_with_no_episodes_fails_with_one_line(toy, caplog):
     with caplog.at_level(logging.ERROR, logger="vkt"), pytest.raises(SystemExit) as exit_:
-        main(["eval", str(toy.policy), "--episodes", "0"])  # was: `success_rate = nan`, exit status 0
+        main(["rollout", str(toy.policy), "--episodes", "0"])  # was: `success_rate = nan`, exit status 0
     assert exit_.value.code == 2
-    assert "vkt eval: episodes must be an integer of at least 1, got 0" in caplog.text
+    assert "vkt rollout: episodes must be an integer of at least 1, got 0" in caplog.text
 
 
 def test_vkt_eval_refuses_a_task_named_twice(toy, caplog):
     with caplog.at_level(logging.ERROR, logger="vkt"), pytest.raises(SystemExit) as exit_:
-        main(["eval", str(toy.policy), "--tasks", "reach", "fold", "reach"])  # was: reach's seeds counted twice
+        main(["rollout", str(toy.policy), "--tasks", "reach", "fold", "reach"])  # was: reach's seeds counted twice
     assert exit_.value.code == 2
-    assert "vkt eval: toy: tasks ['reach'] given more than once; name each task once" in caplog.text
+    assert "vkt rollout: toy: tasks ['reach'] given more than once; name each task once" in caplog.text
 
 
 def test_a_record_never_holds_nan_or_infinity(tmp_path):

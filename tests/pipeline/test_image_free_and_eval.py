@@ -1,4 +1,4 @@
-"""The image-free baseline through the pipeline (fit, evaluate, aggregate) and `vkt eval`, on the toy planar arm:
+"""The image-free baseline through the pipeline (fit, evaluate, aggregate) and `vkt rollout`, on the toy planar arm:
 without an image the baseline solves the task whose goal is fixed and fails the one whose goal it cannot see."""
 
 from __future__ import annotations
@@ -66,7 +66,7 @@ def test_vkt_eval_runs_any_policy_on_chosen_seeds(toy_workspace, capsys, tmp_pat
     assert json.loads(out.read_text())["value"] == record["value"]
     same = evaluate_adhoc(params, "runs/policies/image_free-toy", episodes=3, start_seed=77, tasks=["fold"])
     assert same["episodes"] == record["episodes"]  # a folder or a name: the same policy, the same seeds
-    main(["eval", "image_free-toy", "--episodes", "2", "--tasks", "reach", "fold"])
+    main(["rollout", "image_free-toy", "--episodes", "2", "--tasks", "reach", "fold"])
     printed = capsys.readouterr().out
     assert "image_free-toy on toy: success_rate = " in printed and "  fold: " in printed
     with pytest.raises(ValueError, match=r"toy: unknown tasks \['swim'\]"):

@@ -49,8 +49,8 @@ def test_a_file_where_a_folder_goes_is_named(toy, caplog, argv, file):
 
 
 def test_a_policy_is_evaluated_only_where_it_was_fitted(toy, caplog):
-    line = _one_line(caplog, ["eval", "vkt-toy", "--env", "aloha", "--episodes", "1"])
-    assert line.startswith("vkt eval: policy vkt-toy was fitted for environment 'toy', not 'aloha'"), line
+    line = _one_line(caplog, ["rollout", "vkt-toy", "--env", "aloha", "--episodes", "1"])
+    assert line.startswith("vkt rollout: policy vkt-toy was fitted for environment 'toy', not 'aloha'"), line
 
 
 @pytest.mark.parametrize(
@@ -67,7 +67,7 @@ def test_an_ad_hoc_seed_outside_the_evaluation_range_is_described_truly(toy, cap
     with caplog.at_level(logging.WARNING), pytest.raises(FileNotFoundError, match="no policy 'nowhere'"):
         evaluate_adhoc(load_params(toy / "params.yaml"), "nowhere", start_seed=seed)
     [message] = [r.getMessage() for r in caplog.records if r.levelname == "WARNING"]
-    assert re.fullmatch(f"vkt eval: {warning}", message), message
+    assert re.fullmatch(f"vkt rollout: {warning}", message), message
 
 
 def test_a_run_without_checkpoints_is_named(tmp_path):

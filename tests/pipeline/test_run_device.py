@@ -66,7 +66,7 @@ ENTRIES = {
     "fit_head": lambda params, _: fit_head(params, "vkt_general-aloha"),
     "fit_image_free": lambda params, _: image_free(params, "aloha"),
     "evaluate": lambda params, _: evaluate(params, "vkt_general-aloha"),
-    "vkt eval": lambda params, _: evaluate_adhoc(params, "vkt_general-aloha"),
+    "vkt rollout": lambda params, _: evaluate_adhoc(params, "vkt_general-aloha"),
     "openx_pretrain": lambda params, _: openx_pretrain(params),
     "openx_finetune": lambda params, _: openx_finetune(params, "aloha"),
     "control": lambda _, folder: run_control("metaworld", folder / "control", folder / "params.yaml", CONTROLS),

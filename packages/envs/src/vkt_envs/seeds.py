@@ -5,7 +5,7 @@ Demonstrations reset only with seeds in DEMONSTRATION: every recorder (`recordin
 Kuka's `record_demos`) passes each seed it derives from its `seed` through `demonstration_seed`, and Calvin's play
 draws its scene seeds from the range. Evaluations use seeds in EVALUATION: the pipeline's `evaluate` stage passes
 every run's through `evaluation_seed` (and params refuse an `eval_start_seed` outside it), Calvin's evaluation
-sequences draw their scene seeds from it, and the default start seed of every evaluator and of `vkt eval` lies in
+sequences draw their scene seeds from it, and the default start seed of every evaluator and of `vkt rollout` lies in
 it. Held-out demonstrations (`prepare`'s validation split, on which nothing trains) use seeds in VALIDATION: the
 recorders take the range to draw from (`seeds`) and derive the same offsets from its start. A checked seed outside
 its range is a ValueError, so no profile value can make two of them meet.

@@ -8,7 +8,7 @@
     vkt fit-head vkt_general-aloha    deploy it: fit the conv head (VKT) into runs/policies/vkt_general-aloha/
     vkt fit-image-free aloha          the image-free baseline: runs/policies/image_free-aloha/
     vkt evaluate vkt_general-aloha    run the environment's protocol: results/eval/<policy>/run_<k>.json
-    vkt eval vkt_general-aloha --episodes 20    ad hoc: any policy, seeds and tasks, outside DVC
+    vkt rollout vkt_general-aloha --episodes 20    ad hoc: any policy, seeds and tasks, outside DVC
     vkt aggregate                     results/results.csv from every record
     vkt openx-prepare aloha           annotate an Open-X stand-in with 2D keypoints: data/openx/aloha/
     vkt openx-pretrain                one VKT on every stand-in's keypoint chains: runs/openx/vkt/
@@ -170,7 +170,7 @@ def _openx_finetune(args) -> None:
     openx_finetune(_params(args), args.dataset)
 
 
-def _eval(args) -> None:
+def _rollout(args) -> None:
     from vkt_pipeline.stages.evaluate import ADHOC_START_SEED, evaluate_adhoc
 
     record = evaluate_adhoc(
@@ -289,7 +289,7 @@ def parser() -> argparse.ArgumentParser:
     imported.set_defaults(function=_import)
     openx = commands.add_parser("openx-pretrain", help="pretrain one VKT on every Open-X stand-in")
     openx.set_defaults(function=_openx_pretrain)
-    adhoc = commands.add_parser("eval", help="evaluate any policy on seeds of your choosing, outside DVC")
+    adhoc = commands.add_parser("rollout", help="roll out any policy on seeds of your choosing, outside DVC")
     adhoc.add_argument("policy", help="a policy of params.yaml (vkt_general-aloha) or a policy folder")
     adhoc.add_argument("--env", help="environment of params.yaml (default: the policy's own)")
     adhoc.add_argument("--episodes", type=int, default=10, help="episodes per task (default: 10)")
@@ -298,7 +298,7 @@ def parser() -> argparse.ArgumentParser:
     adhoc.add_argument("--max-steps", type=int, help="step limit per episode (default: the environment's)")
     adhoc.add_argument("--workers", type=int, help="worker processes (default: params.yaml's or one per usable CPU)")
     adhoc.add_argument("--out", type=Path, help="also write the record (every episode) as JSON here")
-    adhoc.set_defaults(function=_eval)
+    adhoc.set_defaults(function=_rollout)
     commands.add_parser("aggregate", help="collect every evaluation record").set_defaults(function=_aggregate)
     commands.add_parser("report", help="write the tables, figures and summary").set_defaults(function=_report)
     profile = commands.add_parser("profile", help="install experiments/NAME.yaml as params.yaml")

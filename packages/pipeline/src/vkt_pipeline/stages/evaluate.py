@@ -1,6 +1,6 @@
 """Stage `evaluate`: a deployed policy in its environment under that environment's protocol, one JSON record
 per run (seeds eval_start_seed + 100000 x run + i, every one an evaluation seed of `vkt_envs.seeds`, which no
-demonstration uses). `vkt eval` runs the same protocol ad hoc: any policy folder, any seeds, tasks and episode
+demonstration uses). `vkt rollout` runs the same protocol ad hoc: any policy folder, any seeds, tasks and episode
 count, outside DVC.
 
 Resumable: results/eval/<policy>/evaluate.json records the settings the runs are made with (params.execution, the
@@ -42,7 +42,7 @@ from vkt_pipeline.policies import POLICY_FILE, LoadPolicy, replicate_folder, rep
 from vkt_pipeline.workspace import eval_record, held_out_record, policy_dir
 
 log = logging.getLogger(__name__)
-ADHOC_START_SEED = EVALUATION.start + 5_000_000  # `vkt eval`'s default: far from the evaluate stage's
+ADHOC_START_SEED = EVALUATION.start + 5_000_000  # `vkt rollout`'s default: far from the evaluate stage's
 RECORD = "evaluate.json"  # beside the runs: {"settings": evaluation_settings(...), "finished": bool}
 
 
@@ -202,18 +202,18 @@ def evaluate_adhoc(
     max_steps: int | None = None,
     out: Path | None = None,
 ) -> dict:
-    """`vkt eval`: any policy (a name of params.yaml or a policy folder) on seeds of your choosing, outside DVC;
+    """`vkt rollout`: any policy (a name of params.yaml or a policy folder) on seeds of your choosing, outside DVC;
     the default seeds are evaluation seeds far from those the pipeline's evaluate stage uses (seeds outside the
     evaluation range are run too, with a warning saying whether demonstrations may have been recorded on them)."""
     run_device(params)
     if start_seed < DEMONSTRATION.stop:
-        log.warning("vkt eval: seed %d is a demonstration seed (vkt_envs.seeds): the policy may have been shown "
+        log.warning("vkt rollout: seed %d is a demonstration seed (vkt_envs.seeds): the policy may have been shown "
                     "its layout", start_seed)  # fmt: skip
     elif start_seed in VALIDATION:
-        log.warning("vkt eval: seed %d is a validation seed (vkt_envs.seeds): held-out demonstrations, on which "
+        log.warning("vkt rollout: seed %d is a validation seed (vkt_envs.seeds): held-out demonstrations, on which "
                     "nothing trains, were recorded on it; the evaluate stage never uses it", start_seed)  # fmt: skip
     elif start_seed >= VALIDATION.stop:
-        log.warning("vkt eval: seed %d lies beyond every seed range of vkt_envs.seeds: no demonstration used it, "
+        log.warning("vkt rollout: seed %d lies beyond every seed range of vkt_envs.seeds: no demonstration used it, "
                     "nor does the evaluate stage", start_seed)  # fmt: skip
     folder = Path(policy) if Path(policy, POLICY_FILE).is_file() else policy_dir(policy)
     if not (folder / POLICY_FILE).is_file():
@@ -223,7 +223,7 @@ def evaluate_adhoc(
     named = folder
     folder, *others = replicate_folders(named)
     if others:
-        log.info("vkt eval: %s holds %d replicates; evaluating the first, %s", policy, 1 + len(others), folder)
+        log.info("vkt rollout: %s holds %d replicates; evaluating the first, %s", policy, 1 + len(others), folder)
     if env not in params.environments:
         raise ValueError(f"unknown environment {env!r}; params.yaml has {sorted(params.environments)}")
     own = params.environments.get(fitted)
