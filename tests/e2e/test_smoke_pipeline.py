@@ -7,7 +7,6 @@ from __future__ import annotations
 import csv
 import json
 import os
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -15,9 +14,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from helpers.workspace import workspace
 from vkt_pipeline.tables import IMAGE_FREE_TITLE
 
-ROOT = Path(__file__).resolve().parents[2]
 TABLE_1_ENVS = {"calvin": (1.0, 2), "metaworld": (100.0, 1), "aloha": (100.0, 1)}  # paper's order: scale, digits
 TABLES = ["table1", "table_a1", "table_a2", "table_a3", "table_a4", "table_a5", "table_real_robot", "table_openx"]
 METHODS = [(m, a) for a in ("specialized", "general") for m in ("bct", "vkt")]  # Table 1's rows, in its order
@@ -28,31 +27,20 @@ HELD_OUT_TABLES = [*(f"{t}_held_out" for t in COMPANIONS), "table_held_out_emd_s
 @pytest.mark.slow
 @pytest.mark.sim
 def test_smoke_profile_regenerates_every_table_and_figure(tmp_path):
-    for name in ("params.yaml", "dvc.yaml", "experiments", ".dvc", ".dvcignore"):
-        source = ROOT / name
-        if source.is_dir():
-            shutil.copytree(source, tmp_path / name, ignore=shutil.ignore_patterns("tmp", "cache"))
-        elif source.exists():
-            shutil.copy(source, tmp_path / name)
-    (tmp_path / "data" / "imported").mkdir(parents=True)  # in git, as every pretrain stage depends on it (dvc.yaml)
-    shutil.copy(ROOT / "data" / "imported" / "README.md", tmp_path / "data" / "imported")
-    shutil.copytree(
-        ROOT / "packages", tmp_path / "packages", ignore=shutil.ignore_patterns("*.egg-info", "__pycache__")
-    )
+    root = workspace(tmp_path / "repo")  # params.yaml: the smoke profile, installed below as `vkt profile` does
     env = {**os.environ, "PATH": f"{Path(sys.executable).parent}:{os.environ['PATH']}"}
-    run = lambda *cmd: subprocess.run(cmd, cwd=tmp_path, env=env, check=True, capture_output=True, text=True)  # noqa: E731
-    run("git", "init", "-q")
+    run = lambda *cmd: subprocess.run(cmd, cwd=root, env=env, check=True, capture_output=True, text=True)  # noqa: E731
     run("vkt", "profile", "smoke")
     try:
         run("dvc", "repro")
     except subprocess.CalledProcessError as err:
         pytest.fail(f"dvc repro failed:\n{err.stdout[-4000:]}\n{err.stderr[-4000:]}")
     for table in TABLES + HELD_OUT_TABLES:
-        text = (tmp_path / "reports" / "tables" / f"{table}.tex").read_text()
+        text = (root / "reports" / "tables" / f"{table}.tex").read_text()
         assert "\\toprule" in text and "\\bottomrule" in text
-    summary = (tmp_path / "reports" / "SUMMARY.md").read_text()
+    summary = (root / "reports" / "SUMMARY.md").read_text()
     assert "| Calvin (avg. length) (calvin, stand-in) | specialized | VKT |" in summary
-    figures = {p.name for p in (tmp_path / "reports" / "figures").iterdir()}
+    figures = {p.name for p in (root / "reports" / "figures").iterdir()}
     assert {
         "head_loss_vs_pretraining_steps.png",
         "average_length_vs_data_fraction.png",
@@ -61,12 +49,12 @@ def test_smoke_profile_regenerates_every_table_and_figure(tmp_path):
     } <= figures
     assert any(name.startswith("chains_vkt_general") for name in figures)
     assert {f"learning_curves_{env}.png" for env in ("aloha", "metaworld", "calvin", "kuka")} <= figures
-    curve = json.loads((tmp_path / "runs" / "pretrain" / "vkt_general" / "metrics.json").read_text())
+    curve = json.loads((root / "runs" / "pretrain" / "vkt_general" / "metrics.json").read_text())
     checkpoints = [r["step"] for r in curve if "held_out_chain_emd_aloha" in r]  # every checkpoint, each env
     assert checkpoints == [6, 12] and all(f"held_out_chain_emd_{e}" in curve[-1] for e in ("metaworld", "calvin"))
-    assert (tmp_path / "results" / "results.csv").read_text().count("\n") > 20
-    check_table_1_numbers(tmp_path)
-    check_table_1_held_out_numbers(tmp_path)
+    assert (root / "results" / "results.csv").read_text().count("\n") > 20
+    check_table_1_numbers(root)
+    check_table_1_held_out_numbers(root)
     status = run("dvc", "status").stdout
     assert "changed" not in status  # everything is up to date after one repro
 
