@@ -247,8 +247,8 @@ def test_evaluation_rollouts_are_instructed_with_held_out_phrasings_only(env):
     summary = evaluate_protocol(
         EnvFactory("calvin", {"render": False}), lambda e: Listening(e, heard), TASK_NAMES, 2, start_seed=0, workers=1
     )
-    assert summary["average_length"] == 5.0  # the expert does not read its instruction; held-out phrasings do not hurt
-    assert {task for task, _ in heard} == set(summary["per_task"]) and len(heard) >= 2 * 5 * 2  # reset + act
+    assert summary.metric == "average_length" and summary.value == 5.0  # held-out phrasings do not hurt the expert
+    assert {task for task, _ in heard} == set(summary.per_task) and len(heard) >= 2 * 5 * 2  # reset + act
     for task, instruction in heard:
         assert instruction not in training, f"{task} was evaluated with the training phrasing {instruction!r}"
         assert instruction in TASKS[task].held_out
