@@ -49,8 +49,7 @@ def test_the_paper_profile_trains_one_seed_per_cell_and_its_replicates_are_the_d
     assert paper.image_free_seeds == (paper.seed,)
     replicates = {run for run in default.runs if default.training_seed(run) != default.seed}
     with_replicates = load_params(ROOT / "experiments" / "paper-replicates.yaml")
-    runs = with_replicates.raw["pretrain"]["runs"]
-    assert set(runs) - set(paper.runs) == replicates  # the default's replicates, as the default has them
+    assert set(with_replicates.runs) - set(paper.runs) == replicates  # the default's replicates, as it has them
     assert all(with_replicates.runs[run] == default.runs[run] for run in replicates)
     added = set(with_replicates.policies) - set(paper.policies)
     assert added == {p for p in default.policies if default.replicates(p) != (default.seed,)}

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from vkt_pipeline.cluster import ClusterProfile, dvc_stages, load_cluster
 from vkt_pipeline.params import Params
 from vkt_pipeline.profiles import load_params
+from vkt_pipeline.resolved import resolved
 from vkt_pipeline.sweep import expand_pipeline, params_file
 
 # rate: (value, source). Views are camera images: a sample of Meta-World's holds 3, the others' 1.
@@ -123,7 +124,7 @@ class Row:
 
 def plan_rows(params: Params, definitions: dict, cluster: ClusterProfile) -> list[Row]:
     rows = []
-    for stage in expand_pipeline(definitions, params.raw):
+    for stage in expand_pipeline(definitions, resolved(params)):  # as DVC reads params.yaml: replicates spelt out
         asked = [cluster.resources(stage.name, key) for key in stage.keys]  # <stage>@<pattern> entries too
         works = [task_work(params, stage.name, key, r.gpus) for key, r in zip(stage.keys, asked, strict=True)]
         walls = [max(w.gpu_h / max(r.gpus, 1), w.cpu_h / r.cpus) for w, r in zip(works, asked, strict=True)]

@@ -43,6 +43,7 @@ from submitit.core.utils import FailedJobError
 
 from vkt_pipeline.cluster import ClusterProfile, Resources, dvc_stages, load_cluster
 from vkt_pipeline.profiles import load_params
+from vkt_pipeline.resolved import resolved
 
 log = logging.getLogger("vkt")
 
@@ -403,7 +404,7 @@ def sweep(
     root = Path(root).absolute()
     target = load_cluster(cluster, root)
     path = params_file(profile, params, root)
-    pipeline = expand_pipeline(dvc_stages(root), load_params(path).raw)
+    pipeline = expand_pipeline(dvc_stages(root), resolved(load_params(path)))  # as DVC reads params.yaml
     arrays = plan(target, pipeline, select_stages(pipeline, stages))
     where = f"partition {target.partition}" if target.partition else "the default partition"
     if target.cluster == "local":
