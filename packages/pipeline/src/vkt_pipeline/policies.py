@@ -115,5 +115,4 @@ class LoadPolicy:
         method = _method(folder, description, [*NETWORKS, IMAGE_FREE])
         if method == IMAGE_FREE:
             return ImageFreePolicy(load_image_free(folder), config, device)
-        network = NETWORKS[method](folder, description)
-        return DeployedPolicy(network, env.camera_names, config=config, device=device)
+        return DeployedPolicy(build_model(folder), env.camera_names, config=config, device=device)
