@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import importlib
 import os
+import subprocess
 import sys
 import types
 from collections import Counter
@@ -118,33 +119,49 @@ def test_chains_sit_on_the_robot_in_the_static_camera(env):
 
 
 def _move(env, waypoints, steps=25):
-    """Straight TCP lines through `waypoints` with the gripper closed; True as soon as the oracle says solved."""
+    """Straight TCP lines through `waypoints`, (x, y, z) with the gripper closed or (x, y, z, gripper action: 1
+    opens, -1 closes); True as soon as the oracle says solved."""
     position = np.asarray(env.play_table.get_info()["robot_info"]["tcp_pos"])
-    for goal in map(np.asarray, waypoints):
+    for waypoint in waypoints:
+        *goal, grip = (*waypoint, -1.0) if len(waypoint) == 3 else waypoint
+        goal = np.asarray(goal)
         for k in range(1, steps + 1):
-            if env.step(np.array([*(position + (goal - position) * k / steps), *ORIENTATION, -1.0])).success:
+            if env.step(np.array([*(position + (goal - position) * k / steps), *ORIENTATION, grip])).success:
                 return True
         position = goal
     return False
 
 
-MOTIONS = {
-    "turn_on_led": [(-0.12, -0.12, 0.56), (-0.12, -0.12, 0.46), (-0.12, -0.12, 0.46)],  # press the button
-    "move_slider_left": [(0.25, -0.03, 0.62), (0.25, -0.03, 0.53), (0.0, -0.03, 0.53), (-0.12, -0.03, 0.53)],
-    "close_drawer": [(0.18, -0.45, 0.45), (0.18, -0.45, 0.37), (0.18, -0.05, 0.37)],  # push the open drawer in
-}
+def _drawer(env) -> float:
+    return env.play_table.get_info()["scene_info"]["doors"]["base__drawer"]["current_state"]
+
+
+CLOSED = {**START, "drawer": "closed"}
+MOTIONS = {  # task: (its start, the motion)
+    "turn_on_led": (START, [(-0.12, -0.12, 0.56), (-0.12, -0.12, 0.46), (-0.12, -0.12, 0.46)]),  # press the button
+    "move_slider_left": (START, [(0.25, -0.03, 0.62), (0.25, -0.03, 0.53), (0.0, -0.03, 0.53), (-0.12, -0.03, 0.53)]),
+    "close_drawer": (START, [(0.18, -0.45, 0.45), (0.18, -0.45, 0.37), (0.18, -0.05, 0.37)]),  # push it in
+    # grasp the closed drawer's handle (in front of its face at y = -0.265) and pull it out by 0.22 of its 0.24
+    "open_drawer": (CLOSED, [(0.18, -0.30, 0.46, 1), (0.18, -0.25, 0.46, 1), (0.18, -0.25, 0.36, 1),
+                             (0.18, -0.25, 0.36, -1), (0.18, -0.47, 0.36, -1)]),
+}  # fmt: skip
 
 
 @pytest.mark.parametrize("task", list(MOTIONS))
 def test_calvins_oracle_judges_a_scripted_motion_solved(env, task):
-    env.reset(0, task, START)
-    assert _move(env, MOTIONS[task])
+    start, motion = MOTIONS[task]
+    env.reset(0, task, start)
+    assert _move(env, motion)
 
 
 def test_calvins_oracle_judges_a_motion_that_misses_failed(env):
     env.reset(0, "turn_on_led", START)
     assert not _move(env, [(-0.25, -0.12, 0.56), (-0.25, -0.12, 0.47), (-0.25, -0.12, 0.47)])  # beside the button
     assert env.play_table.get_info()["scene_info"]["lights"]["led"]["logical_state"] == 0
+    env.reset(0, "open_drawer", CLOSED)  # the same pull, its grasp 3 cm in front of the handle: the drawer stays shut
+    assert not _move(env, [(0.18, -0.33, 0.46, 1), (0.18, -0.28, 0.46, 1), (0.18, -0.28, 0.36, 1),
+                           (0.18, -0.28, 0.36, -1), (0.18, -0.50, 0.36, -1)])  # fmt: skip
+    assert abs(_drawer(env)) < 0.01
 
 
 def test_frames_written_from_calvin_envs_observations_import_and_replay_to_their_states(env, tmp_path):
@@ -182,3 +199,65 @@ def test_frames_written_from_calvin_envs_observations_import_and_replay_to_their
         replayed = table.get_obs()
         np.testing.assert_allclose(replayed["robot_obs"][7:14], robot_obs[7:14], atol=1e-4)
         np.testing.assert_allclose(replayed["scene_obs"], scene_obs, atol=1e-3)
+
+
+def test_a_recording_by_calvin_envs_own_recorder_and_renderer_imports_and_replays(env, tmp_path, monkeypatch):
+    """calvin_env's DataRecorder, the writer of its VR data collector (driven by a scripted motion here, not by a
+    headset's events), saves each frame as calvin_env serialises it; its datarenderer's worker renders the frames
+    into a split of CALVIN's npz files, as CALVIN's dataset was made. calvin_d's `prepare` imports that split, its
+    joints those calvin_d reports at each recorded frame, and resetting calvin_env to a rendered frame's robot_obs
+    and scene_obs gives that frame's state back."""
+    from types import SimpleNamespace
+
+    from calvin_env.io_utils.data_recorder import DataRecorder
+    from omegaconf import OmegaConf, open_dict
+
+    from vkt_envs.calvin_d import CalvinDConfig, record_dataset
+    from vkt_envs.calvin_d.env import play_table_config
+
+    recording, split = tmp_path / "recording", tmp_path / "training"
+    recording.mkdir()
+    (split / "lang_annotations").mkdir(parents=True)
+    table, joints, frames = env.play_table, [], 8
+    env.reset(0, "turn_on_led", START)
+    monkeypatch.chdir(recording)  # the recorder writes <frame>.pickle into the working folder
+    recorder = DataRecorder(table, record_fps=1e9, enable_tts=False)  # every step a frame, as at the headset's rate
+    goal = np.array([-0.12, -0.12, 0.56])
+    try:
+        for k in range(frames):
+            joints.append(env.joint_positions())
+            recorder.step([], table.get_state_obs(), k == frames - 1, table.get_info())  # the last frame ends it
+            position = np.asarray(table.get_info()["robot_info"]["tcp_pos"])
+            env.step(np.array([*(position * 0.5 + goal * 0.5), *ORIENTATION, 1]))
+    finally:
+        recorder.close()
+    assert sorted(p.name for p in recording.glob("*.pickle")) == [f"{k:012d}.pickle" for k in range(frames)]
+    cfg = play_table_config(env.config)
+    with open_dict(cfg):
+        cfg.env.cameras = cfg.cameras  # the renderer instantiates the env node alone
+    OmegaConf.save(cfg, tmp_path / "rendering.yaml")
+    # the renderer in a process of its own, as CALVIN runs it: calvin_env adds a robot's base cylinder to the first
+    # PyBullet client of a process, so a second environment in this one would number its bodies otherwise
+    render = (
+        "import sys; from pathlib import Path; from omegaconf import OmegaConf; from calvin_env import datarenderer; "
+        "datarenderer.set_egl_device = lambda device: None; "  # no GPU here: PyBullet's own renderer
+        "datarenderer.worker_run(Path(sys.argv[1]), OmegaConf.load(sys.argv[2]), 0, 0, int(sys.argv[3]), 0)"
+    )
+    done = subprocess.run([sys.executable, "-c", render, str(recording), str(tmp_path / "rendering.yaml"), str(frames)],
+                          cwd=split, capture_output=True, text=True, timeout=600)  # fmt: skip
+    assert done.returncode == 0, done.stderr[-3000:]
+    rendered = sorted(split.glob("episode_*.npz"))
+    assert [p.name for p in rendered] == [f"episode_{k:07d}.npz" for k in range(frames - 1)]
+    language = {"ann": ["press the button"], "task": ["turn_on_led"], "emb": np.zeros((1, 1, 384))}
+    np.save(
+        split / "lang_annotations" / "auto_lang_ann.npy", {"info": {"indx": [(0, frames - 2)]}, "language": language}
+    )
+    (episode,) = [e for _, e in record_dataset(SimpleNamespace(config=CalvinDConfig(training=str(split))), (), 5)]
+    assert episode.env == "calvin_d" and len(episode.joint_positions) == frames - 1
+    np.testing.assert_allclose(episode.joint_positions[:, :7], np.array(joints[:-1])[:, :7], atol=1e-6)
+    for path in (rendered[0], rendered[-1]):
+        saved = np.load(path)
+        table.reset(robot_obs=saved["robot_obs"], scene_obs=saved["scene_obs"])
+        replayed = table.get_obs()
+        np.testing.assert_allclose(replayed["robot_obs"][7:14], saved["robot_obs"][7:14], atol=1e-4)
+        np.testing.assert_allclose(replayed["scene_obs"], saved["scene_obs"], atol=1e-3)

@@ -45,15 +45,15 @@ def require_calvin_env():
     return calvin_env
 
 
-def build_play_table(config: CalvinDConfig):
-    """calvin_env's environment and its task oracle, as CALVIN's evaluation builds them."""
+def play_table_config(config: CalvinDConfig):
+    """calvin_env's configuration of the environment (its `env` node instantiates PlayTableSimEnv): the split's
+    merged_config.yaml, else composed from calvin_env's own configuration as its recorder composes it; the cameras
+    `config` names, headless, EGL as `config` says."""
     calvin_env = require_calvin_env()
-    import hydra
     from hydra import compose, initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
     from omegaconf import OmegaConf, open_dict
 
-    conf = Path(calvin_env.__file__).resolve().parents[1] / "conf"
     if config.dataset is not None:
         merged = Path(config.dataset) / ".hydra" / "merged_config.yaml"
         if not merged.is_file():
@@ -61,7 +61,7 @@ def build_play_table(config: CalvinDConfig):
         cfg = OmegaConf.load(merged)
     else:
         GlobalHydra.instance().clear()
-        with initialize_config_dir(config_dir=str(conf), version_base=None):
+        with initialize_config_dir(config_dir=str(calvin_conf(calvin_env)), version_base=None):
             cfg = compose("config_data_collection", overrides=["cameras=static_and_gripper", "use_vr=false"])
     with open_dict(cfg):
         for name in [c for c in cfg.cameras if c not in config.cameras]:
@@ -70,9 +70,26 @@ def build_play_table(config: CalvinDConfig):
         if missing:
             raise ValueError(f"calvin_d: the configuration has no cameras {missing}; it has {list(cfg.cameras)}")
         cfg.env.use_egl = config.egl
+        cfg.env.show_gui, cfg.env.use_vr, cfg.env.use_scene_info = False, False, True
+    return cfg
+
+
+def calvin_conf(calvin_env) -> Path:
+    """calvin_env's configuration folder (conf/ beside the package, in its repository)."""
+    return Path(calvin_env.__file__).resolve().parents[1] / "conf"
+
+
+def build_play_table(config: CalvinDConfig):
+    """calvin_env's environment and its task oracle, as CALVIN's evaluation builds them."""
+    import hydra
+    from omegaconf import OmegaConf
+
+    cfg = play_table_config(config)
     with contextlib.redirect_stdout(io.StringIO()):  # calvin_env prints on connecting
-        env = hydra.utils.instantiate(cfg.env, show_gui=False, use_vr=False, use_scene_info=True)
-    oracle = hydra.utils.instantiate(OmegaConf.load(conf / "tasks" / "new_playtable_tasks.yaml"))
+        env = hydra.utils.instantiate(cfg.env)
+    oracle = hydra.utils.instantiate(
+        OmegaConf.load(calvin_conf(require_calvin_env()) / "tasks" / "new_playtable_tasks.yaml")
+    )
     return env, oracle
 
 
