@@ -481,6 +481,7 @@ stages:
       - packages/pipeline/src/vkt_pipeline/policies.py
       - packages/pipeline/src/vkt_pipeline/statistics.py
       - packages/pipeline/src/vkt_pipeline/summary.py
+      - packages/pipeline/src/vkt_pipeline/results_csv.py
       - packages/pipeline/src/vkt_pipeline/tables.py
       - packages/pipeline/src/vkt_pipeline/stages/report.py
     params:

@@ -10,11 +10,12 @@ from pathlib import Path
 import pytest
 
 from vkt_pipeline import latex, summary, tables
+from vkt_pipeline.results_csv import Results
 from vkt_pipeline.stages.aggregate import COLUMNS
 from vkt_pipeline.stages.report import paper_results
 
 
-def results(tmp_path: Path, calvin: str) -> tables.Results:
+def results(tmp_path: Path, calvin: str) -> Results:
     base = dict.fromkeys(COLUMNS, "") | {"chain": "full", "loss": "exact", "data_fraction": 1.0, "run": 0}
     rows = []
     for method in ("vkt", "bct"):
@@ -26,7 +27,7 @@ def results(tmp_path: Path, calvin: str) -> tables.Results:
         writer = csv.DictWriter(f, COLUMNS)
         writer.writeheader()
         writer.writerows(rows)
-    return tables.Results(tmp_path / "results.csv")
+    return Results(tmp_path / "results.csv")
 
 
 CASES = [("calvin", "calvin, stand-in", False), ("calvin_d", "calvin_d, the benchmark", True)]

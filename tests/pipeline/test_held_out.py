@@ -15,9 +15,9 @@ from vkt_pipeline.held_out import HeldOutSamples, chain_emd, held_out_steps
 from vkt_pipeline.latex import render
 from vkt_pipeline.metrics import ACTION_L1, CHAIN_EMD, chain_emd_step
 from vkt_pipeline.offline import held_out_table
+from vkt_pipeline.results_csv import Results
 from vkt_pipeline.stages.aggregate import COLUMNS, _write_csv, held_out_rows
 from vkt_pipeline.summary import held_out_comparisons
-from vkt_pipeline.tables import Results
 
 SIZE = 48  # pixels of the model's input
 

@@ -15,10 +15,10 @@ from vkt_envs.recording import record_tasks
 from vkt_envs.seeds import VALIDATION
 from vkt_pipeline.cli import main
 from vkt_pipeline.params import Params
+from vkt_pipeline.results_csv import Results
 from vkt_pipeline.stages.aggregate import aggregate
 from vkt_pipeline.stages.evaluate import evaluate, evaluate_adhoc
 from vkt_pipeline.stages.image_free import image_free
-from vkt_pipeline.tables import Results
 
 
 @pytest.fixture
@@ -76,7 +76,7 @@ def test_vkt_eval_runs_any_policy_on_chosen_seeds(toy_workspace, capsys, tmp_pat
 
 
 def test_image_free_replicates_are_one_fit_per_seed_pooled_by_training_seed(toy_workspace):
-    from vkt_pipeline.tables import image_free as image_free_rows
+    from vkt_pipeline.results_csv import image_free as image_free_rows
 
     raw = {**toy_workspace.raw, "policies": {}}
     raw["environments"] = {"toy": {**raw["environments"]["toy"], "eval_runs": 1, "eval_episodes": 4}}

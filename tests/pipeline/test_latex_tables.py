@@ -13,6 +13,7 @@ import pytest
 
 from vkt_pipeline import latex, offline, summary, tables
 from vkt_pipeline.metrics import ACTION_L1, CHAIN_EMD, chain_emd_step
+from vkt_pipeline.results_csv import Results
 from vkt_pipeline.stages.aggregate import COLUMNS
 from vkt_pipeline.stages.report import paper_results
 
@@ -24,7 +25,7 @@ DOCUMENT = (
 )
 
 
-def results(tmp_path: Path) -> tables.Results:
+def results(tmp_path: Path) -> Results:
     """Rows for every cell the tables read: each method and agent in each environment, per task and per object."""
     rows = []
     base = dict.fromkeys(COLUMNS, "") | {"chain": "full", "loss": "exact", "data_fraction": 1.0}
@@ -51,7 +52,7 @@ def results(tmp_path: Path) -> tables.Results:
         writer = csv.DictWriter(f, COLUMNS)
         writer.writeheader()
         writer.writerows(rows)
-    return tables.Results(tmp_path / "results.csv")
+    return Results(tmp_path / "results.csv")
 
 
 def declared(tmp_path: Path) -> list[tables.Table]:

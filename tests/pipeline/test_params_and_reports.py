@@ -133,8 +133,9 @@ def test_a_general_run_draws_its_environments_by_their_mix_weights(tmp_path, mon
 
 def test_forecast_targets_table_sets_the_profiles_targets_against_the_runs_override(tmp_path):
     from vkt_pipeline.latex import render
+    from vkt_pipeline.results_csv import Results
     from vkt_pipeline.stages.aggregate import COLUMNS
-    from vkt_pipeline.tables import Results, table_forecast_targets
+    from vkt_pipeline.tables import table_forecast_targets
 
     rows = []
     for run, (targets, value) in enumerate([("", 0.2), ("", 0.4), ("keyframes", 0.6), ("keyframes", 0.8)]):
@@ -230,9 +231,10 @@ def test_aggregate_writes_every_episode_under_its_headline_metric():
 
 def test_cells_say_how_many_training_seeds_they_hold(tmp_path):
     from vkt_pipeline.latex import ONE_SEED, render
+    from vkt_pipeline.results_csv import Results
     from vkt_pipeline.stages.aggregate import COLUMNS
     from vkt_pipeline.summary import comparisons
-    from vkt_pipeline.tables import Results, table_1
+    from vkt_pipeline.tables import table_1
 
     rows = []
     for policy, method, seeds in (

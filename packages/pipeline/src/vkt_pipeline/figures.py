@@ -21,7 +21,7 @@ from vkt_data import EpisodeStore, InstructionTokens
 from vkt_pipeline.metrics import ACTION_L1, CHAIN_EMD, curve
 from vkt_pipeline.params import Params
 from vkt_pipeline.policies import build_model
-from vkt_pipeline.tables import Results
+from vkt_pipeline.results_csv import Results
 from vkt_pipeline.workspace import data_dir, policy_dir, pretrain_dir
 
 

@@ -11,20 +11,8 @@ bootstrap over training seeds, then held-out episodes.
 from __future__ import annotations
 
 from vkt_pipeline.metrics import ACTION_L1, CHAIN_EMD, chain_emd_step
-from vkt_pipeline.tables import (
-    AGENTS,
-    IMAGE_FREE_TITLE,
-    PAPER_ENVS,
-    Column,
-    Measure,
-    Results,
-    Row,
-    Table,
-    declare,
-    image_free,
-    plain,
-    targets_ablation,
-)
+from vkt_pipeline.results_csv import PAPER_ENVS, Results, image_free, plain, targets_ablation
+from vkt_pipeline.tables import AGENTS, IMAGE_FREE_TITLE, Column, Measure, Row, Table, declare
 
 DIGITS = 3
 WHAT = (

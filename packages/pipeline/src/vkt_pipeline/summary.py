@@ -11,8 +11,9 @@ reference (joints and instruction, no image) stands beside every success rate.
 from __future__ import annotations
 
 from vkt_pipeline.metrics import ACTION_L1, CHAIN_EMD
+from vkt_pipeline.results_csv import PAPER_ENVS, Results, comparison_pairs, on
 from vkt_pipeline.statistics import Summary, difference
-from vkt_pipeline.tables import PAPER_ENVS, SCALE, Results, Table, comparison_pairs, on, provenance
+from vkt_pipeline.tables import SCALE, Table, provenance
 
 STAND_INS = """| paper | here |
 | --- | --- |

@@ -11,8 +11,9 @@ from vkt_core.atomic_files import atomic_write
 from vkt_core.records import read_record
 from vkt_pipeline import figures, latex, offline
 from vkt_pipeline.params import Params
+from vkt_pipeline.results_csv import Results
 from vkt_pipeline.summary import summary_markdown
-from vkt_pipeline.tables import Results, paper_tables
+from vkt_pipeline.tables import paper_tables
 from vkt_pipeline.workspace import REPORTS, RESULTS_CSV, openx_record
 
 
