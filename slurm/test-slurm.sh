@@ -379,9 +379,16 @@ def ordered(out: str) -> int:
 
 
 def tables(copy: str) -> int:
-    """Every table report.py writes, in reports/tables, with its rules."""
-    report = Path(copy, "packages/pipeline/src/vkt_pipeline/stages/report.py").read_text()
-    names = sorted(set(re.findall(r'"(\w+)\.tex"', report)))
+    """Every table the report stage declares on the sweep's results (its own declared_tables, run in the copy), in
+    reports/tables, with its rules."""
+    declared = (
+        "from vkt_pipeline.profiles import load_params\n"
+        "from vkt_pipeline.stages.report import declared_tables\n"
+        "print(*(t.name for ts in declared_tables(load_params()) for t in ts))"
+    )
+    names = subprocess.run(
+        [sys.executable, "-c", declared], cwd=copy, capture_output=True, text=True, check=True
+    ).stdout.split()
     missing = []
     for name in names:
         path = Path(copy, "reports/tables", f"{name}.tex")
@@ -489,7 +496,7 @@ phase_sweep() {
     ((rc == 0)) || { squeue -r -j "$SUBMITTED" >&2; die "the sweep did not finish (wait status $rc)"; }
     check sweep_completed checks completed "$WORK/sweep.out" "$tasks"
     check sweep_afterok checks ordered "$WORK/sweep.out"
-    check sweep_tables checks tables "$SMOKE"
+    check sweep_tables in_copy "$SMOKE" "$PY" "$CHECK" tables .
     say "sweep: dvc commit -f"
     start=$SECONDS
     if ! in_copy "$SMOKE" "$VENV/bin/dvc" commit -f -q >"$WORK/commit.log" 2>&1; then

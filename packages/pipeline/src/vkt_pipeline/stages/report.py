@@ -13,7 +13,7 @@ from vkt_pipeline import figures, latex, offline
 from vkt_pipeline.params import Params
 from vkt_pipeline.results_csv import Results
 from vkt_pipeline.summary import summary_markdown
-from vkt_pipeline.tables import paper_tables
+from vkt_pipeline.tables import Table, paper_tables
 from vkt_pipeline.workspace import REPORTS, RESULTS_CSV, openx_record
 
 
@@ -38,20 +38,29 @@ def _write(path: Path, text: str) -> Path:
     return path
 
 
-def report(
+def declared_tables(
     params: Params, tasks_of_rlbench: list[str] | None = None, kuka_objects: list[str] | None = None
-) -> list[Path]:
+) -> tuple[list[Table], list[Table]]:
+    """The paper's tables and their offline companions, declared on results/results.csv: what `report` writes to
+    reports/tables/NAME.tex and places in SUMMARY."""
     if not RESULTS_CSV.is_file():
         raise FileNotFoundError(f"{RESULTS_CSV} not found; run the aggregate stage first")
     results, paper, openx = Results(RESULTS_CSV), paper_results(), openx_records(params)
-    out = REPORTS / "tables"
     if tasks_of_rlbench is None:
         tasks_of_rlbench = list(params.environments["metaworld"].tasks) if "metaworld" in params.environments else []
     metaworld_targets = params.targets.get("metaworld", "stride")
     if kuka_objects is None:
         kuka_objects = sorted({r["task"] for r in results.rows if r["env"] == "kuka" and r["task"]})
     tables = paper_tables(results, paper, tasks_of_rlbench, kuka_objects, metaworld_targets, openx)
-    companions = offline.companions(results, params.samples.horizon)
+    return tables, offline.companions(results, params.samples.horizon)
+
+
+def report(
+    params: Params, tasks_of_rlbench: list[str] | None = None, kuka_objects: list[str] | None = None
+) -> list[Path]:
+    tables, companions = declared_tables(params, tasks_of_rlbench, kuka_objects)
+    results = Results(RESULTS_CSV)
+    out = REPORTS / "tables"
     written = [_write(out / f"{table.name}.tex", latex.render(table)) for table in [*tables, *companions]]
     summary = summary_markdown(results, params.profile, tables, companions, offline.WHAT)
     written.append(_write(REPORTS / "SUMMARY.md", summary))
@@ -60,7 +69,7 @@ def report(
         figures.head_loss_curves(params, figure_dir),
         figures.length_vs_fraction(results, figure_dir),
         figures.emd_vs_chamfer(params, figure_dir),
-        figures.openx_relative_precision(openx, figure_dir),
+        figures.openx_relative_precision(openx_records(params), figure_dir),
     )
     for path in made:
         if path is not None:
