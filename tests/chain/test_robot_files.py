@@ -384,7 +384,11 @@ def test_chain_check_flags_a_spec_with_a_wrong_extra_frame(tmp_path, capsys):
     picture = tmp_path / "check.png"
     main(["chain-check", str(spec), "--out", str(picture)])
     line = capsys.readouterr().out.strip()
-    found = re.fullmatch(r"gallery: (\d\.\d{3}); frames on the robot 8/9 \(off: lbr_iiwa_flange\)", line)
+    found = re.fullmatch(
+        r"gallery: (\d\.\d{3}), \d\.\d{3} of the \d+ points in the image; frames on the robot 8/9 "
+        r"\(outside the image: lbr_iiwa_flange\)",
+        line,
+    )
     assert found, line
     assert float(found[1]) < 0.2
     assert picture.is_file()
@@ -454,4 +458,25 @@ def test_chain_check_names_the_cameras_a_urdf_scene_has(caplog):
     with pytest.raises(SystemExit) as stop:
         main(["chain-check", "panda", "--camera", "top"])
     assert stop.value.code == 2
-    assert "a URDF scene has one camera, the spec's gallery view 'gallery'; got 'top'" in caplog.text
+    assert "a URDF scene has the spec's gallery view and its own cameras (gallery); got 'top'" in caplog.text
+
+
+@pytest.mark.sim
+def test_chain_check_of_a_camera_that_sees_part_of_the_robot_gives_the_share_in_its_image(tmp_path, capsys):
+    """A spec's own look-at camera, narrowed onto the Kuka's wrist (as a benchmark's camera looks at the table): the
+    base is outside its image, so the share of all points is low, and the share of those in the image is given."""
+    raw = yaml.safe_load(load_robot_spec("kuka_iiwa").spec_file.read_text())
+    raw["model"] = str(load_robot_spec("kuka_iiwa").model_path)
+    raw["cameras"] = {"wrist": {"eye": [1.4, 1.0, 1.0], "target": [0.55, 0.0, 0.55], "fovy": 12}}
+    spec = write_spec(tmp_path, **raw)
+    main(["chain-check", str(spec), "--camera", "gallery", "wrist", "--out", str(tmp_path / "check.png")])
+    gallery, wrist = capsys.readouterr().out.strip().splitlines()
+    assert re.fullmatch(r"gallery: (0\.9\d\d|1\.000); frames on the robot 9/9", gallery), gallery
+    found = re.fullmatch(
+        r"wrist: (\d\.\d{3}), (\d\.\d{3}) of the (\d+) points in the image; frames on the robot (\d)/9 "
+        r"\(outside the image: ([\w, .]+)\)",
+        wrist,
+    )
+    assert found, wrist
+    assert float(found[1]) < 0.9 <= float(found[2]) and 10 <= int(found[3]) < 100, wrist
+    assert "lbr_iiwa_link_0" in found[5] and int(found[4]) > 0, wrist

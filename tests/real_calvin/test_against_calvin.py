@@ -22,9 +22,11 @@ import torch
 
 pytest.importorskip("calvin_env", reason="calvin_env is not installed: make test-calvin CALVIN_ENV=<its clone>")
 
-from vkt_chain import chain_agreement, load_robot_spec
+from vkt_chain import Camera, chain_agreement, load_robot_spec
 from vkt_chain.chain import render_chain
 from vkt_chain.check import check_chain
+from vkt_chain.point_set import project_points
+from vkt_chain.scenes import open_scene
 from vkt_envs.calvin.sequence_eval import SequenceResult, summarize
 from vkt_envs.calvin_d import sequences
 from vkt_envs.calvin_d.env import ROBOT
@@ -98,8 +100,39 @@ def test_our_average_length_is_calvins_on_the_same_results(calvin):
 
 
 def test_the_calvin_panda_spec_sits_on_its_render():
-    (check,) = check_chain(load_robot_spec(ROBOT))
-    assert check.on_robot >= 0.9
+    gallery, static = check_chain(load_robot_spec(ROBOT), ["gallery", "static"])
+    assert gallery.on_robot >= 0.9
+    # the static camera sees the gripper and the forearm only: of the points in its image, nearly all on the robot
+    assert static.agreement.seen >= 20 and static.agreement.fraction >= 0.9, static.agreement
+
+
+def test_the_cameras_project_the_arm_where_calvins_cameras_do(env):
+    """calvin_env's static camera (its view and projection matrices, in the world) projects PyBullet's own link
+    frames where the environment's static camera, in the robot's base frame, projects the spec's forward
+    kinematics, and where the spec's `static` camera does (chain-check's view of the same image)."""
+    spec = load_robot_spec(ROBOT)
+    observation = env.reset(0, "turn_on_led", START)
+    p, table = env.play_table.p, env.play_table
+    robot, static = table.robot.robot_uid, next(c for c in table.cameras if c.name == "static")
+    frames = list(spec.chain().frames)
+    links = {p.getJointInfo(robot, i, physicsClientId=table.cid)[12].decode(): i
+             for i in range(p.getNumJoints(robot, physicsClientId=table.cid))}  # fmt: skip
+    world = [p.getLinkState(robot, links[f], computeForwardKinematics=True, physicsClientId=table.cid)[4]
+             for f in frames if f in links]  # fmt: skip
+    camera = Camera.from_pybullet(static.viewMatrix, static.projectionMatrix, 200, 200, tiny_renderer=True)
+    theirs = project_points(torch.tensor(world, dtype=torch.float64), camera)
+    kinematics = spec.load_model().frame_positions(torch.from_numpy(observation.joint_positions), frames)
+    kinematics = kinematics[[k for k, f in enumerate(frames) if f in links]]
+    scene = open_scene(spec)
+    try:
+        _, chain_check = scene.render(spec.cameras["static"])
+    finally:
+        scene.close()
+    assert theirs.visible.sum() >= 5
+    for camera in (observation.cameras["static"], chain_check):
+        ours = project_points(kinematics, camera)
+        assert ours.visible.tolist() == theirs.visible.tolist(), (ours.pixels, theirs.pixels)
+        assert torch.allclose(ours.pixels[ours.visible], theirs.pixels[theirs.visible], atol=0.05)
 
 
 def test_chains_sit_on_the_robot_in_the_static_camera(env):

@@ -2,8 +2,9 @@
 
 A spec names the model file (`package:relative/path` for files that ship inside an installed package, or a
 path relative to the YAML file), where the chain starts and ends, extra frames such as fingertips, an optional
-explicit edge list that overrides the derived chain, a home posture, the gallery view and, for a `.xacro` model,
-the values of its `<xacro:arg>`s. Nothing per robot is code: a new URDF, xacro or MJCF needs only a new YAML file.
+explicit edge list that overrides the derived chain, a home posture, the gallery view, further named look-at
+cameras (a benchmark's own camera, in the robot's base frame) and, for a `.xacro` model, the values of its
+`<xacro:arg>`s. Nothing per robot is code: a new URDF, xacro or MJCF needs only a new YAML file.
 """
 
 from __future__ import annotations
@@ -52,6 +53,7 @@ class RobotSpec:
     edges: tuple[tuple[str, str], ...] | None = None  # explicit chain, overriding the derived one
     home: dict[str, float] = field(default_factory=dict)  # joint positions for the gallery; others mid-range
     gallery: GalleryView = GalleryView()
+    cameras: dict[str, GalleryView] = field(default_factory=dict)  # named look-at views (URDF scenes)
     spec_file: Path | None = None
 
     @property
@@ -128,6 +130,7 @@ def parse_robot_spec(raw: Any, path: Path) -> RobotSpec:
             for name, e in (raw.get("extra_frames") or {}).items()
         }
         gallery = GalleryView(**(raw.get("gallery") or {}))
+        cameras = {str(name): GalleryView(**view) for name, view in (raw.get("cameras") or {}).items()}
         edges = raw.get("edges")
         return RobotSpec(
             name=raw["name"],
@@ -142,6 +145,7 @@ def parse_robot_spec(raw: Any, path: Path) -> RobotSpec:
             edges=tuple((str(a), str(b)) for a, b in edges) if edges else None,
             home={str(k): float(v) for k, v in (raw.get("home") or {}).items()},
             gallery=gallery,
+            cameras=cameras,
             spec_file=path,
         )
     except (KeyError, TypeError, ValueError) as err:

@@ -15,3 +15,8 @@ home: {panda_joint1: -1.21779206, panda_joint2: 1.03987646, panda_joint3: 2.1197
 # only, the base and the shoulder stand left of its image (docs/calvin.md)
 gallery: {eye: [1.504, -0.961, 1.373], target: [0.2, 0.0, 0.4],
           up: [0.4041403970338857, 0.22629790978217404, 0.8862616969685161], fovy: 45, width: 320, height: 240}
+# CALVIN's static camera (conf/cameras/cameras/static.yaml) in the robot's base frame: its look_from and look_at
+# less CALVIN D's robot_base_position [-0.34, -0.46, 0.24] (the base is not rotated)
+cameras:
+  static: {eye: [3.211459, -1.706602, 2.31516], target: [0.313758, 0.429767, 0.152],
+           up: [0.4041403970338857, 0.22629790978217404, 0.8862616969685161], fovy: 10, width: 200, height: 200}

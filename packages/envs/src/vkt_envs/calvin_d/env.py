@@ -179,10 +179,12 @@ class CalvinDEnv:
     def cameras(self) -> dict[str, Camera]:
         """Each rendered camera as it stood at the last render, in the robot's base frame."""
         p, table = self.play_table.p, self.play_table
-        position, orientation = p.getBasePositionAndOrientation(table.robot.robot_uid, physicsClientId=table.cid)
-        world_from_base = np.eye(4)
-        world_from_base[:3, :3] = np.asarray(p.getMatrixFromQuaternion(orientation)).reshape(3, 3)
-        world_from_base[:3, 3] = position
+        robot, client = table.robot.robot_uid, table.cid
+        # PyBullet's base pose is that of the base's inertial frame (panda_link0's centre of mass, 5 cm above the
+        # link frame): the link frame is that pose less the inertial frame's offset in the link
+        world_from_inertial = _pose(p, *p.getBasePositionAndOrientation(robot, physicsClientId=client))
+        base_from_inertial = _pose(p, *p.getDynamicsInfo(robot, -1, physicsClientId=client)[3:5])
+        world_from_base = world_from_inertial @ np.linalg.inv(base_from_inertial)
         out = {}
         for camera in table.cameras:
             view = getattr(camera, "viewMatrix", None) or camera.view_matrix
@@ -201,3 +203,11 @@ class CalvinDEnv:
         with contextlib.redirect_stdout(io.StringIO()):
             self.play_table.close()
         self.play_table.cid = -1  # closed: calvin_env's own __del__ would disconnect it again
+
+
+def _pose(p, position, orientation) -> np.ndarray:
+    """The 4x4 transform of a PyBullet position and quaternion (x, y, z, w)."""
+    pose = np.eye(4)
+    pose[:3, :3] = np.asarray(p.getMatrixFromQuaternion(orientation)).reshape(3, 3)
+    pose[:3, 3] = position
+    return pose
