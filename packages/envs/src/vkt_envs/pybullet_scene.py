@@ -74,6 +74,8 @@ class PybulletScene:
         pb.setAdditionalSearchPath(pybullet_data.getDataPath(), **kw)
         pb.setGravity(0, 0, -9.81, **kw)
         pb.setTimeStep(1.0 / config.physics_hz, **kw)
+        # contact pairs in a fixed order, so that a restored state steps as it did the first time, whatever ran before
+        pb.setPhysicsEngineParameter(deterministicOverlappingPairs=1, **kw)
         floor = pb.createVisualShape(pb.GEOM_BOX, halfExtents=[2, 2, 0.01], rgbaColor=[0.55, 0.56, 0.6, 1], **kw)
         pb.createMultiBody(0, -1, floor, [0, 0, -0.75], **kw)
         self._black = np.zeros((config.height, config.width, 3), dtype=np.uint8)
