@@ -6,11 +6,11 @@ every core; and expert demonstrations recorded per minute (with their chain labe
     python benchmarks/env_throughput.py --envs kuka,calvin     # any environment of vkt_envs.registry
 
 Prints `name: value` lines. A step is the environment's `step` with the expert's action (the expert's own time is
-not counted), rendering every camera of the environment's default configuration at the given size; "all cores"
-runs one environment per core in spawned processes, started together, and adds their rates. Demonstrations are
-recorded with `vkt_envs.recording.record` at the environment's default configuration (failed rollouts are retried
-and count against the rate); on every core, all demonstrations over the slowest worker's time. Rates are steady
-state: building environments and starting processes are not counted.
+not counted), rendering every camera of the environment's default configuration at the given size; "all cores" runs
+one environment per core in spawned processes, started together, and adds their rates. Demonstrations are recorded
+with `vkt_envs.recording.record_tasks` and the expert at the environment's default configuration (failed rollouts
+are retried and count against the rate); on every core, all demonstrations over the slowest worker's time. Rates are
+steady state: building environments and starting processes are not counted.
 """
 
 from __future__ import annotations
@@ -71,16 +71,16 @@ def step_rate(name: str, size: tuple[int, int] | None, steps: int, barrier=None)
 
 def demonstrations(name: str, episodes: int, seed: int, barrier=None) -> tuple[int, float]:
     """Demonstrations recorded and the seconds it took, at the environment's default configuration."""
-    from vkt_envs.recording import record
+    from vkt_envs.recording import expert_rollout, record_tasks
 
     env = registry.make_env(name)
-    task = BENCHMARKS.get(name, {}).get("task")
-    make_expert = registry.environment(name).make_expert
+    task = BENCHMARKS.get(name, {}).get("task") or env.tasks[0]
+    rollout = expert_rollout(registry.environment(name).make_expert)
     env.reset(seed, task)  # the first render makes the GL context: not part of recording
     if barrier is not None:
         barrier.wait()
     started = time.perf_counter()
-    count = sum(1 for _ in record(env, make_expert, episodes, seed=seed, task=task))
+    count = sum(1 for _ in record_tasks(env, rollout, (task,), episodes, seed=seed))
     seconds = time.perf_counter() - started
     env.close()
     return count, seconds

@@ -7,11 +7,12 @@ import functools
 import numpy as np
 import pytest
 
+from vkt_chain import load_robot_spec
 from vkt_envs import registry
 from vkt_envs.aloha import CAMERAS, AlohaTransferCube, ScriptedTransferExpert, make_env, make_expert
 from vkt_envs.evaluation import evaluate_tasks
 from vkt_envs.mujoco_rendering import recorded_chain_agreement
-from vkt_envs.recording import record
+from vkt_envs.recording import rollout_expert
 
 pytestmark = pytest.mark.sim
 
@@ -29,7 +30,8 @@ def env():
 @pytest.fixture(scope="module")
 def demonstrations(env):
     """The expert's recorded demonstrations of SEEDS (keeping failures, so a failure shows as one)."""
-    return list(record(env, make_expert, episodes=len(SEEDS), seed=SEEDS[0], keep_failures=True, n_points=40))
+    chain = load_robot_spec(env.robot).chain()
+    return [rollout_expert(env, make_expert, seed, None, chain, 40) for seed in SEEDS]
 
 
 def test_same_seed_gives_the_same_first_frame_and_expert_trajectory(env):
@@ -146,5 +148,6 @@ def test_registry_builds_the_environment_and_its_expert():
 
 @pytest.mark.slow
 def test_expert_succeeds_on_ten_seeds(env):
-    episodes = list(record(env, make_expert, episodes=10, seed=100, keep_failures=True, n_points=10))
+    chain = load_robot_spec(env.robot).chain()
+    episodes = [rollout_expert(env, make_expert, seed, None, chain, 10) for seed in range(100, 110)]
     assert sum(e.metadata["success"] for e in episodes) >= 9

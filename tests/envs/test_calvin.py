@@ -2,20 +2,22 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
 from vkt_baselines.image_free import _words  # the image-free baseline's words, by which it matches unseen phrasings
 from vkt_chain import load_robot_spec
-from vkt_envs.calvin import CalvinConfig, evaluate_protocol, layout, make_env, make_expert
+from vkt_envs.calvin import CalvinConfig, evaluate_protocol, layout, make_env, make_expert, record_dataset
 from vkt_envs.calvin.planner import plan
-from vkt_envs.calvin.play import record_play
+from vkt_envs.calvin.play import SUBTASKS
 from vkt_envs.calvin.sequence_eval import SequenceResult, evaluate_sequences, summarize
 from vkt_envs.calvin.sequences import EvaluationSequence, check_sequence, sample_sequences
 from vkt_envs.calvin.symbolic import feasible_start, from_initial, infeasible
 from vkt_envs.calvin.tasks import TASK_NAMES, TASKS
 from vkt_envs.interfaces import Env
-from vkt_envs.recording import record
+from vkt_envs.recording import expert_rollout, record_tasks
 from vkt_envs.registry import EnvFactory
 
 
@@ -188,7 +190,7 @@ def test_recorded_chain_labels_lie_on_the_robot():
     env = make_env()  # 200 x 200, as Calvin's static camera
     try:
         assert isinstance(env, Env) and env.robot == "panda"
-        (episode,) = record(env, make_expert, episodes=1, seed=0, task="open_drawer", n_points=100)
+        ((_, episode),) = record_tasks(env, expert_rollout(make_expert), ("open_drawer",), 1, seed=0, n_points=100)
         assert episode.metadata["success"] and episode.chains.shape == (episode.length, 1, 100, 2)
         check = {0, episode.length // 2, episode.length - 1}
         chain = load_robot_spec(env.robot).chain()
@@ -215,12 +217,13 @@ def test_recorded_chain_labels_lie_on_the_robot():
 def test_play_episodes_hold_annotated_consecutive_subtasks():
     env = make_env(width=64, height=64)
     try:
-        (episode,) = record_play(env, episodes=1, seed=2, subtasks=2, n_points=40)
+        ((_, episode),) = record_dataset(env, demos_per_task=1, seed=2, n_points=40)
     finally:
         env.close()
-    assert episode.task == "play" and len(episode.segments) == 2
-    first, second = episode.segments
-    assert first.start == 0 and first.end == second.start and second.end == episode.length
+    assert episode.task == "play" and 2 <= len(episode.segments) <= SUBTASKS, episode.segments
+    segments = episode.segments
+    assert segments[0].start == 0 and segments[-1].end == episode.length
+    assert all(a.end == b.start for a, b in itertools.pairwise(segments))
     for segment in episode.segments:
         assert segment.instruction in TASKS[segment.task].annotations  # a training phrasing, never a held-out one
         assert segment.instruction not in TASKS[segment.task].held_out

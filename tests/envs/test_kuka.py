@@ -11,7 +11,7 @@ import torch
 from vkt_chain import load_robot_spec
 from vkt_envs.interfaces import Env, Observation, StepResult
 from vkt_envs.kuka import KukaConfig, evaluate_protocol, make_env, make_expert, record_dataset
-from vkt_envs.kuka.demos import PER_PAIR, record_demos
+from vkt_envs.kuka.demos import PER_PAIR
 from vkt_envs.kuka.objects import CONTAINERS, OBJECTS, TASKS, instruction, parse_task, task_name
 from vkt_envs.kuka.robot import URDF, arm_urdf_text, compose_urdf
 from vkt_envs.kuka.scene import REACH, draw_layout
@@ -211,8 +211,8 @@ def test_demonstrations_carry_the_motion_and_the_pick_and_place_action():
     try:
         assert isinstance(env, Env)
         with pytest.raises(ValueError, match=r"record_frames=True"):
-            next(record_demos(make_env(render=False), per_pair=1))
-        (episode,) = record_demos(env, per_pair=1, seed=3, tasks=("sugar_box_into_blue_box",), n_points=60)
+            next(record_dataset(make_env(render=False), demos_per_task=1))
+        ((_, episode),) = record_dataset(env, ("sugar_box_into_blue_box",), 1, seed=3, n_points=60)
         assert episode.instruction == "put the sugar box into the blue box" and episode.metadata["success"]
         assert episode.length > 20 and episode.actions.shape == (episode.length, 8)
         assert np.all(episode.actions == episode.actions[0])  # the one pick-and-place pose of the episode

@@ -15,7 +15,7 @@ from vkt_envs import registry
 from vkt_envs.evaluation import evaluate_tasks
 from vkt_envs.metaworld import CAMERAS, SUITE, MetaWorldExpert, MetaWorldSuite, make_env, make_expert
 from vkt_envs.mujoco_rendering import recorded_chain_agreement
-from vkt_envs.recording import record
+from vkt_envs.recording import rollout_expert
 
 pytestmark = pytest.mark.sim
 
@@ -130,7 +130,7 @@ def test_sawyer_spec_is_the_robot_of_every_task(env):
 
 def test_experts_succeed_on_fixed_seeds(env):
     for task in ("drawer-open", "basketball"):
-        (episode,) = record(env, make_expert, episodes=1, seed=0, task=task, keep_failures=True, n_points=20)
+        episode = rollout_expert(env, make_expert, 0, task, load_robot_spec(env.robot).chain(), 20)
         assert episode.metadata == {"seed": 0, "success": True} and episode.task == task
         assert episode.actions.shape == (episode.length, 4) and episode.joint_positions.shape == (episode.length, 9)
         assert episode.length < env.max_steps and episode.chains.shape == (episode.length, 1, 20, 2)
@@ -139,8 +139,8 @@ def test_experts_succeed_on_fixed_seeds(env):
 def test_evaluator_with_the_expert_reproduces_its_success(env):
     make = functools.partial(make_env, **SMALL)
     results = evaluate_tasks(make, make_expert, ["button-press"], episodes=2, start_seed=0, workers=1).episodes
-    direct = [record(env, make_expert, 1, seed, "button-press", keep_failures=True, n_points=4) for seed in (0, 1)]
-    direct = [next(episodes) for episodes in direct]
+    chain = load_robot_spec(env.robot).chain()
+    direct = [rollout_expert(env, make_expert, seed, "button-press", chain, 4) for seed in (0, 1)]
     assert [(r["seed"], r["success"], r["steps"], r["task"]) for r in results] == [
         (e.metadata["seed"], e.metadata["success"], e.length, "button-press") for e in direct
     ]
@@ -197,7 +197,7 @@ def test_bad_input_is_named(env):
 @pytest.mark.slow
 def test_every_expert_succeeds_on_a_fixed_seed(env):
     for task in SUITE:  # seed 1 is among the successes of every task (benchmarks/expert_success.py, seeds 0-19)
-        (episode,) = record(env, make_expert, episodes=1, seed=1, task=task.name, keep_failures=True, n_points=4)
+        episode = rollout_expert(env, make_expert, 1, task.name, load_robot_spec(env.robot).chain(), 4)
         assert episode.metadata["success"], task.name
 
 

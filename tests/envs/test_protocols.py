@@ -15,7 +15,8 @@ from vkt_chain import load_robot_spec, render_chain
 from vkt_core.evaluation import EvaluationRecord
 from vkt_core.records import write_record
 from vkt_envs.evaluation import evaluate_tasks, rollout, run_in_workers, shared_workers
-from vkt_envs.recording import record
+from vkt_envs.recording import expert_rollout, record_tasks, rollout_expert
+from vkt_envs.seeds import ATTEMPTS
 
 
 @pytest.fixture(scope="module")
@@ -25,8 +26,8 @@ def spec(tmp_path_factory) -> str:
 
 def test_recorded_episode_holds_the_chain_of_every_step(spec):
     env = ToyReach(spec)
-    (episode,) = record(env, GoalExpert, episodes=1, seed=4, n_points=40)
-    assert episode.metadata == {"seed": 4, "success": True}
+    ((index, episode),) = record_tasks(env, expert_rollout(GoalExpert), ("reach",), 1, seed=4, n_points=40)
+    assert index == 0 and episode.metadata == {"seed": 4, "success": True}
     assert episode.camera_names == ("top",) and episode.images["top"].shape[1:] == (SIZE, SIZE, 3)
     assert episode.actions.shape == (episode.length, 2) and episode.joint_positions.shape == (episode.length, 2)
     chain = load_robot_spec(spec).chain()
@@ -41,11 +42,24 @@ def test_recorded_episode_holds_the_chain_of_every_step(spec):
 
 
 def test_failed_rollouts_are_skipped_or_reported(spec):
+    """A demonstration tries its own seeds in turn and keeps the first success; one that fails all of them is
+    reported, naming them."""
     env = ToyReach(spec)
-    with pytest.raises(RuntimeError, match=r"the expert succeeded in only 0 of 2 seeds"):
-        list(record(env, lambda env: StandStill(), episodes=1, max_attempts=2))
-    kept = list(record(env, lambda env: StandStill(), episodes=2, keep_failures=True))
-    assert [e.metadata["success"] for e in kept] == [False, False]
+    tried = []
+
+    def succeeds_at_its_third_seed(env, seed, task, chain, n_points):
+        tried.append(seed)
+        return rollout_expert(
+            env, GoalExpert if len(tried) % 3 == 0 else lambda env: StandStill(), seed, task, chain, n_points
+        )
+
+    kept = list(record_tasks(env, succeeds_at_its_third_seed, ("reach",), 2, seed=0, n_points=10))
+    assert [(i, e.metadata["seed"]) for i, e in kept] == [(0, 2), (1, ATTEMPTS + 2)]
+    assert tried == [0, 1, 2, ATTEMPTS, ATTEMPTS + 1, ATTEMPTS + 2]
+    with pytest.raises(
+        RuntimeError, match=rf"toy/reach: demonstration 1 failed all its seeds {ATTEMPTS + 7}\.\.{2 * ATTEMPTS + 6}"
+    ):
+        list(record_tasks(env, expert_rollout(lambda env: StandStill()), ("reach",), 2, seed=7, n_points=10, skip=1))
 
 
 def test_evaluator_in_worker_processes_reproduces_the_expert(spec, tmp_path):
@@ -129,15 +143,14 @@ def test_record_tasks_indexes_task_major_and_skips_without_simulating(spec, monk
     from vkt_envs import recording
 
     env = ToyReach(spec)
-    full = [(i, e.task, e.metadata["seed"]) for i, e in recording.record_tasks(env, GoalExpert, ("reach", "fold"), 2)]
-    assert full == [(0, "reach", 0), (1, "reach", 50), (2, "fold", 10_000), (3, "fold", 10_050)]
+    rollout = recording.expert_rollout(GoalExpert)
+    full = [(i, e.task, e.metadata["seed"]) for i, e in recording.record_tasks(env, rollout, ("reach", "fold"), 2)]
+    assert full == [(0, "reach", 0), (1, "reach", ATTEMPTS), (2, "fold", 2 * ATTEMPTS), (3, "fold", 3 * ATTEMPTS)]
     calls = []
     real = recording.rollout_expert
     monkeypatch.setattr(recording, "rollout_expert", lambda *a: calls.append(a[2]) or real(*a))
-    resumed = [
-        (i, e.metadata["seed"]) for i, e in recording.record_tasks(env, GoalExpert, ("reach", "fold"), 2, skip=3)
-    ]
-    assert resumed == [(3, 10_050)] and calls == [10_050]
+    resumed = [(i, e.metadata["seed"]) for i, e in recording.record_tasks(env, rollout, ("reach", "fold"), 2, skip=3)]
+    assert resumed == [(3, 3 * ATTEMPTS)] and calls == [3 * ATTEMPTS]
 
 
 def test_evaluate_tasks_reports_each_task_and_their_mean(spec):

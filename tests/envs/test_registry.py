@@ -37,20 +37,6 @@ def test_every_registered_environment_meets_the_entry_contract(name):
     assert entry.protocol is (entry.evaluate_protocol or evaluate_tasks)
 
 
-def test_which_environments_bring_their_own_protocol_and_recorder():
-    own = {
-        n: (environment(n).evaluate_protocol is not None, environment(n).record_dataset is not None)
-        for n in ENVIRONMENTS
-    }
-    assert own == {
-        "aloha": (False, False),
-        "metaworld": (False, False),
-        "calvin": (True, True),
-        "kuka": (True, True),
-        "calvin_d": (True, True),
-    }
-
-
 @pytest.fixture
 def toy(tmp_path, monkeypatch):
     """A registered toy environment (simulator-free), its entry in a module of its own."""

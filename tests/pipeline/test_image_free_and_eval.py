@@ -11,7 +11,7 @@ import pytest
 
 from helpers.toy_env import GoalExpert, register_toy, toy_params
 from vkt_data.store import write_episode
-from vkt_envs.recording import record_tasks
+from vkt_envs.recording import expert_rollout, record_tasks
 from vkt_envs.seeds import VALIDATION
 from vkt_pipeline.cli import main
 from vkt_pipeline.params import Params
@@ -25,9 +25,11 @@ from vkt_pipeline.stages.image_free import image_free
 def toy_workspace(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     env = register_toy(monkeypatch, tmp_path / "robot")()
-    for index, episode in record_tasks(env, GoalExpert, env.tasks, 6, seed=0, n_points=20):
+    for index, episode in record_tasks(env, expert_rollout(GoalExpert), env.tasks, 6, seed=0, n_points=20):
         write_episode(Path("data/toy"), index, episode)
-    for index, episode in record_tasks(env, GoalExpert, env.tasks, 1, seed=0, n_points=20, seeds=VALIDATION):
+    for index, episode in record_tasks(
+        env, expert_rollout(GoalExpert), env.tasks, 1, seed=0, n_points=20, seeds=VALIDATION
+    ):
         write_episode(Path("data/validation/toy"), index, episode)  # the held-out split
     raw = toy_params(
         {"eval_runs": 2, "eval_episodes": 8, "eval_workers": 1},

@@ -13,7 +13,7 @@ from safetensors.torch import load_file, save_file
 
 from helpers.toy_env import GoalExpert, register_toy, toy_params
 from vkt_data.store import write_episode
-from vkt_envs.recording import record_tasks
+from vkt_envs.recording import expert_rollout, record_tasks
 from vkt_pipeline.cli import main
 from vkt_pipeline.params import Params
 from vkt_pipeline.stages.fit_head import fit_head
@@ -26,7 +26,7 @@ def test_fit_head_fresh_on_a_backbone_with_non_finite_weights_deletes_nothing(tm
     """It deleted the old policy, then failed at step 0 without naming the checkpoint."""
     monkeypatch.chdir(tmp_path)
     env = register_toy(monkeypatch, tmp_path / "robot")()
-    for index, episode in record_tasks(env, GoalExpert, env.tasks, 2, seed=0, n_points=20):
+    for index, episode in record_tasks(env, expert_rollout(GoalExpert), env.tasks, 2, seed=0, n_points=20):
         write_episode(Path("data/toy"), index, episode)
     train = {"steps": 3, "batch_size": 4, "warmup_steps": 0, "checkpoint_every": 3, "log_every": 3}
     raw = toy_params({}, heads={"train": train})

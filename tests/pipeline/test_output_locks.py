@@ -19,7 +19,7 @@ import pytest
 
 from helpers.toy_env import GoalExpert, register_toy, toy_params
 from vkt_data.store import write_episode
-from vkt_envs.recording import record_tasks
+from vkt_envs.recording import expert_rollout, record_tasks
 from vkt_pipeline.cli import main
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -51,7 +51,7 @@ def workspace(tmp_path, monkeypatch):
 def test_two_pretrains_of_one_run_at_once_the_second_refuses_and_the_first_goes_on(workspace, monkeypatch):
     """Both went on in the same folder, the second (--fresh) deleting the first one's checkpoints under it."""
     env = register_toy(monkeypatch, workspace / "robot")()
-    for index, episode in record_tasks(env, GoalExpert, env.tasks, 2, seed=0, n_points=20):
+    for index, episode in record_tasks(env, expert_rollout(GoalExpert), env.tasks, 2, seed=0, n_points=20):
         write_episode(Path("data/toy"), index, episode)
     train = {"steps": 100_000, "batch_size": 2, "warmup_steps": 0, "checkpoint_every": 2, "log_every": 2}
     raw = toy_params({})

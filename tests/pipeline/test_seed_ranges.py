@@ -6,21 +6,17 @@ from __future__ import annotations
 
 from dataclasses import replace
 from pathlib import Path
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
 import yaml
 
 from vkt_envs.aloha.env import AlohaTransferCube
-from vkt_envs.calvin import play
 from vkt_envs.calvin.env import CalvinEnv
 from vkt_envs.interfaces import Observation, StepResult
-from vkt_envs.kuka.demos import MAX_ATTEMPTS, demo_seed
 from vkt_envs.kuka.env import KukaEnv
 from vkt_envs.metaworld.env import MetaWorldSuite
-from vkt_envs.recording import ATTEMPTS, task_seed
-from vkt_envs.seeds import DEMONSTRATION, EVALUATION, VALIDATION, demonstration_seed, evaluation_seed
+from vkt_envs.seeds import ATTEMPTS, DEMONSTRATION, EVALUATION, VALIDATION, checked, episode_seed, evaluation_seed
 from vkt_pipeline.params import Params, ParamsError
 from vkt_pipeline.policies import POLICY_FILE
 from vkt_pipeline.profiles import load_params, read_profile
@@ -36,24 +32,17 @@ PROFILES = [  # complete parameter files (experiments/ also holds other settings
 ENV_TASKS = {env.name: env.tasks for env in (AlohaTransferCube, MetaWorldSuite, CalvinEnv, KukaEnv)}
 
 
-def demonstration_seeds(params: Params, name: str, monkeypatch, held_out: bool = False) -> set[int]:
+def demonstration_seeds(params: Params, name: str, held_out: bool = False) -> set[int]:
     """Every seed `prepare` may record environment `name` from (`held_out`: its validation split), retries
-    included, from the seed functions its recorders call (Calvin's play: every scene seed it may draw, with the
-    expert's part stubbed out)."""
+    included: the one recorder's seeds (`episode_seed`) of each demonstration it records, per task or, for Calvin's
+    play, `demos_per_task` play episodes in all."""
     settings = params.environments[name]
     tasks = settings.tasks or ENV_TASKS[settings.env]
     demos = settings.validation_demos_per_task if held_out else settings.demos_per_task
+    play = settings.env == "calvin" and settings.recording == "environment"
+    indices = range(demos if play else len(tasks) * demos)
     seeds = VALIDATION if held_out else DEMONSTRATION
-    if settings.env == "kuka":
-        return {demo_seed(params.seed, p, a, seeds) for p in range(len(tasks)) for a in range(MAX_ATTEMPTS * demos)}
-    if settings.env == "calvin":  # every play episode fails: record_play draws all the scene seeds it may draw
-        drawn = []
-        monkeypatch.setattr(play, "play_sequence", lambda env, scene_seed, *rest: drawn.append(scene_seed))
-        with pytest.raises(RuntimeError, match="play episodes succeeded"):
-            list(play.record_play(SimpleNamespace(robot=CalvinEnv.robot), demos, params.seed, seeds=seeds))
-        return set(drawn)
-    attempts = range(ATTEMPTS)
-    return {task_seed(params.seed, t, d, a, seeds) for t in range(len(tasks)) for d in range(demos) for a in attempts}
+    return {episode_seed(params.seed, i, a, seeds) for i in indices for a in range(ATTEMPTS)}
 
 
 class ResetRecorder:
@@ -109,10 +98,10 @@ def test_no_evaluation_starts_from_a_demonstration_layout(path, tmp_path, monkey
     for name in params.environments:
         if params.environments[name].env == "calvin_d":  # CALVIN's own: its training split, its sequences, no seed
             continue
-        demos = demonstration_seeds(params, name, monkeypatch)
+        demos = demonstration_seeds(params, name)
         evals = evaluation_seeds(params, name, monkeypatch)
         assert demos and evals
-        held_out = demonstration_seeds(params, name, monkeypatch, held_out=True)
+        held_out = demonstration_seeds(params, name, held_out=True)
         assert max(demos) < min(evals), f"{path.name}: {name} evaluates on seeds its demonstrations use"
         assert DEMONSTRATION.start <= min(demos) and max(evals) < EVALUATION.stop
         assert held_out and not held_out & (demos | evals), f"{path.name}: {name}'s validation split shares seeds"
@@ -120,13 +109,13 @@ def test_no_evaluation_starts_from_a_demonstration_layout(path, tmp_path, monkey
 
 
 def test_a_seed_outside_its_range_is_refused():
-    assert demonstration_seed(np.int64(7)) == 7 and evaluation_seed(EVALUATION.start) == EVALUATION.start
+    assert checked(np.int64(7), DEMONSTRATION) == 7 and evaluation_seed(EVALUATION.start) == EVALUATION.start
     with pytest.raises(ValueError, match=r"demonstration seed 1073741834 is outside \[0, 1073741824\)"):
-        task_seed(EVALUATION.start - 9_990, 1, 0)  # a demonstration would reach the evaluation range
-    with pytest.raises(ValueError, match=r"demonstration seed"):
-        demo_seed(EVALUATION.start - 1, 0, 1)
+        episode_seed(EVALUATION.start - 3 * ATTEMPTS + 10, 3, 0)  # a demonstration would reach the evaluation range
     with pytest.raises(ValueError, match=r"validation seed 4294967296 is outside \[2147483648, 4294967296\)"):
-        task_seed(VALIDATION.stop - VALIDATION.start, 0, 0, seeds=VALIDATION)  # past the end of the range
+        episode_seed(VALIDATION.stop - VALIDATION.start, 0, 0, seeds=VALIDATION)  # past the end of the range
+    with pytest.raises(ValueError, match=r"attempt in \[0, 10\)"):
+        episode_seed(0, 0, ATTEMPTS)  # the next index's first seed
     with pytest.raises(ValueError, match=r"evaluation seed 1000 is outside \[1073741824, 2147483648\)"):
         evaluation_seed(1000)
     raw = read_profile(ROOT / "experiments" / "paper.yaml")

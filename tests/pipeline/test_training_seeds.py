@@ -12,7 +12,7 @@ from safetensors.torch import load_file
 
 from helpers.toy_env import GoalExpert, register_toy, toy_params
 from vkt_data.store import write_episode
-from vkt_envs.recording import record_tasks
+from vkt_envs.recording import expert_rollout, record_tasks
 from vkt_envs.seeds import VALIDATION
 from vkt_pipeline.params import Params
 from vkt_pipeline.stages.fit_head import fit_head
@@ -24,9 +24,11 @@ from vkt_train import latest_checkpoint
 def test_a_head_fit_is_the_same_whatever_ran_before_it_and_another_seed_fits_another(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     env = register_toy(monkeypatch, tmp_path / "robot")()
-    for index, episode in record_tasks(env, GoalExpert, env.tasks, 2, seed=0, n_points=20):
+    for index, episode in record_tasks(env, expert_rollout(GoalExpert), env.tasks, 2, seed=0, n_points=20):
         write_episode(Path("data/toy"), index, episode)
-    for index, episode in record_tasks(env, GoalExpert, env.tasks, 1, seed=0, n_points=20, seeds=VALIDATION):
+    for index, episode in record_tasks(
+        env, expert_rollout(GoalExpert), env.tasks, 1, seed=0, n_points=20, seeds=VALIDATION
+    ):
         write_episode(Path("data/validation/toy"), index, episode)  # the held-out split
     train = {"steps": 3, "batch_size": 4, "warmup_steps": 0, "checkpoint_every": 3, "log_every": 3}
     raw = toy_params({}, heads={"train": train})

@@ -3,6 +3,7 @@
 interfaces  Env, Policy, Observation, ActionSpace, StepResult: what every environment and policy follows (typing
             Protocols; an environment's evaluation protocol is its registry entry's `protocol`)
 registry    the environments by name, each with its typed entry (`Environment`), and `EnvFactory`
-recording   record(env, make_expert, episodes, seed): demonstrations as vkt_data Episodes with chain labels
+recording   record_tasks(env, rollout, tasks, demos_per_task, seed): the one recorder, demonstrations as vkt_data
+            Episodes with chain labels, each from seeds of its own (vkt_envs.seeds.episode_seed)
 evaluation  evaluate_tasks(make_env, make_policy, tasks, episodes, start_seed): seeded episodes in worker processes
 """

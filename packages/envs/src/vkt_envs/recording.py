@@ -1,95 +1,74 @@
-"""Recording demonstrations: an expert rolls out in its environment, and every step becomes part of an Episode
-with its images, joint positions, action, cameras and the ground-truth chain of every camera (vkt_chain)."""
+"""Recording demonstrations, the one recorder of every environment: a rollout (the scripted expert's, or an
+environment's own: Calvin's play, Kuka's macro actions) from each demonstration's seeds, and every step becomes
+part of an Episode with its images, joint positions, action, cameras and the ground-truth chain of every camera
+(vkt_chain)."""
 
 from __future__ import annotations
 
+import functools
 import logging
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
+from typing import Protocol
 
 import numpy as np
 import torch
 from tqdm import tqdm
 
-from vkt_chain import load_robot_spec, project_points
+from vkt_chain import KinematicChain, load_robot_spec, project_points
 from vkt_data import Episode
 from vkt_envs.interfaces import Env, ExpertFactory, Observation
-from vkt_envs.seeds import DEMONSTRATION, checked, demonstration_seed
+from vkt_envs.seeds import ATTEMPTS, DEMONSTRATION, episode_seed
 
 log = logging.getLogger(__name__)
 
 
-def record(
-    env: Env,
-    make_expert: ExpertFactory,
-    episodes: int,
-    seed: int = 0,
-    task: str | None = None,
-    n_points: int = 100,
-    keep_failures: bool = False,
-    max_attempts: int | None = None,
-) -> Iterator[Episode]:
-    """`episodes` demonstrations from seeds seed, seed + 1, ... (demonstration seeds, `vkt_envs.seeds`); failed
-    rollouts are skipped (and the next seed tried, at most `max_attempts` seeds in all, default 3 x episodes) unless
-    `keep_failures`."""
-    chain = load_robot_spec(env.robot).chain()
-    max_attempts = max_attempts or 3 * episodes
-    kept = 0
-    with tqdm(total=episodes, desc=f"record {env.name}/{task or env.tasks[0]}", unit="episode") as progress:
-        for attempt in range(max_attempts):
-            if kept == episodes:
-                return
-            episode = rollout_expert(env, make_expert, demonstration_seed(seed + attempt), task, chain, n_points)
-            if episode.metadata["success"] or keep_failures:
-                kept += 1
-                progress.update()
-                yield episode
-    if kept < episodes:
-        raise RuntimeError(
-            f"{env.name}/{task}: the expert succeeded in only {kept} of {max_attempts} seeds from {seed}; "
-            f"{episodes} demonstrations were asked for"
-        )
+class Rollout(Protocol):
+    """One demonstration from `seed`: an Episode whose metadata says whether it succeeded, or None when there is
+    nothing to keep. The expert's step-by-step rollout (`expert_rollout`), or an environment's own (Calvin's play,
+    Kuka's macro actions)."""
+
+    def __call__(self, env: Env, seed: int, task: str, chain: KinematicChain, n_points: int) -> Episode | None: ...
 
 
-ATTEMPTS = 3  # seeds a demo of `record_tasks` tries before it gives up
+def expert_rollout(make_expert: ExpertFactory) -> Rollout:
+    """The scripted expert of `make_expert`, acting step by step until the episode ends (`rollout_expert`)."""
+    return functools.partial(_expert_rollout, make_expert)
 
 
-def task_seed(seed: int, task_index: int, demo: int, attempt: int = 0, seeds: range = DEMONSTRATION) -> int:
-    """The seed of attempt `attempt` (< ATTEMPTS) at demo `demo` of task `task_index`: a seed of `seeds`
-    (`vkt_envs.seeds`: DEMONSTRATION, or VALIDATION for held-out demonstrations), offset from its start."""
-    return checked(seeds.start + seed + 10_000 * task_index + 50 * demo + attempt, seeds)
+def _expert_rollout(make_expert, env, seed, task, chain, n_points) -> Episode:
+    return rollout_expert(env, make_expert, seed, task, chain, n_points)
 
 
 def record_tasks(
     env: Env,
-    make_expert: ExpertFactory,
-    tasks: tuple[str, ...],
+    rollout: Rollout,
+    tasks: Sequence[str],
     demos_per_task: int,
     seed: int = 0,
     n_points: int = 100,
     skip: int = 0,
     seeds: range = DEMONSTRATION,
 ) -> Iterator[tuple[int, Episode]]:
-    """(index, episode) for `demos_per_task` successful demonstrations of each task, indexed task-major, from
-    seeds of `seeds` (`task_seed`); the first `skip` are not simulated at all (a resumed `prepare`), since every
-    demo has seeds of its own."""
+    """(index, episode) for `demos_per_task` successful demonstrations of each task, indexed task-major. The
+    demonstration of index i tries the seeds `episode_seed(seed, i, 0..ATTEMPTS-1, seeds)` in turn and keeps the
+    first success (`vkt_envs.seeds`: DEMONSTRATION, or VALIDATION for held-out demonstrations); every index has
+    seeds of its own, so the first `skip` are not simulated at all (a resumed `prepare`)."""
     chain = load_robot_spec(env.robot).chain()
     total = len(tasks) * demos_per_task
     with tqdm(total=total, initial=min(skip, total), desc=f"record {env.name}", unit="episode") as progress:
-        for t, task in enumerate(tasks):
-            for d in range(demos_per_task):
-                index = t * demos_per_task + d
-                if index < skip:
-                    continue
-                first = task_seed(seed, t, d, seeds=seeds)
-                for attempt in range(ATTEMPTS):
-                    attempt_seed = task_seed(seed, t, d, attempt, seeds)
-                    episode = rollout_expert(env, make_expert, attempt_seed, task, chain, n_points)
-                    if episode.metadata["success"]:
-                        break
-                else:
-                    raise RuntimeError(f"{env.name}/{task}: the expert failed seeds {first}..{first + ATTEMPTS - 1}")
-                progress.update()
-                yield index, episode
+        for index in range(skip, total):
+            task = tasks[index // demos_per_task]
+            for attempt in range(ATTEMPTS):
+                episode = rollout(env, episode_seed(seed, index, attempt, seeds), task, chain, n_points)
+                if episode is not None and episode.metadata["success"]:
+                    break
+            else:
+                first = episode_seed(seed, index, 0, seeds)
+                raise RuntimeError(
+                    f"{env.name}/{task}: demonstration {index} failed all its seeds {first}..{first + ATTEMPTS - 1}"
+                )
+            progress.update()
+            yield index, episode
 
 
 def rollout_expert(env: Env, make_expert: ExpertFactory, seed: int, task: str | None, chain, n_points: int) -> Episode:

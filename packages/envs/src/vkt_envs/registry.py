@@ -50,8 +50,10 @@ class EvaluateProtocol(Protocol):
 
 
 class RecordDataset(Protocol):
-    """An environment's own demonstrations (play data, macro actions): (index, episode) pairs, the first `skip`
-    left out (a resumed recording), from seeds of `seeds` (vkt_envs.seeds: DEMONSTRATION or VALIDATION)."""
+    """An environment's own demonstrations (play data, macro actions: the one recorder, `recording.record_tasks`,
+    with a rollout of its own; CALVIN's dataset for calvin_d): (index, episode) pairs, the first `skip` left out (a
+    resumed recording), from seeds of `seeds` (vkt_envs.seeds: DEMONSTRATION or VALIDATION).
+    """
 
     def __call__(
         self,

@@ -1,14 +1,14 @@
 """Seeds of demonstrations, of held-out validation demonstrations and of evaluations, from three disjoint ranges,
 so that no policy is evaluated on a layout it was shown, and no held-out error is measured on one it trained on.
 
-Demonstrations reset only with seeds in DEMONSTRATION: every recorder (`recording.record` and `record_tasks`,
-Kuka's `record_demos`) passes each seed it derives from its `seed` through `demonstration_seed`, and Calvin's play
-draws its scene seeds from the range. Evaluations use seeds in EVALUATION: the pipeline's `evaluate` stage passes
-every run's through `evaluation_seed` (and params refuse an `eval_start_seed` outside it), Calvin's evaluation
-sequences draw their scene seeds from it, and the default start seed of every evaluator and of `vkt rollout` lies in
-it. Held-out demonstrations (`prepare`'s validation split, on which nothing trains) use seeds in VALIDATION: the
-recorders take the range to draw from (`seeds`) and derive the same offsets from its start. A checked seed outside
-its range is a ValueError, so no profile value can make two of them meet.
+Demonstrations reset only with seeds in DEMONSTRATION: the one recorder (`recording.record_tasks`, which Calvin's
+play and Kuka's macro actions use too) takes the seeds of its demonstration of index i from `episode_seed`, ATTEMPTS
+of them, disjoint from every other index's. Evaluations use seeds in EVALUATION: the pipeline's `evaluate` stage
+passes every run's through `evaluation_seed` (and params refuse an `eval_start_seed` outside it), Calvin's
+evaluation sequences draw their scene seeds from it, and the default start seed of every evaluator and of `vkt
+rollout` lies in it. Held-out demonstrations (`prepare`'s validation split, on which nothing trains) use seeds in
+VALIDATION: the recorders take the range to draw from (`seeds`) and derive the same offsets from its start. A
+checked seed outside its range is a ValueError, so no profile value can make two of them meet.
 """
 
 from __future__ import annotations
@@ -25,9 +25,16 @@ VALIDATION = range(2**31, 2**32)  # held-out demonstrations; below 2**32 as well
 KINDS = {DEMONSTRATION: "demonstration", EVALUATION: "evaluation", VALIDATION: "validation"}
 
 
-def demonstration_seed(seed: int) -> int:
-    """`seed`, checked to lie in DEMONSTRATION."""
-    return _check(seed, DEMONSTRATION, "demonstration")
+ATTEMPTS = 10  # seeds a demonstration tries, in turn, before the recorder gives up
+
+
+def episode_seed(seed: int, index: int, attempt: int, seeds: range = DEMONSTRATION) -> int:
+    """The seed of attempt `attempt` (< ATTEMPTS) at the demonstration of index `index` from `seed`: ATTEMPTS
+    seeds per index, from the start of `seeds` (DEMONSTRATION, or VALIDATION for held-out demonstrations), checked
+    to lie in it."""
+    if not 0 <= attempt < ATTEMPTS or index < 0:
+        raise ValueError(f"episode_seed: index must be >= 0 and attempt in [0, {ATTEMPTS}), got {index}, {attempt}")
+    return checked(seeds.start + seed + ATTEMPTS * index + attempt, seeds)
 
 
 def evaluation_seed(seed: int) -> int:

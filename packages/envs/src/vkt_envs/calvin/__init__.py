@@ -30,7 +30,6 @@ worker runs about 63 steps/s (the "visual" Panda meshes are 8x slower to render)
 
 from __future__ import annotations
 
-from itertools import islice
 from typing import Any
 
 from vkt_core.evaluation import AVERAGE_LENGTH, EvaluationRecord
@@ -60,12 +59,12 @@ def record_dataset(
     env, tasks=(), demos_per_task: int = 10, seed: int = 0, n_points: int = 100, skip: int = 0, seeds=DEMONSTRATION
 ):
     """(index, episode) for `demos_per_task` play episodes (Calvin's data is play, not per-task demos; `tasks`
-    is unused), their scene seeds from `seeds`. The episodes come from one seeded stream, so the first `skip` are
-    simulated but not returned."""
-    from vkt_envs.calvin.play import record_play
+    is unused), from seeds of `seeds`: the one recorder (`vkt_envs.recording.record_tasks`) with play as its one
+    task."""
+    from vkt_envs.calvin.play import rollout_play
+    from vkt_envs.recording import record_tasks
 
-    episodes = record_play(env, episodes=demos_per_task, seed=seed, n_points=n_points, seeds=seeds)
-    yield from islice(enumerate(episodes), skip, None)
+    yield from record_tasks(env, rollout_play, ("play",), demos_per_task, seed, n_points, skip, seeds)
 
 
 def evaluate_protocol(make_env, make_policy, tasks, episodes: int, start_seed: int, workers=None, max_steps=None):

@@ -10,13 +10,11 @@ ends the episode; the segments before it are kept.
 from __future__ import annotations
 
 import logging
-from collections.abc import Iterator
 from dataclasses import replace
 
 import numpy as np
-from tqdm import tqdm
 
-from vkt_chain import load_robot_spec
+from vkt_chain import KinematicChain
 from vkt_data import Episode
 from vkt_data.episode import Segment
 from vkt_envs.calvin import layout
@@ -28,43 +26,18 @@ from vkt_envs.calvin.symbolic import from_initial, from_scene, infeasible
 from vkt_envs.calvin.tasks import TASKS, training_instruction
 from vkt_envs.interfaces import Observation
 from vkt_envs.recording import to_episode
-from vkt_envs.seeds import DEMONSTRATION, draw
 
 log = logging.getLogger(__name__)
+SUBTASKS = 5  # subtasks of a play episode at most
 
 
-def record_play(
-    env: CalvinEnv,
-    episodes: int,
-    seed: int = 0,
-    subtasks: int = 5,
-    n_points: int = 100,
-    max_attempts: int | None = None,
-    seeds: range = DEMONSTRATION,
-) -> Iterator[Episode]:
-    """`episodes` play episodes of up to `subtasks` segments each; episode e's scene seed (drawn from `seeds`,
-    `vkt_envs.seeds`: DEMONSTRATION, or VALIDATION for held-out ones) and sequence come from one generator seeded
-    with `seed`, so the same call gives the same episodes."""
-    if episodes < 1 or subtasks < 1:
-        raise ValueError(f"calvin: record_play needs episodes >= 1 and subtasks >= 1, got {episodes}, {subtasks}")
-    chain_model = load_robot_spec(env.robot).chain()
+def rollout_play(env: CalvinEnv, seed: int, task: str, chain: KinematicChain, n_points: int) -> Episode | None:
+    """One play episode from `seed`: its scene, and a generator seeded with it for the sequence of up to SUBTASKS
+    feasible subtasks and their training phrasings; None where no sequence is feasible or the first subtask fails
+    (the recorder then tries the next seed, `vkt_envs.recording.record_tasks`). `task` is unused: play chooses."""
     rng = np.random.default_rng(seed)
-    kept = 0
-    with tqdm(total=episodes, desc="record calvin play", unit="episode") as progress:
-        for _ in range(max_attempts or 3 * episodes):
-            if kept == episodes:
-                return
-            scene_seed = draw(rng, seeds)
-            tasks = sample_sequence(rng, from_initial(layout.initial_state(scene_seed)), subtasks)
-            if tasks is None:
-                continue
-            episode = play_sequence(env, scene_seed, tasks, rng, chain_model, n_points)
-            if episode is not None:
-                kept += 1
-                progress.update()
-                yield episode
-    if kept < episodes:
-        raise RuntimeError(f"calvin: only {kept} of {episodes} play episodes succeeded in their first subtask")
+    tasks = sample_sequence(rng, from_initial(layout.initial_state(seed)), SUBTASKS)
+    return None if tasks is None else play_sequence(env, seed, tasks, rng, chain, n_points)
 
 
 def play_sequence(env: CalvinEnv, scene_seed: int, tasks, rng, chain_model, n_points: int) -> Episode | None:

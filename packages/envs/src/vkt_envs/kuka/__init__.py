@@ -7,11 +7,11 @@ seed. Instructions read "put the cup into the blue box"; one of 18 tasks ("cup_i
 action is the pick pose and the place pose; the motion between is planned by IK (`env.motion`).
 
     from vkt_envs.kuka import make_env, make_expert
-    from vkt_envs.kuka.demos import record_demos
+    from vkt_envs.kuka import record_dataset
     from vkt_envs.kuka.trials import evaluate_trials, summarize_trials
     from vkt_envs.registry import EnvFactory
     env = make_env(record_frames=True)                    # KukaConfig fields
-    demos = list(record_demos(env))                       # the paper's 90: 5 per object-container pair
+    demos = [e for _, e in record_dataset(env)]           # the paper's 90: 5 per object-container pair
     results = evaluate_trials(EnvFactory("kuka"), make_policy)   # 65 trials; summarize_trials(results)["per_object"]
 
 Measured with the scripted expert (2-core shared CPU): 65/65 trials (every object 7/7 or 8/8); the 90
@@ -21,7 +21,6 @@ with 200 x 200 rendering; a pick and place is about 250 motion steps (0.6 s with
 
 from __future__ import annotations
 
-from itertools import islice
 from typing import Any
 
 from vkt_envs.interfaces import config_from_options
@@ -50,13 +49,16 @@ def record_dataset(
     env, tasks=(), demos_per_task: int = 5, seed: int = 0, n_points: int = 100, skip: int = 0, seeds=DEMONSTRATION
 ):
     """(index, episode): `demos_per_task` successful demonstrations of each object-container pair (the
-    paper: 5 per pair, 90 in all), from seeds of `seeds`. The environment must record frames
+    paper: 5 per pair, 90 in all), each one pick-and-place action with the frames of its motion, from seeds of
+    `seeds` (the one recorder, `vkt_envs.recording.record_tasks`). The environment must record frames
     (`record_frames=True`)."""
-    from vkt_envs.kuka.demos import record_demos
+    from vkt_envs.kuka.demos import rollout_pick_and_place
     from vkt_envs.kuka.objects import TASKS
+    from vkt_envs.recording import record_tasks
 
-    pairs = tuple(tasks) or TASKS
-    yield from islice(enumerate(record_demos(env, demos_per_task, seed, n_points, pairs, seeds=seeds)), skip, None)
+    yield from record_tasks(
+        env, rollout_pick_and_place, tuple(tasks) or TASKS, demos_per_task, seed, n_points, skip, seeds
+    )
 
 
 def evaluate_protocol(make_env, make_policy, tasks, episodes: int, start_seed: int, workers=None, max_steps=None):

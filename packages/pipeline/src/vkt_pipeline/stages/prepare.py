@@ -21,7 +21,7 @@ from dataclasses import asdict
 from pathlib import Path
 
 from vkt_data.store import finished_episodes, write_episode
-from vkt_envs.recording import record_tasks
+from vkt_envs.recording import expert_rollout, record_tasks
 from vkt_envs.registry import environment
 from vkt_envs.seeds import DEMONSTRATION, VALIDATION
 from vkt_pipeline.params import Params
@@ -71,7 +71,8 @@ def _record(params: Params, env_name: str, held_out: bool, fresh: bool, restart_
         if entry.record_dataset is not None and settings.recording == "environment":  # play, macro actions
             episodes = entry.record_dataset(env, tasks, demos, params.seed, n_points, skip=done, seeds=seeds)
         else:
-            episodes = record_tasks(env, entry.make_expert, tasks, demos, params.seed, n_points, done, seeds)
+            rollout = expert_rollout(entry.make_expert)
+            episodes = record_tasks(env, rollout, tasks, demos, params.seed, n_points, done, seeds)
         for index, episode in episodes:
             write_episode(out, index, episode)
     finally:
