@@ -132,7 +132,6 @@ stages:
         - packages/heads/src/vkt_heads
         - packages/baselines/src/vkt_baselines
         - packages/envs/src/vkt_envs/__init__.py
-        - packages/envs/src/vkt_envs/interfaces.py
         - packages/envs/src/vkt_envs/seeds.py
         - packages/pipeline/src/vkt_pipeline/__init__.py
         - packages/pipeline/src/vkt_pipeline/cli.py
@@ -220,7 +219,6 @@ stages:
         - packages/heads/src/vkt_heads
         - packages/baselines/src/vkt_baselines
         - packages/envs/src/vkt_envs/__init__.py
-        - packages/envs/src/vkt_envs/interfaces.py
         - packages/envs/src/vkt_envs/seeds.py
         - packages/pipeline/src/vkt_pipeline/__init__.py
         - packages/pipeline/src/vkt_pipeline/cli.py
@@ -301,7 +299,6 @@ stages:
         - packages/heads/src/vkt_heads
         - packages/baselines/src/vkt_baselines
         - packages/envs/src/vkt_envs/__init__.py
-        - packages/envs/src/vkt_envs/interfaces.py
         - packages/envs/src/vkt_envs/seeds.py
         - packages/pipeline/src/vkt_pipeline/__init__.py
         - packages/pipeline/src/vkt_pipeline/cli.py
@@ -342,7 +339,6 @@ stages:
       - packages/heads/src/vkt_heads
       - packages/baselines/src/vkt_baselines
       - packages/envs/src/vkt_envs/__init__.py
-      - packages/envs/src/vkt_envs/interfaces.py
       - packages/envs/src/vkt_envs/seeds.py
       - packages/pipeline/src/vkt_pipeline/__init__.py
       - packages/pipeline/src/vkt_pipeline/cli.py
@@ -385,7 +381,6 @@ stages:
         - packages/heads/src/vkt_heads
         - packages/baselines/src/vkt_baselines
         - packages/envs/src/vkt_envs/__init__.py
-        - packages/envs/src/vkt_envs/interfaces.py
         - packages/envs/src/vkt_envs/seeds.py
         - packages/pipeline/src/vkt_pipeline/__init__.py
         - packages/pipeline/src/vkt_pipeline/cli.py
@@ -461,7 +456,6 @@ stages:
       - packages/heads/src/vkt_heads
       - packages/baselines/src/vkt_baselines
       - packages/envs/src/vkt_envs/__init__.py
-      - packages/envs/src/vkt_envs/interfaces.py
       - packages/envs/src/vkt_envs/seeds.py
       - packages/pipeline/src/vkt_pipeline/__init__.py
       - packages/pipeline/src/vkt_pipeline/cli.py

@@ -23,9 +23,9 @@ from vkt_baselines import (
     image_free_samples,
     load_image_free,
 )
+from vkt_core.interfaces import Observation
 from vkt_data import Episode, EpisodeStore, Segment, write_episode
 from vkt_envs.evaluation import rollout
-from vkt_envs.interfaces import Observation
 from vkt_heads import ExecutionConfig
 from vkt_train import TrainConfig
 

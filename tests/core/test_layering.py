@@ -1,11 +1,14 @@
 """Imports point one way (docs/architecture.md): vkt_core lies beneath every other package, importing the standard
-library and itself only, so any member can depend on it without a cycle; and no workspace module imports itself
-through others, counting every import statement a reader sees (in functions and TYPE_CHECKING blocks too)."""
+library, NumPy (the interfaces' arrays) and itself only, so any member can depend on it without a cycle; and no
+workspace module imports itself through others, counting every import statement a reader sees (in functions and
+TYPE_CHECKING blocks too)."""
 
 from __future__ import annotations
 
 import ast
+import re
 import sys
+import tomllib
 from pathlib import Path
 
 from import_graph import ImportGraph, import_cycles, made_up_workspace, workspace_modules
@@ -13,7 +16,7 @@ from import_graph import ImportGraph, import_cycles, made_up_workspace, workspac
 CORE = Path(__file__).resolve().parents[2] / "packages" / "core" / "src" / "vkt_core"
 
 
-def test_vkt_core_imports_the_standard_library_and_itself_only():
+def test_vkt_core_imports_the_standard_library_numpy_and_itself_only():
     imported = {}
     for path in sorted(CORE.rglob("*.py")):
         for node in ast.walk(ast.parse(path.read_text())):
@@ -25,8 +28,29 @@ def test_vkt_core_imports_the_standard_library_and_itself_only():
                 continue
             for name in names:
                 imported.setdefault(name.split(".")[0], path.name)
-    outside = {top: where for top, where in imported.items() if top not in sys.stdlib_module_names | {"vkt_core"}}
+    allowed = sys.stdlib_module_names | {"numpy", "vkt_core"}
+    outside = {top: where for top, where in imported.items() if top not in allowed}
     assert imported and not outside, outside
+
+
+def test_each_package_imports_only_the_members_its_pyproject_depends_on():
+    """A package's imports of other members (every statement, in functions too) are among the `vkt-*` dependencies
+    its pyproject.toml declares, so installing it installs what it runs: vkt_heads and vkt_baselines name an
+    Observation (vkt_core.interfaces) without depending on vkt_envs and its simulators."""
+    graph = ImportGraph(workspace_modules())
+    undeclared = {}
+    for pyproject in sorted(CORE.parents[2].glob("*/pyproject.toml")):
+        declared = tomllib.loads(pyproject.read_text())["project"]["dependencies"]
+        own = f"vkt_{pyproject.parent.name}"
+        members = {re.match(r"[\w-]+", d)[0].replace("-", "_") for d in declared if d.startswith("vkt-")} | {own}
+        for module in (m for m in graph.modules if m.split(".")[0] == own):
+            outside = {name.split(".")[0] for name in graph.named(module)} - members
+            if outside:
+                undeclared[module] = sorted(outside)
+    assert not undeclared, undeclared
+    heads = {pyproject: tomllib.loads((CORE.parents[2] / pyproject / "pyproject.toml").read_text())["project"]
+             for pyproject in ("heads", "baselines")}  # fmt: skip
+    assert all("vkt-envs" not in project["dependencies"] for project in heads.values())
 
 
 def test_no_workspace_module_imports_itself_through_others():

@@ -9,6 +9,7 @@ import pytest
 
 from vkt_baselines.image_free import _words  # the image-free baseline's words, by which it matches unseen phrasings
 from vkt_chain import load_robot_spec
+from vkt_core.interfaces import Env
 from vkt_envs.calvin import CalvinConfig, evaluate_protocol, layout, make_env, make_expert, record_dataset
 from vkt_envs.calvin.planner import plan
 from vkt_envs.calvin.play import SUBTASKS
@@ -16,7 +17,6 @@ from vkt_envs.calvin.sequence_eval import SequenceResult, evaluate_sequences, su
 from vkt_envs.calvin.sequences import EvaluationSequence, check_sequence, sample_sequences
 from vkt_envs.calvin.symbolic import feasible_start, from_initial, infeasible
 from vkt_envs.calvin.tasks import TASK_NAMES, TASKS
-from vkt_envs.interfaces import Env
 from vkt_envs.recording import expert_rollout, record_tasks
 from vkt_envs.registry import EnvFactory
 

@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from vkt_chain import load_robot_spec
-from vkt_envs.interfaces import Env, Observation, StepResult
+from vkt_core.interfaces import Env, Observation, StepResult
 from vkt_envs.kuka import KukaConfig, evaluate_protocol, make_env, make_expert, record_dataset
 from vkt_envs.kuka.demos import PER_PAIR
 from vkt_envs.kuka.objects import CONTAINERS, OBJECTS, TASKS, instruction, parse_task, task_name

@@ -11,9 +11,9 @@ import types
 import pytest
 
 from helpers.toy_env import GoalExpert, MakeToy, StandStill, ToyOptions, write_robot
+from vkt_core.interfaces import ChainForecaster, Policy
 from vkt_envs import registry
 from vkt_envs.evaluation import evaluate_tasks, run_in_workers
-from vkt_envs.interfaces import ChainForecaster, Policy
 from vkt_envs.registry import ENVIRONMENTS, EnvFactory, Environment, environment
 
 PROTOCOL = inspect.signature(registry.EvaluateProtocol.__call__)

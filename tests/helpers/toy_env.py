@@ -16,8 +16,8 @@ import numpy as np
 import torch
 
 from vkt_chain import Camera, load_robot_spec, render_chain
+from vkt_core.interfaces import ActionSpace, Observation, StepResult, check_task
 from vkt_envs import registry
-from vkt_envs.interfaces import ActionSpace, Observation, StepResult, check_task
 
 URDF = """<robot name="planar">
   <link name="base"/><link name="upper"/><link name="fore"/><link name="tip"/>

@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 import yaml
 
+from vkt_core.interfaces import Observation, StepResult
 from vkt_envs.aloha.env import AlohaTransferCube
 from vkt_envs.calvin.env import CalvinEnv
-from vkt_envs.interfaces import Observation, StepResult
 from vkt_envs.kuka.env import KukaEnv
 from vkt_envs.metaworld.env import MetaWorldSuite
 from vkt_envs.seeds import ATTEMPTS, DEMONSTRATION, EVALUATION, VALIDATION, checked, episode_seed, evaluation_seed

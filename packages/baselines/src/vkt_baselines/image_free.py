@@ -33,12 +33,12 @@ import torch.nn.functional as F
 from torch import nn
 from torch.utils.data import Dataset
 
+from vkt_core.interfaces import Observation
 from vkt_core.records import read_record, write_record
 from vkt_data.episode import instruction_at
 from vkt_data.normalisation import ActionNormalisation
 from vkt_data.samples import action_steps
 from vkt_data.store import EpisodeStore
-from vkt_envs.interfaces import Observation
 from vkt_heads.policy import ActionExecution, ExecutionConfig
 from vkt_train import TrainConfig, latest_checkpoint, load_weights, train
 

@@ -1,7 +1,7 @@
-"""vkt_envs: simulated environments, scripted experts, recorders and evaluators, behind one set of interfaces.
+"""vkt_envs: simulated environments, scripted experts, the recorder and evaluators, behind the interfaces of
+`vkt_core.interfaces` (Env, Policy, Observation, ActionSpace, StepResult; an environment's evaluation protocol is
+its registry entry's `protocol`).
 
-interfaces  Env, Policy, Observation, ActionSpace, StepResult: what every environment and policy follows (typing
-            Protocols; an environment's evaluation protocol is its registry entry's `protocol`)
 registry    the environments by name, each with its typed entry (`Environment`), and `EnvFactory`
 recording   record_tasks(env, rollout, tasks, demos_per_task, seed): the one recorder, demonstrations as vkt_data
             Episodes with chain labels, each from seeds of its own (vkt_envs.seeds.episode_seed)

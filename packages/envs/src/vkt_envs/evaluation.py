@@ -29,8 +29,8 @@ from tqdm import tqdm
 from vkt_chain import draw_point_sets
 from vkt_core.atomic_files import atomic_path
 from vkt_core.evaluation import SUCCESS_RATE, EvaluationRecord
+from vkt_core.interfaces import ChainForecaster, Env, Policy
 from vkt_data.cpus import usable_cpus
-from vkt_envs.interfaces import ChainForecaster, Env, Policy
 
 log = logging.getLogger(__name__)
 

@@ -20,7 +20,7 @@ import numpy as np
 import torch
 
 from vkt_chain import Camera, ChainAgreement, KinematicChain, chain_agreement
-from vkt_envs.interfaces import Observation
+from vkt_core.interfaces import Observation
 
 NEAR, FAR = 0.05, 4.0  # the camera's clipping planes, metres
 OCCLUSION_MARGIN = 0.01  # metres: a chain point is hidden where the depth buffer shows a surface this much nearer

@@ -15,8 +15,8 @@ import torch
 from tqdm import tqdm
 
 from vkt_chain import KinematicChain, load_robot_spec, project_points
+from vkt_core.interfaces import Env, ExpertFactory, Observation
 from vkt_data import Episode
-from vkt_envs.interfaces import Env, ExpertFactory, Observation
 from vkt_envs.seeds import ATTEMPTS, DEMONSTRATION, episode_seed
 
 log = logging.getLogger(__name__)

@@ -17,8 +17,8 @@ from types import ModuleType
 from typing import TYPE_CHECKING, Any, Protocol
 
 from vkt_core.evaluation import EvaluationRecord
+from vkt_core.interfaces import Env, ExpertFactory, Policy
 from vkt_core.names import did_you_mean
-from vkt_envs.interfaces import Env, ExpertFactory, Policy
 
 if TYPE_CHECKING:
     from vkt_data import Episode

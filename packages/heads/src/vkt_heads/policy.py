@@ -16,8 +16,8 @@ import torch
 import torch.nn.functional as F
 
 from vkt_chain import PointSet
+from vkt_core.interfaces import Observation
 from vkt_data import InstructionTokens
-from vkt_envs.interfaces import Observation
 from vkt_heads.deployed import DeployedBCT, DeployedVKT
 
 

@@ -12,9 +12,9 @@ expert  ScriptedTransferExpert: ACT-style end-effector waypoints on the mocap va
 
 from __future__ import annotations
 
+from vkt_core.interfaces import config_from_options
 from vkt_envs.aloha.env import CAMERAS, AlohaConfig, AlohaTransferCube
 from vkt_envs.aloha.expert import ScriptedTransferExpert
-from vkt_envs.interfaces import config_from_options
 from vkt_envs.registry import Environment
 
 __all__ = [

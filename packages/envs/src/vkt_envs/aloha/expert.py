@@ -37,7 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vkt_envs.interfaces import Observation
+from vkt_core.interfaces import Observation
 
 MEETING_POINT = np.array([0.0, 0.5, 0.25])  # metres, world frame, above the table centre line
 WELD_SOLIMP = (0.9, 0.95, 0.001)

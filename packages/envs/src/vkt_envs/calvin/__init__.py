@@ -33,8 +33,8 @@ from __future__ import annotations
 from typing import Any
 
 from vkt_core.evaluation import AVERAGE_LENGTH, EvaluationRecord
+from vkt_core.interfaces import config_from_options
 from vkt_envs.calvin.config import CalvinConfig
-from vkt_envs.interfaces import config_from_options
 from vkt_envs.registry import Environment
 from vkt_envs.seeds import DEMONSTRATION
 

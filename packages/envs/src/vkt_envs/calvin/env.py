@@ -16,6 +16,7 @@ import logging
 
 import numpy as np
 
+from vkt_core.interfaces import ActionSpace, Observation, StepResult, check_task
 from vkt_envs.calvin import layout
 from vkt_envs.calvin.config import CalvinConfig
 from vkt_envs.calvin.oracle import succeeded
@@ -23,7 +24,6 @@ from vkt_envs.calvin.planner import plan
 from vkt_envs.calvin.scene import CalvinScene, SceneState
 from vkt_envs.calvin.symbolic import feasible_start, from_scene, infeasible
 from vkt_envs.calvin.tasks import TASK_NAMES, TASKS, Task
-from vkt_envs.interfaces import ActionSpace, Observation, StepResult, check_task
 
 log = logging.getLogger(__name__)
 

@@ -7,8 +7,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from vkt_core.interfaces import Observation
 from vkt_envs.calvin.planner import plan
-from vkt_envs.interfaces import Observation
 
 if TYPE_CHECKING:
     from vkt_envs.calvin.env import CalvinEnv

@@ -15,6 +15,7 @@ from dataclasses import replace
 import numpy as np
 
 from vkt_chain import KinematicChain
+from vkt_core.interfaces import Observation
 from vkt_data import Episode
 from vkt_data.episode import Segment
 from vkt_envs.calvin import layout
@@ -24,7 +25,6 @@ from vkt_envs.calvin.oracle import succeeded
 from vkt_envs.calvin.sequences import sample_sequence
 from vkt_envs.calvin.symbolic import from_initial, from_scene, infeasible
 from vkt_envs.calvin.tasks import TASKS, training_instruction
-from vkt_envs.interfaces import Observation
 from vkt_envs.recording import to_episode
 
 log = logging.getLogger(__name__)

@@ -20,10 +20,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vkt_core.interfaces import Env, Policy
 from vkt_envs.calvin.sequences import SEQUENCE_LENGTH, EvaluationSequence, check_sequence
 from vkt_envs.calvin.tasks import evaluation_instruction
 from vkt_envs.evaluation import run_in_workers
-from vkt_envs.interfaces import Env, Policy
 
 log = logging.getLogger(__name__)
 

@@ -20,8 +20,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from vkt_core.interfaces import config_from_options
 from vkt_envs.calvin_d.config import CalvinDConfig
-from vkt_envs.interfaces import config_from_options
 from vkt_envs.registry import Environment
 from vkt_envs.seeds import DEMONSTRATION, VALIDATION
 

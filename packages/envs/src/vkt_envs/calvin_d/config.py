@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from vkt_envs.interfaces import check_cameras
+from vkt_core.interfaces import check_cameras
 
 CAMERAS = ("static", "gripper")
 

@@ -24,10 +24,10 @@ from pathlib import Path
 import numpy as np
 
 from vkt_chain import Camera, load_robot_spec
+from vkt_core.interfaces import ActionSpace, Observation, StepResult, check_task
 from vkt_data.importers.common import camera_in_base
 from vkt_envs.calvin_d.config import CalvinDConfig
 from vkt_envs.calvin_d.sequences import TASK_NAMES, initial_conditions, initial_scene, next_states
-from vkt_envs.interfaces import ActionSpace, Observation, StepResult, check_task
 
 ROBOT = "vkt_envs:calvin_d/calvin_panda.yaml"
 ACTION_NAMES = ("x", "y", "z", "roll", "pitch", "yaw", "gripper")

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from vkt_envs.interfaces import config_from_options
+from vkt_core.interfaces import config_from_options
 from vkt_envs.kuka.config import KukaConfig
 from vkt_envs.registry import Environment
 from vkt_envs.seeds import DEMONSTRATION

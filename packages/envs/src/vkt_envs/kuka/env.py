@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from vkt_envs.interfaces import ActionSpace, Observation, StepResult, check_task
+from vkt_core.interfaces import ActionSpace, Observation, StepResult, check_task
 from vkt_envs.kuka import objects as kuka_objects
 from vkt_envs.kuka.config import KukaConfig
 from vkt_envs.kuka.scene import HOME, KukaScene, draw_layout, robot_spec_path

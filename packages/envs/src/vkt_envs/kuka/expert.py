@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from vkt_envs.interfaces import Observation
+from vkt_core.interfaces import Observation
 from vkt_envs.kuka.objects import CONTAINERS, OBJECTS
 
 if TYPE_CHECKING:

@@ -13,8 +13,8 @@ from collections.abc import Callable, Sequence
 from dataclasses import asdict
 
 from vkt_core.evaluation import SUCCESS_RATE, EvaluationRecord
+from vkt_core.interfaces import Env, Policy
 from vkt_envs.evaluation import EpisodeResult, rollout_job, run_in_workers
-from vkt_envs.interfaces import Env, Policy
 from vkt_envs.kuka.objects import CONTAINERS, OBJECTS, parse_task, task_name
 from vkt_envs.seeds import EVALUATION
 

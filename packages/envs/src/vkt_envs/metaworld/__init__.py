@@ -12,7 +12,7 @@ expert  MetaWorldExpert: Meta-World's scripted policies, in the environment's ac
 
 from __future__ import annotations
 
-from vkt_envs.interfaces import config_from_options
+from vkt_core.interfaces import config_from_options
 from vkt_envs.metaworld.env import CAMERAS, RIG, MetaWorldConfig, MetaWorldSuite
 from vkt_envs.metaworld.expert import MetaWorldExpert
 from vkt_envs.metaworld.tasks import SUITE, TASKS, SuiteTask

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vkt_chain import load_robot_spec
-from vkt_envs.interfaces import ActionSpace, Observation, StepResult, check_cameras, check_task
+from vkt_core.interfaces import ActionSpace, Observation, StepResult, check_cameras, check_task
 from vkt_envs.metaworld.tasks import SUITE, TASKS
 from vkt_envs.mujoco_rendering import CameraRenderer, RobotParts
 

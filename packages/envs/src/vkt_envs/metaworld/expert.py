@@ -13,7 +13,7 @@ import warnings
 
 import numpy as np
 
-from vkt_envs.interfaces import Observation
+from vkt_core.interfaces import Observation
 
 
 class MetaWorldExpert:

@@ -1,5 +1,7 @@
 """The interfaces every environment, expert and policy follows (MuJoCo and PyBullet alike), as typing Protocols;
-"protocol" alone, elsewhere, is an evaluation procedure (`vkt_envs.registry.EvaluateProtocol`).
+"protocol" alone, elsewhere, is an evaluation procedure (`vkt_envs.registry.EvaluateProtocol`). They live at the
+bottom of the package graph, so that a policy (vkt_heads, vkt_baselines) names an Observation without installing
+the simulators of vkt_envs.
 
 An `Env` is gymnasium-style (reset with a seed, step with an action) and also exposes, for the current state,
 each rendered camera as a vkt_chain `Camera` and the joint positions of its robot model, so the visual kinematic
@@ -15,13 +17,11 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from vkt_chain import Camera, PointSet
-
 
 @dataclass(frozen=True, eq=False)
 class Observation:
     images: dict[str, np.ndarray]  # camera -> (H, W, 3) uint8; only the cameras the env was asked to render
-    cameras: dict[str, Camera]  # the same cameras, placed for the current state
+    cameras: dict  # camera -> its vkt_chain.Camera, placed for the current state (core imports no other member)
     joint_positions: np.ndarray  # (J,) in the joint order of the env's vkt_chain robot model
     instruction: str
     step: int
@@ -82,7 +82,7 @@ class ChainForecaster(Protocol):
     """A policy that also exposes the chains it predicted at its last `act` (for overlays on rollouts): an evaluator
     draws them when `isinstance(policy, ChainForecaster)` (vkt_heads' `DeployedPolicy` is one; an expert is not)."""
 
-    def predicted_chains(self) -> dict[str, list[PointSet]]:  # camera -> [current, forecast 1, ...]
+    def predicted_chains(self) -> dict[str, list]:  # camera -> vkt_chain.PointSets [current, forecast 1, ...]
         ...
 
 
