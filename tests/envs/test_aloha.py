@@ -123,11 +123,11 @@ def test_recorded_chain_lies_on_the_robot_in_every_camera():
 def test_bad_input_is_named(env):
     with pytest.raises(ValueError, match=r"aloha: unknown task 'insertion'; expected one of \['transfer_cube'\]"):
         env.reset(0, "insertion")
-    with pytest.raises(ValueError, match=r"AlohaConfig.cameras: unknown cameras \['wrist'\]; expected some of"):
+    with pytest.raises(ValueError, match=r"aloha options.cameras: unknown cameras \['wrist'\]; expected some of"):
         make_env(cameras=["top", "wrist"])
-    with pytest.raises(ValueError, match=r"aloha: unknown options \['fps'\]"):
+    with pytest.raises(ValueError, match=r"aloha options.fps: no such field \(expected some of \['cameras', 'width'"):
         registry.make_env("aloha", fps=50)
-    with pytest.raises(ValueError, match=r"AlohaConfig.width must be a positive integer"):
+    with pytest.raises(ValueError, match=r"aloha options.width must be a positive integer"):
         make_env(width=0)
     env.reset(0)
     with pytest.raises(ValueError, match=r"aloha: action must have shape \(14,\)"):

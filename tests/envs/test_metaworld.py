@@ -178,11 +178,11 @@ def test_frames_are_rendered_without_reflections(env):
 def test_bad_input_is_named(env):
     with pytest.raises(ValueError, match=r"metaworld: unknown task 'open-drawer'; expected one of \['bin-picking'"):
         env.reset(0, "open-drawer")
-    with pytest.raises(ValueError, match=r"MetaWorldConfig.cameras: unknown cameras \['corner'\]"):
+    with pytest.raises(ValueError, match=r"metaworld options.cameras: unknown cameras \['corner'\]"):
         make_env(cameras=["front", "corner"])
-    with pytest.raises(ValueError, match=r"MetaWorldConfig.max_steps must be at most 500"):
+    with pytest.raises(ValueError, match=r"metaworld options.max_steps must be at most 500"):
         make_env(max_steps=501)
-    with pytest.raises(ValueError, match=re.escape("metaworld: unknown options ['camera']")):
+    with pytest.raises(ValueError, match=re.escape("metaworld options.camera: no such field; did you mean 'cameras'?")):
         registry.make_env("metaworld", camera="front")
     env.reset(0, "push")
     shape = r"metaworld: action must have shape \(4,\) for \['dx', 'dy', 'dz', 'gripper'\]"

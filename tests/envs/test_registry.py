@@ -11,6 +11,7 @@ import types
 import pytest
 
 from helpers.toy_env import GoalExpert, MakeToy, StandStill, ToyOptions, write_robot
+from vkt_core.configs import ConfigError
 from vkt_core.interfaces import ChainForecaster, Policy
 from vkt_envs import registry
 from vkt_envs.evaluation import evaluate_tasks, run_in_workers
@@ -99,3 +100,12 @@ def test_forecasting_policies_are_told_apart_by_type():
     assert isinstance(Forecaster(), ChainForecaster) and isinstance(Forecaster(), Policy)
     assert not isinstance(StandStill(), ChainForecaster) and isinstance(StandStill(), Policy)
     assert not isinstance(GoalExpert(None), ChainForecaster)
+
+
+def test_an_environments_options_go_through_the_same_checks():
+    with pytest.raises(ConfigError, match=r"^kuka options\.widht: no such field; did you mean 'width'\?"):
+        registry.make_env("kuka", widht=64)
+    with pytest.raises(ConfigError, match=r"^kuka options\.width: expected an integer, got 64\.5$"):
+        registry.make_env("kuka", width=64.5)
+    with pytest.raises(ConfigError, match=r"^kuka options\.distractors must be an integer in \[0, 8\]"):
+        registry.make_env("kuka", distractors=9)

@@ -11,10 +11,10 @@ import imageio.v2 as imageio
 import pytest
 
 from helpers.toy_env import register_toy, toy_params
+from vkt_core.configs import ConfigError
 from vkt_envs.seeds import EVALUATION
 from vkt_pipeline.cli import main
 from vkt_pipeline.control import control_params, load_control, run_control, summary_lines
-from vkt_pipeline.params import ParamsError
 from vkt_pipeline.profiles import load_params
 
 ROOT = Path(__file__).parents[2]
@@ -42,12 +42,12 @@ def test_every_control_composes_a_one_task_pipeline_from_the_default_profile(env
 def test_bad_control_settings_are_named(tmp_path):
     controls = tmp_path / "controls.yaml"
     controls.write_text("metaworld: {task: push, demos: 3, episodes: 2, pretrain_step: 5, head_steps: 5, target: 1}\n")
-    with pytest.raises(ParamsError, match=r"metaworld\.pretrain_step: no such field"):
+    with pytest.raises(ConfigError, match=r"metaworld\.pretrain_step: no such field; did you mean 'pretrain_steps'"):
         load_control("metaworld", controls)
     with pytest.raises(ValueError, match=r"no control for environment 'kukka'"):
         load_control("kukka", controls)
     controls.write_text("metaworld: {task: push, demos: 3}\n")
-    with pytest.raises(ParamsError, match=r"metaworld\.episodes: a value is required"):
+    with pytest.raises(ConfigError, match=r"metaworld\.episodes: expected a value \(the field is required\)"):
         load_control("metaworld", controls)
     with pytest.raises(FileNotFoundError, match=r"missing\.yaml"):
         load_control("metaworld", tmp_path / "missing.yaml")
@@ -61,14 +61,17 @@ KUKA = "kuka: {task: cup_into_blue_box, demos: 150, episodes: 20, pretrain_steps
     [
         (("demos: 150", "demos: 0"), r"controls\.yaml:kuka\.demos: expected a positive integer, got 0$"),
         (("target: 0.7", "target: 1.5"), r"kuka\.target: expected a success rate in \[0, 1\], got 1\.5$"),
-        (("head_steps: 10", "head_steps: '10'"), r"kuka\.head_steps: expected a positive integer, got '10'$"),
+        (
+            ("head_steps: 10", "head_steps: '10'"),
+            r"kuka\.head_steps: expected an integer, got '10' \(a string: write the number without quotes\)$",
+        ),
         (("demos: 150, ", "demos: [150, "), r"controls\.yaml: not valid YAML at line 1, column \d+: "),
     ],
 )
 def test_a_bad_controls_file_is_named_by_the_key_it_holds(tmp_path, edit, message):
     controls = tmp_path / "controls.yaml"
     controls.write_text(KUKA.replace(*edit) + "\n")
-    with pytest.raises(ParamsError, match=message):
+    with pytest.raises(ConfigError, match=message):
         load_control("kuka", controls)
 
 

@@ -5,5 +5,7 @@
 - `vkt_core.names`: the "did you mean" hint of a message that refuses an unknown name.
 - `vkt_core.evaluation`: the one record every evaluation protocol returns.
 - `vkt_core.interfaces`: Env, Policy, Observation, ActionSpace, StepResult, what every environment and policy
-  follows, and the checks of tasks, cameras and options an environment is made with.
+  follows, and the checks of the tasks and cameras an environment is made with.
+- `vkt_core.configs`: how a mapping of settings becomes a config dataclass (params.yaml's sections, an
+  environment's options, controls.yaml): known names with a did-you-mean, annotated types, named errors.
 """

@@ -12,7 +12,7 @@ was built with privileged access to its environment (`make_expert(env)`).
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -103,12 +103,3 @@ def check_cameras(requested: tuple[str, ...], available: tuple[str, ...], env: s
     if unknown or not requested:
         raise ValueError(f"{env}: unknown cameras {unknown or list(requested)}; expected some of {list(available)}")
     return tuple(requested)
-
-
-def config_from_options(config_class, options: dict, env: str):
-    """`config_class(**options)`, or a ValueError naming the unknown options and the known ones."""
-    known = [f.name for f in fields(config_class)]
-    unknown = sorted(set(options) - set(known))
-    if unknown:
-        raise ValueError(f"{env}: unknown options {unknown}; expected some of {known}")
-    return config_class(**options)

@@ -21,15 +21,17 @@ import logging
 import os
 import time
 from collections.abc import Iterator
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 import yaml
 
+from vkt_core.configs import ConfigError, config_from_mapping, positive_integers, require
 from vkt_core.evaluation import EvaluationRecord
 from vkt_core.records import read_record, write_record
-from vkt_pipeline.params import Params, ParamsError
+from vkt_pipeline.params import Params
 from vkt_pipeline.profiles import load_params, narrowed
 
 log = logging.getLogger(__name__)
@@ -48,7 +50,8 @@ class ControlParams:
     pretrain_steps: int  # VKT and BCT pretraining steps
     head_steps: int  # VKT head fitting steps
     target: float  # the success rate the better learned policy should reach (the issue's target)
-    protocol: str = "episodes"  # "episodes": one task per episode (evaluate_tasks); "environment": its own protocol
+    # "episodes": one task per episode (evaluate_tasks); "environment": the environment's own protocol
+    protocol: Literal["episodes", "environment"] = "episodes"
     recording: str = "environment"  # params' environments.<env>.recording: "per_task" records demos of the task
     record_options: dict | None = None  # over the environment's record_options (Calvin: training phrasings)
     max_steps: int | None = None  # evaluation step limit (None: the environment's own)
@@ -57,35 +60,12 @@ class ControlParams:
 
     @classmethod
     def parse(cls, raw, path: str) -> ControlParams:
-        if not isinstance(raw, dict):
-            raise ParamsError(f"{path}: expected a mapping of control settings, got {raw!r}")
-        known = [f.name for f in fields(cls)]
-        unknown = sorted(set(raw) - set(known))
-        if unknown:
-            raise ParamsError(f"{path}.{unknown[0]}: no such field (expected some of {known})")
-        missing = [name for name in REQUIRED if name not in raw]
-        if missing:
-            raise ParamsError(f"{path}.{missing[0]}: a value is required")
-        if raw.get("protocol", "episodes") not in ("episodes", "environment"):
-            raise ParamsError(f"{path}.protocol: expected 'episodes' or 'environment', got {raw['protocol']!r}")
-        for name in COUNTS:
-            value = raw.get(name)
-            if name in raw and not (name in OPTIONAL and value is None) and not _positive_integer(value):
-                expected = "a positive integer" + (" or null" if name in OPTIONAL else "")
-                raise ParamsError(f"{path}.{name}: expected {expected}, got {value!r}")
-        target = raw["target"]
-        if not (isinstance(target, int | float) and not isinstance(target, bool) and 0 <= target <= 1):
-            raise ParamsError(f"{path}.target: expected a success rate in [0, 1], got {target!r}")
-        return cls(**raw)
-
-
-REQUIRED = ("task", "demos", "episodes", "pretrain_steps", "head_steps", "target")
-COUNTS = ("demos", "episodes", "pretrain_steps", "head_steps", "max_steps", "batch_size", "validation_demos")
-OPTIONAL = ("max_steps", "batch_size", "validation_demos")  # null: params.yaml's
-
-
-def _positive_integer(value) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool) and value > 0
+        """An entry of controls.yaml, named by `path` (`controls.yaml:kuka`) where a setting is wrong."""
+        control = config_from_mapping(cls, raw, path)  # names, required fields, types
+        positive_integers(raw, ("demos", "episodes", "pretrain_steps", "head_steps"), path)
+        positive_integers(raw, ("max_steps", "batch_size", "validation_demos"), path, optional=True)  # null: params'
+        require(0 <= control.target <= 1, f"{path}.target", "a success rate in [0, 1]", control.target)
+        return control
 
 
 def load_control(env: str, controls: Path = CONTROLS) -> ControlParams:
@@ -96,7 +76,7 @@ def load_control(env: str, controls: Path = CONTROLS) -> ControlParams:
     except yaml.YAMLError as err:
         mark = getattr(err, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        raise ParamsError(f"{controls}: not valid YAML{where}: {getattr(err, 'problem', None) or err}") from err
+        raise ConfigError(f"{controls}: not valid YAML{where}: {getattr(err, 'problem', None) or err}") from err
     if env not in raw:
         raise ValueError(f"no control for environment {env!r} in {controls} (it has {sorted(raw)})")
     return ControlParams.parse(raw[env], f"{controls}:{env}")

@@ -11,19 +11,10 @@ import typing
 from dataclasses import dataclass, field
 from typing import Any
 
+from vkt_core.configs import check_value, positive_integers, require, unknown_keys
 from vkt_data.samples import TARGETS
 from vkt_envs.seeds import EVALUATION
-from vkt_pipeline.validation import (
-    ParamsError,
-    build,
-    check_value,
-    known_fields,
-    loss_backends,
-    positive_integers,
-    require,
-    train_section,
-    unknown_keys,
-)
+from vkt_pipeline.validation import ParamsError, build, known_fields, loss_backends, params_errors, train_section
 
 if typing.TYPE_CHECKING:
     from vkt_train.config import TrainConfig
@@ -246,6 +237,7 @@ def _importer_options(format: Any, options: dict, path: str) -> None:
             raise ParamsError(f"params {path}.{name}: {err}") from err
 
 
+@params_errors()
 def parse_import(name: Any, raw: Any, environments: dict) -> ImportParams:
     """The imported dataset `name` (imports.<name>, or `vkt import`'s): a folder name, data/imported/<name>, and
     no environment's, since a run's envs names either; then its entry."""

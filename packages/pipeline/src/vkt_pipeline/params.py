@@ -8,9 +8,10 @@ Errors name the field by its path in the file (`pretrain.runs.vkt_general.envs`)
 SampleConfig, `pretrain.train` a TrainConfig, `model` the VKTConfig every run starts from, ...), built and checked
 at load, so a stage reads a field and never a default.
 
-Profiles (experiments/NAME.yaml, resolved into complete parameters) are vkt_pipeline.profiles' job, and how a
-section is checked (known keys, annotated types, named errors) vkt_pipeline.validation's, an entry of a mapping
-(an environment, a run, a policy, an import) vkt_pipeline.entries', the training-seed axis
+Profiles (experiments/NAME.yaml, resolved into complete parameters) are vkt_pipeline.profiles' job, how a section
+is checked (known keys, annotated types, named errors) vkt_core.configs' with vkt_pipeline.validation naming the
+errors by params.yaml's paths, an entry of a mapping (an environment, a run, a policy, an import)
+vkt_pipeline.entries', the training-seed axis
 vkt_pipeline.replicates'; this module is the schema: every section of params.yaml and how the sections fit
 together. `Params.parse` takes complete parameters only.
 
@@ -28,6 +29,7 @@ import typing
 from dataclasses import dataclass, field, fields
 from typing import Any
 
+from vkt_core.configs import check_types, named, require, unknown_keys
 from vkt_data.augment import AugmentConfig
 from vkt_data.samples import TARGETS, SampleConfig
 from vkt_pipeline.entries import (
@@ -42,13 +44,10 @@ from vkt_pipeline.replicates import expand_seeds
 from vkt_pipeline.validation import (
     ParamsError,
     build,
-    check_types,
     config_classes,
     known_fields,
-    named,
-    require,
+    params_errors,
     train_section,
-    unknown_keys,
 )
 from vkt_pipeline.workspace import VALIDATION
 
@@ -133,6 +132,7 @@ class Params:
         return dataclasses.replace(self.samples, chain=chain, targets=targets or self.targets[env])
 
     @classmethod
+    @params_errors()
     def parse(cls, raw: Any, source: str = "params.yaml") -> Params:
         require(isinstance(raw, dict), source, "a mapping", type(raw).__name__)
         if OVERRIDES in raw:

@@ -18,7 +18,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from vkt_pipeline.validation import ParamsError, require
+from vkt_core.configs import require
+from vkt_pipeline.validation import ParamsError
 
 SEEDS = "seeds"
 

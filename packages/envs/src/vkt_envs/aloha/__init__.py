@@ -12,7 +12,7 @@ expert  ScriptedTransferExpert: ACT-style end-effector waypoints on the mocap va
 
 from __future__ import annotations
 
-from vkt_core.interfaces import config_from_options
+from vkt_core.configs import config_from_mapping
 from vkt_envs.aloha.env import CAMERAS, AlohaConfig, AlohaTransferCube
 from vkt_envs.aloha.expert import ScriptedTransferExpert
 from vkt_envs.registry import Environment
@@ -30,7 +30,7 @@ __all__ = [
 
 def make_env(**options) -> AlohaTransferCube:
     """The environment; options are `AlohaConfig` fields (cameras, width, height, max_steps, ...)."""
-    return AlohaTransferCube(config_from_options(AlohaConfig, options, "aloha"))
+    return AlohaTransferCube(config_from_mapping(AlohaConfig, options, "aloha options"))
 
 
 def make_expert(env: AlohaTransferCube) -> ScriptedTransferExpert:

@@ -32,8 +32,8 @@ from __future__ import annotations
 
 from typing import Any
 
+from vkt_core.configs import config_from_mapping
 from vkt_core.evaluation import AVERAGE_LENGTH, EvaluationRecord
-from vkt_core.interfaces import config_from_options
 from vkt_envs.calvin.config import CalvinConfig
 from vkt_envs.registry import Environment
 from vkt_envs.seeds import DEMONSTRATION
@@ -45,7 +45,7 @@ def make_env(**options: Any):
     """A `CalvinEnv`; `options` are `CalvinConfig` fields (width, height, render, task, ...)."""
     from vkt_envs.calvin.env import CalvinEnv
 
-    return CalvinEnv(config_from_options(CalvinConfig, options, "calvin"))
+    return CalvinEnv(config_from_mapping(CalvinConfig, options, "calvin options"))
 
 
 def make_expert(env):

@@ -20,7 +20,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from vkt_core.interfaces import config_from_options
+from vkt_core.configs import config_from_mapping
 from vkt_envs.calvin_d.config import CalvinDConfig
 from vkt_envs.registry import Environment
 from vkt_envs.seeds import DEMONSTRATION, VALIDATION
@@ -33,7 +33,7 @@ def make_env(**options: Any):
     from vkt_envs.calvin_d.env import CalvinDEnv, require_calvin_env
 
     require_calvin_env()
-    return CalvinDEnv(config_from_options(CalvinDConfig, options, "calvin_d"))
+    return CalvinDEnv(config_from_mapping(CalvinDConfig, options, "calvin_d options"))
 
 
 def make_expert(env):

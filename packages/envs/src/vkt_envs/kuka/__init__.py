@@ -23,7 +23,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from vkt_core.interfaces import config_from_options
+from vkt_core.configs import config_from_mapping
 from vkt_envs.kuka.config import KukaConfig
 from vkt_envs.registry import Environment
 from vkt_envs.seeds import DEMONSTRATION
@@ -35,7 +35,7 @@ def make_env(**options: Any):
     """A `KukaEnv`; `options` are `KukaConfig` fields (width, height, distractors, record_frames, ...)."""
     from vkt_envs.kuka.env import KukaEnv
 
-    return KukaEnv(config_from_options(KukaConfig, options, "kuka"))
+    return KukaEnv(config_from_mapping(KukaConfig, options, "kuka options"))
 
 
 def make_expert(env):

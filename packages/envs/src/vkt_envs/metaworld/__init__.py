@@ -12,7 +12,7 @@ expert  MetaWorldExpert: Meta-World's scripted policies, in the environment's ac
 
 from __future__ import annotations
 
-from vkt_core.interfaces import config_from_options
+from vkt_core.configs import config_from_mapping
 from vkt_envs.metaworld.env import CAMERAS, RIG, MetaWorldConfig, MetaWorldSuite
 from vkt_envs.metaworld.expert import MetaWorldExpert
 from vkt_envs.metaworld.tasks import SUITE, TASKS, SuiteTask
@@ -35,7 +35,7 @@ __all__ = [
 
 def make_env(**options) -> MetaWorldSuite:
     """The environment; options are `MetaWorldConfig` fields (cameras, width, height, max_steps, ...)."""
-    return MetaWorldSuite(config_from_options(MetaWorldConfig, options, "metaworld"))
+    return MetaWorldSuite(config_from_mapping(MetaWorldConfig, options, "metaworld options"))
 
 
 def make_expert(env: MetaWorldSuite) -> MetaWorldExpert:
