@@ -200,7 +200,7 @@ stages:
         - samples  # the held-out samples' layout
         - environments.${item.env}
         - pretrain.runs.${item.backbone}  # its forecast targets and chain
-        - policies.${key}  # its eval_runs
+        - policies.${key}  # its eval_repeats
       outs:
         - results/eval/${key}:
             persist: true  # as prepare's: a killed evaluation keeps its finished runs
@@ -433,7 +433,7 @@ stages:
     params:
       - policies
       - image_free
-      - environments  # each one's eval_runs (a policy's own in policies)
+      - environments  # each one's eval_repeats (a policy's own in policies)
     outs:
       - results/results.csv
       - results/episodes.csv

@@ -18,7 +18,7 @@ environments:
     recording: environment
     tasks: []
     demos_per_task: 8
-    eval_runs: 2
+    eval_repeats: 2
     eval_episodes: 10
     eval_start_seed: 1073741824
     eval_max_steps: 350
@@ -35,7 +35,7 @@ environments:
     recording: environment
     tasks: [push, pick-place, shelf-place, basketball, pick-out-of-hole]
     demos_per_task: 4
-    eval_runs: 2
+    eval_repeats: 2
     eval_episodes: 2
     eval_start_seed: 1073741824
     eval_max_steps: 150
@@ -49,7 +49,7 @@ environments:
     recording: environment
     tasks: []
     demos_per_task: 12
-    eval_runs: 2
+    eval_repeats: 2
     eval_episodes: 10
     eval_start_seed: 1073741824
     eval_max_steps: null
@@ -63,7 +63,7 @@ environments:
     recording: environment
     tasks: [cup_into_blue_box, ball_into_red_box, orange_into_blue_box]
     demos_per_task: 3
-    eval_runs: 1
+    eval_repeats: 1
     eval_episodes: 6
     eval_start_seed: 1073741824
     eval_max_steps: null
@@ -318,53 +318,53 @@ heads:
     log_every: 20
     wandb: disabled
 policies:
-  vkt_general-aloha: {backbone: vkt_general, env: aloha, data_fraction: 1.0, backbone_step: null, eval_runs: null}
-  vkt_general-metaworld: {backbone: vkt_general, env: metaworld, data_fraction: 1.0, backbone_step: null, eval_runs: null}
-  vkt_general-calvin: {backbone: vkt_general, env: calvin, data_fraction: 1.0, backbone_step: null, eval_runs: null}
-  bct_general-aloha: {backbone: bct_general, env: aloha, data_fraction: 1.0, backbone_step: null, eval_runs: null}
-  bct_general-metaworld: {backbone: bct_general, env: metaworld, data_fraction: 1.0, backbone_step: null, eval_runs: null}
-  bct_general-calvin: {backbone: bct_general, env: calvin, data_fraction: 1.0, backbone_step: null, eval_runs: null}
-  vkt_specialized-aloha: {backbone: vkt_specialized_aloha, env: aloha, data_fraction: 1.0, backbone_step: null, eval_runs: null}
-  bct_specialized-aloha: {backbone: bct_specialized_aloha, env: aloha, data_fraction: 1.0, backbone_step: null, eval_runs: null}
+  vkt_general-aloha: {backbone: vkt_general, env: aloha, data_fraction: 1.0, backbone_step: null, eval_repeats: null}
+  vkt_general-metaworld: {backbone: vkt_general, env: metaworld, data_fraction: 1.0, backbone_step: null, eval_repeats: null}
+  vkt_general-calvin: {backbone: vkt_general, env: calvin, data_fraction: 1.0, backbone_step: null, eval_repeats: null}
+  bct_general-aloha: {backbone: bct_general, env: aloha, data_fraction: 1.0, backbone_step: null, eval_repeats: null}
+  bct_general-metaworld: {backbone: bct_general, env: metaworld, data_fraction: 1.0, backbone_step: null, eval_repeats: null}
+  bct_general-calvin: {backbone: bct_general, env: calvin, data_fraction: 1.0, backbone_step: null, eval_repeats: null}
+  vkt_specialized-aloha: {backbone: vkt_specialized_aloha, env: aloha, data_fraction: 1.0, backbone_step: null, eval_repeats: null}
+  bct_specialized-aloha: {backbone: bct_specialized_aloha, env: aloha, data_fraction: 1.0, backbone_step: null, eval_repeats: null}
   vkt_specialized-metaworld: {backbone: vkt_specialized_metaworld, env: metaworld, data_fraction: 1.0, backbone_step: null,
-    eval_runs: null}
+    eval_repeats: null}
   bct_specialized-metaworld: {backbone: bct_specialized_metaworld, env: metaworld, data_fraction: 1.0, backbone_step: null,
-    eval_runs: null}
-  vkt_specialized-calvin: {backbone: vkt_specialized_calvin, env: calvin, data_fraction: 1.0, backbone_step: null, eval_runs: null}
-  bct_specialized-calvin: {backbone: bct_specialized_calvin, env: calvin, data_fraction: 1.0, backbone_step: null, eval_runs: null}
-  vkt_specialized-kuka: {backbone: vkt_specialized_kuka, env: kuka, data_fraction: 1.0, backbone_step: null, eval_runs: null}
-  bct_specialized-kuka: {backbone: bct_specialized_kuka, env: kuka, data_fraction: 1.0, backbone_step: null, eval_runs: null}
-  vkt_end_effector-aloha: {backbone: vkt_general_end_effector, env: aloha, data_fraction: 1.0, backbone_step: null, eval_runs: 1}
+    eval_repeats: null}
+  vkt_specialized-calvin: {backbone: vkt_specialized_calvin, env: calvin, data_fraction: 1.0, backbone_step: null, eval_repeats: null}
+  bct_specialized-calvin: {backbone: bct_specialized_calvin, env: calvin, data_fraction: 1.0, backbone_step: null, eval_repeats: null}
+  vkt_specialized-kuka: {backbone: vkt_specialized_kuka, env: kuka, data_fraction: 1.0, backbone_step: null, eval_repeats: null}
+  bct_specialized-kuka: {backbone: bct_specialized_kuka, env: kuka, data_fraction: 1.0, backbone_step: null, eval_repeats: null}
+  vkt_end_effector-aloha: {backbone: vkt_general_end_effector, env: aloha, data_fraction: 1.0, backbone_step: null, eval_repeats: 1}
   vkt_end_effector-metaworld: {backbone: vkt_general_end_effector, env: metaworld, data_fraction: 1.0, backbone_step: null,
-    eval_runs: 1}
-  vkt_end_effector-calvin: {backbone: vkt_general_end_effector, env: calvin, data_fraction: 1.0, backbone_step: null, eval_runs: 1}
+    eval_repeats: 1}
+  vkt_end_effector-calvin: {backbone: vkt_general_end_effector, env: calvin, data_fraction: 1.0, backbone_step: null, eval_repeats: 1}
   vkt_single_view-metaworld: {backbone: vkt_single_view_metaworld, env: metaworld, data_fraction: 1.0, backbone_step: null,
-    eval_runs: 1}
-  vkt_chamfer-metaworld: {backbone: vkt_general_chamfer, env: metaworld, data_fraction: 1.0, backbone_step: null, eval_runs: 1}
+    eval_repeats: 1}
+  vkt_chamfer-metaworld: {backbone: vkt_general_chamfer, env: metaworld, data_fraction: 1.0, backbone_step: null, eval_repeats: 1}
   vkt_targets-metaworld: {backbone: vkt_specialized_metaworld_targets, env: metaworld, data_fraction: 1.0, backbone_step: null,
-    eval_runs: 1}
+    eval_repeats: 1}
   vkt_specialized-calvin-data25: {backbone: vkt_specialized_calvin, env: calvin, data_fraction: 0.25, backbone_step: null,
-    eval_runs: 1}
+    eval_repeats: 1}
   vkt_specialized-calvin-step100: {backbone: vkt_specialized_calvin, env: calvin, data_fraction: 1.0, backbone_step: 100,
-    eval_runs: 1}
-  vkt_general-aloha-seed1: {backbone: vkt_general-seed1, env: aloha, data_fraction: 1.0, backbone_step: null, eval_runs: null}
-  vkt_general-metaworld-seed1: {backbone: vkt_general-seed1, env: metaworld, data_fraction: 1.0, backbone_step: null, eval_runs: null}
-  vkt_general-calvin-seed1: {backbone: vkt_general-seed1, env: calvin, data_fraction: 1.0, backbone_step: null, eval_runs: null}
-  bct_general-aloha-seed1: {backbone: bct_general-seed1, env: aloha, data_fraction: 1.0, backbone_step: null, eval_runs: null}
-  bct_general-metaworld-seed1: {backbone: bct_general-seed1, env: metaworld, data_fraction: 1.0, backbone_step: null, eval_runs: null}
-  bct_general-calvin-seed1: {backbone: bct_general-seed1, env: calvin, data_fraction: 1.0, backbone_step: null, eval_runs: null}
+    eval_repeats: 1}
+  vkt_general-aloha-seed1: {backbone: vkt_general-seed1, env: aloha, data_fraction: 1.0, backbone_step: null, eval_repeats: null}
+  vkt_general-metaworld-seed1: {backbone: vkt_general-seed1, env: metaworld, data_fraction: 1.0, backbone_step: null, eval_repeats: null}
+  vkt_general-calvin-seed1: {backbone: vkt_general-seed1, env: calvin, data_fraction: 1.0, backbone_step: null, eval_repeats: null}
+  bct_general-aloha-seed1: {backbone: bct_general-seed1, env: aloha, data_fraction: 1.0, backbone_step: null, eval_repeats: null}
+  bct_general-metaworld-seed1: {backbone: bct_general-seed1, env: metaworld, data_fraction: 1.0, backbone_step: null, eval_repeats: null}
+  bct_general-calvin-seed1: {backbone: bct_general-seed1, env: calvin, data_fraction: 1.0, backbone_step: null, eval_repeats: null}
   vkt_specialized-aloha-seed1: {backbone: vkt_specialized_aloha-seed1, env: aloha, data_fraction: 1.0, backbone_step: null,
-    eval_runs: null}
+    eval_repeats: null}
   bct_specialized-aloha-seed1: {backbone: bct_specialized_aloha-seed1, env: aloha, data_fraction: 1.0, backbone_step: null,
-    eval_runs: null}
+    eval_repeats: null}
   vkt_specialized-metaworld-seed1: {backbone: vkt_specialized_metaworld-seed1, env: metaworld, data_fraction: 1.0, backbone_step: null,
-    eval_runs: null}
+    eval_repeats: null}
   bct_specialized-metaworld-seed1: {backbone: bct_specialized_metaworld-seed1, env: metaworld, data_fraction: 1.0, backbone_step: null,
-    eval_runs: null}
+    eval_repeats: null}
   vkt_specialized-calvin-seed1: {backbone: vkt_specialized_calvin-seed1, env: calvin, data_fraction: 1.0, backbone_step: null,
-    eval_runs: null}
+    eval_repeats: null}
   bct_specialized-calvin-seed1: {backbone: bct_specialized_calvin-seed1, env: calvin, data_fraction: 1.0, backbone_step: null,
-    eval_runs: null}
+    eval_repeats: null}
 execution: {execute: 4, ensemble: false, ensemble_decay: 0.01}
 image_free:
   model: {hidden: 128, layers: 2}

@@ -84,7 +84,7 @@ def task_params(
     one evaluation run of `episodes` episodes in `workers` processes."""
     if base.image_free is None:
         raise ValueError("params.yaml has no image_free section; the image-free reference needs one")
-    settings = {"eval_runs": 1, "eval_episodes": episodes, "eval_workers": workers, "options": options or {}}
+    settings = {"eval_repeats": 1, "eval_episodes": episodes, "eval_workers": workers, "options": options or {}}
     settings |= {} if task is None else {"tasks": [task]}
     settings |= {} if demos is None else {"demos_per_task": demos}
     settings |= {} if max_steps is None else {"eval_max_steps": max_steps}

@@ -19,8 +19,8 @@ environments:  # each: how `prepare` records it and how `evaluate` runs it (vkt_
     env: aloha
     options: {cameras: [top], width: 64, height: 48}
     demos_per_task: 8
-    eval_runs: 2          # the paper: 3 runs x 100 episodes
-    eval_episodes: 10     # 2 runs x 10 episodes a training seed: 40 for each Table 1 cell over its two seeds
+    eval_repeats: 2       # the paper: 3 independent runs x 100 episodes
+    eval_episodes: 10     # 2 repeats x 10 episodes a training seed: 40 for each Table 1 cell over its two seeds
     eval_max_steps: 350   # the expert's successes: 276-296 steps on 32 evaluation seeds; the environment's limit is 400
     validation_demos_per_task: 2
     validation_steps: 8
@@ -32,8 +32,8 @@ environments:  # each: how `prepare` records it and how `evaluate` runs it (vkt_
     # (benchmarks/vision_dependence.py; README "Tasks that need vision")
     tasks: [push, pick-place, shelf-place, basketball, pick-out-of-hole]
     demos_per_task: 4
-    eval_runs: 2          # the paper: 5 runs x 25 episodes per task
-    eval_episodes: 2      # 2 runs x 2 episodes x 5 tasks a training seed: 40 for each Table 1 cell
+    eval_repeats: 2       # the paper: 5 runs x 25 episodes per task
+    eval_episodes: 2      # 2 repeats x 2 episodes x 5 tasks a training seed: 40 for each Table 1 cell
     eval_max_steps: 150   # the experts' longest successes: 59-126 steps; the environment's own limit is 300
     validation_demos_per_task: 2
     validation_steps: 8
@@ -41,7 +41,7 @@ environments:  # each: how `prepare` records it and how `evaluate` runs it (vkt_
     env: calvin
     options: {width: 64, height: 64}
     demos_per_task: 12    # play episodes of 5 subtasks
-    eval_runs: 2          # the paper: 3 runs x 1000 evaluation sequences
+    eval_repeats: 2       # the paper: 3 runs x 1000 evaluation sequences
     eval_episodes: 10     # as ALOHA's: 40 sequences for each Table 1 cell
     validation_demos_per_task: 3  # play episodes
     validation_steps: 8
@@ -51,7 +51,7 @@ environments:  # each: how `prepare` records it and how `evaluate` runs it (vkt_
     record_options: {record_frames: true}
     tasks: [cup_into_blue_box, ball_into_red_box, orange_into_blue_box]
     demos_per_task: 3     # the paper: 5 per pair, 18 pairs
-    eval_runs: 1
+    eval_repeats: 1
     eval_episodes: 6      # the paper: 65 trials
     validation_demos_per_task: 1
     validation_steps: 4   # a pick-and-place demonstration is a few frames of one macro action
@@ -110,7 +110,7 @@ heads:
 policies:  # backbone-environment; VKT policies fit a head, BCT policies use their own. A name's -stepN must be
   # its backbone_step (one of keep_steps) and -dataN its data_fraction in percent: params check both. A policy
   # is fitted on each of its run's seeds unless its own `seeds` narrows them. The ablations (one training seed)
-  # evaluate one run of their environment's (10 episodes, Meta-World 2 x 5 tasks)
+  # evaluate one repeat of their environment's (10 episodes, Meta-World 2 x 5 tasks)
   vkt_general-aloha: {backbone: vkt_general, env: aloha}
   vkt_general-metaworld: {backbone: vkt_general, env: metaworld}
   vkt_general-calvin: {backbone: vkt_general, env: calvin}
@@ -125,14 +125,14 @@ policies:  # backbone-environment; VKT policies fit a head, BCT policies use the
   bct_specialized-calvin: {backbone: bct_specialized_calvin, env: calvin}
   vkt_specialized-kuka: {backbone: vkt_specialized_kuka, env: kuka}
   bct_specialized-kuka: {backbone: bct_specialized_kuka, env: kuka}
-  vkt_end_effector-aloha: {backbone: vkt_general_end_effector, env: aloha, eval_runs: 1}
-  vkt_end_effector-metaworld: {backbone: vkt_general_end_effector, env: metaworld, eval_runs: 1}
-  vkt_end_effector-calvin: {backbone: vkt_general_end_effector, env: calvin, eval_runs: 1}
-  vkt_single_view-metaworld: {backbone: vkt_single_view_metaworld, env: metaworld, eval_runs: 1}
-  vkt_chamfer-metaworld: {backbone: vkt_general_chamfer, env: metaworld, eval_runs: 1}
-  vkt_targets-metaworld: {backbone: vkt_specialized_metaworld_targets, env: metaworld, eval_runs: 1}
-  vkt_specialized-calvin-data25: {backbone: vkt_specialized_calvin, env: calvin, data_fraction: 0.25, eval_runs: 1, seeds: [0]}
-  vkt_specialized-calvin-step100: {backbone: vkt_specialized_calvin, env: calvin, backbone_step: 100, eval_runs: 1, seeds: [0]}
+  vkt_end_effector-aloha: {backbone: vkt_general_end_effector, env: aloha, eval_repeats: 1}
+  vkt_end_effector-metaworld: {backbone: vkt_general_end_effector, env: metaworld, eval_repeats: 1}
+  vkt_end_effector-calvin: {backbone: vkt_general_end_effector, env: calvin, eval_repeats: 1}
+  vkt_single_view-metaworld: {backbone: vkt_single_view_metaworld, env: metaworld, eval_repeats: 1}
+  vkt_chamfer-metaworld: {backbone: vkt_general_chamfer, env: metaworld, eval_repeats: 1}
+  vkt_targets-metaworld: {backbone: vkt_specialized_metaworld_targets, env: metaworld, eval_repeats: 1}
+  vkt_specialized-calvin-data25: {backbone: vkt_specialized_calvin, env: calvin, data_fraction: 0.25, eval_repeats: 1, seeds: [0]}
+  vkt_specialized-calvin-step100: {backbone: vkt_specialized_calvin, env: calvin, backbone_step: 100, eval_repeats: 1, seeds: [0]}
 
 execution: {execute: 4}  # vkt_heads.ExecutionConfig: actions executed per prediction (or ensemble: true)
 

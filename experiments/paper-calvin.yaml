@@ -17,7 +17,7 @@ environments:
       egl: true  # calvin_env's EGL renderer on a GPU node (false: PyBullet's CPU renderer)
     record_options: {training: data/calvin/task_D_D/training}
     demos_per_task: 1000000  # prepare imports this many annotated windows of task_D_D/training: all of them
-    eval_runs: 3
+    eval_repeats: 3
     eval_episodes: 1000  # CALVIN's 1000 evaluation sequences (start seeds do not change them)
 samples:
   targets: {calvin: null, calvin_d: subtask}  # the release's Calvin targets: the chains over the whole subtask

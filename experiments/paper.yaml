@@ -11,7 +11,7 @@ environments:
   aloha:
     options: {width: 224, height: 224}
     demos_per_task: 50
-    eval_runs: 3
+    eval_repeats: 3
     eval_episodes: 100    # 3 runs x 100 episodes
     eval_max_steps: null  # the environment's own limit (ACT's 400)
   metaworld:
@@ -19,13 +19,13 @@ environments:
     tasks: [bin-picking, stick-pull, faucet-open, push, drawer-open, shelf-place, peg-insert-side, sweep-into, pick-out-of-hole,
       assembly, disassemble, door-close, box-close, basketball, button-press, pick-place, dial-turn]
     demos_per_task: 100
-    eval_runs: 5          # 5 runs x 25 episodes per task
+    eval_repeats: 5       # the paper: 5 runs x 25 episodes per task
     eval_episodes: 25
     eval_max_steps: null  # the environment's own limit
   calvin:
     options: {width: 200, height: 200}
     demos_per_task: 1000
-    eval_runs: 3
+    eval_repeats: 3
     eval_episodes: 1000   # 3 runs x 1000 evaluation sequences
   kuka:
     options: {width: 224, height: 224}
@@ -84,12 +84,12 @@ heads:
   train: {steps: 20000, batch_size: 96, lr: 0.0003, warmup_steps: 500, checkpoint_every: 1000, log_every: 50, workers: 8}
 policies:
   # the ablations get their environment's full evaluation, as Table 1's cells (the default runs them smaller)
-  vkt_end_effector-aloha: {eval_runs: null}
-  vkt_end_effector-metaworld: {eval_runs: null}
-  vkt_end_effector-calvin: {eval_runs: null}
-  vkt_single_view-metaworld: {eval_runs: null}
-  vkt_chamfer-metaworld: {eval_runs: null}
-  vkt_targets-metaworld: {eval_runs: null}
+  vkt_end_effector-aloha: {eval_repeats: null}
+  vkt_end_effector-metaworld: {eval_repeats: null}
+  vkt_end_effector-calvin: {eval_repeats: null}
+  vkt_single_view-metaworld: {eval_repeats: null}
+  vkt_chamfer-metaworld: {eval_repeats: null}
+  vkt_targets-metaworld: {eval_repeats: null}
   vkt_specialized-calvin-data25: null  # the default's points of Fig. A3 and A2, replaced by the paper's
   vkt_specialized-calvin-step100: null
   vkt_specialized-calvin-data1: {backbone: vkt_specialized_calvin, env: calvin, data_fraction: 0.01, seeds: [0]}

@@ -8,7 +8,7 @@ environments:  # one or two tasks, two demonstrations, one short evaluation epis
   # processes), one held-out demonstration per task
   aloha:
     demos_per_task: 2
-    eval_runs: 1
+    eval_repeats: 1
     eval_episodes: 1
     eval_max_steps: 12
     eval_workers: 1
@@ -17,7 +17,7 @@ environments:  # one or two tasks, two demonstrations, one short evaluation epis
   metaworld:
     tasks: [button-press, drawer-open]
     demos_per_task: 2
-    eval_runs: 1
+    eval_repeats: 1
     eval_episodes: 1
     eval_max_steps: 12
     eval_workers: 1
@@ -25,7 +25,7 @@ environments:  # one or two tasks, two demonstrations, one short evaluation epis
     validation_steps: 4
   calvin:
     demos_per_task: 2
-    eval_runs: 1
+    eval_repeats: 1
     eval_episodes: 1
     eval_max_steps: 12
     eval_workers: 1

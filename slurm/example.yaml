@@ -5,8 +5,8 @@
 # `vkt plan --profile paper --cluster slurm/example.yaml` prints (docs/gpu-cluster.md: each stage's GPU-hours, its
 # longest task against its time limit and retries); none is measured on a cluster yet. Every time limit is at most
 # 24 h (1440 min): a task that reaches it is requeued and resumes (pretraining and head fits from their last
-# checkpoint, every 1000 steps; an evaluation from its finished runs and, within a run, from the episodes
-# run_<k>.partial.pkl holds, written at least every 10 s), so a limit costs minutes, not the task.
+# checkpoint, every 1000 steps; an evaluation from its finished repeats and, within one, from the episodes
+# repeat_<k>.partial.pkl holds, written at least every 10 s), so a limit costs minutes, not the task.
 cluster: slurm
 partition: gpu
 account: null           # --account, where the cluster bills one

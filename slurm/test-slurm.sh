@@ -643,7 +643,7 @@ phase_scancel() {
     check scancel_same_weights checks same_weights "$LONG/runs/pretrain/$RUN" "$REFERENCE"
     check scancel_evaluated evaluated
 }
-evaluated() { compgen -G "$LONG/results/eval/*/run_*.json" >/dev/null; }  # the policy's evaluation records
+evaluated() { compgen -G "$LONG/results/eval/*/repeat_*.json" >/dev/null; }  # the policy's evaluation records
 last_checkpoint() {  # the newest checkpoint of the long run: step_000040
     local found
     found=$(compgen -G "$LONG/runs/pretrain/$RUN/checkpoints/step_*" | sort | tail -n 1) || return 1

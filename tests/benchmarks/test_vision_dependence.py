@@ -29,7 +29,7 @@ def toy_params_file(tmp_path, monkeypatch):
     profile's image-free reference (its steps cut to 600 on the command line)."""
     register_toy(monkeypatch, tmp_path / "robot")
     raw = toy_params(
-        {"demos_per_task": 6, "eval_runs": 3, "eval_episodes": 2},
+        {"demos_per_task": 6, "eval_repeats": 3, "eval_episodes": 2},
         execution={"execute": 2},
         image_free=load_params(ROOT / "params.yaml").raw["image_free"],  # the default profile's reference
     )
@@ -98,7 +98,7 @@ def test_params_are_reduced_to_one_environment_and_task():
     assert list(params.environments) == ["metaworld"] and not params.runs and not params.policies
     settings = params.environments["metaworld"]
     assert settings.tasks == ("sweep-into",) and settings.demos_per_task == 30 and settings.eval_episodes == 20
-    assert settings.eval_runs == 1 and settings.eval_workers == 1 and settings.eval_max_steps == 200
+    assert settings.eval_repeats == 1 and settings.eval_workers == 1 and settings.eval_max_steps == 200
     assert settings.options["cameras"] == ["front"] and settings.options["width"] == 64  # the rest is params'
     assert params.raw["image_free"]["train"]["steps"] == 100
     assert params.model == base.model and params.samples == base.samples

@@ -44,11 +44,11 @@ def test_finite_records_keep_the_indentation_asked_for(tmp_path):
 
 
 def test_a_truncated_record_is_named_with_what_to_do(tmp_path):
-    path = tmp_path / "run_0.json"
+    path = tmp_path / "repeat_0.json"
     path.write_text('{"policy": "bct_general-aloha", "val')
-    with pytest.raises(ValueError, match=r"run_0\.json: not a valid JSON record \(.*\); delete it to have it written"):
+    with pytest.raises(ValueError, match=r"repeat_0\.json: not a valid JSON record \(.*\); delete it to have it"):
         read_record(path)
-    with pytest.raises(ValueError, match=r"run_0\.json: not a valid JSON record"):
+    with pytest.raises(ValueError, match=r"repeat_0\.json: not a valid JSON record"):
         read_rows(path)
 
 

@@ -60,7 +60,7 @@ def test_smoke_profile_regenerates_every_table_and_figure(tmp_path):
 
 
 def check_table_1_numbers(root: Path) -> None:
-    """Each Table 1 cell, computed here from the evaluation records (results/eval/POLICY/run_*.json): its runs'
+    """Each Table 1 cell, computed here from the evaluation records (results/eval/POLICY/repeat_*.json): its repeats'
     values are results.csv's whole-environment rows, and their mean ± sample std is what table1.tex and SUMMARY.md
     print for that agent, method and environment, each marked as one training seed's."""
     with open(root / "results" / "results.csv", newline="") as f:
@@ -74,12 +74,12 @@ def check_table_1_numbers(root: Path) -> None:
     for row, (prefix, agent, method) in enumerate([*policies, ("image_free", "reference", IMAGE_FREE_TITLE)]):
         for column, (env, (scale, digits)) in enumerate(TABLE_1_ENVS.items()):
             policy = prefix + "-" + env
-            records = [json.loads(p.read_text()) for p in (root / "results" / "eval" / policy).glob("run_*.json")]
-            values = [r["value"] for r in sorted(records, key=lambda r: r["run"])]
+            records = [json.loads(p.read_text()) for p in (root / "results" / "eval" / policy).glob("repeat_*.json")]
+            values = [r["value"] for r in sorted(records, key=lambda r: r["repeat"])]
             metric = records[0]["metric"]  # the headline: average_length (Calvin), success_rate
             assert values and metric == ("average_length" if env == "calvin" else "success_rate"), policy
             listed = sorted(
-                (int(r["run"]), float(r["value"])) for r in rows if (r["policy"], r["metric"]) == (policy, metric)
+                (int(r["repeat"]), float(r["value"])) for r in rows if (r["policy"], r["metric"]) == (policy, metric)
             )
             assert listed == list(enumerate(values)), f"{policy}: results.csv {listed} vs records {values}"
             seeds = {r["train_seed"] for r in rows if r["policy"] == policy}
@@ -91,7 +91,7 @@ def check_table_1_numbers(root: Path) -> None:
             (line,) = [
                 line for line in summary.splitlines() if f" ({env}, " in line and f") | {agent} | {method} |" in line
             ]
-            cells = line.split(" | ")  # environment, agent, method, mean ± std, interval, seeds × runs, paper
+            cells = line.split(" | ")  # environment, agent, method, mean ± std, interval, seeds × repeats, paper
             assert cells[3] == f"{mean:.{digits}f}" + spread.replace(" $\\pm$", " ±"), (policy, line)
             assert cells[4].endswith("(one seed)") and cells[5] == f"1 × {len(values)}", (policy, line)
 
@@ -126,7 +126,7 @@ def check_table_1_held_out_numbers(root: Path) -> None:
                 (line,) = [
                     line for line in beside.splitlines() if line.startswith(f"| {env} {unit} | {agent} | {method} |")
                 ]
-                cells = line.strip("| ").split(" | ")  # error, agent, method, mean ± std, interval, seeds × runs
+                cells = line.strip("| ").split(" | ")  # error, agent, method, mean ± std, interval, seeds × repeats
                 if k == len(per_episode):  # no chains: not run
                     assert tex_rows[row][2 + 2 * column + k] == "--" and cells[3] == "not run", (policy, line)
                     continue

@@ -121,7 +121,7 @@ def toy(tmp_path, monkeypatch):
     """A workspace of the toy planar arm: params.yaml with one environment and one policy, a policy folder."""
     monkeypatch.chdir(tmp_path)
     make_env = register_toy(monkeypatch, tmp_path / "robot")
-    raw = toy_params({"eval_runs": 1, "eval_episodes": 2, "eval_workers": 1})
+    raw = toy_params({"eval_repeats": 1, "eval_episodes": 2, "eval_workers": 1})
     (tmp_path / "params.yaml").write_text(json.dumps(raw))
     folder = tmp_path / "policy"
     folder.mkdir()
@@ -173,9 +173,9 @@ def test_a_truncated_record_is_named_by_aggregate(toy):
     params = Params.parse({**toy.params.raw, "policies": {}, "image_free": {"train": {"steps": 10}}})
     path = eval_record("image_free-toy", 0)
     path.parent.mkdir(parents=True)
-    path.write_text('{"policy": "image_free-toy", "env": "toy", "run": 0, "metric": "succ')  # cut short
-    with pytest.raises(ValueError, match=r"results/eval/image_free-toy/run_0\.json: not a valid JSON record"):
+    path.write_text('{"policy": "image_free-toy", "env": "toy", "repeat": 0, "metric": "succ')  # cut short
+    with pytest.raises(ValueError, match=r"results/eval/image_free-toy/repeat_0\.json: not a valid JSON record"):
         aggregate(params)
     path.write_text(json.dumps({"policy": "image_free-toy", "env": "toy"}))
-    with pytest.raises(ValueError, match=r"run_0\.json: not an evaluation record \(KeyError: 'run'\)"):
+    with pytest.raises(ValueError, match=r"repeat_0\.json: not an evaluation record \(KeyError: 'repeat'\)"):
         aggregate(params)

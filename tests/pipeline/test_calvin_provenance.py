@@ -16,7 +16,7 @@ from vkt_pipeline.stages.report import paper_results
 
 
 def results(tmp_path: Path, calvin: str) -> Results:
-    base = dict.fromkeys(COLUMNS, "") | {"chain": "full", "loss": "exact", "data_fraction": 1.0, "run": 0}
+    base = dict.fromkeys(COLUMNS, "") | {"chain": "full", "loss": "exact", "data_fraction": 1.0, "repeat": 0}
     rows = []
     for method in ("vkt", "bct"):
         for agent in ("specialized", "general"):

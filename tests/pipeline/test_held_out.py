@@ -87,7 +87,7 @@ def test_each_held_out_episode_becomes_a_row_and_each_replicate_its_means():
     assert value[(0, CHAIN_EMD, "")] == pytest.approx((2.0 + 5.0) / 2)  # each episode's mean over its steps
     assert value[(0, chain_emd_step(0), "")] == 1.0  # the step no view saw is left out, not counted as 0
     assert value[(1, ACTION_L1, "")] == 0.25 and (1, CHAIN_EMD, "") not in value  # the image-free: no chains
-    assert {r["run"] for r in rows if r["train_seed"] == 1} == {1}
+    assert {r["repeat"] for r in rows if r["train_seed"] == 1} == {1}
     per_episode = [(e["train_seed"], e["task"], e["value"]) for e in episodes if e["metric"] == ACTION_L1]
     assert per_episode == [(0, "push", 0.5), (0, "reach", 1.5), (1, "push", 0.25)]
     assert np.isfinite([e["value"] for e in episodes]).all()

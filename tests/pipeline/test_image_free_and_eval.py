@@ -32,7 +32,7 @@ def toy_workspace(tmp_path, monkeypatch):
     ):
         write_episode(Path("data/validation/toy"), index, episode)  # the held-out split
     raw = toy_params(
-        {"eval_runs": 2, "eval_episodes": 8, "eval_workers": 1},
+        {"eval_repeats": 2, "eval_episodes": 8, "eval_workers": 1},
         execution={"execute": 2},
         image_free={
             "model": {"hidden": 64, "layers": 2},
@@ -48,7 +48,7 @@ def test_image_free_baseline_solves_what_needs_no_vision_and_no_more(toy_workspa
     assert params.image_free_policies == {"image_free-toy": "toy"}
     image_free(params, "toy")
     records = evaluate(params, "image_free-toy")
-    assert [r["run"] for r in records] == [0, 1] and all(len(r["episodes"]) == 16 for r in records)
+    assert [r["repeat"] for r in records] == [0, 1] and all(len(r["episodes"]) == 16 for r in records)
     for record in records:  # "fold" has one goal for every seed; "reach" draws its goal, which only the image shows
         assert record["per_task"]["fold"] >= 0.75 and record["per_task"]["reach"] <= 0.25, record["per_task"]
     with pytest.raises(FileNotFoundError, match="vkt-toy"):  # the VKT policy was never fitted
@@ -59,7 +59,7 @@ def test_image_free_baseline_solves_what_needs_no_vision_and_no_more(toy_workspa
     assert {r["method"] for r in rows} == {"image_free"} and {r["env"] for r in rows} == {"toy"}
 
 
-def test_vkt_eval_runs_any_policy_on_chosen_seeds(toy_workspace, capsys, tmp_path):
+def test_vkt_rollout_runs_any_policy_on_chosen_seeds(toy_workspace, capsys, tmp_path):
     params = toy_workspace
     image_free(params, "toy")
     out = tmp_path / "adhoc.json"
@@ -81,7 +81,7 @@ def test_image_free_replicates_are_one_fit_per_seed_pooled_by_training_seed(toy_
     from vkt_pipeline.results_csv import image_free as image_free_rows
 
     raw = {**toy_workspace.raw, "policies": {}}
-    raw["environments"] = {"toy": {**raw["environments"]["toy"], "eval_runs": 1, "eval_episodes": 4}}
+    raw["environments"] = {"toy": {**raw["environments"]["toy"], "eval_repeats": 1, "eval_episodes": 4}}
     raw["image_free"] = {**raw["image_free"], "seeds": [0, 3]}
     params = Params.parse(raw)
     assert params.replicates("image_free-toy") == (0, 3)
@@ -91,7 +91,7 @@ def test_image_free_replicates_are_one_fit_per_seed_pooled_by_training_seed(toy_
     weights = [json.loads((folder / f"seed_{s}" / "image_free.json").read_text()) for s in (0, 3)]
     assert weights[0]["final_loss"] != weights[1]["final_loss"]  # two fits, not one copied
     records = evaluate(params, "image_free-toy")
-    assert [(r["run"], r["train_seed"]) for r in records] == [(0, 0), (1, 3)]
+    assert [(r["repeat"], r["train_seed"]) for r in records] == [(0, 0), (1, 3)]
     assert records[0]["start_seed"] == records[1]["start_seed"]  # each replicate on the same evaluation seeds
     aggregate(params)
     results = Results(Path("results/results.csv"))
@@ -108,7 +108,7 @@ def test_image_free_replicates_are_one_fit_per_seed_pooled_by_training_seed(toy_
 
 
 def test_a_run_stopped_midway_resumes_after_its_finished_episodes_to_the_same_record(toy_workspace, monkeypatch):
-    """A run writes its finished episodes as it goes (run_<k>.partial.pkl); an evaluate stopped in the middle of a
+    """A repeat writes its finished episodes as it goes (repeat_<k>.partial.pkl); an evaluate stopped in the middle of a
     run (Ctrl-C here; SIGTERM's SystemExit alike) goes on from them to the records of an uninterrupted one, bytes
     and all; other settings throw the episodes away with the runs."""
     from vkt_envs import evaluation
@@ -117,8 +117,8 @@ def test_a_run_stopped_midway_resumes_after_its_finished_episodes_to_the_same_re
     image_free(params, "toy")
     folder = Path("results/eval/image_free-toy")
     evaluate(params, "image_free-toy")
-    uninterrupted = {p.name: p.read_bytes() for p in folder.glob("run_*.json")}
-    assert sorted(uninterrupted) == ["run_0.json", "run_1.json"]
+    uninterrupted = {p.name: p.read_bytes() for p in folder.glob("repeat_*.json")}
+    assert sorted(uninterrupted) == ["repeat_0.json", "repeat_1.json"]
     rollout, played = evaluation.rollout_job, []
 
     def stopping_at(n: int):
@@ -133,20 +133,22 @@ def test_a_run_stopped_midway_resumes_after_its_finished_episodes_to_the_same_re
     monkeypatch.setattr(evaluation, "rollout_job", stopping_at(16 + 5))  # run 1's sixth episode of 16
     with pytest.raises(KeyboardInterrupt):
         evaluate(params, "image_free-toy", fresh=True)
-    assert (folder / "run_0.json").read_bytes() == uninterrupted["run_0.json"] and not (folder / "run_1.json").exists()
-    assert len(pickle.loads((folder / "run_1.partial.pkl").read_bytes())["results"]) == 5
+    assert (folder / "repeat_0.json").read_bytes() == uninterrupted["repeat_0.json"]
+    assert not (folder / "repeat_1.json").exists()
+    assert len(pickle.loads((folder / "repeat_1.partial.pkl").read_bytes())["results"]) == 5
     played.clear()
     monkeypatch.setattr(evaluation, "rollout_job", stopping_at(10**6))
     evaluate(params, "image_free-toy")
-    assert len(played) == 16 - 5  # only the episodes the run lacked
-    assert {p.name: p.read_bytes() for p in folder.glob("run_*.json")} == uninterrupted
-    assert sorted(p.name for p in folder.iterdir()) == ["evaluate.json", "held_out.json", "run_0.json", "run_1.json"]
+    assert len(played) == 16 - 5  # only the episodes the repeat lacked
+    assert {p.name: p.read_bytes() for p in folder.glob("repeat_*.json")} == uninterrupted
+    files = ["evaluate.json", "held_out.json", "repeat_0.json", "repeat_1.json"]
+    assert sorted(p.name for p in folder.iterdir()) == files
 
     played.clear()
     monkeypatch.setattr(evaluation, "rollout_job", stopping_at(5))
     with pytest.raises(KeyboardInterrupt):
         evaluate(params, "image_free-toy", fresh=True)
-    assert (folder / "run_0.partial.pkl").is_file()
+    assert (folder / "repeat_0.partial.pkl").is_file()
     played.clear()
     monkeypatch.setattr(evaluation, "rollout_job", stopping_at(10**6))
     changed = Params.parse({**params.raw, "execution": {"execute": 1}})

@@ -299,16 +299,16 @@ def test_a_stage_command_ends_with_its_dvc_repro(tmp_path):
     kill_dvc(dvc, signal.SIGKILL, folder / KUKA)
 
 
-def test_evaluate_keeps_only_the_runs_of_the_same_settings(tmp_path, monkeypatch, caplog):
-    """The evaluate stage in process (the protocol a stand-in): a killed evaluation resumes with its finished runs;
+def test_evaluate_keeps_only_the_repeats_of_the_same_settings(tmp_path, monkeypatch, caplog):
+    """The evaluate stage in process (the protocol a stand-in): a killed evaluation resumes with its finished repeats;
     other settings are refused outside DVC and start again under it (a changed execution, another fit of the
-    policy, the policy's own number of runs), as does a finished evaluation that DVC reruns."""
+    policy, the policy's own number of repeats), as does a finished evaluation that DVC reruns."""
     from vkt_pipeline.params import Params
     from vkt_pipeline.stages import evaluate as stage
 
     monkeypatch.chdir(tmp_path)
     raw = smoke()
-    raw["environments"]["kuka"]["eval_runs"] = 3
+    raw["environments"]["kuka"]["eval_repeats"] = 3
     params = Params.parse(raw)
     policy = Path("runs/policies/vkt_specialized-kuka")
     policy.mkdir(parents=True)
@@ -336,14 +336,14 @@ def test_evaluate_keeps_only_the_runs_of_the_same_settings(tmp_path, monkeypatch
     fail_at.append(1)
     with pytest.raises(KeyboardInterrupt):
         evaluate(restart_if_changed=True)
-    (records / ".run_1.abc.json").write_text("{")  # what a kill in the middle of a write leaves
-    first = (records / "run_0.json").read_bytes()
+    (records / ".repeat_1.abc.json").write_text("{")  # what a kill in the middle of a write leaves
+    first = (records / "repeat_0.json").read_bytes()
     assert json.loads((records / "evaluate.json").read_text())["finished"] is False
     fail_at.clear()
     assert evaluate(restart_if_changed=True) == 2  # runs 1 and 2: run 0 is kept
-    assert (records / "run_0.json").read_bytes() == first
-    assert "keeping its 1 finished runs" in caplog.text
-    kept = ["evaluate.json", "held_out.json", "run_0.json", "run_1.json", "run_2.json"]
+    assert (records / "repeat_0.json").read_bytes() == first
+    assert "keeping its 1 finished repeats" in caplog.text
+    kept = ["evaluate.json", "held_out.json", "repeat_0.json", "repeat_1.json", "repeat_2.json"]
     assert sorted(p.name for p in records.iterdir()) == kept
     assert evaluate() == 0  # outside DVC a finished evaluation is kept
 
@@ -353,7 +353,7 @@ def test_evaluate_keeps_only_the_runs_of_the_same_settings(tmp_path, monkeypatch
     params = changed
     assert evaluate(restart_if_changed=True) == 3
     assert "again from the start: its runs were made with other settings (execution.execute: 4 -> 2)" in caplog.text
-    assert json.loads((records / "run_0.json").read_text())["details"]["execute"] == 2
+    assert json.loads((records / "repeat_0.json").read_text())["details"]["execute"] == 2
 
     (policy / "policy.json").write_text('{"method": "vkt", "refitted": true}')
     assert evaluate(restart_if_changed=True) == 3
@@ -362,11 +362,11 @@ def test_evaluate_keeps_only_the_runs_of_the_same_settings(tmp_path, monkeypatch
     assert "it was complete, and DVC reruns a complete stage only when" in caplog.text
     assert evaluate(fresh=True) == 3
 
-    raw["policies"]["vkt_specialized-kuka"]["eval_runs"] = 1  # its own count, below its environment's 3
+    raw["policies"]["vkt_specialized-kuka"]["eval_repeats"] = 1  # its own count, below its environment's 3
     params = Params.parse({**raw, "execution": {"execute": 2}})
     assert evaluate(restart_if_changed=True) == 1
     assert "other settings (runs: 3 -> 1)" in caplog.text
-    assert sorted(p.name for p in records.iterdir()) == ["evaluate.json", "held_out.json", "run_0.json"]
+    assert sorted(p.name for p in records.iterdir()) == ["evaluate.json", "held_out.json", "repeat_0.json"]
 
 
 def test_prepare_records_what_its_episodes_depend_on_and_no_evaluation_setting():
@@ -377,7 +377,7 @@ def test_prepare_records_what_its_episodes_depend_on_and_no_evaluation_setting()
 
     raw = smoke()
     before = recording_settings(Params.parse(raw), "kuka")
-    raw["environments"]["kuka"] |= {"eval_episodes": 9, "eval_runs": 4, "eval_max_steps": 3}
+    raw["environments"]["kuka"] |= {"eval_episodes": 9, "eval_repeats": 4, "eval_max_steps": 3}
     assert recording_settings(Params.parse(raw), "kuka") == before
     raw["environments"]["kuka"] |= {"validation_demos_per_task": 2, "validation_steps": 3}  # the held-out split's
     assert recording_settings(Params.parse(raw), "kuka") == before

@@ -35,19 +35,21 @@ def results(tmp_path: Path) -> Results:
     policies.append(("image_free", "image_free", "specialized"))
     for method, variant, agent in policies:
         for env in ("calvin", "metaworld", "aloha", "kuka"):
-            for run in range(2):
-                row = base | {"method": method, "variant": variant, "agent": agent, "env": env, "run": run}
+            for repeat in range(2):
+                row = base | {"method": method, "variant": variant, "agent": agent, "env": env, "repeat": repeat}
                 metric = "average_length" if env == "calvin" else "success_rate"
-                rows.append(row | {"metric": metric, "value": 0.25 * (run + 1)})
+                rows.append(row | {"metric": metric, "value": 0.25 * (repeat + 1)})
                 names = TASKS if env == "metaworld" else OBJECTS if env == "kuka" else []
                 rows += [row | {"metric": "success_rate", "task": name, "value": 0.5} for name in names]
                 if env == "calvin":
-                    rows += [row | {"metric": f"success_step_{k}", "value": 0.1 * k + 0.01 * run} for k in range(1, 6)]
-                held_out = {ACTION_L1: 0.1 + 0.05 * run, **({CHAIN_EMD: 2.0 + run} if method == "vkt" else {})}
-                held_out |= {chain_emd_step(t): 1.0 + t + run for t in range(3)} if method == "vkt" else {}
+                    rows += [
+                        row | {"metric": f"success_step_{k}", "value": 0.1 * k + 0.01 * repeat} for k in range(1, 6)
+                    ]
+                held_out = {ACTION_L1: 0.1 + 0.05 * repeat, **({CHAIN_EMD: 2.0 + repeat} if method == "vkt" else {})}
+                held_out |= {chain_emd_step(t): 1.0 + t + repeat for t in range(3)} if method == "vkt" else {}
                 rows += [row | {"metric": metric, "value": value} for metric, value in held_out.items()]
     rows.append(base | {"method": "vkt", "variant": "vkt", "agent": "specialized", "env": "metaworld",
-                        "targets": "key_frames", "run": 0, "metric": "success_rate", "value": 0.5})  # fmt: skip
+                        "targets": "key_frames", "repeat": 0, "metric": "success_rate", "value": 0.5})  # fmt: skip
     with open(tmp_path / "results.csv", "w", newline="") as f:
         writer = csv.DictWriter(f, COLUMNS)
         writer.writeheader()
@@ -133,7 +135,7 @@ def test_the_latex_and_the_markdown_of_every_table_hold_the_same_cells(tmp_path)
 
 
 def test_each_cell_holds_its_rows_numbers_and_the_papers_beside(tmp_path):
-    """The fixture's runs are 0.25 and 0.5: Table 1's specialized VKT on Meta-World is 37.5 ± 17.7 percent with the
+    """The fixture's repeats are 0.25 and 0.5: Table 1's specialized VKT on Meta-World is 37.5 ± 17.7 percent with the
     paper's 55.5 beside it; its Calvin stand-in cell 0.38 ± 0.18 with "--" (the paper's are CALVIN D -> D's)."""
     table_1, *_ = declared(tmp_path)
     cells = latex_cells(latex.render(table_1), 2)

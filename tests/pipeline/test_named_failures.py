@@ -22,7 +22,7 @@ def toy(tmp_path, monkeypatch):
     """A workspace of the toy arm with a second environment of another simulator, and a toy policy's folder."""
     monkeypatch.chdir(tmp_path)
     register_toy(monkeypatch, tmp_path / "robot")
-    raw = toy_params({"eval_runs": 1, "eval_episodes": 1, "eval_workers": 1, "demos_per_task": 1})
+    raw = toy_params({"eval_repeats": 1, "eval_episodes": 1, "eval_workers": 1, "demos_per_task": 1})
     raw["environments"]["aloha"] = {"env": "aloha"}
     (tmp_path / "params.yaml").write_text(json.dumps(raw))
     folder = tmp_path / "runs" / "policies" / "vkt-toy"

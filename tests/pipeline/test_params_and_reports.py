@@ -59,13 +59,15 @@ def test_the_paper_profile_trains_one_seed_per_cell_and_its_replicates_are_the_d
 
 def test_ablations_evaluate_fewer_runs_than_table_1s_cells_and_the_paper_all():
     default, paper = load_params(ROOT / "params.yaml"), load_params(ROOT / "experiments" / "paper.yaml")
-    assert default.eval_runs("vkt_general-metaworld") == default.environments["metaworld"].eval_runs == 2
-    assert default.eval_runs("vkt_single_view-metaworld") == 1  # its own eval_runs
-    assert default.eval_runs("image_free-calvin") == 2
-    assert paper.eval_runs("vkt_single_view-metaworld") == paper.environments["metaworld"].eval_runs == 5
+    assert default.eval_repeats("vkt_general-metaworld") == default.environments["metaworld"].eval_repeats == 2
+    assert default.eval_repeats("vkt_single_view-metaworld") == 1  # its own eval_repeats
+    assert default.eval_repeats("image_free-calvin") == 2
+    assert paper.eval_repeats("vkt_single_view-metaworld") == paper.environments["metaworld"].eval_repeats == 5
     raw = yaml.safe_load((ROOT / "params.yaml").read_text())
-    raw["policies"]["vkt_chamfer-metaworld"]["eval_runs"] = 0
-    with pytest.raises(ParamsError, match=r"policies\.vkt_chamfer-metaworld\.eval_runs: expected a positive integer"):
+    raw["policies"]["vkt_chamfer-metaworld"]["eval_repeats"] = 0
+    with pytest.raises(
+        ParamsError, match=r"policies\.vkt_chamfer-metaworld\.eval_repeats: expected a positive integer"
+    ):
         Params.parse(raw)
 
 
@@ -138,14 +140,14 @@ def test_forecast_targets_table_sets_the_profiles_targets_against_the_runs_overr
     from vkt_pipeline.tables import table_forecast_targets
 
     rows = []
-    for run, (targets, value) in enumerate([("", 0.2), ("", 0.4), ("keyframes", 0.6), ("keyframes", 0.8)]):
+    for index, (targets, value) in enumerate([("", 0.2), ("", 0.4), ("keyframes", 0.6), ("keyframes", 0.8)]):
         base = dict.fromkeys(COLUMNS, "") | {
             "method": "vkt",
             "variant": "vkt",
             "agent": "specialized",
             "env": "metaworld",
         }
-        rows.append(base | {"chain": "full", "loss": "exact", "data_fraction": 1.0, "targets": targets, "run": run,
+        rows.append(base | {"chain": "full", "loss": "exact", "data_fraction": 1.0, "targets": targets, "repeat": index,
                             "metric": "success_rate", "value": value})  # fmt: skip
     with open(tmp_path / "results.csv", "w", newline="") as f:
         writer = csv.DictWriter(f, COLUMNS)
@@ -173,18 +175,18 @@ def test_install_profile_installs_a_validated_profile(tmp_path):
 def test_bootstrap_interval_brackets_the_mean():
     s = summarize([0.2, 0.4, 0.6, 0.8, 0.5])
     assert s.mean == pytest.approx(0.5) and s.std == pytest.approx(np.std([0.2, 0.4, 0.6, 0.8, 0.5], ddof=1))
-    assert s.low < s.mean < s.high and s.runs == 5
+    assert s.low < s.mean < s.high and s.repeats == 5
     assert summarize([0.3]).latex(scale=100) == "30.0" and summarize([]).latex() == "--"
 
 
 def test_the_interval_carries_training_variance_and_a_gap_excludes_zero_only_when_resolved():
     seeds = {0: [0.1, 0.1, 0.1], 1: [0.9, 0.9, 0.9]}  # two training seeds that disagree, each evaluation exact
     nested, pooled = summarize(seeds), summarize([0.1, 0.1, 0.1, 0.9, 0.9, 0.9])
-    assert nested.mean == pytest.approx(0.5) and (nested.seeds, nested.runs) == (2, 6) and pooled.seeds == 1
+    assert nested.mean == pytest.approx(0.5) and (nested.seeds, nested.repeats) == (2, 6) and pooled.seeds == 1
     assert (nested.low, nested.high) == pytest.approx((0.1, 0.9))  # one seed drawn twice is as likely as both
-    assert nested.high - nested.low > pooled.high - pooled.low  # runs alone hide the training variance
-    unequal = summarize({0: [0.2], 1: [0.4, 0.4, 0.4]})  # each seed weighs the same, whatever its runs
-    assert unequal.mean == pytest.approx(0.3) and unequal.runs == 4
+    assert nested.high - nested.low > pooled.high - pooled.low  # repeats alone hide the training variance
+    unequal = summarize({0: [0.2], 1: [0.4, 0.4, 0.4]})  # each seed weighs the same, whatever its repeats
+    assert unequal.mean == pytest.approx(0.3) and unequal.repeats == 4
     apart = difference({0: [0.8, 0.9], 1: [0.85, 0.9]}, {0: [0.1, 0.2], 1: [0.15, 0.1]})
     assert apart.mean == pytest.approx(0.725) and apart.excludes_zero and apart.low > 0.5
     mixed = difference(seeds, {0: [0.5, 0.5, 0.5]})
@@ -193,13 +195,16 @@ def test_the_interval_carries_training_variance_and_a_gap_excludes_zero_only_whe
 
 
 def test_the_interval_resamples_episodes_where_the_records_give_them():
-    # one seed, 3 runs of 4 episodes, 2 successes in each: the runs agree (0.5, 0.5, 0.5), so resampling runs
-    # gives a zero-width interval, though 12 episodes say far less than that
-    runs, episodes = [0.5, 0.5, 0.5], {0: [1, 1, 0, 0] * 3}
-    by_runs, by_episodes = summarize(runs), summarize({0: runs}, episodes)
-    assert by_episodes.mean == by_runs.mean == pytest.approx(0.5)
-    assert by_episodes.std == by_runs.std == 0 and (by_episodes.runs, by_episodes.seeds) == (3, 1)  # the paper's ±
-    assert (by_runs.low, by_runs.high) == (0.5, 0.5)
+    # one seed, 3 repeats of 4 episodes, 2 successes in each: the repeats agree (0.5, 0.5, 0.5), so resampling
+    # repeats gives a zero-width interval, though 12 episodes say far less than that
+    repeats, episodes = [0.5, 0.5, 0.5], {0: [1, 1, 0, 0] * 3}
+    by_repeats, by_episodes = summarize(repeats), summarize({0: repeats}, episodes)
+    assert by_episodes.mean == by_repeats.mean == pytest.approx(0.5)
+    assert by_episodes.std == by_repeats.std == 0 and (by_episodes.repeats, by_episodes.seeds) == (
+        3,
+        1,
+    )  # the paper's ±
+    assert (by_repeats.low, by_repeats.high) == (0.5, 0.5)
     draws = np.random.default_rng(0).binomial(12, 0.5, size=100_000) / 12  # the binomial spread of 12 episodes
     assert (by_episodes.low, by_episodes.high) == pytest.approx(tuple(np.quantile(draws, [0.025, 0.975])), abs=0.09)
 
@@ -208,14 +213,14 @@ def test_aggregate_writes_every_episode_under_its_headline_metric():
     from vkt_pipeline.stages.aggregate import episode_rows
 
     columns = {"policy": "p", "train_seed": 0}
-    tasks = {"run": 1, "metric": "success_rate", "value": 0.5, "episodes": [
+    tasks = {"repeat": 1, "metric": "success_rate", "value": 0.5, "episodes": [
         {"seed": 7, "success": True, "task": "push"}, {"seed": 8, "success": False, "task": "reach"}]}  # fmt: skip
-    assert [(r["task"], r["value"], r["run"]) for r in episode_rows(tasks, columns)] == [
+    assert [(r["task"], r["value"], r["repeat"]) for r in episode_rows(tasks, columns)] == [
         ("push", 1.0, 1),
         ("reach", 0.0, 1),
     ]
     sequences = {
-        "run": 0,
+        "repeat": 0,
         "metric": "average_length",
         "value": 3.0,
         "episodes": [
@@ -242,10 +247,10 @@ def test_cells_say_how_many_training_seeds_they_hold(tmp_path):
         ("bct_specialized-metaworld", "bct", (0,)),
     ):
         for seed in seeds:
-            for run, value in enumerate((0.8, 0.9) if method == "vkt" else (0.1, 0.2)):
+            for repeat, value in enumerate((0.8, 0.9) if method == "vkt" else (0.1, 0.2)):
                 rows.append(dict.fromkeys(COLUMNS, "") | {
                     "policy": policy, "method": method, "variant": method, "agent": "specialized", "chain": "full",
-                    "loss": "exact", "data_fraction": 1.0, "train_seed": seed, "env": "metaworld", "run": run,
+                    "loss": "exact", "data_fraction": 1.0, "train_seed": seed, "env": "metaworld", "repeat": repeat,
                     "metric": "success_rate", "value": value + 0.02 * seed,
                 })  # fmt: skip
     with open(tmp_path / "results.csv", "w", newline="") as f:
@@ -290,7 +295,7 @@ def test_a_run_trained_from_another_seed_is_a_replicate_of_its_cell():
 
 
 def test_calvin_and_kuka_records_become_rows():
-    calvin = {"run": 0, "metric": "average_length", "value": 1.5, "success_at_length": [0.8, 0.5, 0.2, 0.0, 0.0],
+    calvin = {"repeat": 0, "metric": "average_length", "value": 1.5, "success_at_length": [0.8, 0.5, 0.2, 0.0, 0.0],
               "per_task": {"open_drawer": 0.9}, "episodes": []}  # fmt: skip
     rows = record_rows(calvin, {"policy": "p"})
     assert [(r["metric"], r["task"], r["value"]) for r in rows] == [
@@ -299,13 +304,13 @@ def test_calvin_and_kuka_records_become_rows():
         ("success_step_5", "", 0.0),
     ]  # fmt: skip
     groups = {"cup": {"successes": 3, "trials": 4}}
-    kuka = record_rows({"run": 0, "metric": "success_rate", "value": 0.5, "groups": groups, "episodes": []}, {})
-    assert kuka[-1] == {"run": 0, "metric": "success_rate", "task": "cup", "value": 0.75}
+    kuka = record_rows({"repeat": 0, "metric": "success_rate", "value": 0.5, "groups": groups, "episodes": []}, {})
+    assert kuka[-1] == {"repeat": 0, "metric": "success_rate", "task": "cup", "value": 0.75}
     with pytest.raises(ValueError, match=r"groups\.cup: expected 0 <= successes <= trials, got 5 of 4"):
-        record_rows({"run": 0, "metric": "success_rate", "value": 0.5, "episodes": [],
+        record_rows({"repeat": 0, "metric": "success_rate", "value": 0.5, "episodes": [],
                      "groups": {"cup": {"successes": 5, "trials": 4}}}, {})  # fmt: skip
     with pytest.raises(ValueError, match=r"episodes: missing; an evaluation record has 'episodes'"):
-        record_rows({"run": 0, "metric": "success_rate", "value": 0.5}, {})
+        record_rows({"repeat": 0, "metric": "success_rate", "value": 0.5}, {})
 
 
 def write_pretrain_record(run: str, step: int, **model) -> None:
@@ -327,11 +332,11 @@ def test_the_loss_column_says_what_each_backbone_trained_with(tmp_path, monkeypa
     write_pretrain_record("vkt_specialized_calvin", 100, variant="vkt", loss={"backend": "pot"})
     write_pretrain_record("vkt_specialized_calvin", 300, variant="vkt", loss={"backend": "sinkhorn"})
     for name in [*params.policies, *params.image_free_policies]:
-        runs = params.eval_runs(name)
-        for run, seed in enumerate(s for s in params.replicates(name) for _ in range(runs)):  # as evaluate numbers
-            record = {"run": run, "train_seed": seed, "metric": "success_rate", "value": 0.5, "episodes": []}
-            eval_record(name, run).parent.mkdir(parents=True, exist_ok=True)
-            eval_record(name, run).write_text(json.dumps(record))
+        repeats = params.eval_repeats(name)
+        for index, seed in enumerate(s for s in params.replicates(name) for _ in range(repeats)):  # as evaluate does
+            record = {"repeat": index, "train_seed": seed, "metric": "success_rate", "value": 0.5, "episodes": []}
+            eval_record(name, index).parent.mkdir(parents=True, exist_ok=True)
+            eval_record(name, index).write_text(json.dumps(record))
         replicates = [{"train_seed": seed, "episodes": []} for seed in params.replicates(name)]
         held_out_record(name).write_text(json.dumps({"replicates": replicates}))
     aggregate(params)

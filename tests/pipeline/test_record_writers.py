@@ -30,11 +30,11 @@ def test_an_evaluation_record_reads_back_as_written_and_one_with_a_nan_is_refuse
     lengths, episodes = (1.0, 0.0, 0.0, 0.0, 0.0), ({"seed": 7, "length": 1},)
     per_task = {"open_drawer": 1.0, "push_blue_block": 0.0}
     record = EvaluationRecord("average_length", 1.0, per_task, success_at_length=lengths, episodes=episodes)
-    write_record(tmp_path / "run_0.json", {"policy": "p", "run": 0, **record.to_json()})
-    assert EvaluationRecord.from_json(read_record(tmp_path / "run_0.json")) == record
-    with pytest.raises(ValueError, match=r"run_1\.json: value is nan, not a finite number"):
-        write_record(tmp_path / "run_1.json", replace(record, value=math.nan).to_json())
-    assert not (tmp_path / "run_1.json").exists()
+    write_record(tmp_path / "repeat_0.json", {"policy": "p", "repeat": 0, **record.to_json()})
+    assert EvaluationRecord.from_json(read_record(tmp_path / "repeat_0.json")) == record
+    with pytest.raises(ValueError, match=r"repeat_1\.json: value is nan, not a finite number"):
+        write_record(tmp_path / "repeat_1.json", replace(record, value=math.nan).to_json())
+    assert not (tmp_path / "repeat_1.json").exists()
 
 
 def test_a_policy_description_with_a_nan_is_refused(tmp_path):

@@ -230,10 +230,10 @@ def small_profile(root: Path, policies: int = 3) -> int:
     (root / "params.yaml").write_text(yaml.safe_dump(raw))
     params, rows = load_params(root / "params.yaml"), 0
     for name, policy in params.policies.items():
-        for run in range(params.environments[policy.env].eval_runs):
-            path = root / "results" / "eval" / name / f"run_{run}.json"
+        for repeat in range(params.environments[policy.env].eval_repeats):
+            path = root / "results" / "eval" / name / f"repeat_{repeat}.json"
             path.parent.mkdir(parents=True, exist_ok=True)
-            record = {"run": run, "metric": "success_rate", "value": 0.5, "per_task": {"a": 0.5}, "episodes": []}
+            record = {"repeat": repeat, "metric": "success_rate", "value": 0.5, "per_task": {"a": 0.5}, "episodes": []}
             path.write_text(json.dumps(record))
             rows += 2
         held_out = {"policy": name, "env": policy.env, "replicates": [{"train_seed": params.seed, "episodes": []}]}

@@ -7,9 +7,9 @@ other JSON readers, DVC's plots among them, reject), so `write_record` refuses o
 step no view saw, a learning curve with no held-out episode) is written as null, by the code that knows why it is
 missing, and whoever reads that field handles null; a NaN that reaches the writer is a bug, refused here.
 
-    write_record(folder / "run_0.json", record)            # indented by 2, written whole (vkt_core.atomic_files)
+    write_record(folder / "repeat_0.json", record)            # indented by 2, written whole (vkt_core.atomic_files)
     write_record(run / "metrics.json", rows, indent=None)  # a list of rows, on one line
-    record = read_record(folder / "run_0.json")            # a truncated file is named, with what to do about it
+    record = read_record(folder / "repeat_0.json")            # a truncated file is named, with what to do about it
 """
 
 from __future__ import annotations

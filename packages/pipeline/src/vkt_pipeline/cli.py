@@ -7,7 +7,7 @@
     vkt pretrain vkt_general          pretrain a backbone into runs/pretrain/vkt_general/
     vkt fit-head vkt_general-aloha    deploy it: fit the conv head (VKT) into runs/policies/vkt_general-aloha/
     vkt fit-image-free aloha          the image-free baseline: runs/policies/image_free-aloha/
-    vkt evaluate vkt_general-aloha    run the environment's protocol: results/eval/<policy>/run_<k>.json
+    vkt evaluate vkt_general-aloha    run the environment's protocol: results/eval/<policy>/repeat_<k>.json
     vkt rollout vkt_general-aloha --episodes 20    ad hoc: any policy, seeds and tasks, outside DVC
     vkt aggregate                     results/results.csv from every record
     vkt openx-prepare aloha           annotate an Open-X stand-in with 2D keypoints: data/openx/aloha/
@@ -24,7 +24,7 @@ Heavy libraries (torch, simulators) are imported by the subcommand that needs th
 `vkt --help` is instant.
 
 Resuming: prepare, import, pretrain, fit-head and evaluate continue from what a killed run of theirs left (finished
-episodes, the last checkpoint, finished evaluation runs) when it was made with the same settings, and refuse work
+episodes, the last checkpoint, finished evaluation repeats) when it was made with the same settings, and refuse work
 made with other settings, naming what changed; `--fresh` deletes it and starts again. Under `dvc repro` (DVC sets
 DVC_STAGE for the commands it runs; their outputs are persistent, so DVC no longer empties them) such work is
 started again instead of refused, and so is a finished stage's, since DVC reruns one only when its code, inputs or

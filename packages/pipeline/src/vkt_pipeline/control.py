@@ -84,7 +84,7 @@ def load_control(env: str, controls: Path = CONTROLS) -> ControlParams:
 
 def control_params(base: Params, env: str, control: ControlParams) -> Params:
     """params.yaml narrowed to one environment and one task, with the control's counts and two backbones."""
-    environment = {"tasks": [control.task], "demos_per_task": control.demos, "eval_runs": 1,
+    environment = {"tasks": [control.task], "demos_per_task": control.demos, "eval_repeats": 1,
                    "eval_episodes": control.episodes, "recording": control.recording,
                    "record_options": control.record_options or {}}  # fmt: skip
     if control.max_steps is not None:

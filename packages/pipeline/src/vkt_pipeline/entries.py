@@ -39,8 +39,8 @@ class EnvironmentParams:
     recording: str = "environment"
     tasks: tuple[str, ...] = ()  # tasks recorded and evaluated; () = the environment's own list
     demos_per_task: int = 5
-    eval_runs: int = 3  # the paper: ALOHA 3 x 100 episodes, RLBench 5 x 25 per task, Calvin 3 x 1000 sequences
-    eval_episodes: int = 10  # per run (and per task)
+    eval_repeats: int = 3  # the paper's runs: ALOHA 3 x 100 episodes, RLBench 5 x 25 per task, Calvin 3 x 1000
+    eval_episodes: int = 10  # per repeat (and per task)
     eval_start_seed: int = EVALUATION.start  # an evaluation seed (vkt_envs.seeds): never a demonstration's
     eval_max_steps: int | None = None
     eval_workers: int | None = None  # worker processes; None: one per usable CPU (1 runs inline, no process start-up)
@@ -56,7 +56,7 @@ class EnvironmentParams:
         tasks = values["tasks"]
         require(len(set(tasks)) == len(tasks), f"{path}.tasks", "a list of distinct task names", list(tasks))
         _environment_options(values, path)
-        counts = ("demos_per_task", "eval_runs", "eval_episodes", "validation_demos_per_task", "validation_steps")
+        counts = ("demos_per_task", "eval_repeats", "eval_episodes", "validation_demos_per_task", "validation_steps")
         positive_integers(values, counts, path)
         positive_integers(values, ("eval_max_steps", "eval_workers"), path, optional=True)
         recordings = ("environment", "per_task")
@@ -123,7 +123,7 @@ class PolicyParams:
     env: str  # an environment
     data_fraction: float = 1.0  # of the environment's demonstrations the head is fitted on (VKT only)
     backbone_step: int | None = None  # a kept pretraining snapshot (pretrain.train.keep_steps); None: the last
-    eval_runs: int | None = None  # evaluation runs per training seed; None: its environment's (ablations run fewer)
+    eval_repeats: int | None = None  # evaluation repeats per training seed; None: its environment's (ablations: fewer)
 
     @classmethod
     def parse(cls, raw: Any, path: str, runs: dict, environments: dict, imports: dict) -> PolicyParams:
@@ -145,7 +145,7 @@ class PolicyParams:
         )
         fraction = raw.get("data_fraction", 1.0)
         require(0 < fraction <= 1, f"{path}.data_fraction", "a fraction in (0, 1]", fraction)
-        positive_integers(raw, ("eval_runs",), path, optional=True)
+        positive_integers(raw, ("eval_repeats",), path, optional=True)
         return cls(**raw)
 
 

@@ -1,6 +1,6 @@
 """A `tables.Table` as LaTeX: a booktabs `table` float for `\\input` in a document that loads booktabs and graphicx.
 
-Rows x columns as declared, each measured cell "mean $\\pm$ std" (the std over evaluation runs), the paper's number
+Rows x columns as declared, each measured cell "mean $\\pm$ std" (the std over evaluation repeats), the paper's number
 in a column of its own beside ours where the table has it, "--" where the profile did not run that policy. A
 tabular wider than the line is scaled down to it, and every name that comes from params or records is escaped.
 """
@@ -22,7 +22,7 @@ def escape(text: str) -> str:
 
 def summary_cell(summary: Summary, digits: int, scale: float = 1.0) -> str:
     text = summary.latex(digits=digits, scale=scale)
-    return text + ONE_SEED if summary.runs and summary.seeds == 1 else text
+    return text + ONE_SEED if summary.repeats and summary.seeds == 1 else text
 
 
 def _ours(cell: Cell, digits: int, scale: float) -> str:

@@ -103,14 +103,14 @@ class Params:
         seed = self.runs[run].seed
         return self.seed if seed is None else seed
 
-    def eval_runs(self, name: str) -> int:
-        """How many evaluation runs each replicate of a policy (or image-free baseline) gets: its own eval_runs,
+    def eval_repeats(self, name: str) -> int:
+        """How many evaluation repeats each replicate of a policy (or image-free baseline) gets: its own eval_repeats,
         else its environment's."""
-        own = self.policies[name].eval_runs if name in self.policies else None
-        return self.environments[self.policy_env(name)].eval_runs if own is None else own
+        own = self.policies[name].eval_repeats if name in self.policies else None
+        return self.environments[self.policy_env(name)].eval_repeats if own is None else own
 
     def replicates(self, name: str) -> tuple[int, ...]:
-        """The training seeds of a policy's replicates, each evaluated for `eval_runs(name)` runs: an
+        """The training seeds of a policy's replicates, each evaluated for `eval_repeats(name)` repeats: an
         image-free baseline's image_free.seeds (its policy folder holds one fit per seed), else its run's seed."""
         if name in self.image_free_policies:
             return self.image_free_seeds

@@ -1,6 +1,6 @@
 """A stage output that DVC leaves in place (`persist: true`), and whether a start resumes it or begins again.
 
-Beside its finished units (episodes, evaluation runs) the output keeps a settings record, `{"settings": ...,
+Beside its finished units (episodes, evaluation repeats) the output keeps a settings record, `{"settings": ...,
 "finished": bool}`, written atomically. A start with the same settings resumes; other settings are refused by hand,
 naming what changed, and begin again under DVC (`restart_if_changed`), which reruns a stage only when its code,
 inputs or parameters changed, so there a finished output begins again too. `fresh` always begins again.
@@ -25,7 +25,7 @@ class PersistentOutput:
     folder: Path
     record: str  # the settings record's file name
     stage: str  # for messages: "prepare aloha", "evaluate vkt_general-aloha"
-    units: str  # what it holds: "episodes", "runs"
+    units: str  # what it holds: "episodes", "repeats"
     made: str  # how they came about: "recorded", "made"
 
     def settings(self) -> dict | None:

@@ -89,7 +89,7 @@ def task_work(params: Params, stage: str, key: str | None, gpus: int = 1) -> Wor
     if stage == "evaluate":
         policy = params.policies[key]
         settings = params.environments[policy.env]
-        episodes = params.eval_runs(key) * settings.eval_episodes * max(1, len(settings.tasks or ()))
+        episodes = params.eval_repeats(key) * settings.eval_episodes * max(1, len(settings.tasks or ()))
         steps = episodes * len(params.replicates(key)) * (settings.eval_max_steps or rate("steps_per_episode"))
         views = steps / (params.execution.execute or 1) * _views(params, policy.env)  # the network's inputs
         environment = steps / rate("env_steps_per_core_s") / 3600

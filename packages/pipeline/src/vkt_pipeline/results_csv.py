@@ -24,7 +24,7 @@ def _read(path: Path) -> list[dict]:
 
 
 class Results:
-    """results.csv (one row per policy, run, metric and task) and, where the aggregate stage wrote it beside,
+    """results.csv (one row per policy, repeat, metric and task) and, where the aggregate stage wrote it beside,
     episodes.csv (one row per episode)."""
 
     def __init__(self, path: Path):
@@ -49,23 +49,23 @@ class Results:
         return named.pop() if named else "success_rate"
 
     def summary(self, select: Callable[[dict], bool], metric: str, task: str = "") -> Summary:
-        """The selected runs' values and, where there are any, their episodes', grouped by training seed
-        (`statistics.summarize`: the std over runs, the interval over seeds then episodes)."""
+        """The selected repeats' values and, where there are any, their episodes', grouped by training seed
+        (`statistics.summarize`: the std over repeats, the interval over seeds then episodes)."""
         return summarize(self.values(select, metric, task), self.episodes(select, metric, task))
 
     def values(self, select: Callable[[dict], bool], metric: str, task: str = "") -> dict[str, list[float]]:
-        """Training seed -> the values of the selected runs with that seed."""
+        """Training seed -> the values of the selected repeats with that seed."""
         return _grouped(r for r in self.rows if r["metric"] == metric and r["task"] == task and select(r))
 
     def episodes(self, select: Callable[[dict], bool], metric: str, task: str = "") -> dict[str, list[float]]:
         """Training seed -> the values of the selected episodes under `metric`: those of `task`, or all of them for
         the headline (task ""). Empty where the records have no episodes for it (Calvin's per-step success
-        rates, Kuka's per-object ones): their intervals resample runs."""
+        rates, Kuka's per-object ones): their intervals resample repeats."""
         chosen = (r for r in self.episode_rows if r["metric"] == metric and task in ("", r["task"]) and select(r))
         return _grouped(chosen)
 
     def samples(self, select: Callable[[dict], bool], metric: str, task: str = "") -> dict[str, list[float]]:
-        """What the intervals resample within each training seed: the episodes where there are any, else runs."""
+        """What the intervals resample within each training seed: the episodes where there are any, else repeats."""
         return self.episodes(select, metric, task) or self.values(select, metric, task)
 
 

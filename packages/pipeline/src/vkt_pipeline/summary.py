@@ -2,9 +2,9 @@
 
 The Markdown renderer of `tables.Table` (LaTeX's is `vkt_pipeline.latex`): one line per cell, column by column,
 or rows x columns for a table declared `wide`. Each measured cell is the mean over training seeds ± the standard
-deviation over evaluation runs, with a 95% hierarchical bootstrap interval (training seeds, then their evaluation
+deviation over evaluation repeats, with a 95% hierarchical bootstrap interval (training seeds, then their evaluation
 episodes: `vkt_pipeline.statistics`; "one seed" where one seed was trained, so the interval holds no training
-variance) and the number of seeds and runs; Open-X L1s are over validation samples instead. The image-free
+variance) and the number of seeds and repeats; Open-X L1s are over validation samples instead. The image-free
 reference (joints and instruction, no image) stands beside every success rate.
 """
 
@@ -27,13 +27,13 @@ UNITS = "Success rates in percent; Calvin in average length (consecutive subtask
 
 
 def _cells(s: Summary, scale: float, digits: int) -> list[str]:
-    if s.runs == 0:
+    if s.repeats == 0:
         return ["not run", "", "0"]
     interval = f"[{s.low * scale:.{digits}f}, {s.high * scale:.{digits}f}]"
     return [
         s.text(digits, scale),
         interval + (" (one seed)" if s.seeds == 1 else ""),
-        f"{s.seeds} × {s.runs // s.seeds}" if s.runs % s.seeds == 0 else f"{s.seeds} seeds, {s.runs} runs",
+        f"{s.seeds} × {s.repeats // s.seeds}" if s.repeats % s.seeds == 0 else f"{s.seeds} seeds, {s.repeats} repeats",
     ]
 
 
@@ -46,7 +46,7 @@ def _table(header: list[str], rows: list[list[str]]) -> list[str]:
     ]
 
 
-MEASURED = ["ours (mean ± std)", "95% CI", "training seeds × runs"]
+MEASURED = ["ours (mean ± std)", "95% CI", "training seeds × repeats"]
 
 
 def _wide(table: Table) -> list[str]:
@@ -59,7 +59,7 @@ def _wide(table: Table) -> list[str]:
     for labels, cells in zip(table.rows, table.cells, strict=True):
         shown = list(labels)
         for cell, column, beside in zip(cells, table.columns, paper, strict=True):
-            ours = cell.ours.text(column.digits, column.scale) if cell.ours and cell.ours.runs else "not run"
+            ours = cell.ours.text(column.digits, column.scale) if cell.ours and cell.ours.repeats else "not run"
             shown.append(cell.text if cell.text is not None else "cited" if cell.ours is None else ours)
             if beside:
                 shown.append(cell.paper or "--")
@@ -68,7 +68,7 @@ def _wide(table: Table) -> list[str]:
 
 
 def _long(table: Table) -> list[str]:
-    """One line per cell, column by column: ours (mean ± std, the interval, seeds × runs) and the paper's."""
+    """One line per cell, column by column: ours (mean ± std, the interval, seeds × repeats) and the paper's."""
     several = len(table.columns) > 1
     paper = any(table.paper_column(j) for j in range(len(table.columns)))
     header = [*([table.column_header] if several else []), *table.row_header, *MEASURED, *(["paper"] if paper else [])]
@@ -158,9 +158,9 @@ def summary_markdown(results: Results, profile: str, tables: list[Table], compan
         f"# Reproduction summary ({profile} profile)",
         "",
         "Every measured number beside the paper's: the mean over training seeds ± the standard deviation over",
-        "evaluation runs, a 95% hierarchical bootstrap interval (training seeds, then their evaluation episodes;",
+        "evaluation repeats, a 95% hierarchical bootstrap interval (training seeds, then their evaluation episodes;",
         '"one seed" where one seed was trained, so it holds no training variance), and the numbers of seeds and',
-        f"runs. {UNITS}",
+        f"repeats. {UNITS}",
         "The image-free reference sees joints and the instruction, never an image: a policy no better than it has",
         "not shown that it used vision.",
         "",

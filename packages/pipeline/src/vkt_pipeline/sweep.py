@@ -13,7 +13,7 @@ job's own process, with `--params` set to the sweep's parameter file, through th
 handed (`vkt_pipeline.cli.run_command`: the command line runs the sweep, so the sweep does not import it). A task
 that is preempted or reaches its time limit is requeued (submitit's Checkpointable): nothing in memory needs saving,
 because every stage resumes on its own from what it left on disk (finished episodes and annotations, the trainer's
-last checkpoint, finished evaluation runs). For the same reason a task ends at SIGTERM (`scancel`), which submitit's
+last checkpoint, finished evaluation repeats). For the same reason a task ends at SIGTERM (`scancel`), which submitit's
 jobs ignore.
 
 The cluster profile (slurm/<name>.yaml) says where and with what: partition, GPUs, CPUs, memory and time limit

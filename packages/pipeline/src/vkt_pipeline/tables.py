@@ -2,7 +2,7 @@
 beside it), its columns (environment, metric, task) and the cells they give. `vkt_pipeline.latex` renders a
 `Table` as LaTeX (booktabs), `vkt_pipeline.summary` as SUMMARY.md's Markdown; both print the same cells.
 
-Cells are the mean over training seeds +- the standard deviation over evaluation runs (results.csv), with the
+Cells are the mean over training seeds +- the standard deviation over evaluation repeats (results.csv), with the
 hierarchical bootstrap interval over training seeds, then episodes (episodes.csv; `vkt_pipeline.statistics`).
 The paper's environments map to ours: RLBench -> Meta-World (17 tasks), Calvin -> the Calvin-protocol tabletop
 (or the real CALVIN, `calvin_d`, where results hold it), ALOHA -> gym-aloha, the real Kuka -> the PyBullet Kuka.
@@ -146,9 +146,9 @@ def table_1(results: Results, paper: dict) -> Table:
     ]
     rows.append(Row(("reference", IMAGE_FREE_TITLE), image_free, lambda e: "--"))
     caption = (
-        "BCT vs VKT, specialized and general agents (the paper's Table 1; ours: mean $\\pm$ std over runs, the paper's "
-        "beside). The image-free reference sees no image: a policy no better than it has not shown that it used "
-        "vision."
+        "BCT vs VKT, specialized and general agents (the paper's Table 1; ours: mean $\\pm$ std over repeats, the "
+        "paper's beside). The image-free reference sees no image: a policy no better than it has not shown that it "
+        "used vision."
     )
     return declare(
         results,

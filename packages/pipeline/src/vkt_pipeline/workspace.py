@@ -41,12 +41,13 @@ def policy_dir(policy: str) -> Path:
     return RUNS / "policies" / policy
 
 
-def eval_record(policy: str, run: int) -> Path:
-    return RESULTS / "eval" / policy / f"run_{run}.json"
+def eval_record(policy: str, repeat: int) -> Path:
+    """The record of a policy's evaluation repeat (counted over its replicates: seeds x eval_repeats)."""
+    return RESULTS / "eval" / policy / f"repeat_{repeat}.json"
 
 
 def held_out_record(policy: str) -> Path:
-    """The held-out errors of every replicate of a policy, beside its evaluation runs (`vkt_pipeline.held_out`)."""
+    """The held-out errors of every replicate of a policy, beside its evaluation repeats (`vkt_pipeline.held_out`)."""
     return RESULTS / "eval" / policy / "held_out.json"
 
 

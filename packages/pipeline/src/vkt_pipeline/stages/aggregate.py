@@ -1,4 +1,4 @@
-"""Stage `aggregate`: every evaluation record -> results/results.csv, one row per (policy, run, metric, task), and
+"""Stage `aggregate`: every evaluation record -> results/results.csv, one row per (policy, repeat, metric, task), and
 results/episodes.csv, one row per evaluated episode (the same columns; value: its success, 0 or 1, or a Calvin
 sequence's completed length; task: the episode's own), from which the tables' intervals resample.
 
@@ -10,7 +10,7 @@ alone are replicates of one cell). Task "" is the environment's headline metric;
 Calvin adds `success_step_k` rows (k = 1..5), Kuka per-object rows.
 
 Beside them, the held-out errors (results/eval/<policy>/held_out.json, `vkt_pipeline.held_out`): per replicate
-(`run`: its index among the training seeds) `held_out_action_l1` and, for VKT, `held_out_chain_emd` (the mean over
+(`repeat`: its index among the training seeds) `held_out_action_l1` and, for VKT, `held_out_chain_emd` (the mean over
 forecast steps) and `held_out_chain_emd_step_t` (t = 0..T-1), each for the environment (task "", the mean over its
 held-out episodes) and per task; episodes.csv holds every held-out episode's, the unit the intervals resample.
 
@@ -35,7 +35,7 @@ from vkt_pipeline.workspace import EPISODES_CSV, RESULTS_CSV, eval_record, held_
 
 COLUMNS = (
     "policy", "method", "variant", "agent", "chain", "loss", "targets", "backbone_step", "data_fraction", "train_seed",
-    "env", "run", "metric", "task", "value",
+    "env", "repeat", "metric", "task", "value",
 )  # fmt: skip
 BCT_LOSS = "l1 (actions)"  # BCT's objective: L1 on its (normalised) actions; it predicts no chains
 
@@ -94,15 +94,15 @@ def policy_columns(params: Params, name: str) -> dict:
 
 
 def record_rows(record: dict, columns: dict) -> list[dict]:
-    """results.csv rows of an evaluation record file (`EvaluationRecord`'s fields and the run it is)."""
-    base = {**columns, "run": record["run"]}
+    """results.csv rows of an evaluation record file (`EvaluationRecord`'s fields and the repeat it is)."""
+    base = {**columns, "repeat": record["repeat"]}
     return [{**base, "metric": m, "task": t, "value": v} for m, t, v in EvaluationRecord.from_json(record).rows()]
 
 
 def episode_rows(record: dict, columns: dict) -> list[dict]:
     """One row per episode of the record under its headline metric: a Calvin sequence's length, else a success."""
     evaluation = EvaluationRecord.from_json(record)
-    base = {**columns, "run": record["run"], "metric": evaluation.metric}
+    base = {**columns, "repeat": record["repeat"], "metric": evaluation.metric}
     return [{**base, "task": task, "value": value} for task, value in evaluation.episode_values()]
 
 
@@ -121,8 +121,8 @@ def held_out_rows(record: dict, columns: dict) -> tuple[list[dict], list[dict]]:
     """results.csv rows (per replicate: the environment's mean and each task's) and episodes.csv rows of a policy's
     held-out errors (results/eval/<policy>/held_out.json)."""
     rows, episodes = [], []
-    for run, replicate in enumerate(record["replicates"]):
-        base = {**columns, "train_seed": replicate["train_seed"], "run": run}
+    for index, replicate in enumerate(record["replicates"]):
+        base = {**columns, "train_seed": replicate["train_seed"], "repeat": index}
         per_task: dict[tuple[str, str], list[float]] = {}
         for episode in replicate["episodes"]:
             for metric, value in held_out_values(episode).items():
@@ -146,9 +146,8 @@ def aggregate(params: Params) -> int:
     rows, episodes = [], []
     for name in [*params.policies, *params.image_free_policies]:
         columns = policy_columns(params, name)
-        runs = params.eval_runs(name) * len(params.replicates(name))
-        for run in range(runs):
-            path = eval_record(name, run)
+        for repeat in range(params.eval_repeats(name) * len(params.replicates(name))):
+            path = eval_record(name, repeat)
             if not path.is_file():
                 raise FileNotFoundError(f"evaluation record missing: {path} (run `vkt evaluate {name}`)")
             record = read_record(path)
@@ -173,6 +172,6 @@ def aggregate(params: Params) -> int:
     for row in rows:
         if row["task"] == "" and not row["metric"].startswith(("success_step", HELD_OUT)):
             headline.setdefault(row["policy"], []).append(float(row["value"]))
-    metrics = {policy: {"mean": sum(v) / len(v), "runs": len(v)} for policy, v in headline.items()}
+    metrics = {policy: {"mean": sum(v) / len(v), "repeats": len(v)} for policy, v in headline.items()}
     write_record(RESULTS_CSV.parent / "metrics.json", metrics)
     return len(rows)

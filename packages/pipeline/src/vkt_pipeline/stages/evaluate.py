@@ -1,17 +1,17 @@
 """Stage `evaluate`: a deployed policy in its environment under that environment's protocol, one JSON record
-per run (seeds eval_start_seed + 100000 x run + i, every one an evaluation seed of `vkt_envs.seeds`, which no
-demonstration uses). `vkt rollout` runs the same protocol ad hoc: any policy folder, any seeds, tasks and episode
-count, outside DVC.
+per repeat (the paper's "independent runs"; seeds eval_start_seed + 100000 x repeat + i, every one an evaluation
+seed of `vkt_envs.seeds`, which no demonstration uses). `vkt rollout` runs the same protocol ad hoc: any policy
+folder, any seeds, tasks and episode count, outside DVC.
 
-Resumable: results/eval/<policy>/evaluate.json records the settings the runs are made with (params.execution, the
-environment's entry, a digest of the policy's files) and whether all runs finished. A start with the same settings
-keeps the finished runs (a killed stage resumes), and a run under way keeps its finished episodes in
-run_<k>.partial.pkl (`vkt_envs.evaluation.episode_journal`) and goes on after them; runs made with other settings
+Resumable: results/eval/<policy>/evaluate.json records the settings the repeats are made with (params.execution,
+the environment's entry, a digest of the policy's files) and whether all repeats finished. A start with the same
+settings keeps the finished repeats (a killed stage resumes), and a repeat under way keeps its finished episodes in
+repeat_<k>.partial.pkl (`vkt_envs.evaluation.episode_journal`) and goes on after them; repeats made with other settings
 are refused, naming what changed, unless `fresh` (evaluate again from nothing) or `restart_if_changed`: what `dvc
 repro` runs (its output is persistent, so DVC no longer empties the folder), which starts fresh instead, and also
-when every run had finished, since DVC reruns a finished stage only when its code, inputs or parameters changed.
+when every repeat had finished, since DVC reruns a finished stage only when its code, inputs or parameters changed.
 
-After the runs, the held-out errors of every replicate on the environment's validation split (`vkt_pipeline.
+After the repeats, the held-out errors of every replicate on the environment's validation split (`vkt_pipeline.
 held_out`: action L1, and VKT's forecast chain EMD per step) go to results/eval/<policy>/held_out.json, measured
 again at every start (they take seconds and draw nothing at random)."""
 
@@ -69,27 +69,27 @@ def evaluate(
         )
     folder = eval_record(policy_name, 0).parent
     wanted = evaluation_settings(params, policy_name)
-    seeds, runs = params.replicates(policy_name), params.eval_runs(policy_name)
-    _start(policy_name, folder, wanted, runs * len(seeds), fresh, restart_if_changed)
+    seeds, repeats = params.replicates(policy_name), params.eval_repeats(policy_name)
+    _start(policy_name, folder, wanted, repeats * len(seeds), fresh, restart_if_changed)
     records = []
-    with shared_workers(workers or settings.eval_workers):  # one pool for every run: workers built once
-        for index, (seed, run) in enumerate((s, r) for s in seeds for r in range(runs)):
+    with shared_workers(workers or settings.eval_workers):  # one pool for every repeat: workers built once
+        for index, (seed, repeat) in enumerate((s, r) for s in seeds for r in range(repeats)):
             path = eval_record(policy_name, index)
             if path.is_file():
                 records.append(read_record(path))
                 continue
-            start = evaluation_seed(settings.eval_start_seed + 100_000 * run)  # every replicate: the same seeds
-            evaluation_seed(start + settings.eval_episodes - 1)  # and the run's last seed
+            start = evaluation_seed(settings.eval_start_seed + 100_000 * repeat)  # every replicate: the same seeds
+            evaluation_seed(start + settings.eval_episodes - 1)  # and the repeat's last seed
             replicate = replicate_policy(params, policy_name, seed)
-            with episode_journal(partial_record(path)):  # a run stopped midway resumes after its finished episodes
+            with episode_journal(partial_record(path)):  # a repeat stopped midway resumes after its finished episodes
                 result = run_protocol(params, env, replicate, settings.eval_episodes, start, workers)
-            record = {"policy": policy_name, "env": env, "run": index, "train_seed": seed, "start_seed": start}
+            record = {"policy": policy_name, "env": env, "repeat": index, "train_seed": seed, "start_seed": start}
             record |= {"git": git_revision(), **result.to_json()}
             write_record(path, record)
             partial_record(path).unlink(missing_ok=True)
             records.append(record)
-            log.info("evaluate %s run %d: %s = %.3f", policy_name, index, result.metric, result.value)
-        count = workers or settings.eval_workers  # in a worker of the runs' pool: it has imported what a policy needs
+            log.info("evaluate %s repeat %d: %s = %.3f", policy_name, index, result.metric, result.value)
+        count = workers or settings.eval_workers  # in a worker of the repeats' pool: it imported what a policy needs
         folders = [replicate_policy(params, policy_name, s) for s in seeds]
         errors = [in_shared_worker(held_out_errors, params, f, env, workers=count) for f in folders]
     replicates = [{"train_seed": s, **e} for s, e in zip(seeds, errors, strict=True)]
@@ -99,7 +99,7 @@ def evaluate(
 
 
 def partial_record(path: Path) -> Path:
-    """The finished episodes of the run whose record is `path`, while it is under way (`episode_journal`)."""
+    """The finished episodes of the repeat whose record is `path`, while it is under way (`episode_journal`)."""
     return path.with_name(f"{path.stem}.partial.pkl")
 
 
@@ -110,11 +110,11 @@ def replicate_policy(params: Params, policy_name: str, seed: int) -> Path:
 
 
 def evaluation_settings(params: Params, policy_name: str) -> dict:
-    """What the runs of results/eval/<policy_name> are made from, as JSON gives it back."""
+    """What the repeats of results/eval/<policy_name> are made from, as JSON gives it back."""
     settings = {
         "execution": asdict(params.execution),
         "environment": asdict(params.environments[params.policy_env(policy_name)]),
-        "runs": params.eval_runs(policy_name),
+        "repeats": params.eval_repeats(policy_name),
         "policy": policy_digest(policy_dir(policy_name)),
     }
     return json.loads(json.dumps(settings))
@@ -137,22 +137,23 @@ def policy_digest(folder: Path) -> str:
     return digest.hexdigest()[:16]
 
 
-def _start(policy_name: str, folder: Path, wanted: dict, runs: int, fresh: bool, restart_if_changed: bool) -> None:
-    """Decide which finished runs of `folder` to keep, delete the rest and mark the evaluation as under way."""
+def _start(policy_name: str, folder: Path, wanted: dict, records: int, fresh: bool, restart_if_changed: bool) -> None:
+    """Decide which finished repeats of `folder` to keep, delete the rest and mark the evaluation as under way."""
     output = _output(policy_name, folder)
-    done = sum((folder / f"run_{run}.json").is_file() for run in range(runs))
+    done = sum(eval_record(policy_name, k).is_file() for k in range(records))
     if (reason := output.restart_reason(wanted, done, fresh, restart_if_changed)) is not None:
         log.info("evaluate %s: evaluating %s again from the start: %s", policy_name, folder, reason)
         keep = set()
     else:
-        keep = {name for run in range(runs) for name in (f"run_{run}.json", f"run_{run}.partial.pkl")}
+        paths = [eval_record(policy_name, k) for k in range(records)]
+        keep = {name for path in paths for name in (path.name, partial_record(path).name)}
         if done:
-            log.info("evaluate %s: resuming %s, keeping its %d finished runs", policy_name, folder, done)
+            log.info("evaluate %s: resuming %s, keeping its %d finished repeats", policy_name, folder, done)
     output.begin(wanted, keep)
 
 
 def _output(policy_name: str, folder: Path) -> PersistentOutput:
-    return PersistentOutput(folder, RECORD, f"evaluate {policy_name}", "runs", "made")
+    return PersistentOutput(folder, RECORD, f"evaluate {policy_name}", "repeats", "made")
 
 
 def run_protocol(
