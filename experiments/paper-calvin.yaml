@@ -1,6 +1,6 @@
 # The paper profile with the real CALVIN in Table 1's Calvin column: CALVIN D -> D under CALVIN's own evaluation
 # (docs/calvin.md), where the stand-in tabletop (`calvin`) was. `vkt profile paper-calvin`, in a venv with
-# calvin_env installed from its repository. Its data: the calvin import of task_D_D/training, its evaluation:
+# calvin_env installed from its repository. Its data: the calvin_dataset import of task_D_D/training, its evaluation:
 # CALVIN's 1000 sequences on task_D_D/validation's environment, with CALVIN's validation phrasings. The paths are
 # relative to the repository root (data/ is not tracked by git): put or link the dataset's task_D_D folder and
 # CALVIN's calvin_models/conf/annotations/new_playtable_validation.yaml there, or give your own paths.

@@ -24,6 +24,21 @@ class Camera:
             raise ValueError(f"Camera.fovy must be below 180 degrees, got {self.fovy}")
 
 
+@dataclass(frozen=True)
+class Rig:
+    camera: Camera = Camera("top")
+    height: float = 1.0
+
+
+def test_a_mapping_for_a_dataclass_field_is_built_as_one_and_named_by_its_path():
+    rig = config_from_mapping(Rig, {"camera": {"name": "side", "size": [8, 8]}}, "rig")
+    assert rig == Rig(Camera("side", (8, 8)))
+    with pytest.raises(ConfigError, match=r"^rig\.camera\.fovy: expected a number, got 'wide'$"):
+        config_from_mapping(Rig, {"camera": {"name": "side", "fovy": "wide"}}, "rig")
+    with pytest.raises(ConfigError, match=r"^rig\.camera\.name: expected a value \(the field is required\)"):
+        config_from_mapping(Rig, {"camera": {}}, "rig")
+
+
 def test_a_valid_mapping_builds_the_class_with_lists_as_tuples():
     camera = config_from_mapping(Camera, {"name": "top", "size": [32, 48], "cameras": ["a", "b"]}, "camera")
     assert camera == Camera("top", (32, 48), 55.0, ("a", "b"))

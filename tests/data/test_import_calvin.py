@@ -10,8 +10,14 @@ import torch
 from helpers.calvin_files import BASE, FIRST, SIZE, WINDOWS, calvin_camera, write_calvin_split
 from vkt_chain import ChainAgreement, chain_agreement, load_robot_spec, project_points
 from vkt_data.episode import Segment
-from vkt_data.importers import CalvinConfig, CalvinStaticCamera, SourceFormatError, import_calvin, import_dataset
-from vkt_data.importers.calvin import with_hydra_config
+from vkt_data.importers import (
+    CalvinDatasetConfig,
+    CalvinStaticCamera,
+    SourceFormatError,
+    import_calvin_dataset,
+    import_dataset,
+)
+from vkt_data.importers.calvin_dataset import with_hydra_config
 from vkt_data.store import EpisodeStore
 
 pytestmark = pytest.mark.sim
@@ -27,9 +33,9 @@ def calvin_split(tmp_path_factory):
 @pytest.fixture(scope="module")
 def imported(calvin_split, tmp_path_factory):
     out = tmp_path_factory.mktemp("calvin_store")
-    config = CalvinConfig(camera=CalvinStaticCamera(tiny_renderer=True))  # our renders come from TinyRenderer
+    config = CalvinDatasetConfig(camera=CalvinStaticCamera(tiny_renderer=True))  # our renders come from TinyRenderer
     as_params = {"camera": {"tiny_renderer": True}, "base_position": [-0.34, -0.46, 0.24]}  # a params-file dict
-    written = import_dataset("calvin", calvin_split[0], out, n_points=60, config=as_params)
+    written = import_dataset("calvin_dataset", calvin_split[0], out, n_points=60, config=as_params)
     return out, written, config
 
 
@@ -85,7 +91,7 @@ def test_chain_matches_an_independent_projection_and_the_rendered_robot(calvin_s
 def test_a_second_import_resumes_and_writes_nothing(calvin_split, imported):
     out, _, config = imported
     before = {p.name: p.stat().st_mtime_ns for p in out.iterdir()}
-    assert import_calvin(calvin_split[0], out, n_points=60, config=config) == 0
+    assert import_calvin_dataset(calvin_split[0], out, n_points=60, config=config) == 0
     assert {p.name: p.stat().st_mtime_ns for p in out.iterdir()} == before
 
 
@@ -99,7 +105,7 @@ def test_a_missing_key_names_the_file_and_the_key(tmp_path):
     )
     np.savez(split / "episode_0000000.npz", rgb_static=np.zeros((SIZE, SIZE, 3), np.uint8), actions=np.zeros(7))
     with pytest.raises(SourceFormatError, match=r"episode_0000000\.npz: missing key 'robot_obs'"):
-        import_calvin(split, tmp_path / "out")
+        import_calvin_dataset(split, tmp_path / "out")
     np.savez(
         split / "episode_0000000.npz",
         rgb_static=np.zeros((SIZE, SIZE, 3), np.uint8),
@@ -107,7 +113,7 @@ def test_a_missing_key_names_the_file_and_the_key(tmp_path):
         robot_obs=np.zeros(14),
     )
     with pytest.raises(SourceFormatError, match=r"robot_obs has shape \(14,\); expected \(15\)"):
-        import_calvin(split, tmp_path / "out")
+        import_calvin_dataset(split, tmp_path / "out")
 
 
 def test_a_truncated_frame_names_its_file(tmp_path):
@@ -119,7 +125,7 @@ def test_a_truncated_frame_names_its_file(tmp_path):
     np.savez(frame, rgb_static=np.zeros((SIZE, SIZE, 3), np.uint8), actions=np.zeros(7), robot_obs=np.zeros(15))
     frame.write_bytes(frame.read_bytes()[:1000])  # a download cut short
     with pytest.raises(SourceFormatError, match=rf"^{frame}: not a readable Calvin frame \(npz\): File is not a zip"):
-        import_calvin(split, tmp_path / "out")
+        import_calvin_dataset(split, tmp_path / "out")
 
 
 def test_the_recorded_hydra_config_overrides_camera_and_base(tmp_path):
@@ -129,11 +135,11 @@ def test_the_recorded_hydra_config_overrides_camera_and_base(tmp_path):
         "robot:\n  base_position: ${scene.robot_base_position}\n  base_orientation: [0, 0, 0.5]\n"
         "scene:\n  robot_base_position: [-0.3, -0.5, 0.2]\n"
     )
-    config = with_hydra_config(tmp_path, CalvinConfig())
+    config = with_hydra_config(tmp_path, CalvinDatasetConfig())
     assert (config.camera.fov, config.camera.width, config.camera.look_from) == (12, 128, (2.0, -2.0, 2.0))
     assert config.camera.look_at == CalvinStaticCamera().look_at
     assert config.base_position == (-0.3, -0.5, 0.2) and config.base_orientation == (0.0, 0.0, 0.5)
     c, s = np.cos(0.5), np.sin(0.5)
     np.testing.assert_allclose(config.world_from_base()[:3, :3], [[c, -s, 0], [s, c, 0], [0, 0, 1]], atol=1e-7)
-    unchanged = CalvinConfig(use_hydra_config=False)
+    unchanged = CalvinDatasetConfig(use_hydra_config=False)
     assert with_hydra_config(tmp_path, unchanged) == unchanged

@@ -62,7 +62,7 @@ def test_chain_passes_through_the_annotated_keypoints(videos, tmp_path):
 
 def test_registry_resumes_and_names_unknown_formats(videos, tmp_path):
     root = videos[0]
-    assert set(IMPORTERS) == {"calvin", "rlbench", "aloha_act", "lerobot", "keypoints"}
+    assert set(IMPORTERS) == {"calvin_dataset", "rlbench_dataset", "aloha_act", "lerobot", "keypoints"}
     assert import_dataset("keypoints", root, tmp_path, n_points=20) == 2
     before = {p.name: p.stat().st_mtime_ns for p in tmp_path.iterdir()}
     assert import_dataset("keypoints", root, tmp_path, n_points=20) == 0

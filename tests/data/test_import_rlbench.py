@@ -18,7 +18,7 @@ from PIL import Image
 
 from helpers.rlbench_files import CAMERAS, SIZE, STEPS, WORLD_FROM_BASE, write_demo, write_rlbench_dataset
 from vkt_chain import load_robot_spec
-from vkt_data.importers import RLBenchConfig, SourceFormatError, import_rlbench
+from vkt_data.importers import RLBenchDatasetConfig, SourceFormatError, import_rlbench_dataset
 from vkt_data.store import EpisodeStore
 
 
@@ -38,7 +38,7 @@ def rlbench_root(tmp_path_factory):
 @pytest.fixture(scope="module")
 def imported(rlbench_root, tmp_path_factory):
     out = tmp_path_factory.mktemp("rlbench_store")
-    return out, import_rlbench(rlbench_root[0], out, n_points=50)
+    return out, import_rlbench_dataset(rlbench_root[0], out, n_points=50)
 
 
 def test_fields_task_and_instruction_carry_over(rlbench_root, imported):
@@ -80,14 +80,14 @@ def test_chain_follows_rlbench_projection_with_the_estimated_base(rlbench_root, 
         assert episode.chain_visible.mean() > 0.5
     # a given base pose is used as is, and gives the same chains
     config = {"base_pose": WORLD_FROM_BASE.tolist(), "cameras": list(CAMERAS)}  # as a params file gives it
-    assert import_rlbench(rlbench_root[0], tmp_path, n_points=50, config=config) == 2
+    assert import_rlbench_dataset(rlbench_root[0], tmp_path, n_points=50, config=config) == 2
     np.testing.assert_allclose(EpisodeStore(tmp_path).array(0, "chains"), store.array(0, "chains"), atol=1e-3)
 
 
 def test_a_second_import_resumes_and_writes_nothing(rlbench_root, imported):
     out, _ = imported
     before = {p.name: p.stat().st_mtime_ns for p in out.iterdir()}
-    assert import_rlbench(rlbench_root[0], out, n_points=50) == 0
+    assert import_rlbench_dataset(rlbench_root[0], out, n_points=50) == 0
     assert {p.name: p.stat().st_mtime_ns for p in out.iterdir()} == before
 
 
@@ -99,7 +99,7 @@ def test_an_episode_folder_without_its_observations_is_named_not_skipped(rlbench
     (episode / "low_dim_obs.pkl").unlink()
     missing = rf"{re.escape(str(episode))}: an episode folder without low_dim_obs\.pkl, its observations \(1 of 2"
     with pytest.raises(SourceFormatError, match=missing):
-        import_rlbench(source, tmp_path / "out", n_points=50)
+        import_rlbench_dataset(source, tmp_path / "out", n_points=50)
     assert not list((tmp_path / "out").glob("episode_*.h5"))
 
 
@@ -113,11 +113,11 @@ def test_missing_keys_and_foreign_classes_are_named(rlbench_root, tmp_path):
     del observation["misc"]["left_shoulder_camera_intrinsics"]
     write_demo(folder / "low_dim_obs.pkl", [observation])
     with pytest.raises(SourceFormatError, match=r"low_dim_obs\.pkl: missing key 'left_shoulder_camera_intrinsics'"):
-        import_rlbench(tmp_path, tmp_path / "out", config=RLBenchConfig(base_pose=np.eye(4)))
+        import_rlbench_dataset(tmp_path, tmp_path / "out", config=RLBenchDatasetConfig(base_pose=np.eye(4)))
     del observation["gripper_pose"]
     write_demo(folder / "low_dim_obs.pkl", [observation])
     with pytest.raises(SourceFormatError, match=r"observation 0 has no 'gripper_pose'"):
-        import_rlbench(tmp_path, tmp_path / "out")
+        import_rlbench_dataset(tmp_path, tmp_path / "out")
 
     class Payload:  # a pickle that would run a command when loaded
         def __reduce__(self):
@@ -125,4 +125,4 @@ def test_missing_keys_and_foreign_classes_are_named(rlbench_root, tmp_path):
 
     (folder / "low_dim_obs.pkl").write_bytes(pickle.dumps(Payload()))
     with pytest.raises(SourceFormatError, match="should not hold"):
-        import_rlbench(tmp_path, tmp_path / "out")
+        import_rlbench_dataset(tmp_path, tmp_path / "out")

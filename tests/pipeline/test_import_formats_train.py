@@ -63,12 +63,12 @@ def keypoints(source: Path) -> tuple[Path, dict]:
 
 WRITERS: dict[str, Callable[[Path], tuple[Path, dict]]] = {
     "lerobot": lerobot,
-    "calvin": calvin,
-    "rlbench": rlbench,
+    "calvin_dataset": calvin,
+    "rlbench_dataset": rlbench,
     "aloha_act": aloha_act,
     "keypoints": keypoints,
 }
-SIMULATED = {"calvin", "aloha_act"}  # their writers render with PyBullet or MuJoCo
+SIMULATED = {"calvin_dataset", "aloha_act"}  # their writers render with PyBullet or MuJoCo
 
 
 def test_every_format_has_a_case():

@@ -156,7 +156,10 @@ def test_a_failed_import_of_a_folder_without_episodes_leaves_nothing(repo, lerob
 @pytest.mark.parametrize(
     ("change", "message"),
     [
-        ({"format": "lerobt"}, r"imports\.panda\.format: expected one of \['calvin', 'rlbench', 'aloha_act'"),
+        (
+            {"format": "lerobt"},
+            r"imports\.panda\.format: expected one of \['calvin_dataset', 'rlbench_dataset', 'aloha_act'",
+        ),
         ({"n_points": 8}, r"imports\.panda\.n_points: expected no value \(samples\.n_points sets it\)"),
         ({"robot": 3}, r"imports\.panda\.robot: expected a string or null, got 3"),
         ({"cameras": {KEY: {"intrinsics": [[1, 0, 0]]}}}, r"imports\.panda\.cameras: observation\.images\.front: "),
@@ -177,11 +180,15 @@ def test_calvin_rlbench_and_aloha_options_are_checked_at_load(lerobot):
         raw["imports"] = {"real": {"format": format, "source": str(lerobot), **options}}
         return raw
 
-    assert Params.parse(entry("calvin", config={"base_position": [0, 0, 0.1], "camera": {"fov": 12.0}}))
-    with pytest.raises(ParamsError, match=r"imports\.real\.config: Calvin importer config: .*base_positon"):
-        Params.parse(entry("calvin", config={"base_positon": [0, 0, 0]}))
-    with pytest.raises(ParamsError, match=r"imports\.real\.config: RLBench importer config: expected a mapping"):
-        Params.parse(entry("rlbench", config="front"))
+    assert Params.parse(entry("calvin_dataset", config={"base_position": [0, 0, 0.1], "camera": {"fov": 12.0}}))
+    message = r"imports\.real\.config\.base_positon: no such field; did you mean 'base_position'\?"
+    with pytest.raises(ParamsError, match=message):
+        Params.parse(entry("calvin_dataset", config={"base_positon": [0, 0, 0]}))
+    with pytest.raises(ParamsError, match=r"imports\.real\.config\.camera\.fov: expected a number, got 'wide'"):
+        Params.parse(entry("calvin_dataset", config={"camera": {"fov": "wide"}}))
+    message = r"imports\.real\.config: expected a mapping of RLBenchDatasetConfig fields, got 'front'"
+    with pytest.raises(ParamsError, match=message):
+        Params.parse(entry("rlbench_dataset", config="front"))
     with pytest.raises(ParamsError, match=r"imports\.real\.cameras: expected a list of strings, got 'top'"):
         Params.parse(entry("aloha_act", cameras="top"))
     with pytest.raises(ParamsError, match=r"imports\.kuka: expected a name that is no environment's"):

@@ -199,9 +199,9 @@ def test_calvins_oracle_judges_a_motion_that_misses_failed(env):
 
 def test_frames_written_from_calvin_envs_observations_import_and_replay_to_their_states(env, tmp_path):
     """A split in CALVIN's layout from calvin_env's own observations (rgb_static, robot_obs, scene_obs and the
-    absolute action of each frame, one annotated window): calvin_d's `prepare` imports it with the calvin importer,
-    the joints as calvin_d reports them, and resetting calvin_env to a frame's robot_obs and scene_obs gives that
-    frame's state back. (CALVIN's VR recorder and renderer are not run: they need a VR headset's events.)"""
+    absolute action of each frame, one annotated window): calvin_d's `prepare` imports it with the calvin_dataset
+    importer, the joints as calvin_d reports them, and resetting calvin_env to a frame's robot_obs and scene_obs gives
+    that frame's state back. (CALVIN's VR recorder and renderer are not run: they need a VR headset's events.)"""
     from types import SimpleNamespace
 
     from vkt_envs.calvin_d import CalvinDConfig, record_dataset

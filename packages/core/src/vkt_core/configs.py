@@ -64,7 +64,8 @@ def config_from_mapping(
     """`raw`, fields of the config dataclass `cls` at `path`, as a `cls`: known names (the `fixed` ones, name ->
     (value, what sets it), are the caller's to set and refused here), each field without a default given, values
     of their annotated types, then whatever `cls` checks itself (a YAML list becomes the tuple a field is annotated
-    with). `localns` resolves annotations that name classes their module imports only for type checking."""
+    with, a mapping the dataclass). `localns` resolves annotations that name classes their module imports only for
+    type checking."""
     fixed = fixed or {}
     raw = {} if raw is None else raw
     require(isinstance(raw, dict), path, f"a mapping of {cls.__name__} fields", raw)
@@ -76,11 +77,18 @@ def config_from_mapping(
         require(f.name in raw or not needed, f"{path}.{f.name}", "a value (the field is required)", None)
     check_types(cls, raw, path, localns)
     hints = typing.get_type_hints(cls, localns=localns)
-    values = {k: tuple(v) if typing.get_origin(hints[k]) is tuple else v for k, v in raw.items()}
+    values = {k: _field_value(hints[k], v, f"{path}.{k}", localns) for k, v in raw.items()}
     try:
         return cls(**values, **{key: value for key, (value, _) in fixed.items()})
     except (ValueError, TypeError) as err:
         raise named(err, {cls.__name__: path}) from err
+
+
+def _field_value(annotation: Any, value: Any, path: str, localns: Mapping | None) -> Any:
+    """A checked value as its field takes it: a mapping for a dataclass field built as one, a list as a tuple."""
+    if is_dataclass(annotation) and isinstance(value, dict):
+        return config_from_mapping(annotation, value, path, localns=localns)
+    return tuple(value) if typing.get_origin(annotation) is tuple else value
 
 
 def named(err: Exception, owners: Mapping[str, str]) -> ConfigError:

@@ -274,7 +274,7 @@ def parser() -> argparse.ArgumentParser:
     imported = commands.add_parser(
         "import", help="import a real dataset into data/imported/NAME (docs/your-data.md), without a params entry"
     )
-    imported.add_argument("format", help="calvin, rlbench, aloha_act, lerobot or keypoints")
+    imported.add_argument("format", help="calvin_dataset, rlbench_dataset, aloha_act, lerobot or keypoints")
     imported.add_argument("source", help="the dataset's folder")
     imported.add_argument("name", help="its name: the folder data/imported/NAME, and a pretrain run's envs entry")
     imported.add_argument(

@@ -11,7 +11,7 @@ import typing
 from dataclasses import dataclass, field
 from typing import Any
 
-from vkt_core.configs import check_value, positive_integers, require, unknown_keys
+from vkt_core.configs import ConfigError, check_value, positive_integers, require, unknown_keys
 from vkt_data.samples import TARGETS
 from vkt_envs.seeds import EVALUATION
 from vkt_pipeline.validation import ParamsError, build, known_fields, loss_backends, params_errors, train_section
@@ -202,7 +202,7 @@ class ImportParams:
     simulator, so no policy is fitted or evaluated on it. Every key but format and source is an option of the
     format's importer (vkt_data.importers.import_<format>), as YAML writes it (docs/your-data.md lists them)."""
 
-    format: str  # a vkt_data.importers format: calvin, rlbench, aloha_act, lerobot, keypoints
+    format: str  # a vkt_data.importers format: calvin_dataset, rlbench_dataset, aloha_act, lerobot, keypoints
     source: str  # the dataset's folder: relative to the repository root, or absolute
     options: dict = field(default_factory=dict)  # the importer's options but n_points (samples.n_points sets it)
 
@@ -233,6 +233,8 @@ def _importer_options(format: Any, options: dict, path: str) -> None:
         check_value(value, hints.get(name, Any), f"{path}.{name}")
         try:
             importer_option(format, name, value)
+        except ConfigError as err:  # it names the option's own field: config.base_positon
+            raise ParamsError(f"params {path}.{err}") from err
         except (ValueError, TypeError) as err:
             raise ParamsError(f"params {path}.{name}: {err}") from err
 

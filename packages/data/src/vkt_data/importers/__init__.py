@@ -1,7 +1,7 @@
 """Importers: the real benchmarks' data formats -> the episode store, the same episodes the recorders write.
 
     from vkt_data.importers import import_dataset
-    import_dataset("calvin", "task_D_D/training", "data/calvin", n_points=100)
+    import_dataset("calvin_dataset", "task_D_D/training", "data/calvin", n_points=100)
     import_dataset("aloha_act", "sim_transfer_cube_scripted", "data/aloha", cameras=("top",))
 
 Each format has one module and one function `import_<format>(source, out_dir, n_points=100, **options) -> int`
@@ -12,11 +12,14 @@ robot model and the cameras (Calvin, RLBench, ALOHA ACT, LeRobot with a robot), 
 keypoint format, LeRobot with keypoints). Camera extrinsics are stored in the robot model's root frame, where
 forward kinematics lives.
 
-    calvin     Calvin split folders: episode_XXXXXXX.npz + lang_annotations/auto_lang_ann.npy   (calvin.py)
-    rlbench    RLBench episode folders: low_dim_obs.pkl + <cam>_rgb/<i>.png                      (rlbench.py)
-    aloha_act  ACT's episode_<n>.hdf5 (sim ALOHA, gym_aloha's MJCF cameras)                      (aloha_act.py)
-    lerobot    LeRobotDataset v3.0: parquet + mp4 (or images in the parquet); cameras or keypoints (lerobot.py)
-    keypoints  our annotation.json per video: 2D keypoints and edges, no robot model            (keypoints.py)
+    calvin_dataset   CALVIN's split folders: episode_XXXXXXX.npz + lang_annotations/auto_lang_ann.npy
+    rlbench_dataset  RLBench's saved demonstrations: episode folders of low_dim_obs.pkl + <cam>_rgb/<i>.png
+    aloha_act        ACT's episode_<n>.hdf5 (sim ALOHA, gym_aloha's MJCF cameras)
+    lerobot          LeRobotDataset v3.0: parquet + mp4 (or images in the parquet); cameras or keypoints
+    keypoints        our annotation.json per video: 2D keypoints and edges, no robot model
+
+A format is named by the tool whose files it reads, never by an environment: `calvin` and `metaworld` are the
+stand-in environments (vkt_envs), `calvin_dataset` CALVIN's released data.
 """
 
 from __future__ import annotations
@@ -26,9 +29,15 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
+from vkt_core.configs import ConfigError
 from vkt_core.names import did_you_mean
 from vkt_data.importers.aloha_act import import_aloha_act
-from vkt_data.importers.calvin import CalvinConfig, CalvinStaticCamera, calvin_config, import_calvin
+from vkt_data.importers.calvin_dataset import (
+    CalvinDatasetConfig,
+    CalvinStaticCamera,
+    calvin_dataset_config,
+    import_calvin_dataset,
+)
 from vkt_data.importers.common import SourceFormatError
 from vkt_data.importers.keypoints import import_keypoints, write_annotation
 from vkt_data.importers.lerobot import (
@@ -38,11 +47,11 @@ from vkt_data.importers.lerobot import (
     lerobot_keypoints,
     state_conversion,
 )
-from vkt_data.importers.rlbench import RLBenchConfig, import_rlbench, rlbench_config
+from vkt_data.importers.rlbench_dataset import RLBenchDatasetConfig, import_rlbench_dataset, rlbench_dataset_config
 
 IMPORTERS: dict[str, Callable[..., int]] = {
-    "calvin": import_calvin,
-    "rlbench": import_rlbench,
+    "calvin_dataset": import_calvin_dataset,
+    "rlbench_dataset": import_rlbench_dataset,
     "aloha_act": import_aloha_act,
     "lerobot": import_lerobot,
     "keypoints": import_keypoints,
@@ -51,8 +60,8 @@ IMPORTERS: dict[str, Callable[..., int]] = {
 
 # the options whose plain values (YAML: numbers, strings, lists, mappings) become the importer's objects
 CONVERTERS: dict[tuple[str, str], Callable[[Any], Any]] = {
-    ("calvin", "config"): calvin_config,
-    ("rlbench", "config"): rlbench_config,
+    ("calvin_dataset", "config"): calvin_dataset_config,
+    ("rlbench_dataset", "config"): rlbench_dataset_config,
     ("lerobot", "cameras"): lerobot_cameras,
     ("lerobot", "keypoints"): lerobot_keypoints,
     ("lerobot", "state_to_joints"): state_conversion,
@@ -89,6 +98,8 @@ def importer_arguments(format: str, options: Mapping[str, Any]) -> dict[str, Any
             raise ValueError(f"{format} importer: no option {name!r}{hint} (its options: {', '.join(known)})")
         try:
             arguments[name] = importer_option(format, name, value)
+        except ConfigError as err:  # it names the option's own field: config.base_positon
+            raise ValueError(f"{format} importer option {err}") from err
         except ValueError as err:
             raise ValueError(f"{format} importer option {name}: {err}") from err
     return arguments
@@ -103,17 +114,17 @@ def import_dataset(format: str, source: str | Path, out_dir: str | Path, **optio
 __all__ = [
     "CONVERTERS",
     "IMPORTERS",
-    "CalvinConfig",
+    "CalvinDatasetConfig",
     "CalvinStaticCamera",
     "LeRobotKeypoints",
-    "RLBenchConfig",
+    "RLBenchDatasetConfig",
     "SourceFormatError",
     "import_aloha_act",
-    "import_calvin",
+    "import_calvin_dataset",
     "import_dataset",
     "import_keypoints",
     "import_lerobot",
-    "import_rlbench",
+    "import_rlbench_dataset",
     "importer",
     "importer_arguments",
     "importer_option",

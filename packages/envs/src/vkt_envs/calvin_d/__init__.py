@@ -38,7 +38,8 @@ def make_env(**options: Any):
 
 def make_expert(env):
     raise ValueError(
-        "calvin_d has no scripted expert: its demonstrations are CALVIN's own, the calvin import of task_D_D/training"
+        "calvin_d has no scripted expert: its demonstrations are CALVIN's own, the calvin_dataset import of "
+        "task_D_D/training"
     )
 
 
@@ -49,7 +50,7 @@ def record_dataset(
     names (held-out ones, `seeds` VALIDATION: of its `dataset` split, task_D_D/validation), one episode per
     annotated window, labelled calvin_d, chains from the calvin_panda spec, the camera and base pose of the split's
     merged_config.yaml; the first `demos_per_task` of them. `tasks` and `seed` are unused: CALVIN's data has none."""
-    from vkt_data.importers.calvin import CalvinConfig, calvin_episodes
+    from vkt_data.importers.calvin_dataset import CalvinDatasetConfig, calvin_episodes
     from vkt_envs.calvin_d.env import ROBOT
 
     option, split = ("dataset", env.config.dataset) if seeds == VALIDATION else ("training", env.config.training)
@@ -59,7 +60,7 @@ def record_dataset(
             f"{'options.dataset' if option == 'dataset' else 'record_options.training'} to the task_D_D folder's "
             f"{'validation' if option == 'dataset' else 'training'} split (docs/calvin.md)"
         )
-    ids, load = calvin_episodes(split, n_points, CalvinConfig(robot=ROBOT, env="calvin_d"))
+    ids, load = calvin_episodes(split, n_points, CalvinDatasetConfig(robot=ROBOT, env="calvin_d"))
     for index in range(skip, min(demos_per_task, len(ids))):
         yield index, load(index)
 

@@ -41,6 +41,7 @@ import numpy as np
 import torch
 
 from vkt_chain import Camera, load_robot_spec
+from vkt_core.configs import config_from_mapping
 from vkt_data.episode import Episode
 from vkt_data.importers.common import (
     SourceFormatError,
@@ -63,7 +64,7 @@ _EPISODE = re.compile(r"episode\d+")  # RLBench's episode folders: episode0, epi
 
 
 @dataclass(frozen=True)
-class RLBenchConfig:
+class RLBenchDatasetConfig:
     cameras: tuple[str, ...] = ("front", "left_shoulder", "right_shoulder")  # the paper's three views
     base_pose: Any = None  # 4x4 world_from_base of panda_link0; None: estimated per episode from gripper_pose
     ee_frames: tuple[str, ...] = ("panda_leftfinger_tip", "panda_rightfinger_tip")  # their mean ~ gripper_pose
@@ -72,12 +73,12 @@ class RLBenchConfig:
     env: str = "rlbench"
 
 
-def import_rlbench(
-    source: str | Path, out_dir: str | Path, n_points: int = 100, config: RLBenchConfig | Mapping | None = None
+def import_rlbench_dataset(
+    source: str | Path, out_dir: str | Path, n_points: int = 100, config: RLBenchDatasetConfig | Mapping | None = None
 ) -> int:
     """Import every episode folder (holding low_dim_obs.pkl) below `source`; returns episodes written (resumes)."""
     root = Path(source)
-    config = rlbench_config(config)
+    config = rlbench_dataset_config(config)
     if not root.is_dir():
         raise FileNotFoundError(f"RLBench folder not found: {root}")
     folders = sorted(episode_folders(root, config.cameras), key=lambda p: _natural(p.relative_to(root)))
@@ -100,7 +101,8 @@ def import_rlbench(
         columns |= dict(zip(FINGER_JOINTS, fields["gripper_joint_positions"].T, strict=True))
         q = joint_matrix(robot, columns)
         if config.base_pose is not None:
-            world_from_base = check_shape(config.base_pose, (4, 4), "RLBenchConfig", "base_pose").astype(np.float64)
+            base_pose = check_shape(config.base_pose, (4, 4), "RLBenchDatasetConfig", "base_pose")
+            world_from_base = base_pose.astype(np.float64)
         else:
             world_from_base = estimate_base_pose(robot, q, fields["gripper_pose"][:, :3], config, folder)
         images = {
@@ -149,16 +151,12 @@ def episode_folders(root: Path, cameras: Sequence[str]) -> set[Path]:
     return folders | {p.parent for c in cameras for p in root.rglob(f"{c}_rgb") if p.is_dir()}
 
 
-def rlbench_config(config: RLBenchConfig | Mapping | None) -> RLBenchConfig:
-    """An RLBenchConfig from itself, None (the defaults) or a dict of its fields (as a params file gives it)."""
-    if config is None or isinstance(config, RLBenchConfig):
-        return config or RLBenchConfig()
-    if not isinstance(config, Mapping):
-        raise ValueError(f"RLBench importer config: expected a mapping of RLBenchConfig fields, got {config!r}")
-    try:
-        return RLBenchConfig(**{k: tuple(v) if k in ("cameras", "ee_frames") else v for k, v in dict(config).items()})
-    except TypeError as err:
-        raise ValueError(f"RLBench importer config: {err}") from err
+def rlbench_dataset_config(config: RLBenchDatasetConfig | Mapping | None) -> RLBenchDatasetConfig:
+    """An RLBenchDatasetConfig from itself, None (the defaults) or a mapping of its fields (as a params file gives
+    it): a wrong field is named by its path (`config.camera`)."""
+    if config is None or isinstance(config, RLBenchDatasetConfig):
+        return config or RLBenchDatasetConfig()
+    return config_from_mapping(RLBenchDatasetConfig, dict(config) if isinstance(config, Mapping) else config, "config")
 
 
 # --- reading the pickles without RLBench ----------------------------------------------------------------------
@@ -260,7 +258,9 @@ def step_camera(step: Any, camera: str, width: int, height: int, path: Path) -> 
     )
 
 
-def estimate_base_pose(robot, q: np.ndarray, tip_world: np.ndarray, config: RLBenchConfig, folder: Path) -> np.ndarray:
+def estimate_base_pose(
+    robot, q: np.ndarray, tip_world: np.ndarray, config: RLBenchDatasetConfig, folder: Path
+) -> np.ndarray:
     """world_from_base (4x4) fitting FK gripper points (mean of ee_frames) onto gripper_pose positions."""
     tip_base = robot.frame_positions(torch.as_tensor(q), list(config.ee_frames)).mean(-2).numpy()  # (S, 3)
     centre_base, centre_world = tip_base.mean(0), tip_world.mean(0)
@@ -269,7 +269,7 @@ def estimate_base_pose(robot, q: np.ndarray, tip_world: np.ndarray, config: RLBe
     if len(A) < 3 or spread[1] < 1e-3:
         raise SourceFormatError(
             f"{folder}: the gripper moves along a line at most, so the robot's base pose cannot be estimated "
-            "from this demonstration; pass RLBenchConfig(base_pose=...)"
+            "from this demonstration; pass RLBenchDatasetConfig(base_pose=...)"
         )
     U, _, Vt = np.linalg.svd(A.T @ B)
     D = np.diag([1.0, 1.0, np.sign(np.linalg.det(Vt.T @ U.T))])
@@ -280,7 +280,7 @@ def estimate_base_pose(robot, q: np.ndarray, tip_world: np.ndarray, config: RLBe
     if rms > config.fit_tolerance:
         raise SourceFormatError(
             f"{folder}: gripper_pose does not follow the forward kinematics of {list(config.ee_frames)} "
-            f"(rms {rms:.3f} m after the best base pose); check ee_frames or pass RLBenchConfig(base_pose=...)"
+            f"(rms {rms:.3f} m after the best base pose); check ee_frames or pass RLBenchDatasetConfig(base_pose=...)"
         )
     return T
 

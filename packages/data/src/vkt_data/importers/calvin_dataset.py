@@ -16,13 +16,13 @@ are the window's annotation.
 Robot: the Panda (vkt_chain's `panda`): the arm joints are robot_obs[7:14], each finger joint is half the
 opening width (Calvin's robot_obs[6] is the sum of the two finger joints). Calvin records with its own Panda URDF
 with longer fingers (`panda_longer_finger.urdf`); the shipped `panda` spec has pybullet_data's standard fingers, so
-the fingertip links come out short: give `CalvinConfig(robot=...)` a spec YAML of Calvin's URDF to match exactly.
+the fingertip links come out short: give `CalvinDatasetConfig(robot=...)` a spec YAML of Calvin's URDF to match exactly.
 
 Camera: Calvin's static camera is a PyBullet look-at camera. `CalvinStaticCamera`'s defaults are calvin_env's
-`conf/cameras/cameras/static.yaml` at the 200 x 200 of the released data, and `CalvinConfig`'s base pose is
+`conf/cameras/cameras/static.yaml` at the 200 x 200 of the released data, and `CalvinDatasetConfig`'s base pose is
 calvin_env's scene config (`robot_base_position` [-0.34, -0.46, 0.24], orientation (0, 0, 0)); all can be
 overridden, and when the split has `.hydra/merged_config.yaml` its `cameras.static` and `robot.base_*` values
-replace the config's (unless `use_hydra_config=False`). `config` may also be a dict of CalvinConfig's fields
+replace the config's (unless `use_hydra_config=False`). `config` may also be a dict of CalvinDatasetConfig's fields
 (with `camera` a dict of CalvinStaticCamera's), as a params file gives it. Stored extrinsics are in the robot's
 base frame (panda_link0), where forward kinematics lives: world_to_camera_in_base = world_to_camera @ world_from_base.
 """
@@ -41,6 +41,7 @@ import numpy as np
 import yaml
 
 from vkt_chain import Camera, load_robot_spec
+from vkt_core.configs import config_from_mapping
 from vkt_data.episode import Episode, Segment
 from vkt_data.importers.common import (
     SourceFormatError,
@@ -87,7 +88,7 @@ class CalvinStaticCamera:
 
 
 @dataclass(frozen=True)
-class CalvinConfig:
+class CalvinDatasetConfig:
     camera: CalvinStaticCamera = CalvinStaticCamera()
     base_position: tuple[float, float, float] = (-0.34, -0.46, 0.24)  # panda_link0 in Calvin's world
     base_orientation: tuple[float, float, float] = (0.0, 0.0, 0.0)  # PyBullet euler angles (roll, pitch, yaw)
@@ -106,8 +107,8 @@ class CalvinConfig:
         return T
 
 
-def import_calvin(
-    source: str | Path, out_dir: str | Path, n_points: int = 100, config: CalvinConfig | Mapping | None = None
+def import_calvin_dataset(
+    source: str | Path, out_dir: str | Path, n_points: int = 100, config: CalvinDatasetConfig | Mapping | None = None
 ) -> int:
     """Import one Calvin split folder into `out_dir`; returns the number of episodes written (resumes)."""
     ids, load = calvin_episodes(source, n_points, config)
@@ -115,12 +116,12 @@ def import_calvin(
 
 
 def calvin_episodes(
-    source: str | Path, n_points: int = 100, config: CalvinConfig | Mapping | None = None
+    source: str | Path, n_points: int = 100, config: CalvinDatasetConfig | Mapping | None = None
 ) -> tuple[list[str], Callable[[int], Episode]]:
     """The episodes of one Calvin split folder: their ids (one per annotated window, in the annotations' order)
     and a function that reads episode i."""
     split = Path(source)
-    config = with_hydra_config(split, calvin_config(config))
+    config = with_hydra_config(split, calvin_dataset_config(config))
     windows, annotations, tasks = read_language(split / config.lang_folder / "auto_lang_ann.npy")
     spec = load_robot_spec(config.robot)
     chain, robot = spec.chain(), spec.load_model()
@@ -153,21 +154,12 @@ def calvin_episodes(
     return ids, load
 
 
-def calvin_config(config: CalvinConfig | Mapping | None) -> CalvinConfig:
-    """A CalvinConfig from itself, None (the defaults) or a dict of its fields."""
-    if config is None or isinstance(config, CalvinConfig):
-        return config or CalvinConfig()
-    if not isinstance(config, Mapping):
-        raise ValueError(f"Calvin importer config: expected a mapping of CalvinConfig fields, got {config!r}")
-    raw = dict(config)
-    try:
-        if isinstance(raw.get("camera"), Mapping):
-            camera = {k: tuple(v) if isinstance(v, list) else v for k, v in raw["camera"].items()}
-            raw["camera"] = CalvinStaticCamera(**camera)
-        raw = {k: tuple(v) if isinstance(v, list) else v for k, v in raw.items()}
-        return CalvinConfig(**raw)
-    except TypeError as err:
-        raise ValueError(f"Calvin importer config: {err}") from err
+def calvin_dataset_config(config: CalvinDatasetConfig | Mapping | None) -> CalvinDatasetConfig:
+    """A CalvinDatasetConfig from itself, None (the defaults) or a mapping of its fields (as a params file gives it;
+    `camera` a mapping of CalvinStaticCamera's): a wrong field is named by its path (`config.base_positon`)."""
+    if config is None or isinstance(config, CalvinDatasetConfig):
+        return config or CalvinDatasetConfig()
+    return config_from_mapping(CalvinDatasetConfig, dict(config) if isinstance(config, Mapping) else config, "config")
 
 
 def read_language(path: Path) -> tuple[list[tuple[int, int]], list[str], list[str]]:
@@ -216,7 +208,7 @@ _CAMERA_KEYS = {
 _REFERENCE = re.compile(r"\$\{([\w.]+)\}")
 
 
-def with_hydra_config(split: Path, config: CalvinConfig) -> CalvinConfig:
+def with_hydra_config(split: Path, config: CalvinDatasetConfig) -> CalvinDatasetConfig:
     """`config` with the static camera and robot base pose of `<split>/.hydra/merged_config.yaml`, if present."""
     path = split / ".hydra" / "merged_config.yaml"
     if not config.use_hydra_config or not path.is_file():
