@@ -1,4 +1,4 @@
-"""Recording and evaluation through the protocols, on the simulator-free toy environment."""
+"""Recording and evaluation through the interfaces and evaluation protocols, on the simulator-free toy env."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""A toy environment that follows the protocols without a simulator: a planar two-link arm seen from above.
+"""A toy environment that follows the interfaces without a simulator: a planar two-link arm seen from above.
 
 The image is the arm's own chain drawn as white dots, so recordings and rollouts can be checked exactly. The
 expert knows the goal; the action is an absolute joint target, approached at most 0.2 rad per step.

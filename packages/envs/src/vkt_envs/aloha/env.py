@@ -55,7 +55,7 @@ class AlohaConfig:
 
 
 class AlohaTransferCube:
-    """The `Env` protocol over gym-aloha's joint-space cube transfer (see the module docstring)."""
+    """The `Env` interface over gym-aloha's joint-space cube transfer (see the module docstring)."""
 
     name = "aloha"
     robot = "aloha"  # vkt_chain's spec: gym-aloha's bimanual_viperx_transfer_cube.xml

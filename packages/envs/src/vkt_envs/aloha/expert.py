@@ -224,7 +224,7 @@ class MocapTransferCube:
 
 
 class ScriptedTransferExpert:
-    """The `Policy` protocol: plans the whole episode at its first step, then returns the rest of the plan."""
+    """The `Policy` interface: plans the whole episode at its first step, then returns the rest of the plan."""
 
     def __init__(self, env):
         from vkt_envs.aloha.env import AlohaTransferCube

@@ -1,5 +1,5 @@
 """The real CALVIN environment: calvin_env's `PlayTableSimEnv`, built as CALVIN's evaluation builds it, behind our
-`Env` protocol.
+`Env` interface.
 
 With `dataset` (a task_D_D split folder) the environment is calvin_env's `get_env(split)`: the split's
 `.hydra/merged_config.yaml` instantiated, the environment the data was recorded in. Without one it is composed from

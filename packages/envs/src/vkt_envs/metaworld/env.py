@@ -118,7 +118,7 @@ class TaskScene:
 
 
 class MetaWorldSuite:
-    """The `Env` protocol over the 17-task suite (see the module docstring); `reset(seed, task)` picks the task."""
+    """The `Env` interface over the 17-task suite (see the module docstring); `reset(seed, task)` picks the task."""
 
     name = "metaworld"
     robot = "sawyer"  # vkt_chain's spec: Meta-World's sawyer_reach_v3.xml (the xyz_base.xml every task includes)

@@ -17,7 +17,7 @@ from vkt_core.interfaces import Observation
 
 
 class MetaWorldExpert:
-    """The `Policy` protocol over Meta-World's scripted policy for the environment's current task."""
+    """The `Policy` interface over Meta-World's scripted policy for the environment's current task."""
 
     def __init__(self, env):
         from vkt_envs.metaworld.env import MetaWorldSuite
