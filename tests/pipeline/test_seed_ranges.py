@@ -16,11 +16,13 @@ from vkt_envs.aloha.env import AlohaTransferCube
 from vkt_envs.calvin.env import CalvinEnv
 from vkt_envs.kuka.env import KukaEnv
 from vkt_envs.metaworld.env import MetaWorldSuite
+from vkt_envs.registry import environment
 from vkt_envs.seeds import ATTEMPTS, DEMONSTRATION, EVALUATION, VALIDATION, checked, episode_seed, evaluation_seed
 from vkt_pipeline.params import Params, ParamsError
 from vkt_pipeline.policies import POLICY_FILE
 from vkt_pipeline.profiles import load_params, read_profile
 from vkt_pipeline.stages import evaluate as evaluate_stage
+from vkt_pipeline.stages.prepare import recorded_tasks
 from vkt_pipeline.workspace import policy_dir
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -34,13 +36,11 @@ ENV_TASKS = {env.name: env.tasks for env in (AlohaTransferCube, MetaWorldSuite, 
 
 def demonstration_seeds(params: Params, name: str, held_out: bool = False) -> set[int]:
     """Every seed `prepare` may record environment `name` from (`held_out`: its validation split), retries
-    included: the one recorder's seeds (`episode_seed`) of each demonstration it records, per task or, for Calvin's
-    play, `demos_per_task` play episodes in all."""
+    included: the one recorder's seeds (`episode_seed`) of each demonstration of each task it records."""
     settings = params.environments[name]
-    tasks = settings.tasks or ENV_TASKS[settings.env]
+    tasks = recorded_tasks(settings, environment(settings.env), ENV_TASKS[settings.env])
     demos = settings.validation_demos_per_task if held_out else settings.demos_per_task
-    play = settings.env == "calvin" and settings.recording == "environment"
-    indices = range(demos if play else len(tasks) * demos)
+    indices = range(len(tasks) * demos)
     seeds = VALIDATION if held_out else DEMONSTRATION
     return {episode_seed(params.seed, i, a, seeds) for i in indices for a in range(ATTEMPTS)}
 

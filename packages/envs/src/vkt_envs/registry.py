@@ -77,6 +77,9 @@ class Environment:
     config: type  # the dataclass of its options: params check them at load (vkt_pipeline.params)
     evaluate_protocol: EvaluateProtocol | None = None  # None: `vkt_envs.evaluation.evaluate_tasks` (per task)
     record_dataset: RecordDataset | None = None  # None: demonstrations of the expert, `recording.record_tasks`
+    # what record_dataset records demos_per_task episodes of, where that is not the environment's tasks: Calvin's
+    # play is one task, "play"; (): the tasks params list, else the environment's own
+    recorded_tasks: tuple[str, ...] = ()
 
     @property
     def protocol(self) -> EvaluateProtocol:

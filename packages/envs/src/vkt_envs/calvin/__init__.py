@@ -55,16 +55,19 @@ def make_expert(env):
     return CalvinExpert(env)
 
 
+PLAY = ("play",)  # Calvin's demonstrations: play, one recorded task (its ENVIRONMENT's recorded_tasks)
+
+
 def record_dataset(
-    env, tasks=(), demos_per_task: int = 10, seed: int = 0, n_points: int = 100, skip: int = 0, seeds=DEMONSTRATION
+    env, tasks=PLAY, demos_per_task: int = 10, seed: int = 0, n_points: int = 100, skip: int = 0, seeds=DEMONSTRATION
 ):
-    """(index, episode) for `demos_per_task` play episodes (Calvin's data is play, not per-task demos; `tasks`
-    is unused), from seeds of `seeds`: the one recorder (`vkt_envs.recording.record_tasks`) with play as its one
-    task."""
+    """(index, episode) for `demos_per_task` play episodes of each of `tasks` (PLAY: Calvin's data is play, not
+    per-task demos), from seeds of `seeds`: the one recorder
+    (`vkt_envs.recording.record_tasks`) with play's rollout."""
     from vkt_envs.calvin.play import rollout_play
     from vkt_envs.recording import record_tasks
 
-    yield from record_tasks(env, rollout_play, ("play",), demos_per_task, seed, n_points, skip, seeds)
+    yield from record_tasks(env, rollout_play, tasks, demos_per_task, seed, n_points, skip, seeds)
 
 
 def evaluate_protocol(make_env, make_policy, tasks, episodes: int, start_seed: int, workers=None, max_steps=None):
@@ -84,4 +87,6 @@ def evaluate_protocol(make_env, make_policy, tasks, episodes: int, start_seed: i
                             success_at_length=summary["success_rates"], episodes=sequences)  # fmt: skip
 
 
-ENVIRONMENT = Environment("calvin", make_env, make_expert, CalvinConfig, evaluate_protocol, record_dataset)
+ENVIRONMENT = Environment(
+    "calvin", make_env, make_expert, CalvinConfig, evaluate_protocol, record_dataset, recorded_tasks=PLAY
+)

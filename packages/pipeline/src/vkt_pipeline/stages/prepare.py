@@ -17,13 +17,15 @@ from __future__ import annotations
 
 import json
 import logging
+from collections.abc import Sequence
 from dataclasses import asdict
 from pathlib import Path
 
 from vkt_data.store import finished_episodes, write_episode
 from vkt_envs.recording import expert_rollout, record_tasks
-from vkt_envs.registry import environment
+from vkt_envs.registry import Environment, environment
 from vkt_envs.seeds import DEMONSTRATION, VALIDATION
+from vkt_pipeline.entries import EnvironmentParams
 from vkt_pipeline.params import Params
 from vkt_pipeline.persistence import PersistentOutput
 from vkt_pipeline.workspace import data_dir, validation_dir
@@ -65,10 +67,10 @@ def _record(params: Params, env_name: str, held_out: bool, fresh: bool, restart_
     done = _output(env_name, out, held_out).start_episodes(wanted, fresh, restart_if_changed, "recording")
     entry = environment(settings.env)
     env = entry.make_env(**{**settings.options, **settings.record_options})
-    tasks = settings.tasks or env.tasks
+    tasks = recorded_tasks(settings, entry, env.tasks)
     n_points = wanted["n_points"]
     try:
-        if entry.record_dataset is not None and settings.recording == "environment":  # play, macro actions
+        if own_recording(settings, entry):  # play, macro actions
             episodes = entry.record_dataset(env, tasks, demos, params.seed, n_points, skip=done, seeds=seeds)
         else:
             rollout = expert_rollout(entry.make_expert)
@@ -81,6 +83,19 @@ def _record(params: Params, env_name: str, held_out: bool, fresh: bool, restart_
     total = finished_episodes(out)
     log.info("prepare %s: %d episodes in %s (%d were already there)", env_name, total, out, done)
     return total
+
+
+def own_recording(settings: EnvironmentParams, entry: Environment) -> bool:
+    """Whether the environment records its own demonstrations (play, macro actions), not its expert's."""
+    return entry.record_dataset is not None and settings.recording == "environment"
+
+
+def recorded_tasks(settings: EnvironmentParams, entry: Environment, env_tasks: Sequence[str]) -> tuple[str, ...]:
+    """The tasks `prepare` records demos_per_task demonstrations of each: its own recording's where it names them
+    (Calvin's play), else those params list, else the environment's."""
+    if own_recording(settings, entry) and entry.recorded_tasks:
+        return entry.recorded_tasks
+    return tuple(settings.tasks or env_tasks)
 
 
 def _output(env_name: str, out: Path, held_out: bool) -> PersistentOutput:
