@@ -366,7 +366,7 @@ stages:
     outs:
       - runs/openx/vkt
 
-  openx_finetune:  # per stand-in: the whole network on actions, from VKT's weights and from scratch (BCT)
+  openx_finetune:  # per stand-in: the whole network on actions, from VKT's weights and from scratch
     foreach: ${openx.datasets}
     do:
       cmd: exec vkt openx-finetune ${key}

@@ -61,7 +61,7 @@ def declared(tmp_path: Path) -> list[tables.Table]:
     """Every table report writes, the success tables and their held-out companions."""
     r = results(tmp_path)
     openx = [{"dataset": "kuka_iiwa", "robot": "kuka_iiwa_wsg50", "videos": {"train": 6, "validation": 2},
-              "l1_per_sample": {"bct": [0.2, 0.3], "vkt": [0.1, 0.2]}, "relative_precision": 0.6,
+              "l1_per_sample": {"scratch": [0.2, 0.3], "vkt": [0.1, 0.2]}, "relative_precision": 0.6,
               "vkt_better": True}]  # fmt: skip
     return [*tables.paper_tables(r, paper_results(), TASKS, OBJECTS, "stride", openx), *offline.companions(r, 3)]
 

@@ -1,5 +1,6 @@
 """The Open-X stages on synthetic recordings: annotate robots with 2D keypoints (no robot model reaches training),
-pretrain one VKT on the keypoint chains, fine-tune VKT and BCT on actions, compare them on held-out videos."""
+pretrain one VKT on the keypoint chains, fine-tune VKT from it and from scratch on actions, compare them on
+held-out videos."""
 
 from __future__ import annotations
 
@@ -81,8 +82,8 @@ def test_open_x_stages_end_to_end(workspace):
     assert (Path("runs/openx/vkt/checkpoints") / "step_000004").is_dir()
     record = openx_finetune(params, "arm")
     l1 = record["l1"]
-    assert np.isfinite(l1["vkt"]) and np.isfinite(l1["bct"]) and l1["vkt"] != l1["bct"]
-    assert record["relative_precision"] == pytest.approx(abs(l1["vkt"] - l1["bct"]) / l1["vkt"])
+    assert np.isfinite(l1["vkt"]) and np.isfinite(l1["scratch"]) and l1["vkt"] != l1["scratch"]
+    assert record["relative_precision"] == pytest.approx(abs(l1["vkt"] - l1["scratch"]) / l1["vkt"])
     assert record["robot"] == "panda" and record["videos"] == {"train": 2, "validation": 1}
     assert len(record["l1_per_sample"]["vkt"]) == record["validation_samples"] > 0
     assert json.loads(Path("results/openx/arm.json").read_text())["l1"] == l1
@@ -97,7 +98,7 @@ def test_fine_tuning_starts_from_the_pretrained_weights(workspace):
     openx_pretrain(params)
     openx_finetune(params, "arm")
     pretrained = load_backbone(backbone_checkpoint(Path("runs/openx/vkt")))
-    for method, same in (("vkt", True), ("bct", False)):
+    for method, same in (("vkt", True), ("scratch", False)):
         head = paper_head(pretrained.config.dim, 8, pretrained.config.horizon)
         run = Path(f"runs/openx/finetune/arm/{method}")
         backbone = load_backbone(backbone_checkpoint(Path("runs/openx/vkt")))

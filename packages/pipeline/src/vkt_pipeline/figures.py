@@ -174,20 +174,21 @@ def emd_vs_chamfer(params: Params, out: Path) -> Path | None:
 
 
 def openx_relative_precision(records: list[dict], out: Path) -> Path | None:
-    """The paper's Open-X figure (right): per dataset, BCT's and VKT's validation L1 and VKT's relative precision."""
+    """The paper's Open-X figure (right): per dataset, the validation L1 from scratch (the paper's Open-X "BCT") and
+    from VKT's weights, and VKT's relative precision."""
     if not records:
         return None
     names = [r["dataset"] for r in records]
     x = np.arange(len(names))
     figure, (left, right) = plt.subplots(1, 2, figsize=(9, 3.2))
-    for shift, method in ((-0.2, "bct"), (0.2, "vkt")):
-        left.bar(x + shift, [r["l1"][method] for r in records], width=0.4, label=method.upper())
+    for shift, method, label in ((-0.2, "scratch", "from scratch"), (0.2, "vkt", "VKT")):
+        left.bar(x + shift, [r["l1"][method] for r in records], width=0.4, label=label)
     left.set(xticks=x, xticklabels=names, ylabel="validation action L1", title="full fine-tuning")
     left.legend(fontsize=8)
-    signed = [(r["l1"]["bct"] - r["l1"]["vkt"]) / r["l1"]["vkt"] for r in records]
+    signed = [(r["l1"]["scratch"] - r["l1"]["vkt"]) / r["l1"]["vkt"] for r in records]
     right.bar(x, signed, color=["tab:green" if s > 0 else "tab:red" for s in signed])
     right.axhline(0, color="black", linewidth=0.8)
-    right.set(xticks=x, xticklabels=names, ylabel="(L_bct - L_vkt) / L_vkt", title="relative precision of VKT")
+    right.set(xticks=x, xticklabels=names, ylabel="(L_scratch - L_vkt) / L_vkt", title="relative precision of VKT")
     return _save(figure, out / "openx_relative_precision.png")
 
 

@@ -341,30 +341,30 @@ def table_forecast_targets(results: Results, profile_targets: str) -> Table:
 
 def table_openx(records: list[dict]) -> Table:
     """Open-X stand-ins: validation action L1 of the whole network fine-tuned from VKT's weights and trained from
-    scratch (BCT), and the paper's relative precision |L_vkt - L_bct| / L_vkt (the paper gives it as a figure)."""
+    scratch (the paper's Open-X "BCT"), and the paper's relative precision (it gives it as a figure)."""
     rows, cells = [], []
     for r in records:
-        l1 = {m: summarize(r["l1_per_sample"][m]) for m in ("bct", "vkt")}
-        interval = [Cell(text=f"{s.mean:.4f} [{s.low:.4f}, {s.high:.4f}]") for s in (l1["bct"], l1["vkt"])]
-        better = "VKT" if r["vkt_better"] else "BCT"
+        l1 = {m: summarize(r["l1_per_sample"][m]) for m in ("scratch", "vkt")}
+        interval = [Cell(text=f"{s.mean:.4f} [{s.low:.4f}, {s.high:.4f}]") for s in (l1["scratch"], l1["vkt"])]
+        better = "VKT" if r["vkt_better"] else "scratch"
         rows.append((f"{r['dataset']} ({r['robot']})", f"{r['videos']['train']} / {r['videos']['validation']}"))
         cells.append((*interval, Cell(text=f"{r['relative_precision']:.3f} ({better} lower)")))
     caption = (
         "Open-X stand-ins: validation action L1 (mean [95\\% bootstrap CI over validation samples]) after full "
-        "fine-tuning from VKT weights vs BCT from scratch; relative precision $|L_{vkt} - L_{bct}| / L_{vkt}$. "
-        "BCT here is the paper's Open-X BCT: the VKT network and action head, fine-tuned the same way from a random "
-        "initialisation (not Table 1's BCT network, \\texttt{variant: bct})."
+        "fine-tuning from VKT weights vs from scratch; relative precision $|L_{vkt} - L_{scratch}| / L_{vkt}$. "
+        "From scratch is what the paper calls BCT on Open-X: the VKT network and action head, fine-tuned the same way "
+        "from a random initialisation (not Table 1's BCT network, \\texttt{variant: bct})."
     )
     note = (
         "Validation action L1, mean and 95% bootstrap CI over validation samples (one training seed); relative\n"
-        "precision |L_vkt - L_bct| / L_vkt as the paper defines it (the paper shows it as a figure, no numbers).\n"
-        "BCT here is the paper's Open-X BCT: the VKT network and action head, fine-tuned the same way from a random\n"
-        "initialisation (not Table 1's BCT network, `variant: bct`)."
+        "precision |L_vkt - L_scratch| / L_vkt as the paper defines it (the paper shows it as a figure, no numbers).\n"
+        "From scratch is what the paper calls BCT on Open-X: the VKT network and action head, fine-tuned the same way\n"
+        "from a random initialisation (not Table 1's BCT network, `variant: bct`)."
     )
-    columns = tuple(Column(t) for t in ("BCT (random init) L1", "VKT L1", "relative precision"))
+    columns = tuple(Column(t) for t in ("from scratch L1", "VKT L1", "relative precision"))
     return Table(
         "table_openx",
-        "Open-X: full fine-tuning from VKT weights vs BCT from scratch",
+        "Open-X: full fine-tuning from VKT weights vs from scratch",
         caption,
         "tab:openx",
         ("dataset (robot)", "videos train / val"),

@@ -6,8 +6,9 @@ of our recorded robots: one view per video, the robot's joint frames as 2D keypo
 with an optional Gaussian clicking error), written in the keypoint annotation format and read back through its
 importer, so no robot model or camera reaches training. Then, as the paper: one VKT pretrained on the chains of
 all four datasets; per dataset, the whole network (backbone and head) fine-tuned on the actions from those
-weights (VKT) or from a random initialisation with the same set-up (BCT); action L1 on held-out videos, and the
-paper's relative precision |L_vkt - L_bct| / L_vkt.
+weights (`vkt`) or from a random initialisation with the same set-up (`scratch`: the paper calls it BCT here, but it
+is the VKT network, not Table 1's BCT); action L1 on held-out videos, and the paper's relative precision
+|L_vkt - L_scratch| / L_vkt (its |L_vkt - L_bct| / L_vkt).
 """
 
 from __future__ import annotations
@@ -38,7 +39,7 @@ from vkt_train.pretraining import pretrain as pretrain_backbone
 
 log = logging.getLogger(__name__)
 SPLITS = ("train", "validation")
-METHODS = ("vkt", "bct")
+METHODS = ("vkt", "scratch")  # fine-tuned from the Open-X backbone, or from a random initialisation
 
 
 def _settings(params: Params) -> OpenXParams:
@@ -165,7 +166,7 @@ def openx_pretrain(params: Params) -> None:
 
 
 def openx_finetune(params: Params, name: str) -> dict:
-    """Fine-tune VKT (from the Open-X backbone) and BCT (from scratch) on one dataset's actions; write and
+    """Fine-tune VKT from the Open-X backbone and from scratch on one dataset's actions; write and
     return results/openx/<name>.json with both validation L1s and the relative precision."""
     run_device(params)
     settings, dataset = _settings(params), _dataset(params, name)
@@ -199,15 +200,15 @@ def openx_finetune(params: Params, name: str) -> dict:
         "validation_samples": len(validation),
         "l1": l1,
         "l1_per_sample": {method: e.round(6).tolist() for method, e in errors.items()},
-        "relative_precision": abs(l1["vkt"] - l1["bct"]) / l1["vkt"],
-        "vkt_better": l1["vkt"] < l1["bct"],
+        "relative_precision": abs(l1["vkt"] - l1["scratch"]) / l1["vkt"],
+        "vkt_better": l1["vkt"] < l1["scratch"],
     }
     write_record(openx_record(name), record, indent=1)
     log.info(
-        "openx %s: L1 VKT %.4f, BCT %.4f, relative precision %.3f",
+        "openx %s: L1 VKT %.4f, from scratch %.4f, relative precision %.3f",
         name,
         l1["vkt"],
-        l1["bct"],
+        l1["scratch"],
         record["relative_precision"],
     )
     return record
