@@ -346,7 +346,7 @@ def table_openx(records: list[dict]) -> Table:
     for r in records:
         l1 = {m: summarize(r["l1_per_sample"][m]) for m in ("scratch", "vkt")}
         interval = [Cell(text=f"{s.mean:.4f} [{s.low:.4f}, {s.high:.4f}]") for s in (l1["scratch"], l1["vkt"])]
-        better = "VKT" if r["vkt_better"] else "scratch"
+        better = "VKT" if r["vkt_better"] else "from scratch"
         rows.append((f"{r['dataset']} ({r['robot']})", f"{r['videos']['train']} / {r['videos']['validation']}"))
         cells.append((*interval, Cell(text=f"{r['relative_precision']:.3f} ({better} lower)")))
     caption = (
