@@ -108,7 +108,7 @@ def test_both_action_spaces_reproduce_metaworlds_own_delta_rollout(actions):
         np.testing.assert_allclose(env.delta_to_target(env.target_to_delta(target)), target)
     finally:
         env.close()
-    with pytest.raises(ValueError, match=r"MetaWorldConfig\.actions must be one of"):
+    with pytest.raises(ValueError, match=r"metaworld options\.actions must be one of"):
         make_env(actions="velocity")
 
 

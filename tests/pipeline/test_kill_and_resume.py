@@ -352,7 +352,7 @@ def test_evaluate_keeps_only_the_repeats_of_the_same_settings(tmp_path, monkeypa
         stage.evaluate(changed, "vkt_specialized-kuka")
     params = changed
     assert evaluate(restart_if_changed=True) == 3
-    assert "again from the start: its runs were made with other settings (execution.execute: 4 -> 2)" in caplog.text
+    assert "again from the start: its repeats were made with other settings (execution.execute: 4 -> 2)" in caplog.text
     assert json.loads((records / "repeat_0.json").read_text())["details"]["execute"] == 2
 
     (policy / "policy.json").write_text('{"method": "vkt", "refitted": true}')
@@ -365,7 +365,7 @@ def test_evaluate_keeps_only_the_repeats_of_the_same_settings(tmp_path, monkeypa
     raw["policies"]["vkt_specialized-kuka"]["eval_repeats"] = 1  # its own count, below its environment's 3
     params = Params.parse({**raw, "execution": {"execute": 2}})
     assert evaluate(restart_if_changed=True) == 1
-    assert "other settings (runs: 3 -> 1)" in caplog.text
+    assert "other settings (repeats: 3 -> 1)" in caplog.text
     assert sorted(p.name for p in records.iterdir()) == ["evaluate.json", "held_out.json", "repeat_0.json"]
 
 
