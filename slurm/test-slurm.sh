@@ -589,7 +589,9 @@ phase_timelimit() {
     result timelimit_requeues "$(grep -c '^[0-9:]* submitit: Requeued job' <<<"$log" || true)"
     result timelimit_resumed_from "$(resumed_from <<<"$log")"
     check timelimit_completed checks completed "$WORK/limited.out" 1
-    check timelimit_requeued checks restarts "$job" 1 1
+    # at least one requeue; on a loaded machine the requeued leg can start before its limit is raised back, and
+    # Slurm requeues it again (restarts=2, resumed from 80 then 180: seen once, with a control beside it)
+    check timelimit_requeued checks restarts "$job" 1 8
     check timelimit_resumed grep -q 'resuming .* from step [1-9]' <<<"$log"
     mv "$LONG/runs/pretrain/$RUN" "$WORK/limited"
     reference_run
